@@ -1,0 +1,145 @@
+"""What flows through the core: telemetry samples in, drag / forecast / diagnostics out.
+
+Data flows one way: messages -> :class:`AirspeedSample` / :class:`RiserLoadSample` ->
+``estimator.DropEstimator`` -> :class:`DragOutput` / :class:`ForecastOutput` /
+:class:`DiagnosticsOutput` -> ROS messages (node) or MCAP records (replay).
+All quantities are SI; stamps are seconds on the inputs' clock (``header.stamp``).
+Inputs are ``NamedTuple`` so that building one per message costs as little as possible.
+"""
+from dataclasses import dataclass, field
+from typing import Dict, NamedTuple, Optional, Tuple
+
+import numpy as np
+
+#: ``diagnostic_msgs/DiagnosticStatus`` levels
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+
+#: column order of :attr:`ForecastOutput.points` and of ``/decel_drag/forecast``
+FORECAST_COLUMNS = ('t', 'speed', 'riser_load', 'drag', 'theta', 'altitude')
+
+
+class AirspeedSample(NamedTuple):
+    """One ``/drop/airspeed`` sample: payload velocity relative to the air.
+
+    Attributes
+    ----------
+    topic : str
+        Topic it arrived on.
+    stamp : float
+        ``header.stamp`` in s.
+    vx, vy, vz : float
+        Velocity relative to the air in a local level frame (x along the track, z up), m/s.
+    frame_id : str
+        ``header.frame_id`` (the frame of the published trajectory).
+    """
+
+    topic: str
+    stamp: float
+    vx: float
+    vy: float
+    vz: float
+    frame_id: str = ''
+
+
+class RiserLoadSample(NamedTuple):
+    """One load-cell sample from ``/drop/riser_load/<cell>``.
+
+    Attributes
+    ----------
+    topic : str
+        Topic it arrived on.
+    stamp : float
+        ``header.stamp`` in s.
+    cell : str
+        Cell name (the last topic component, e.g. ``r0``).
+    tension : float
+        Cell tension |wrench.force| in N.
+    """
+
+    topic: str
+    stamp: float
+    cell: str
+    tension: float
+
+
+class DragOutput(NamedTuple):
+    """Model drag vector at an airspeed sample's stamp (``/decel_drag/drag``).
+
+    ``fx, fy, fz`` in N, opposite the airspeed vector; ``frame_id`` as the airspeed input.
+    """
+
+    stamp: float
+    fx: float
+    fy: float
+    fz: float
+    frame_id: str = ''
+
+
+@dataclass
+class ForecastOutput:
+    """A forecast from the current state to terminal speed (``/decel_drag/forecast``, ``/trajectory``).
+
+    Attributes
+    ----------
+    stamp : float
+        Input time (s) at which the forecast was made; ``points[0, 0]``.
+    points : numpy.ndarray
+        Shape (N, 6), columns :data:`FORECAST_COLUMNS`: absolute time (s), speed (m/s),
+        predicted total riser load W cos(theta) - m a (N), drag (N), theta from the vertical
+        (rad), altitude relative to the first point (m).
+    downrange : numpy.ndarray
+        Shape (N,), horizontal distance travelled from the first point along ``heading`` (m).
+    heading : tuple of float
+        Unit horizontal direction (x, y) of the airspeed at the forecast start.
+    frame_id : str
+        Frame of the airspeed input.
+    """
+
+    stamp: float
+    points: np.ndarray
+    downrange: np.ndarray
+    heading: Tuple[float, float] = (1.0, 0.0)
+    frame_id: str = ''
+
+
+@dataclass
+class DiagnosticStatus:
+    """One ``diagnostic_msgs/DiagnosticStatus``: level (OK/WARN/ERROR/STALE), name, message, values."""
+
+    name: str
+    level: int
+    message: str
+    values: Dict[str, str] = field(default_factory=dict)
+
+
+@dataclass
+class DiagnosticsOutput:
+    """A ``/diagnostics`` array at input time ``stamp`` (s)."""
+
+    stamp: float
+    statuses: list
+
+
+@dataclass
+class Estimate:
+    """The drop estimate, in the paper's symbols (SI units); ``None`` where not yet known.
+
+    ``c_init`` is C(t_f) = 2 F_D(t_f) / (rho S V_i^2); ``beta`` from Eq. 10; ``delta_i`` from
+    Eq. 6 at t_f; ``b0``, ``b1`` (m^2, m^2/s^6) and ``fill_time`` (s) the Eq. 18 inflation fit;
+    ``checks`` maps each validity requirement of the paper to "ok" / "warn" / "error".
+    """
+
+    phase: str = 'waiting'
+    c_init: Optional[float] = None
+    cd_steady: Optional[float] = None
+    beta: Optional[float] = None
+    v_i: Optional[float] = None
+    v_terminal: Optional[float] = None
+    delta_i: Optional[float] = None
+    t_line_stretch: Optional[float] = None
+    t_inflation_end: Optional[float] = None
+    estimate_stamp: Optional[float] = None
+    b0: Optional[float] = None
+    b1: Optional[float] = None
+    fill_time: Optional[float] = None
+    checks: Dict[str, str] = field(default_factory=dict)

@@ -1,0 +1,30 @@
+"""ament_python build of decel_drag_ros (also installable with plain pip)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'decel_drag_ros'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', sorted(glob('config/*.yaml'))),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='decel_drag_ros maintainers',
+    maintainer_email='decel-drag@example.com',
+    description='Real-time decelerating-parachute drag and riser-load prediction for ROS 2',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'decel-drag = decel_drag_ros.cli:main',
+            'decel-drag-node = decel_drag_ros.node:main',
+        ],
+    },
+)

@@ -1,0 +1,22 @@
+"""Test-wide set-up: DDS on loopback, a ROS domain of this run's own, the venv on the ament index."""
+import os
+import sys
+from pathlib import Path
+
+# Before anything imports rclpy: discovery must never leave loopback, and concurrent
+# test runs must not see each other's nodes.
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
+os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+
+import pytest  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+BAGS = REPO / 'bags'
+CONFIG = REPO / 'config'
+
+
+@pytest.fixture
+def repo() -> Path:
+    """The repository root."""
+    return REPO
