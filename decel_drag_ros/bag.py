@@ -1,0 +1,655 @@
+"""Drop recordings: MCAP files in the recording contract of issue 3, read fast and written exactly.
+
+The contract (see ``docs/recordings.md``): MCAP profile ``ros2``, schemas ``ros2msg`` with the
+full definition and its dependencies as rosbag2 writes them, messages ``cdr``, channel
+metadata ``offered_qos_profiles`` (rosbag2 Jazzy YAML) and ``topic_type_hash``;
+
+* ``/drop/airspeed`` (``geometry_msgs/msg/TwistStamped``): payload velocity relative to the air, m/s;
+* ``/drop/riser_load/<cell>`` (``geometry_msgs/msg/WrenchStamped``): cell tension |force|, N;
+* ``/truth/...``: simulator truth, ignored by consumers;
+* metadata ``drop`` (:class:`~decel_drag_ros.drop.DropParameters`) and ``truth`` (simulated only).
+
+Reading uses an own streaming MCAP record reader (``struct`` plus zstd / lz4 chunk
+decompression, chunks read one after the other) rather than a generic one: it is several
+times faster, and it is what lets a damaged file be answered precisely. Every record length
+is checked against the file size before anything is allocated, so a corrupt length field
+cannot make memory grow; a file truncated mid-chunk is read up to the damage, with a warning.
+"""
+import heapq
+import json
+import math
+import os
+import re
+import struct
+import sys
+import zlib
+from pathlib import Path
+from typing import Dict, Iterator, List, NamedTuple, Optional, Tuple, Union
+
+import lz4.frame
+import zstandard
+from mcap.writer import CompressionType, Writer
+
+from .cdr import CdrError, decode_stamped6
+from .drop import DropParameters
+from .events import AirspeedSample, RiserLoadSample
+
+#: the contract's topics and types
+AIRSPEED_TOPIC = '/drop/airspeed'
+RISER_TOPIC_PREFIX = '/drop/riser_load/'
+TWIST_STAMPED = 'geometry_msgs/msg/TwistStamped'
+WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
+
+_MAGIC = b'\x89MCAP0\r\n'
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
+_OP_CHUNK_INDEX, _OP_STATISTICS, _OP_METADATA, _OP_METADATA_INDEX, _OP_DATA_END = 8, 11, 12, 13, 15
+_OPLEN = struct.Struct('<BQ')
+_MSG = struct.Struct('<HIQQ')
+_U16, _U32, _U64 = struct.Struct('<H'), struct.Struct('<I'), struct.Struct('<Q')
+_CHUNK_HEAD = struct.Struct('<QQQI')
+_FOOTER = struct.Struct('<BQQQI')
+#: largest decompressed chunk accepted (bytes); rosbag2 writes 768 KiB chunks, mcap 1 MiB
+MAX_CHUNK_BYTES = 1 << 28
+#: rosbag2 (Jazzy) separator between a message definition and each dependency
+_SEPARATOR = '=' * 80 + '\n'
+# rosbag2_storage_mcap's field-type pattern, so dependencies come out in the same order
+_FIELD_TYPE = re.compile(r'(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+')
+_PRIMITIVES = frozenset(('bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16',
+                         'uint16', 'int32', 'uint32', 'int64', 'uint64', 'string'))
+_INFINITE = '    sec: 9223372036\n    nsec: 854775807\n'
+
+
+class RecordingError(Exception):
+    """A recording that cannot be used, with a one-line, user-facing reason."""
+
+
+class RawMessage(NamedTuple):
+    """One message as stored: topic, type, log / publish time (ns) and its CDR bytes."""
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    publish_time_ns: int
+    data: Union[bytes, memoryview]
+
+
+# ----------------------------------------------------------------------------- schemas / QoS
+
+def _share_dirs(package: str) -> List[Path]:
+    prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    prefixes.append(sys.prefix)
+    return [Path(p) / 'share' / package for p in prefixes]
+
+
+def _interface_file(msgtype: str, suffix: str) -> Path:
+    """Path of ``pkg/msg/Type<suffix>`` under the ament prefixes, then ``sys.prefix``."""
+    parts = msgtype.split('/')
+    if len(parts) == 2:
+        parts = [parts[0], 'msg', parts[1]]
+    if len(parts) != 3 or not all(parts):
+        raise RecordingError(f'message type {msgtype!r} is not of the form pkg/msg/Type')
+    package, kind, name = parts
+    for share in _share_dirs(package):
+        path = share / kind / f'{name}{suffix}'
+        if path.is_file():
+            return path
+    raise RecordingError(f'no {suffix} definition of {msgtype} under AMENT_PREFIX_PATH or {sys.prefix}')
+
+
+def schema_text(msgtype: str) -> str:
+    """The ``ros2msg`` schema of ``msgtype`` exactly as rosbag2 (Jazzy) writes it into MCAP.
+
+    The type's ``.msg`` text, then for each dependency not yet written (depth first, in the
+    sorted order of each definition's field types) a newline, 80 ``=``, ``MSG: pkg/Type`` and
+    its ``.msg`` text. Definitions are the installed ones (``$AMENT_PREFIX_PATH/share``).
+
+    Raises
+    ------
+    RecordingError
+        When a definition is not installed.
+    """
+    seen = set()
+
+    def expand(name: str, depth: int) -> str:
+        if depth <= 0:
+            raise RecordingError(f'message definition of {msgtype} nests too deeply')
+        package = name.split('/')[0]
+        text = _interface_file(name, '.msg').read_text(encoding='utf-8')
+        deps = set()
+        for field_type in _FIELD_TYPE.findall(text):
+            if field_type not in _PRIMITIVES:
+                deps.add(field_type if '/' in field_type else f'{package}/{field_type}')
+        for dep in sorted(deps):
+            if dep not in seen:
+                seen.add(dep)
+                text += '\n' + _SEPARATOR + f'MSG: {dep}\n' + expand(dep, depth - 1)
+        return text
+
+    return expand(msgtype, 50)
+
+
+def type_hash(msgtype: str) -> Optional[str]:
+    """The ``RIHS01_...`` type hash of ``msgtype`` from its installed ``.json`` description, or None."""
+    try:
+        description = json.loads(_interface_file(msgtype, '.json').read_text(encoding='utf-8'))
+    except (RecordingError, OSError, ValueError):
+        return None
+    for entry in description.get('type_hashes', ()):
+        if entry.get('type_name') == msgtype:
+            return entry.get('hash_string')
+    return None
+
+
+def offered_qos_profiles(reliability: str = 'reliable', durability: str = 'volatile') -> str:
+    """One publisher's offered QoS as rosbag2 (Jazzy, metadata version 9) writes it: YAML text.
+
+    History is ``unknown`` with depth 0 (DDS discovery does not carry them) and the durations
+    are ``RMW_DURATION_INFINITE``, as for any default publisher.
+    """
+    if reliability not in ('reliable', 'best_effort'):
+        raise ValueError(f'reliability={reliability!r} must be reliable or best_effort')
+    return ('- history: unknown\n  depth: 0\n'
+            f'  reliability: {reliability}\n  durability: {durability}\n'
+            f'  deadline:\n{_INFINITE}  lifespan:\n{_INFINITE}  liveliness: automatic\n'
+            f'  liveliness_lease_duration:\n{_INFINITE}  avoid_ros_namespace_conventions: false')
+
+
+# ----------------------------------------------------------------------------- writing
+
+class RecordingWriter:
+    """Write an MCAP recording in the contract (deterministic: same calls, same bytes).
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file (overwritten).
+    compression : {'zstd', 'lz4', 'none'}
+        Chunk compression.
+    chunk_size : int
+        Uncompressed chunk size target, bytes.
+    """
+
+    def __init__(self, path, compression: str = 'zstd', chunk_size: int = 1 << 20):
+        kinds = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4, 'none': CompressionType.NONE}
+        if compression not in kinds:
+            raise ValueError(f'compression={compression!r} must be one of {", ".join(kinds)}')
+        self.path = Path(path)
+        self._file = open(self.path, 'wb')
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=kinds[compression])
+        self._writer.start(profile='ros2', library='decel_drag_ros')
+        self._schemas: Dict[str, int] = {}
+        self._channels: Dict[str, int] = {}
+        self._sequence: Dict[str, int] = {}
+
+    def add_channel(self, topic: str, msgtype: str, reliability: str = 'reliable') -> None:
+        """Declare ``topic`` of type ``msgtype`` (e.g. ``geometry_msgs/msg/WrenchStamped``)."""
+        if topic in self._channels:
+            raise ValueError(f'channel {topic} already added')
+        if msgtype not in self._schemas:
+            self._schemas[msgtype] = self._writer.register_schema(
+                name=msgtype, encoding='ros2msg', data=schema_text(msgtype).encode('utf-8'))
+        metadata = {'offered_qos_profiles': offered_qos_profiles(reliability)}
+        rihs = type_hash(msgtype)
+        if rihs:
+            metadata['topic_type_hash'] = rihs
+        self._channels[topic] = self._writer.register_channel(
+            topic=topic, message_encoding='cdr', schema_id=self._schemas[msgtype], metadata=metadata)
+        self._sequence[topic] = 0
+
+    def write(self, topic: str, log_time_ns: int, data: bytes, publish_time_ns: Optional[int] = None) -> None:
+        """Write one CDR message on ``topic`` at ``log_time_ns`` (publish time defaults to it)."""
+        try:
+            channel = self._channels[topic]
+        except KeyError:
+            raise ValueError(f'channel {topic} was not added') from None
+        self._sequence[topic] += 1
+        self._writer.add_message(channel, int(log_time_ns), data,
+                                 int(log_time_ns if publish_time_ns is None else publish_time_ns),
+                                 self._sequence[topic])
+
+    def add_metadata(self, name: str, values: Dict[str, str]) -> None:
+        """Write a metadata record (name -> string values)."""
+        self._writer.add_metadata(name, {str(k): str(v) for k, v in values.items()})
+
+    def close(self) -> None:
+        """Write the summary and close the file."""
+        if self._file.closed:
+            return
+        self._writer.finish()
+        self._file.close()
+
+    def __enter__(self) -> 'RecordingWriter':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+# ----------------------------------------------------------------------------- reading
+
+def _string(buf, pos: int, end: int) -> Tuple[str, int]:
+    (n,) = _U32.unpack_from(buf, pos)
+    pos += 4
+    if pos + n > end:
+        raise struct.error('string runs past its record')
+    return bytes(buf[pos:pos + n]).decode('utf-8'), pos + n
+
+
+def _string_map(buf, pos: int, end: int) -> Tuple[Dict[str, str], int]:
+    (n,) = _U32.unpack_from(buf, pos)
+    pos += 4
+    stop = pos + n
+    if stop > end:
+        raise struct.error('map runs past its record')
+    values = {}
+    while pos < stop:
+        key, pos = _string(buf, pos, stop)
+        values[key], pos = _string(buf, pos, stop)
+    return values, stop
+
+
+class _Chunk(NamedTuple):
+    offset: int          # file offset of the chunk record
+    start_ns: int
+    end_ns: int
+
+
+class Recording:
+    """An MCAP drop recording, opened and indexed.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.mcap`` file.
+
+    Attributes
+    ----------
+    path : Path
+    channels : dict
+        Topic -> message type (``'geometry_msgs/msg/WrenchStamped'``).
+    metadata : dict
+        Metadata record name -> values.
+    warnings : list of str
+        What was wrong but survivable (e.g. truncation: how much was read).
+
+    Raises
+    ------
+    RecordingError
+        Missing file, not MCAP, corrupted summary or records, a length field beyond the file.
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self.channels: Dict[str, str] = {}
+        self.metadata: Dict[str, Dict[str, str]] = {}
+        self.warnings: List[str] = []
+        self._schemas: Dict[int, str] = {}
+        self._channel_ids: Dict[int, Tuple[str, str]] = {}
+        self._counts: Optional[Dict[int, int]] = None
+        self._chunks: List[_Chunk] = []
+        self._data_end: Optional[int] = None   # where sequential reading stops
+        self._truncated_at: Optional[int] = None
+        try:
+            self._size = self.path.stat().st_size
+            with open(self.path, 'rb') as f:
+                self._open(f)
+        except OSError as exc:
+            raise RecordingError(f'cannot read {self.path}: {exc.strerror or exc}') from None
+        except (struct.error, UnicodeDecodeError, ValueError) as exc:
+            raise RecordingError(f'{self.path}: corrupted MCAP structure ({exc})') from None
+
+    # -- opening
+    def _open(self, f) -> None:
+        head = f.read(len(_MAGIC))
+        if head != _MAGIC:
+            raise RecordingError(f'{self.path} is not an MCAP file (no MCAP magic at its start)')
+        summary = None
+        if self._size >= 2 * len(_MAGIC) + 9 + _FOOTER.size:
+            f.seek(self._size - len(_MAGIC) - _FOOTER.size)
+            tail = f.read(_FOOTER.size + len(_MAGIC))
+            if tail[-len(_MAGIC):] == _MAGIC:
+                op, length, summary_start, _, _ = _FOOTER.unpack_from(tail)
+                if op != _OP_FOOTER or length != 20:
+                    raise RecordingError(f'{self.path}: corrupted MCAP footer')
+                footer_at = self._size - len(_MAGIC) - _FOOTER.size
+                if summary_start:
+                    if not len(_MAGIC) < summary_start <= footer_at:
+                        raise RecordingError(f'{self.path}: corrupted MCAP footer '
+                                             f'(summary offset {summary_start} outside the file)')
+                    f.seek(summary_start)
+                    summary = f.read(footer_at - summary_start)
+                self._data_end = summary_start or footer_at
+        if summary is not None:
+            self._read_summary(f, summary)
+        else:
+            self._scan(f)
+
+    def _check_length(self, offset: int, length: int, limit: int) -> None:
+        if offset + 9 + length > limit:
+            raise RecordingError(f'{self.path}: corrupted record at byte {offset}: its length field '
+                                 f'claims {length} bytes, only {max(limit - offset - 9, 0)} remain')
+
+    def _read_summary(self, f, summary: bytes) -> None:
+        pos, metadata_offsets, counts = 0, [], None
+        while pos < len(summary):
+            op, length = _OPLEN.unpack_from(summary, pos)
+            self._check_length(pos, length, len(summary))
+            body, end = pos + 9, pos + 9 + length
+            if op == _OP_SCHEMA:
+                self._add_schema(summary, body, end)
+            elif op == _OP_CHANNEL:
+                self._add_channel(summary, body, end)
+            elif op == _OP_CHUNK_INDEX:
+                start_ns, end_ns, offset = struct.unpack_from('<QQQ', summary, body)
+                self._chunks.append(_Chunk(offset, start_ns, end_ns))
+            elif op == _OP_STATISTICS:
+                # message_count u64, schema u16, channel u32, attachment u32, metadata u32,
+                # chunk u32, start u64, end u64, then map<u16, u64> of per-channel counts
+                (n,) = _U32.unpack_from(summary, body + 42)
+                table = body + 46
+                counts = {cid: c for cid, c in struct.iter_unpack('<HQ', summary[table:table + n])}
+            elif op == _OP_METADATA_INDEX:
+                (offset,) = _U64.unpack_from(summary, body)
+                metadata_offsets.append(offset)
+            pos = end
+        for offset in metadata_offsets:
+            f.seek(offset)
+            op, length = _OPLEN.unpack(f.read(9))
+            self._check_length(offset, length, self._size)
+            if op != _OP_METADATA:
+                raise RecordingError(f'{self.path}: corrupted metadata index (no metadata record at byte {offset})')
+            self._add_metadata(f.read(length), 0, length)
+        self._counts = counts
+        self._chunks.sort()
+        if self._counts is None:
+            self._counts = self._count_messages()
+
+    def _scan(self, f) -> None:
+        """Index a file without a summary (truncated, or written without one) by reading it all."""
+        f.seek(len(_MAGIC))
+        counts: Dict[int, int] = {}
+        last_ns = None
+        for offset, op, content, complete in self._top_records(f):
+            if op == _OP_METADATA:
+                self._add_metadata(content, 0, len(content))
+            elif op == _OP_CHUNK:
+                records = self._chunk_records(content, offset, complete)
+                if records is None:
+                    continue
+                start_ns, end_ns = _CHUNK_HEAD.unpack_from(content)[:2]
+                self._chunks.append(_Chunk(offset, start_ns, end_ns))
+                for op2, buf, body, end in self._records(records, offset, complete):
+                    if op2 == _OP_SCHEMA:
+                        self._add_schema(buf, body, end)
+                    elif op2 == _OP_CHANNEL:
+                        self._add_channel(buf, body, end)
+                    elif op2 == _OP_MESSAGE:
+                        cid, _, log_ns, _ = _MSG.unpack_from(buf, body)
+                        counts[cid] = counts.get(cid, 0) + 1
+                        last_ns = log_ns if last_ns is None else max(last_ns, log_ns)
+            elif op in (_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE):
+                if op == _OP_SCHEMA:
+                    self._add_schema(content, 0, len(content))
+                elif op == _OP_CHANNEL:
+                    self._add_channel(content, 0, len(content))
+                elif complete:
+                    cid, _, log_ns, _ = _MSG.unpack_from(content, 0)
+                    counts[cid] = counts.get(cid, 0) + 1
+                    last_ns = log_ns if last_ns is None else max(last_ns, log_ns)
+        self._counts = counts
+        if self._truncated_at is not None:
+            upto = f'up to t={last_ns * 1e-9:.3f} s' if last_ns is not None else 'none of them complete'
+            self.warnings.append(
+                f'truncated: read {self._size} of {self._truncated_at} bytes '
+                f'(file ends inside a record); {sum(counts.values())} messages recovered, {upto}')
+
+    def _top_records(self, f) -> Iterator[Tuple[int, int, bytes, bool]]:
+        """Top-level records from the current position: (offset, opcode, content, complete)."""
+        offset = f.tell()
+        limit = self._data_end if self._data_end is not None else self._size
+        while offset < limit:
+            head = f.read(9)
+            if len(head) < 9:
+                self._truncated_at = self._truncated_at or offset + 9
+                return
+            op, length = _OPLEN.unpack(head)
+            if op == _OP_FOOTER or op == _OP_DATA_END:
+                return
+            if offset + 9 + length > limit:
+                if self._data_end is not None:
+                    self._check_length(offset, length, limit)
+                self._truncated_at = offset + 9 + length
+                if op == _OP_CHUNK:      # the chunk's beginning may still hold whole messages
+                    yield offset, op, f.read(limit - offset - 9), False
+                return
+            if op in (_OP_CHUNK, _OP_METADATA, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE):
+                yield offset, op, f.read(length), True
+            else:
+                f.seek(length, os.SEEK_CUR)
+            offset += 9 + length
+
+    def _chunk_records(self, content: bytes, offset: int, complete: bool):
+        """Decompressed records of a chunk record's content (None: too little of it to decode)."""
+        try:
+            _, _, size, crc = _CHUNK_HEAD.unpack_from(content)
+            compression, pos = _string(content, _CHUNK_HEAD.size, len(content))
+            (n,) = _U64.unpack_from(content, pos)
+        except struct.error:
+            if complete:
+                raise RecordingError(f'{self.path}: corrupted chunk header at byte {offset}') from None
+            return None
+        pos += 8
+        data = content[pos:pos + n]
+        if size > MAX_CHUNK_BYTES or (complete and pos + n != len(content)):
+            raise RecordingError(f'{self.path}: corrupted chunk at byte {offset} '
+                                 f'(claims {size} bytes uncompressed, {n} compressed)')
+        try:
+            if compression == 'zstd':
+                if complete:
+                    records = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+                else:
+                    records = zstandard.ZstdDecompressor().decompressobj().decompress(data)
+            elif compression == 'lz4':
+                if complete:
+                    records = lz4.frame.decompress(data)
+                else:
+                    records = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size)
+            elif compression == '':
+                records = data
+            else:
+                raise RecordingError(f'{self.path}: chunk at byte {offset} uses unsupported '
+                                     f'compression {compression!r}')
+        except (zstandard.ZstdError, RuntimeError) as exc:
+            raise RecordingError(f'{self.path}: corrupted chunk at byte {offset} ({exc})') from None
+        if complete and (len(records) != size or (crc and zlib.crc32(records) != crc)):
+            raise RecordingError(f'{self.path}: corrupted chunk at byte {offset} (CRC or size mismatch)')
+        return records
+
+    def _records(self, buf, offset: int, complete: bool):
+        """(opcode, buf, body, end) of the records in a decompressed chunk."""
+        pos, n = 0, len(buf)
+        while pos + 9 <= n:
+            op, length = _OPLEN.unpack_from(buf, pos)
+            end = pos + 9 + length
+            if end > n:
+                if complete:
+                    raise RecordingError(f'{self.path}: corrupted record in the chunk at byte {offset}')
+                return
+            yield op, buf, pos + 9, end
+            pos = end
+        if complete and pos != n:
+            raise RecordingError(f'{self.path}: corrupted record in the chunk at byte {offset}')
+
+    def _add_schema(self, buf, body: int, end: int) -> None:
+        (sid,) = _U16.unpack_from(buf, body)
+        name, _ = _string(buf, body + 2, end)
+        self._schemas[sid] = name
+
+    def _add_channel(self, buf, body: int, end: int) -> None:
+        cid, sid = struct.unpack_from('<HH', buf, body)
+        topic, _ = _string(buf, body + 4, end)
+        if sid and sid not in self._schemas:
+            raise RecordingError(f'{self.path}: channel {topic} refers to an unknown schema {sid}')
+        msgtype = self._schemas.get(sid, '')
+        self._channel_ids[cid] = (topic, msgtype)
+        self.channels[topic] = msgtype
+
+    def _add_metadata(self, buf, body: int, end: int) -> None:
+        name, pos = _string(buf, body, end)
+        self.metadata[name], _ = _string_map(buf, pos, end)
+
+    def _count_messages(self) -> Dict[int, int]:
+        counts: Dict[int, int] = {}
+        for raw in self._iter_raw(None):
+            counts[raw[0]] = counts.get(raw[0], 0) + 1
+        return counts
+
+    # -- message stream
+    def _chunk_buffers(self) -> Iterator[Tuple[int, bytes, bool]]:
+        """(offset, records, complete) for each chunk in file order, or top-level message runs."""
+        with open(self.path, 'rb') as f:
+            f.seek(len(_MAGIC))
+            for offset, op, content, complete in self._top_records(f):
+                if op == _OP_CHUNK:
+                    records = self._chunk_records(content, offset, complete)
+                    if records is not None:
+                        yield offset, records, complete
+                elif op == _OP_MESSAGE and complete:
+                    yield offset, _OPLEN.pack(op, len(content)) + content, True
+
+    def _chunk_messages(self, offset: int, buf, complete: bool, wanted) -> list:
+        """(log_ns, channel_id, publish_ns, data) of one chunk's messages, sorted by log time."""
+        out = []
+        append = out.append
+        unpack_head, unpack_msg = _OPLEN.unpack_from, _MSG.unpack_from
+        view = memoryview(buf)
+        pos, n, last, ordered = 0, len(buf), -1, True
+        while pos + 9 <= n:
+            op, length = unpack_head(buf, pos)
+            end = pos + 9 + length
+            if end > n:
+                if complete:
+                    raise RecordingError(f'{self.path}: corrupted record in the chunk at byte {offset}')
+                break
+            if op == 5 and length >= 22:
+                cid, _, log_ns, pub_ns = unpack_msg(buf, pos + 9)
+                if wanted is None or cid in wanted:
+                    if log_ns < last:
+                        ordered = False
+                    last = log_ns
+                    append((log_ns, cid, pub_ns, view[pos + 31:end]))
+            pos = end
+        if not ordered:
+            out.sort(key=lambda m: m[0])
+        return out
+
+    def _iter_raw(self, wanted) -> Iterator[Tuple[int, int, int, memoryview]]:
+        """(channel_id, log_ns, publish_ns, data) in log-time order."""
+        overlapping = any(b.start_ns < a.end_ns for a, b in zip(self._chunks, self._chunks[1:]))
+        blocks = (self._chunk_messages(o, b, c, wanted) for o, b, c in self._chunk_buffers())
+        stream = heapq.merge(*blocks, key=lambda m: m[0]) if overlapping else \
+            (m for block in blocks for m in block)
+        known = self._channel_ids
+        for log_ns, cid, pub_ns, data in stream:
+            if cid not in known:
+                raise RecordingError(f'{self.path}: corrupted message (unknown channel {cid}) '
+                                     f'at t={log_ns * 1e-9:.3f} s')
+            yield cid, log_ns, pub_ns, data
+
+    def messages(self, topics=None) -> Iterator[RawMessage]:
+        """The stored messages (all, or those on ``topics``) in log-time order.
+
+        Raises
+        ------
+        RecordingError
+            On corrupted data met while reading (a truncated end just stops the stream).
+        """
+        ids = self._channel_ids
+        wanted = None if topics is None else {cid for cid, (t, _) in ids.items() if t in set(topics)}
+        for cid, log_ns, pub_ns, data in self._iter_raw(wanted):
+            topic, msgtype = ids[cid]
+            yield RawMessage(topic, msgtype, log_ns, pub_ns, data)
+
+    def riser_topics(self) -> List[str]:
+        """The contract's riser load topics present, sorted."""
+        return sorted(t for t in self.channels if t.startswith(RISER_TOPIC_PREFIX))
+
+    def check_contract(self) -> None:
+        """Raise :class:`RecordingError` unless the contract topics have the contract's types and
+        at least one riser load topic exists."""
+        for topic, msgtype in sorted(self.channels.items()):
+            required = TWIST_STAMPED if topic == AIRSPEED_TOPIC else \
+                WRENCH_STAMPED if topic.startswith(RISER_TOPIC_PREFIX) else None
+            if required and msgtype != required:
+                raise RecordingError(f'{self.path}: topic {topic} has type {msgtype or "(none)"}, '
+                                     f'the recording contract requires {required}')
+        if not self.riser_topics():
+            raise RecordingError(f'{self.path}: no riser load topics ({RISER_TOPIC_PREFIX}<cell>) '
+                                 f'in the recording')
+
+    def events(self) -> Iterator[Union[AirspeedSample, RiserLoadSample]]:
+        """The contract topics' messages as core input events, in log-time order.
+
+        ``/drop/airspeed`` -> :class:`AirspeedSample` (``twist.linear``, m/s);
+        ``/drop/riser_load/<cell>`` -> :class:`RiserLoadSample` with tension |force| (N).
+        Stamps are ``header.stamp`` (s). Other topics are skipped.
+
+        Raises
+        ------
+        RecordingError
+            Contract violations (:meth:`check_contract`), undecodable messages, corrupted data.
+        """
+        self.check_contract()
+        dispatch = {}
+        for cid, (topic, _) in self._channel_ids.items():
+            if topic == AIRSPEED_TOPIC:
+                dispatch[cid] = (True, topic, '')
+            elif topic.startswith(RISER_TOPIC_PREFIX):
+                dispatch[cid] = (False, topic, topic[len(RISER_TOPIC_PREFIX):])
+        hypot = math.hypot
+        for cid, log_ns, _, data in self._iter_raw(set(dispatch)):
+            is_airspeed, topic, cell = dispatch[cid]
+            try:
+                stamp, frame_id, x, y, z, _, _, _ = decode_stamped6(data)
+            except CdrError as exc:
+                raise RecordingError(f'{self.path}: undecodable message on {topic} at '
+                                     f't={log_ns * 1e-9:.3f} s ({exc})') from None
+            if is_airspeed:
+                yield AirspeedSample(topic, stamp, x, y, z, frame_id)
+            else:
+                yield RiserLoadSample(topic, stamp, cell, hypot(x, y, z))
+
+    def message_counts(self) -> Dict[str, int]:
+        """Topic -> number of messages (for a truncated file: those recovered)."""
+        counts = {topic: 0 for topic in self.channels}
+        for cid, n in (self._counts or {}).items():
+            if cid in self._channel_ids:
+                counts[self._channel_ids[cid][0]] += n
+        return counts
+
+    # -- metadata
+    def drop_parameters(self, overrides: Optional[dict] = None) -> DropParameters:
+        """The drop parameters from the ``drop`` metadata; ``overrides`` (name -> value) win.
+
+        Raises
+        ------
+        RecordingError
+            No ``drop`` metadata and incomplete overrides, or a non-physical value (named).
+        """
+        values = dict(self.metadata.get('drop', {}))
+        values.update({k: v for k, v in (overrides or {}).items() if v is not None})
+        try:
+            return DropParameters.from_mapping(values)
+        except ValueError as exc:
+            where = '' if 'drop' in self.metadata else ' (the recording has no "drop" metadata; give them as parameters)'
+            raise RecordingError(f'{self.path}: {exc}{where}') from None
+
+    def truth(self) -> Optional[Dict[str, float]]:
+        """The ``truth`` metadata as floats (simulated recordings), else None."""
+        values = self.metadata.get('truth')
+        if values is None:
+            return None
+        try:
+            return {k: float(v) for k, v in values.items()}
+        except ValueError as exc:
+            raise RecordingError(f'{self.path}: bad "truth" metadata ({exc})') from None
