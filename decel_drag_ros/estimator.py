@@ -1,0 +1,679 @@
+"""The online estimator: telemetry in, one message at a time; drag law, forecasts, diagnostics out.
+
+Pipeline (all times are input times, i.e. message stamps in s; all quantities SI):
+
+1. Validation of every sample (:class:`~decel_drag_ros.input_monitor.InputMonitor` counts the
+   rejects): zero or non-finite stamps, duplicate and out-of-order stamps per topic, non-finite,
+   zero, upward-pointing or spiking airspeed, non-finite, strongly negative (< -0.1 W; small
+   negative cell noise is kept) and absurd (> 1e7 N) loads. A stamp more than
+   ``time_jump_threshold`` behind the latest input time resets the estimator (a looped replay,
+   as robot_localization does).
+2. :class:`~decel_drag_ros.fusion.RiserSum` adds the cells at matching sample times;
+   :class:`~decel_drag_ros.fusion.SpeedFusion` integrates a = g cos(theta) - F_r/m (Eq. 17) and
+   Eq. 19 from the loads and anchors them to the lagged airspeed.
+3. Phases: ``waiting`` until line stretch (the total load leaves the pre-deployment noise by
+   ``line_stretch_threshold`` W); ``inflation`` until t_f, found by fitting the measured drag area
+   S C = 2 F_r/(rho V^2) with the paper's inflation law S C = b0 + b1 tau^6 (Eq. 18, tau = t -
+   t_line_stretch) continued after t_f by a straight line (the post-inflation drag area
+   C_init (V/V_i)^(beta-2) S falls for beta > 2 and stays flat for beta = 2): t_f is the hinge
+   that minimises the squared residual, accepted once it stands out of the noise; then
+   ``deceleration`` with the estimate fixed (C_init = (b0 + b1 tau_f^6)/S, V_i = V(t_f),
+   V_T, beta by Eq. 10, delta(t_i) by Eq. 6 with Eq. 20's a(t_i), the paper's validity checks),
+   and ``terminal`` once the fused speed is within 1 % of V_T.
+4. Outputs: a :class:`~decel_drag_ros.events.ForecastOutput` (Eqs. 19-20 from the fused state
+   until 1 % of V_T) at t_f and then every ``forecast_period``; a
+   :class:`~decel_drag_ros.events.DragOutput` at each airspeed sample: during inflation the
+   measured total riser load (Eq. 17: the riser carries the drag), afterwards the model drag
+   (Eqs. 1, 9) at the fused speed, opposite the airspeed vector; nothing while waiting; a
+   :class:`~decel_drag_ros.events.DiagnosticsOutput` every ``diagnostics_period``.
+
+:meth:`DropEstimator.push` never raises and never emits a non-finite number; all buffers are
+bounded.
+"""
+import math
+from dataclasses import dataclass, fields
+from typing import Callable, List, Optional, Tuple
+
+import numpy as np
+
+from . import forecast as forecast_module
+from . import model
+from .drop import STANDARD_GRAVITY, DropParameters
+from .events import (ERROR, OK, WARN, AirspeedSample, DiagnosticsOutput, DiagnosticStatus,
+                     DragOutput, Estimate, ForecastOutput, RiserLoadSample)
+from .fusion import RiserSum, SpeedFusion
+from .input_monitor import InputMonitor
+
+#: name of the estimate status in ``/diagnostics``
+ESTIMATE_STATUS = 'decel_drag: estimate'
+#: topic name used for faults of the summed riser load (not of one cell)
+RISER_TOTAL = 'riser_load (total)'
+#: airspeed samples this far before line stretch anchor the fused speed during inflation, s
+PRE_LINE_STRETCH_ANCHOR = 0.3
+
+
+@dataclass
+class EstimatorConfig:
+    """Every knob of the estimator (the node exposes each as a ROS parameter). SI units.
+
+    Attributes
+    ----------
+    forecast_period : float
+        Input time between re-forecasts, s (<= 0.05: at least 20 Hz).
+    forecast_horizon : float
+        Longest forecast, s (it stops earlier, within 1 % of V_T).
+    forecast_output_dt : float
+        Spacing of the forecast points, s.
+    diagnostics_period : float
+        Input time between diagnostics outputs, s.
+    stale_timeout : float
+        A topic silent for this long is reported stale, s.
+    riser_cells : tuple of str
+        Expected cell names (the last topic component, e.g. ``r0``); empty = learn from the data.
+    riser_group_tolerance : float
+        Cell stamps within this of each other are one sample time, s.
+    line_stretch_threshold : float
+        Line stretch when the total load rises this many W above the pre-deployment level.
+    negative_load_limit : float
+        Cell tensions below ``-negative_load_limit * W`` are rejected (noise near zero is kept).
+    max_load : float
+        Cell tensions above this are rejected as absurd, N.
+    spike_jump : float
+        A cell jumping by more than ``spike_jump * max(W, |last|)`` for a single sample is a spike.
+    dead_cell_samples : int
+        Identical (or missing) samples in a row, while the load changes, that make a cell dead.
+    max_gap : float
+        A longer gap between riser sample times is reported, s.
+    airspeed_spike : float
+        An airspeed more than this fraction off the fused speed is rejected (for at most
+        ``airspeed_spike_samples`` samples in a row; then the sensor is believed again).
+    airspeed_spike_samples : int
+        See ``airspeed_spike``.
+    min_airspeed, max_airspeed : float
+        Accepted speed range of an airspeed sample, m/s.
+    time_jump_threshold : float
+        A stamp this far behind the latest input time resets the estimator, s.
+    fault_hold : float
+        A fault stays in the diagnostics this long after its last occurrence, s.
+    inflation_check_period : float
+        Input time between searches for the end of inflation, s.
+    min_post_inflation : float
+        Data after a candidate t_f needed to accept it, s.
+    max_inflation_time : float
+        Inflation longer than this after line stretch is reported as an error, s.
+    anchor_window : float
+        Airspeed samples of this long a window anchor the fused speed, s.
+    """
+
+    forecast_period: float = 0.05
+    forecast_horizon: float = 30.0
+    forecast_output_dt: float = 0.02
+    diagnostics_period: float = 0.5
+    stale_timeout: float = 0.5
+    riser_cells: tuple = ()
+    riser_group_tolerance: float = 0.001
+    line_stretch_threshold: float = 0.1
+    negative_load_limit: float = 0.1
+    max_load: float = 1.0e7
+    spike_jump: float = 1.0
+    dead_cell_samples: int = 25
+    max_gap: float = 0.05
+    airspeed_spike: float = 0.3
+    airspeed_spike_samples: int = 5
+    min_airspeed: float = 0.5
+    max_airspeed: float = 400.0
+    time_jump_threshold: float = 0.5
+    fault_hold: float = 1.0
+    inflation_check_period: float = 0.004
+    min_post_inflation: float = 0.012
+    max_inflation_time: float = 5.0
+    anchor_window: float = 2.0
+
+    #: name -> (lower bound exclusive, upper bound inclusive)
+    RANGES = {
+        'forecast_period': (0.0, 0.05), 'forecast_horizon': (0.0, 600.0),
+        'forecast_output_dt': (0.0, 1.0), 'diagnostics_period': (0.0, 60.0),
+        'stale_timeout': (0.0, 60.0), 'riser_group_tolerance': (0.0, 0.01),
+        'line_stretch_threshold': (0.0, 10.0), 'negative_load_limit': (0.0, 10.0),
+        'max_load': (0.0, 1.0e9), 'spike_jump': (0.0, 100.0), 'dead_cell_samples': (1, 100000),
+        'max_gap': (0.0, 10.0), 'airspeed_spike': (0.0, 10.0),
+        'airspeed_spike_samples': (0, 1000), 'min_airspeed': (0.0, 100.0),
+        'max_airspeed': (0.0, 2000.0), 'time_jump_threshold': (0.0, 3600.0),
+        'fault_hold': (0.0, 3600.0), 'inflation_check_period': (0.0, 0.05),
+        'min_post_inflation': (0.0, 0.05), 'max_inflation_time': (0.0, 60.0),
+        'anchor_window': (0.0, 60.0),
+    }
+
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == 'riser_cells':
+                if isinstance(value, str) or not all(isinstance(c, str) and c for c in value):
+                    raise ValueError(f'riser_cells={value!r} must be a sequence of non-empty '
+                                     'cell names')
+                self.riser_cells = tuple(value)
+                continue
+            low, high = self.RANGES[f.name]
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool) and \
+                math.isfinite(value) and low < value <= high
+            if f.type in (int, 'int') and ok:
+                ok = float(value).is_integer()
+            if not ok:
+                raise ValueError(f'{f.name}={value!r} is outside the allowed range '
+                                 f'{low:g} < {f.name} <= {high:g}')
+        if self.max_airspeed <= self.min_airspeed:
+            raise ValueError(f'max_airspeed={self.max_airspeed!r} must exceed '
+                             f'min_airspeed={self.min_airspeed!r}')
+
+
+def locate_inflation_end(tau: np.ndarray, area: np.ndarray, candidates: np.ndarray):
+    """Least-squares hinge fit of the drag area: Eq. 18 before t_f, a straight line after.
+
+    Model, for each candidate tau_f: S C(tau) = b0 + b1 min(tau, tau_f)^6 + k max(tau - tau_f, 0),
+    continuous at tau_f; linear in (b0, b1, k).
+
+    Parameters
+    ----------
+    tau : numpy.ndarray
+        Time since line stretch of each sample, s (increasing).
+    area : numpy.ndarray
+        Measured drag area 2 F / (rho V^2), m^2.
+    candidates : numpy.ndarray
+        Candidate tau_f, s.
+
+    Returns
+    -------
+    tuple
+        ``(tau_f, b0, b1, k, sse, sse_no_hinge)`` for the best candidate: b0 in m^2, b1 in
+        m^2/s^6, k in m^2/s, sse the residual sum of squares (m^4), sse_no_hinge that of Eq. 18
+        alone over all samples.
+    """
+    tau6 = tau ** 6
+    x0 = np.column_stack([np.ones_like(tau), tau6])
+    coef0, *_ = np.linalg.lstsq(x0, area, rcond=None)
+    sse0 = float(np.sum((area - x0 @ coef0) ** 2))
+    tf = candidates[:, None]
+    x = np.stack([np.ones((len(candidates), len(tau))), np.minimum(tau, tf) ** 6,
+                  np.maximum(tau - tf, 0.0)], axis=2)          # (C, n, 3)
+    gram = np.einsum('cni,cnj->cij', x, x)
+    rhs = np.einsum('cni,n->ci', x, area)
+    # scale the columns for conditioning of the 3x3 solves
+    scale = np.sqrt(np.maximum(np.einsum('cii->ci', gram), 1e-300))
+    g = gram / (scale[:, :, None] * scale[:, None, :])
+    coef = np.linalg.solve(g + 1e-12 * np.eye(3), (rhs / scale)[..., None])[..., 0] / scale
+    resid = area[None, :] - np.einsum('cni,ci->cn', x, coef)
+    sse = np.sum(resid ** 2, axis=1)
+    j = int(np.argmin(sse))
+    b0, b1, k = (float(c) for c in coef[j])
+    return float(candidates[j]), b0, b1, k, float(sse[j]), sse0
+
+
+class DropEstimator:
+    """Online estimator of the decelerating-parachute drag law (see the module docstring).
+
+    Parameters
+    ----------
+    drop : DropParameters
+        The drop's constants.
+    config : EstimatorConfig, optional
+        Knobs (defaults if None).
+    observer : callable, optional
+        ``observer(stamp, total_riser_load, fused_speed)`` called once per completed riser-load
+        sum (s, N, m/s; the speed is NaN before any airspeed sample).
+
+    Attributes
+    ----------
+    first_forecast : ForecastOutput or None
+        The first post-inflation forecast (made when the estimate is first published).
+    """
+
+    def __init__(self, drop: DropParameters, config: Optional[EstimatorConfig] = None,
+                 observer: Optional[Callable[[float, float, float], None]] = None):
+        if not isinstance(drop, DropParameters):
+            raise ValueError(f'drop={drop!r} must be a DropParameters')
+        self.drop = drop
+        self.config = config if config is not None else EstimatorConfig()
+        if not isinstance(self.config, EstimatorConfig):
+            raise ValueError(f'config={config!r} must be an EstimatorConfig')
+        self.observer = observer
+        self.v_terminal = model.terminal_speed(drop.payload_mass, drop.air_density,
+                                               drop.canopy_area, drop.cd_steady)
+        self.weight = drop.weight
+        cfg = self.config
+        self.monitor = InputMonitor(cfg.stale_timeout, cfg.fault_hold)
+        self.resets = 0
+        self._init_state()
+
+    # ------------------------------------------------------------------ state
+
+    def _init_state(self) -> None:
+        cfg = self.config
+        self._fusion = SpeedFusion(self.drop.payload_mass)
+        self._riser = RiserSum(cfg.riser_cells, cfg.riser_group_tolerance, self.weight,
+                               cfg.spike_jump, cfg.dead_cell_samples, 0.05, self._on_total,
+                               self._on_cell_fault)
+        self._estimate = Estimate(cd_steady=self.drop.cd_steady, v_terminal=self.v_terminal)
+        self.first_forecast: Optional[ForecastOutput] = None
+        self._out: list = []
+        self._now = -math.inf           # latest accepted input time, s
+        self._t_start = None            # first accepted input time, s
+        self._next_forecast = math.inf
+        self._next_diag = None
+        self._next_check = math.inf
+        self._next_anchor = -math.inf
+        self._phase = 'waiting'
+        self._t_total = None            # stamp of the last total load, s
+        self._base = None               # pre-deployment load level, N
+        self._base_var = 0.0
+        self._t_quiet = None            # last stamp the total was at the pre-deployment level
+        self._above = 0
+        self._prev_hinge = None
+        self._model: Optional[Tuple[float, float, float]] = None
+        self._airspeed_topics = set()
+        self._airspeed_rejects = 0
+        self._withheld = ''             # why the estimate is withheld ('' = not withheld)
+
+    def reset(self, reason: str) -> None:
+        """Forget the drop (estimate, fusion, phase) and start over; ``reason`` goes to diagnostics."""
+        stamp = self._now if math.isfinite(self._now) else 0.0
+        self.resets += 1
+        self.monitor.clear()
+        self.monitor.fault('estimator', f'reset: {reason}', WARN, stamp)
+        self._init_state()
+
+    @property
+    def estimate(self) -> Estimate:
+        """The current :class:`~decel_drag_ros.events.Estimate` (phase and, once found, the drag law)."""
+        self._estimate.phase = self._phase
+        return self._estimate
+
+    # ------------------------------------------------------------------ input
+
+    def push(self, sample) -> list:
+        """Feed one input sample; return the outputs it produced.
+
+        Parameters
+        ----------
+        sample : AirspeedSample or RiserLoadSample
+
+        Returns
+        -------
+        list
+            :class:`DragOutput`, :class:`ForecastOutput` and :class:`DiagnosticsOutput` objects
+            (often empty). Never raises: an internal failure becomes an ERROR diagnostic.
+        """
+        out = self._out = []
+        try:
+            kind = type(sample)
+            if kind is RiserLoadSample:
+                self._push_riser(sample)
+            elif kind is AirspeedSample:
+                self._push_airspeed(sample)
+            else:
+                self.monitor.fault('estimator', f'unknown input {type(sample).__name__}', WARN,
+                                   self._now if math.isfinite(self._now) else 0.0)
+                return out
+            if self._now >= self._next_forecast:
+                self._periodic()
+        except Exception as exc:  # noqa: BLE001 - push must never raise
+            self.monitor.fault('estimator', f'internal error: {type(exc).__name__}: {exc}',
+                               ERROR, self._now if math.isfinite(self._now) else 0.0)
+        return out
+
+    def _check_stamp(self, ts, topic: str, stamp) -> bool:
+        """Accept ``stamp`` for topic stats ``ts``: False (counted) if it must be dropped."""
+        if not (stamp > 0.0 and stamp < math.inf):
+            reason = 'zero stamp' if stamp == 0.0 else f'invalid stamp {stamp!r}'
+            self._reject(ts, topic, reason, self._now if math.isfinite(self._now) else 0.0)
+            return False
+        if self._now - stamp > self.config.time_jump_threshold:
+            self.reset(f'time jumped backwards from {self._now:.3f} s to {stamp:.3f} s on {topic}')
+            ts = self.monitor.stats(topic)
+        elif stamp <= ts.last_stamp:
+            self._reject(ts, topic, 'duplicate stamp' if stamp == ts.last_stamp
+                         else 'out-of-order stamp', stamp)
+            return False
+        return True
+
+    def _reject(self, ts, topic: str, reason: str, stamp: float) -> None:
+        if ts is not None:
+            ts.invalid += 1
+        self.monitor.fault(topic, reason, WARN, stamp)
+
+    def _push_riser(self, s: RiserLoadSample) -> None:
+        stamp = s.stamp
+        ts = self.monitor.topics.get(s.topic) or self.monitor.stats(s.topic)
+        if ts is None:
+            return
+        if not self._check_stamp(ts, s.topic, stamp):
+            return
+        ts = self.monitor.topics.get(s.topic) or self.monitor.stats(s.topic)
+        x = s.tension
+        if not (-self.config.negative_load_limit * self.weight < x < self.config.max_load):
+            if x != x or x in (math.inf, -math.inf):
+                reason = 'non-finite load'
+            elif x >= self.config.max_load:
+                reason = f'absurd load > {self.config.max_load:g} N'
+            else:
+                reason = 'negative load'
+            self._reject(ts, s.topic, reason, stamp)
+            return
+        ts.count += 1
+        ts.last_stamp = stamp
+        if stamp > self._now:
+            self._now = stamp
+            if self._t_start is None:
+                self._start(stamp)
+        self._riser.add(s.cell, stamp, x)
+
+    def _push_airspeed(self, s: AirspeedSample) -> None:
+        stamp = s.stamp
+        ts = self.monitor.stats(s.topic)
+        if ts is None or not self._check_stamp(ts, s.topic, stamp):
+            return
+        ts = self.monitor.stats(s.topic)
+        vx, vy, vz = s.vx, s.vy, s.vz
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz) if all(
+            -math.inf < c < math.inf for c in (vx, vy, vz)) else math.nan
+        cfg = self.config
+        if not (cfg.min_airspeed <= speed <= cfg.max_airspeed):
+            if speed != speed:
+                reason = 'non-finite airspeed'
+            elif speed < cfg.min_airspeed:
+                reason = f'zero airspeed (< {cfg.min_airspeed:g} m/s)'
+            else:
+                reason = f'airspeed above {cfg.max_airspeed:g} m/s'
+            self._reject(ts, s.topic, reason, stamp)
+            return
+        if vz > max(1.0, 0.2 * speed):
+            self._reject(ts, s.topic, 'negative airspeed (velocity points upwards)', stamp)
+            return
+        fusion = self._fusion
+        if fusion.ready and self._t_total is not None and stamp - self._t_total < cfg.max_gap:
+            predicted = fusion.speed_at(stamp)
+            if abs(speed - predicted) > cfg.airspeed_spike * max(predicted, self.v_terminal) and \
+                    self._airspeed_rejects < cfg.airspeed_spike_samples:
+                self._airspeed_rejects += 1
+                self._reject(ts, s.topic, 'airspeed spike (disagrees with the load-derived speed)',
+                             stamp)
+                return
+        self._airspeed_rejects = 0
+        ts.count += 1
+        ts.last_stamp = stamp
+        self._airspeed_topics.add(s.topic)
+        if stamp > self._now:
+            self._now = stamp
+            if self._t_start is None:
+                self._start(stamp)
+        theta = math.atan2(math.sqrt(vx * vx + vy * vy), -vz)
+        fusion.airspeed(stamp, speed, theta)
+        self._nowcast(s, speed)
+
+    def _start(self, stamp: float) -> None:
+        self._t_start = stamp
+        self._next_diag = stamp + self.config.diagnostics_period
+        self._next_forecast = stamp
+
+    def _on_cell_fault(self, cell: str, reason: str, is_error: bool, stamp: float) -> None:
+        self.monitor.fault(f'riser cell {cell}', reason, ERROR if is_error else WARN, stamp)
+
+    # ------------------------------------------------------------------ per total load
+
+    def _on_total(self, t: float, f: float) -> None:
+        cfg = self.config
+        fusion = self._fusion
+        if self._t_total is not None and t - self._t_total > cfg.max_gap:
+            gap = t - self._t_total
+            self.monitor.fault(RISER_TOTAL, f'gap of {gap * 1e3:.0f} ms in the riser loads',
+                               WARN, t)
+            if self._phase == 'inflation' and gap > 4 * cfg.min_post_inflation:
+                self._withheld = f'riser-load gap of {gap * 1e3:.0f} ms during inflation'
+        self._t_total = t
+        fusion.load(t, f, cfg.max_gap)
+        if self.observer is not None:
+            self.observer(t, f, fusion.speed if fusion.ready else math.nan)
+        phase = self._phase
+        if phase == 'waiting':
+            self._watch_line_stretch(t, f)
+        elif phase == 'inflation':
+            if t >= self._next_check:
+                self._next_check = t + cfg.inflation_check_period
+                self._check_inflation_end(t)
+        elif phase == 'deceleration' and fusion.ready and \
+                abs(fusion.speed - self.v_terminal) <= 0.01 * self.v_terminal:
+            self._phase = 'terminal'
+
+    def _watch_line_stretch(self, t: float, f: float) -> None:
+        """Line stretch: the total load leaves the pre-deployment noise for good."""
+        w = self.weight
+        if self._base is None:
+            self._base, self._t_quiet = f, t
+            return
+        sigma = math.sqrt(self._base_var)
+        if f - self._base <= max(4.0 * sigma, 0.02 * w):
+            self._t_quiet = t
+            self._above = 0
+            d = f - self._base
+            self._base += 0.02 * d
+            self._base_var += 0.02 * (d * d - self._base_var)
+            return
+        if f - self._base > max(8.0 * sigma, self.config.line_stretch_threshold * w):
+            self._above += 1
+            if self._above >= 3:
+                self._estimate.t_line_stretch = self._t_quiet
+                self._phase = 'inflation'
+                self._next_check = t
+                self._next_anchor = -math.inf
+
+    def _check_inflation_end(self, now: float) -> None:
+        """Search for t_f (see :func:`locate_inflation_end`) and publish the estimate once found."""
+        cfg = self.config
+        t_ls = self._estimate.t_line_stretch
+        fusion = self._fusion
+        if not fusion.ready:
+            self._withheld = 'no airspeed sample: speed unknown'
+            return
+        if now - t_ls > cfg.max_inflation_time:
+            self.monitor.fault(RISER_TOTAL, f'no end of inflation within '
+                               f'{cfg.max_inflation_time:g} s of line stretch', ERROR, now)
+            return
+        if now >= self._next_anchor:
+            fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=True)
+            self._next_anchor = now + cfg.forecast_period
+        else:
+            fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=False)
+        t, v, f, _ = fusion.arrays(t_ls)
+        tau = t - t_ls
+        span = tau[-1] if len(tau) else 0.0
+        if len(tau) < 20 or span < 2.0 * cfg.min_post_inflation + 0.02:
+            return
+        area = 2.0 * f / (self.drop.air_density * np.maximum(v, 1.0) ** 2)
+        step = max(span / len(tau), 1e-4)
+        lo = max(0.5 * span, span - 0.08, 0.02)
+        hi = span - cfg.min_post_inflation
+        if hi <= lo:
+            return
+        candidates = np.arange(lo, hi + 0.5 * step, step)
+        tau_f, b0, b1, k, sse, sse0 = locate_inflation_end(tau, area, candidates)
+        n = len(tau)
+        slope = 6.0 * b1 * tau_f ** 5
+        a_f = b0 + b1 * tau_f ** 6
+        improvement = (sse0 - sse) / max(sse / (n - 3), 1e-300)
+        ok = (b1 > 0.0 and slope > 0.0 and k < 0.35 * slope and a_f > 1.5 * max(b0, 0.0)
+              and improvement > 25.0 and tau_f < hi - 0.25 * cfg.min_post_inflation)
+        prev = self._prev_hinge
+        self._prev_hinge = tau_f if ok else None
+        if ok and prev is not None and abs(prev - tau_f) <= 0.006:
+            self._finish_inflation(now, t_ls + tau_f, b0, b1, t, v)
+
+    def _finish_inflation(self, now: float, t_f: float, b0: float, b1: float,
+                          t: np.ndarray, v: np.ndarray) -> None:
+        """Fill the estimate at t_f and make the first forecast."""
+        drop = self.drop
+        est = self._estimate
+        fusion = self._fusion
+        fusion.anchor(est.t_line_stretch - PRE_LINE_STRETCH_ANCHOR, fit_lag=True)
+        t, v, f, th = fusion.arrays(est.t_line_stretch)
+        v_i = float(np.interp(t_f, t, v))
+        theta_f = float(np.interp(t_f, t, th))
+        area_f = b0 + b1 * (t_f - est.t_line_stretch) ** 6
+        c_init = area_f / drop.canopy_area
+        est.t_inflation_end = t_f
+        est.v_i = v_i
+        est.c_init = c_init
+        est.b0, est.b1, est.fill_time = b0, b1, t_f - est.t_line_stretch
+        # Eq. 20 at t_i: (m + rho v_chute) a = W cos(theta) - 1/2 rho S C_init V_i^2
+        a_i = (self.weight * math.cos(theta_f) - 0.5 * drop.air_density * area_f * v_i * v_i) / \
+            (drop.payload_mass + drop.air_density * drop.chute_air_volume)
+        est.delta_i = model.acceleration_modulus(drop.canopy_diameter, a_i, v_i)
+        checks = model.validity_checks(c_init, v_i, self.v_terminal, est.delta_i)
+        est.checks = {c.name: c.level for c in checks}
+        self._check_messages = {c.name: c.message for c in checks}
+        try:
+            est.beta = model.beta_exponent(c_init, drop.cd_steady, v_i, self.v_terminal)
+        except ValueError as exc:
+            est.beta = None
+            self._withheld = f'no drag law: {exc}'
+            self.monitor.fault('estimator', self._withheld, ERROR, now)
+            self._phase = 'deceleration'
+            return
+        if self._withheld.startswith('riser-load gap'):
+            est.checks['inputs'] = 'warn'
+        est.estimate_stamp = now
+        self._model = (c_init, v_i, est.beta)
+        self._phase = 'deceleration'
+        self._forecast(now)
+        self._emit_diagnostics(now)
+
+    # ------------------------------------------------------------------ outputs
+
+    def _periodic(self) -> None:
+        """Work due at the forecast period: anchoring, forecast, diagnostics."""
+        now = self._now
+        cfg = self.config
+        self._next_forecast = now + cfg.forecast_period
+        fusion = self._fusion
+        if self._phase == 'waiting':
+            fusion.anchor(now - cfg.anchor_window, fit_lag=False)
+        elif self._phase != 'inflation':
+            t_ls = self._estimate.t_line_stretch
+            t_from = now - cfg.anchor_window
+            if t_ls is not None:
+                t_from = max(t_from, t_ls - PRE_LINE_STRETCH_ANCHOR)
+            fusion.anchor(t_from, fit_lag=False)
+            if self._model is not None:
+                self._forecast(now)
+        if self._next_diag is not None and now >= self._next_diag:
+            self._emit_diagnostics(now)
+
+    def _forecast(self, now: float) -> None:
+        """Forecast Eqs. 19-20 from the fused state at ``now`` until 1 % of V_T."""
+        fusion = self._fusion
+        if self._model is None or not fusion.ready or self._t_total is None or \
+                now - self._t_total > self.config.max_gap:
+            return
+        c_init, v_i, beta = self._model
+        v0 = fusion.speed
+        theta0 = min(max(fusion.theta, 0.0), math.pi)
+        if not (v0 > 0.0 and math.isfinite(v0)):
+            return
+        cfg = self.config
+        fc = forecast_module.forecast(self.drop, c_init, v_i, beta, fusion.t_last, v0, theta0,
+                                      horizon=cfg.forecast_horizon,
+                                      output_dt=cfg.forecast_output_dt, stop_fraction=0.01)
+        points = fc.points()
+        if not np.isfinite(points).all() or not np.isfinite(fc.downrange).all():
+            self.monitor.fault('estimator', 'forecast produced non-finite values', ERROR, now)
+            return
+        heading = self._heading()
+        out = ForecastOutput(stamp=float(points[0, 0]), points=points, downrange=fc.downrange,
+                             heading=heading, frame_id=self._frame_id)
+        if self.first_forecast is None:
+            self.first_forecast = out
+        self._out.append(out)
+
+    _frame_id = ''
+    _last_heading = (1.0, 0.0)
+
+    def _heading(self) -> Tuple[float, float]:
+        return self._last_heading
+
+    def _nowcast(self, s: AirspeedSample, speed: float) -> None:
+        """Drag vector at an airspeed sample (see the module docstring for each phase)."""
+        self._frame_id = s.frame_id
+        h = math.hypot(s.vx, s.vy)
+        if h > 1e-6:
+            self._last_heading = (s.vx / h, s.vy / h)
+        if self._phase == 'waiting' or self._t_total is None or \
+                s.stamp - self._t_total > self.config.max_gap:
+            return
+        if self._model is None:
+            if self._phase != 'inflation':
+                return
+            magnitude = self._riser.total
+        else:
+            c_init, v_i, beta = self._model
+            v = self._fusion.speed_at(s.stamp)
+            if not v > 0.0:
+                return
+            magnitude = model.model_drag_force(v, self.drop.air_density, self.drop.canopy_area,
+                                               c_init, v_i, beta)
+        if not (magnitude >= 0.0 and magnitude < math.inf):
+            return
+        k = -magnitude / speed
+        self._out.append(DragOutput(s.stamp, k * s.vx, k * s.vy, k * s.vz, s.frame_id))
+
+    def _emit_diagnostics(self, now: float) -> None:
+        self._next_diag = now + self.config.diagnostics_period
+        self._out.append(self.diagnostics(now))
+
+    def diagnostics(self, stamp: float) -> DiagnosticsOutput:
+        """The ``decel_drag: estimate`` and ``decel_drag: inputs`` statuses at input time ``stamp``."""
+        return DiagnosticsOutput(stamp, [self._estimate_status(stamp), self._inputs_status(stamp)])
+
+    def _estimate_status(self, stamp: float) -> DiagnosticStatus:
+        est = self.estimate
+
+        def text(x, fmt='.6g'):
+            return 'nan' if x is None else format(x, fmt)
+
+        values = {
+            'phase': est.phase, 'c_init': text(est.c_init), 'cd_steady': text(est.cd_steady),
+            'beta': text(est.beta), 'v_i': text(est.v_i), 'v_terminal': text(est.v_terminal),
+            'delta_i': text(est.delta_i), 't_line_stretch': text(est.t_line_stretch, '.6f'),
+            't_inflation_end': text(est.t_inflation_end, '.6f'),
+            'estimate_stamp': text(est.estimate_stamp, '.6f'),
+            'b0': text(est.b0), 'b1': text(est.b1), 'fill_time': text(est.fill_time),
+            'airspeed_lag': text(self._fusion.lag),
+        }
+        level = OK
+        messages = []
+        for name, lvl in est.checks.items():
+            values[f'check {name}'] = lvl
+            if lvl != 'ok':
+                level = max(level, WARN if lvl == 'warn' else ERROR)
+                messages.append(getattr(self, '_check_messages', {}).get(name, name))
+        if self._withheld:
+            level = max(level, WARN if est.c_init is not None else ERROR
+                        if est.phase != 'waiting' else WARN)
+            messages.insert(0, f'estimate degraded or withheld: {self._withheld}')
+        if not messages:
+            messages.append({'waiting': 'waiting for line stretch',
+                             'inflation': 'inflating: waiting for the end of inflation'}.get(
+                est.phase, f'drag law: C_init={text(est.c_init, ".4g")}, '
+                f'beta={text(est.beta, ".4g")}'))
+        return DiagnosticStatus(ESTIMATE_STATUS, level, '; '.join(messages), values)
+
+    def _inputs_status(self, stamp: float) -> DiagnosticStatus:
+        mon = self.monitor
+        if self._t_start is not None and stamp - self._t_start > self.config.stale_timeout:
+            if not self._airspeed_topics:
+                mon.fault('airspeed', 'no airspeed sample received: speed unknown, estimate '
+                          'withheld', ERROR, stamp)
+            if not self._riser.order:
+                mon.fault('riser_load', 'no riser load sample received', ERROR, stamp)
+        dead = self._riser.dead_cells()
+        if dead:
+            mon.fault(RISER_TOTAL, f'dead cell(s) {", ".join(dead)}: total restored from the '
+                      'live cells\' shares', WARN, stamp)
+        return mon.status(stamp)

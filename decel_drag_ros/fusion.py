@@ -1,0 +1,401 @@
+"""Sensor fusion of the estimator: riser cells into one total load, load cells with the airspeed.
+
+:class:`RiserSum` adds the load cells' tensions at matching sample times (the cells share
+500 Hz sample times up to jitter) and guards each cell against single-sample spikes and death
+(stuck at zero or at a constant, or silent): a dead cell's share of the total, learned while it
+worked (equal shares by default), is restored by scaling the live cells.
+
+:class:`SpeedFusion` gives a speed that does not inherit the airspeed sensor's lag: the
+load-derived tangential acceleration a = g cos(theta) - F_r / m (Eq. 17 with the measured riser
+load) is integrated at the load cells' rate, V(t) = V_off + I(t), I = int a dt, with theta from
+Eq. 19; the constant V_off and the sensor's first-order lag tau are fitted to the airspeed samples
+by least squares (the sensor model is the lag filter applied to V). All quantities SI.
+"""
+import math
+from collections import deque
+from typing import Callable, List, Optional, Sequence
+
+import numpy as np
+from scipy.signal import lfilter
+
+from .drop import STANDARD_GRAVITY
+
+
+class Cell:
+    """State of one load cell inside :class:`RiserSum`."""
+
+    __slots__ = ('name', 'last', 'gid', 'share', 'run', 'run_total', 'dead', 'missing',
+                 'suspect', 'seen')
+
+    def __init__(self, name: str, share: float):
+        self.name = name
+        self.last = 0.0        # last accepted tension, N
+        self.gid = -1          # group id of the last sample added
+        self.share = share     # learned fraction of the total load
+        self.run = 0           # consecutive identical samples
+        self.run_total = 0.0   # total load when the run started, N
+        self.dead = ''         # reason the cell is treated as dead ('' = alive)
+        self.missing = 0       # consecutive groups completed without this cell
+        self.suspect = None    # a held sample that jumped by more than the spike threshold
+        self.seen = False
+
+
+class RiserSum:
+    """Total riser load from per-cell samples, one total per sample time.
+
+    A group collects the samples whose stamps are within ``tolerance`` of the group's first
+    stamp; it is complete when every live cell has arrived, or when a sample of a newer time (or
+    a second sample of a cell) arrives, a missing cell then contributing its last value. The
+    total is passed to ``on_total(stamp, total)`` with the group's mean stamp.
+
+    Parameters
+    ----------
+    cells : sequence of str
+        Expected cell names; empty = learn them from the data.
+    tolerance : float
+        Stamp tolerance of one sample time, s.
+    weight : float
+        Suspended weight W, N (scale of the spike and dead-cell thresholds).
+    spike_jump : float
+        A jump of a cell by more than ``spike_jump * max(W, |last|)`` in one sample is held; if
+        the next sample returns, the held one was a spike and is replaced by the last value.
+    dead_samples : int
+        A cell repeating the identical value this many times while the total changes by more
+        than ``dead_change * W``, or missing from this many groups, is dead.
+    dead_change : float
+        See ``dead_samples``.
+    on_total : callable
+        ``on_total(stamp, total)``.
+    on_fault : callable
+        ``on_fault(cell, reason, level_is_error, stamp)``.
+    """
+
+    def __init__(self, cells: Sequence[str], tolerance: float, weight: float, spike_jump: float,
+                 dead_samples: int, dead_change: float,
+                 on_total: Callable[[float, float], None],
+                 on_fault: Callable[[str, str, bool, float], None]):
+        self.learn = not cells
+        self.cells = {}
+        self.order: List[Cell] = []
+        for name in cells:
+            self._add_cell(name)
+        self.tolerance = tolerance
+        self.weight = weight
+        self.spike_jump = spike_jump
+        self.dead_samples = dead_samples
+        self.dead_change = dead_change * weight
+        self.on_total = on_total
+        self.on_fault = on_fault
+        self.gid = 0
+        self.t0 = 0.0          # first stamp of the open group, s
+        self.tsum = 0.0        # sum of stamps in the open group
+        self.n = 0             # samples in the open group
+        self.vsum = 0.0        # sum of live cells' tensions in the open group, N
+        self.total = 0.0       # last completed total, N
+        self.t_done = -math.inf  # stamp of the last completed group, s
+        self.scale = 1.0       # dead-cell compensation factor
+        self.n_live = len(self.order)
+        self.late = 0          # samples older than the last completed group
+        self._share_tick = 0
+
+    def _add_cell(self, name: str) -> Cell:
+        cell = Cell(name, 0.0)
+        self.cells[name] = cell
+        self.order.append(cell)
+        for c in self.order:
+            c.share = 1.0 / len(self.order)
+        return cell
+
+    def add(self, cell_name: str, stamp: float, tension: float) -> None:
+        """Add one accepted sample of ``cell_name`` (tension in N at ``stamp`` s)."""
+        c = self.cells.get(cell_name)
+        if c is None:
+            if not self.learn or len(self.order) >= 32:
+                return
+            c = self._add_cell(cell_name)
+            self._update_scale()
+        if stamp < self.t_done + self.tolerance and self.n == 0 or \
+                self.n and stamp < self.t0 - self.tolerance:
+            self.late += 1            # its time's total is already out: keep as last value only
+            c.last = tension
+            return
+        if self.n and (stamp - self.t0 > self.tolerance or c.gid == self.gid):
+            self._complete()
+        c.seen = True
+        c.missing = 0
+        # single-sample spike guard
+        thr = self.spike_jump * max(self.weight, abs(c.last))
+        if abs(tension - c.last) > thr:
+            if c.suspect is None or abs(tension - c.suspect) > thr:
+                c.suspect = tension
+                tension = c.last
+            else:
+                c.suspect = None       # two consecutive samples agree: a real change
+        elif c.suspect is not None:
+            c.suspect = None
+            self.on_fault(c.name, 'single-sample spike replaced by the previous value', False, stamp)
+        # dead-cell guard: identical values while the rest of the load changes
+        if tension == c.last:
+            c.run += 1
+            if c.run == 1:
+                c.run_total = self.total
+            elif c.run >= self.dead_samples and not c.dead and \
+                    abs(self.total - c.run_total) > self.dead_change:
+                self._set_dead(c, f'dead cell: stuck at {tension:.6g} N while the load changes',
+                               stamp)
+        else:
+            c.run = 0
+            if c.dead:
+                self._set_dead(c, '', stamp)
+        c.last = tension
+        if self.n == 0:
+            self.t0 = stamp
+            self.gid += 1
+        c.gid = self.gid
+        self.n += 1
+        self.tsum += stamp
+        if not c.dead:
+            self.vsum += tension
+        if self.n >= len(self.order):
+            self._complete()
+
+    def _set_dead(self, c: Cell, reason: str, stamp: float) -> None:
+        c.dead = reason
+        if reason:
+            self.on_fault(c.name, reason, True, stamp)
+        self._update_scale()
+
+    def _update_scale(self) -> None:
+        total_share = sum(c.share for c in self.order)
+        live_share = sum(c.share for c in self.order if not c.dead)
+        self.n_live = sum(1 for c in self.order if not c.dead)
+        self.scale = total_share / live_share if live_share > 0.0 else 1.0
+
+    def _complete(self) -> None:
+        gid = self.gid
+        vsum = self.vsum
+        if self.n < len(self.order):
+            for c in self.order:
+                if c.gid != gid:
+                    if not c.dead:
+                        vsum += c.last
+                    c.missing += 1
+                    if c.missing == self.dead_samples and not c.dead:
+                        self._set_dead(c, 'cell silent: no samples' if c.seen else
+                                       'cell never published', self.t0)
+        stamp = self.tsum / self.n
+        self.n = 0
+        self.tsum = 0.0
+        self.vsum = 0.0
+        if stamp <= self.t_done:
+            return
+        total = vsum * self.scale if self.n_live else 0.0
+        self._share_tick += 1
+        if self._share_tick >= 8 and self.n_live == len(self.order) and total > 0.5 * self.weight:
+            self._share_tick = 0
+            for c in self.order:
+                c.share += 0.02 * (c.last / total - c.share)
+        self.total = total
+        self.t_done = stamp
+        self.on_total(stamp, total)
+
+    def flush(self) -> None:
+        """Complete the open group now (e.g. before a long gap is reported)."""
+        if self.n:
+            self._complete()
+
+    def dead_cells(self) -> List[str]:
+        """Names of the cells currently treated as dead."""
+        return [c.name for c in self.order if c.dead]
+
+
+class SpeedFusion:
+    """Fused speed and flight-path angle from the riser load and the lagged airspeed.
+
+    V(t) = V_off + I(t) with I(t) = int (g cos(theta) - F_r/m) dt integrated at each total load
+    (trapezoid rule) and theta(t) = theta_int(t) + theta_off with d(theta_int)/dt =
+    -g sin(theta)/V (Eq. 19). :meth:`anchor` fits V_off, theta_off and the airspeed sensor's
+    first-order lag tau: the sensor is modelled as y' = (V - y)/tau, so the fused speed leads
+    the sensor instead of inheriting its lag.
+
+    Parameters
+    ----------
+    mass : float
+        Suspended mass m, kg.
+    history : int
+        Load samples kept (ring buffer), enough for the anchor window and the inflation.
+    lags : sequence of float
+        Candidate sensor lags tau, s (0 = no lag).
+    """
+
+    def __init__(self, mass: float, history: int = 8192,
+                 lags: Sequence[float] = tuple(0.005 * k for k in range(61))):
+        self.inv_mass = 1.0 / mass
+        self.lags = np.asarray(lags, float)
+        self.t = deque(maxlen=history)       # load sample times, s
+        self.i = deque(maxlen=history)       # I(t), m/s
+        self.f = deque(maxlen=history)       # total riser load, N
+        self.th = deque(maxlen=history)      # theta_int(t), rad
+        self.at = deque(maxlen=history // 8)  # airspeed sample times, s
+        self.av = deque(maxlen=history // 8)  # measured speed, m/s
+        self.ath = deque(maxlen=history // 8)  # measured theta, rad
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything (a new drop or a reset)."""
+        for d in (self.t, self.i, self.f, self.th, self.at, self.av, self.ath):
+            d.clear()
+        self.v_off = None     # None until the first airspeed sample
+        self.th_off = 0.0
+        self.lag = 0.0
+        self.lag_fitted = False
+        self.t_last = None
+        self.i_last = 0.0
+        self.th_last = 0.0
+        self.a_last = 0.0
+        self.f_last = 0.0
+        self.theta0 = None
+
+    @property
+    def ready(self) -> bool:
+        """True once an airspeed sample anchored the speed."""
+        return self.v_off is not None
+
+    @property
+    def speed(self) -> float:
+        """Fused speed at the last load sample, m/s (0 before the first airspeed sample)."""
+        return self.v_off + self.i_last if self.v_off is not None else 0.0
+
+    @property
+    def theta(self) -> float:
+        """Fused flight-path angle from the vertical at the last load sample, rad."""
+        return self.th_last + self.th_off
+
+    @property
+    def accel(self) -> float:
+        """Load-derived tangential acceleration a = g cos(theta) - F_r/m at the last sample, m/s^2."""
+        return self.a_last
+
+    def load(self, t: float, f: float, max_gap: float) -> None:
+        """Integrate to the total riser load ``f`` (N) at ``t`` (s); a gap longer than ``max_gap`` s
+        is bridged with the acceleration held (the next :meth:`anchor` corrects it)."""
+        th = self.th_last + self.th_off
+        a = STANDARD_GRAVITY * math.cos(th) - f * self.inv_mass
+        if self.t_last is None:
+            self.t_last = t
+            self.a_last = a
+        dt = t - self.t_last
+        if dt > 0.0:
+            if dt > max_gap:
+                a_mid = self.a_last
+            else:
+                a_mid = 0.5 * (a + self.a_last)
+            self.i_last += a_mid * dt
+            v = self.v_off + self.i_last if self.v_off is not None else 0.0
+            if v > 1.0:
+                self.th_last -= STANDARD_GRAVITY * math.sin(th) / v * dt
+                if self.th_last + self.th_off < 0.0:
+                    self.th_last = -self.th_off
+        self.t_last = t
+        self.a_last = a
+        self.f_last = f
+        self.t.append(t)
+        self.i.append(self.i_last)
+        self.f.append(f)
+        self.th.append(self.th_last)
+
+    def airspeed(self, t: float, speed: float, theta: float) -> None:
+        """Record an accepted airspeed sample (speed m/s, theta rad from the vertical) at ``t`` s."""
+        self.at.append(t)
+        self.av.append(speed)
+        self.ath.append(theta)
+        if self.v_off is None:
+            self.v_off = speed - self.i_last
+            self.th_off = theta - self.th_last
+
+    def speed_at(self, t: float) -> float:
+        """Fused speed extrapolated from the last load sample to ``t`` s, m/s."""
+        if self.v_off is None:
+            return 0.0
+        if self.t_last is None:
+            return self.v_off
+        return self.v_off + self.i_last + self.a_last * (t - self.t_last)
+
+    def arrays(self, t_from: float):
+        """Load history since ``t_from`` s: times, fused speeds, loads, thetas (numpy arrays)."""
+        t = np.fromiter(self.t, float, len(self.t))
+        k = int(np.searchsorted(t, t_from))
+        t = t[k:]
+        i = np.fromiter(self.i, float, len(self.i))[k:]
+        f = np.fromiter(self.f, float, len(self.f))[k:]
+        th = np.fromiter(self.th, float, len(self.th))[k:]
+        return t, (self.v_off or 0.0) + i, f, th + self.th_off
+
+    def anchor(self, t_from: float, fit_lag: bool, min_span: float = 2.0) -> Optional[float]:
+        """Refit V_off and theta_off (and the lag tau when ``fit_lag``) to the airspeed since ``t_from``.
+
+        Parameters
+        ----------
+        t_from : float
+            Start of the fit window, s.
+        fit_lag : bool
+            Also fit tau on the candidate grid (only if the fused speed spans at least
+            ``min_span`` m/s in the window, otherwise the lag is not observable).
+        min_span : float
+            See ``fit_lag``, m/s.
+
+        Returns
+        -------
+        float or None
+            RMS residual of the airspeed against the lagged fused speed, m/s (None if too few
+            samples).
+        """
+        if self.v_off is None or len(self.t) < 4:
+            return None
+        at = np.fromiter(self.at, float, len(self.at))
+        k = int(np.searchsorted(at, t_from))
+        at = at[k:]
+        if len(at) < 3:
+            return None
+        av = np.fromiter(self.av, float, len(self.av))[k:]
+        ath = np.fromiter(self.ath, float, len(self.ath))[k:]
+        lt = np.fromiter(self.t, float, len(self.t))
+        j = max(int(np.searchsorted(lt, at[0] - 0.05)) - 1, 0)
+        lt = lt[j:]
+        li = np.fromiter(self.i, float, len(self.i))[j:]
+        lth = np.fromiter(self.th, float, len(self.th))[j:]
+        if len(lt) < 4 or lt[-1] < at[0]:
+            return None
+        use = at <= lt[-1]
+        at, av, ath = at[use], av[use], ath[use]
+        if len(at) < 3:
+            return None
+        dt = (lt[-1] - lt[0]) / (len(lt) - 1)
+        if fit_lag and np.ptp(li) >= min_span:
+            lags = self.lags
+        else:
+            lags = np.asarray([self.lag])
+        best = None
+        for tau in lags:
+            y = _lag_filter(li, tau, dt)
+            r = av - np.interp(at, lt, y)
+            sse = float(np.sum((r - r.mean()) ** 2))
+            if best is None or sse < best[0]:
+                best = (sse, tau, float(r.mean()))
+        sse, tau, off = best
+        if len(lags) > 1:
+            self.lag = float(tau)
+            self.lag_fitted = True
+        self.v_off = off
+        yth = _lag_filter(lth, self.lag, dt)
+        self.th_off = float(np.mean(ath - np.interp(at, lt, yth)))
+        return math.sqrt(sse / len(at))
+
+
+def _lag_filter(x: np.ndarray, tau: float, dt: float) -> np.ndarray:
+    """First-order lag y' = (x - y)/tau on a uniform grid of step ``dt``, started at rest at x[0]."""
+    if tau <= 0.0:
+        return x
+    alpha = 1.0 - math.exp(-dt / tau)
+    y, _ = lfilter([alpha], [1.0, alpha - 1.0], x, zi=[x[0] * (1.0 - alpha)])
+    return y

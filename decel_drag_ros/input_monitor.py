@@ -1,0 +1,126 @@
+"""Per-topic input health: message rates, staleness and the faults found in the telemetry.
+
+The estimator records every accepted message (:meth:`InputMonitor.seen`) and every fault it
+finds (:meth:`InputMonitor.fault`: rejected values, spikes, gaps, dead cells, ...). The
+``decel_drag: inputs`` diagnostic status (:meth:`InputMonitor.status`) lists, per topic, its rate
+over the last diagnostics period and, while a fault is recent, a WARN/ERROR naming the topic and
+the reason. A fault older than ``hold`` seconds of input time is dropped from the level, so the
+status returns to OK when good data returns. All times are input times (message stamps), s.
+"""
+from typing import Dict, Iterable, Optional, Tuple
+
+from .events import ERROR, OK, STALE, WARN, DiagnosticStatus
+
+#: name of the inputs status in ``/diagnostics``
+INPUTS_STATUS = 'decel_drag: inputs'
+#: bound on the number of distinct (topic, reason) faults kept (memory stays bounded)
+MAX_FAULTS = 64
+#: bound on the number of distinct topics tracked
+MAX_TOPICS = 64
+
+
+class TopicStats:
+    """Counters of one input topic (mutable, updated per message by the estimator)."""
+
+    __slots__ = ('topic', 'count', 'last_stamp', 'first_stamp', 'rate_count', 'rate', 'invalid')
+
+    def __init__(self, topic: str):
+        self.topic = topic
+        self.count = 0            # accepted messages
+        self.invalid = 0          # rejected messages
+        self.last_stamp = -1.0    # stamp of the last accepted message, s
+        self.first_stamp = None   # stamp of the first accepted message, s
+        self.rate_count = 0       # ``count`` at the previous rate evaluation
+        self.rate = 0.0           # accepted messages per second of input time
+
+
+class InputMonitor:
+    """Rates, staleness and recent faults of the input topics.
+
+    Parameters
+    ----------
+    stale_timeout : float
+        A topic without an accepted message for this long (s of input time) is stale (WARN).
+    hold : float
+        A fault stays in the status for this long after its last occurrence, s.
+    """
+
+    def __init__(self, stale_timeout: float, hold: float):
+        self.stale_timeout = stale_timeout
+        self.hold = hold
+        self.topics: Dict[str, TopicStats] = {}
+        #: (topic, reason) -> [level, last stamp, count]
+        self.faults: Dict[Tuple[str, str], list] = {}
+        self._rate_stamp: Optional[float] = None
+
+    def stats(self, topic: str) -> Optional[TopicStats]:
+        """The counters of ``topic``, created on first use (None once :data:`MAX_TOPICS` are tracked)."""
+        ts = self.topics.get(topic)
+        if ts is None and len(self.topics) < MAX_TOPICS:
+            ts = self.topics[topic] = TopicStats(topic)
+        return ts
+
+    def fault(self, topic: str, reason: str, level: int, stamp: float) -> None:
+        """Record a fault on ``topic`` at input time ``stamp`` (a WARN or ERROR ``reason``)."""
+        key = (topic, reason)
+        entry = self.faults.get(key)
+        if entry is None:
+            if len(self.faults) >= MAX_FAULTS:
+                oldest = min(self.faults, key=lambda k: self.faults[k][1])
+                del self.faults[oldest]
+            self.faults[key] = [level, stamp, 1]
+        else:
+            entry[0] = max(entry[0], level) if stamp - entry[1] <= self.hold else level
+            entry[1] = stamp
+            entry[2] += 1
+
+    def active_faults(self, now: float):
+        """Faults seen within ``hold`` s before ``now``: list of (topic, reason, level, count)."""
+        return [(topic, reason, e[0], e[2]) for (topic, reason), e in self.faults.items()
+                if now - e[1] <= self.hold]
+
+    def status(self, now: float, expected: Iterable[str] = ()) -> DiagnosticStatus:
+        """The ``decel_drag: inputs`` status at input time ``now``.
+
+        Parameters
+        ----------
+        now : float
+            Current input time, s.
+        expected : iterable of str
+            Topics that must publish: one never seen is an ERROR, one silent for more than
+            ``stale_timeout`` a WARN (STALE-worthy, reported as WARN so ``/diagnostics``
+            aggregators show it).
+        """
+        span = None if self._rate_stamp is None else now - self._rate_stamp
+        values = {}
+        problems = []
+        level = OK
+        for topic in sorted(set(self.topics) | set(expected)):
+            ts = self.topics.get(topic)
+            if ts is None or ts.count == 0:
+                problems.append((ERROR, f'{topic}: never published'))
+                values[f'{topic} rate'] = '0'
+                continue
+            if span is not None and span > 0.0:
+                ts.rate = (ts.count - ts.rate_count) / span
+            ts.rate_count = ts.count
+            values[f'{topic} rate'] = f'{ts.rate:.1f}'
+            values[f'{topic} messages'] = str(ts.count)
+            values[f'{topic} rejected'] = str(ts.invalid)
+            silent = now - ts.last_stamp
+            if silent > self.stale_timeout:
+                problems.append((WARN, f'{topic}: stale, no message for {silent:.2f} s'))
+        for topic, reason, lvl, count in self.active_faults(now):
+            problems.append((lvl, f'{topic}: {reason} (x{count})'))
+        self._rate_stamp = now
+        for lvl, _ in problems:
+            level = max(level, lvl)
+        level = min(level, ERROR) if level != STALE else WARN
+        message = '; '.join(text for _, text in sorted(problems, key=lambda p: -p[0])) or 'ok'
+        return DiagnosticStatus(INPUTS_STATUS, level, message, values)
+
+    def clear(self) -> None:
+        """Forget all counters and faults (estimator reset)."""
+        self.topics.clear()
+        self.faults.clear()
+        self._rate_stamp = None
