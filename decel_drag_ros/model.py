@@ -503,8 +503,9 @@ def free_deceleration_modulus(c_init, diameter, area, air_density, mass):
 
 #: ISA sea-level density (kg/m^3), temperature (K), troposphere lapse rate (K/m), tropopause (m)
 ISA_RHO0, ISA_T0, ISA_LAPSE, ISA_TROPOPAUSE = 1.225, 288.15, 0.0065, 11000.0
-#: specific gas constant of dry air, J/(kg K)
+#: specific gas constant of dry air, J/(kg K); effective Earth radius for geopotential height, m
 R_AIR = 287.05287
+EARTH_RADIUS = 6356766.0
 #: altitude range accepted by :func:`isa_density`, m
 ISA_ALTITUDE_RANGE = (-610.0, 20000.0)
 
@@ -512,23 +513,25 @@ ISA_ALTITUDE_RANGE = (-610.0, 20000.0)
 def isa_density(altitude):
     """Air density of the International Standard Atmosphere, kg/m^3.
 
-    Troposphere: rho = rho0 (T/T0)^(g/(R L) - 1) with T = T0 - L h; above 11 km (isothermal
-    lower stratosphere) an exponential decay at T = 216.65 K.
+    The geometric altitude z is converted to geopotential height H = r0 z / (r0 + z). Troposphere:
+    rho = rho0 (T/T0)^(g/(R L) - 1) with T = T0 - L H; above 11 km (isothermal lower
+    stratosphere) an exponential decay at T = 216.65 K.
 
     Parameters
     ----------
     altitude : float or array
-        Geopotential altitude h above mean sea level, m, in [-610, 20000].
+        Geometric altitude z above mean sea level, m, in [-610, 20000].
 
     Returns
     -------
     float or array
-        rho, kg/m^3 (1.225 at sea level; 1.1868 at 335 m, the paper's drop altitude).
+        rho, kg/m^3 (1.225 at sea level; 1.1861 at 335 m, the paper's drop altitude).
     """
     h = _finite('altitude', altitude)
     lo, hi = ISA_ALTITUDE_RANGE
     if not ((np.asarray(h) >= lo) & (np.asarray(h) <= hi)).all():
         raise ValueError(f'altitude={altitude!r} is outside the ISA range {lo:g}..{hi:g} m')
+    h = EARTH_RADIUS * h / (EARTH_RADIUS + h)
     exponent = STANDARD_GRAVITY / (R_AIR * ISA_LAPSE)
     t_trop = ISA_T0 - ISA_LAPSE * ISA_TROPOPAUSE
     rho_trop = ISA_RHO0 * (t_trop / ISA_T0) ** (exponent - 1.0)
