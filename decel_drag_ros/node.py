@@ -1,2 +1,274 @@
-def main():
-    print("node")
+"""The ``decel_drag`` ROS 2 node (console script ``decel-drag-node``), issue 4 item 2.
+
+A thin rclpy shell around :class:`ros_messages.TelemetryPipeline`, the code path the offline
+replay runs too: raw CDR subscriptions (``raw=True``, decoded by ``cdr.decode_stamped6``) on the
+airspeed topic and on every riser load cell feed the estimator, whose outputs are published on
+``/decel_drag/drag``, ``/decel_drag/forecast``, ``/decel_drag/trajectory`` and ``/diagnostics``.
+
+The physics uses message stamps only (never wall or ROS time), so the node gives the same
+numbers live, under ``use_sim_time`` with ``decel-drag play --clock``, and offline. Wall-clock
+(steady) timers poll the ROS graph for riser-load topics and keep ``/diagnostics`` alive when
+inputs stop. Parameters (:mod:`parameters`) are validated at start-up (a bad one stops the node
+with one line naming it and its allowed range, exit status 2) and on every ``set_parameters``
+(a bad value is refused with the reason and nothing changes; a good one rebuilds the estimator).
+"""
+import math
+import sys
+import time
+from typing import Dict
+
+import rclpy
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterUninitializedException)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+
+from geometry_msgs.msg import TwistStamped, WrenchStamped
+
+from .events import ERROR, WARN
+from .parameters import (AIRSPEED_TYPE, PARAMETERS, RISER_LOAD_PREFIX, RISER_LOAD_TYPE, Settings,
+                         check_value, input_type, resolve, split_known)
+from .ros_messages import OUTPUT_TYPES, TelemetryPipeline
+
+NODE_NAME = 'decel_drag'
+#: a contract topic of the wrong type seen within this many wall-clock seconds of start-up
+#: stops the node; later it is reported as a diagnostics ERROR
+STARTUP_CHECK = 2.0
+#: output queue depth
+OUTPUT_DEPTH = 100
+_MESSAGE_CLASSES = {AIRSPEED_TYPE: TwistStamped, RISER_LOAD_TYPE: WrenchStamped}
+_SUBSCRIPTION_KEYS = ('airspeed_topic', 'riser_load_topics', 'input_reliability',
+                      'input_queue_depth')
+
+
+def _output_class(msgtype: str):
+    package, _, name = msgtype.split('/')
+    return getattr(__import__(f'{package}.msg', fromlist=[name]), name)
+
+
+def _descriptor(name: str) -> ParameterDescriptor:
+    spec = PARAMETERS[name]
+    descriptor = ParameterDescriptor(name=name, description=spec.description)
+    if spec.kind == 'double':
+        descriptor.dynamic_typing = True   # accept 45 as well as 45.0 (validated by parameters)
+        low, high = spec.limits
+        descriptor.floating_point_range = [FloatingPointRange(from_value=float(low),
+                                                              to_value=float(high))]
+    elif spec.kind == 'int':
+        low, high = spec.limits
+        descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high))]
+    return descriptor
+
+
+_KINDS = {'int': Parameter.Type.INTEGER, 'string': Parameter.Type.STRING,
+          'string_array': Parameter.Type.STRING_ARRAY}
+
+
+class DecelDragNode(Node):
+    """Node ``decel_drag``: telemetry in, drag law, forecast and diagnostics out.
+
+    Raises
+    ------
+    ValueError
+        At construction, naming the first missing or non-physical parameter and its range.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self._declare_parameters()
+        _, unknown = split_known({name: None for name in self._parameter_overrides})
+        unknown = [name for name in unknown if name != 'use_sim_time']
+        if unknown:
+            self.get_logger().warning(f'unknown parameter(s) ignored: {", ".join(unknown)}')
+        self.settings: Settings = resolve(self._values())
+        #: completed (with a one-line message) when a start-up check fails
+        self.fatal = Future()
+        self._started = time.monotonic()
+        self.pipeline = TelemetryPipeline(self.settings)
+        self._publishers_by_topic = {
+            topic: self.create_publisher(_output_class(msgtype), topic, OUTPUT_DEPTH)
+            for topic, msgtype in OUTPUT_TYPES.items()}
+        self._inputs: Dict[str, object] = {}
+        self._last_diagnostics = time.monotonic()
+        self._errors = 0
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._subscribe_all()
+        self._timers = []
+        self._start_timers()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    # -- parameters ----------------------------------------------------------------------
+    def _declare_parameters(self) -> None:
+        for name, spec in PARAMETERS.items():
+            descriptor = _descriptor(name)
+            try:
+                if spec.default is None and spec.kind == 'double':
+                    self.declare_parameter(name, descriptor=descriptor)
+                elif spec.default is None:
+                    self.declare_parameter(name, _KINDS[spec.kind], descriptor)
+                else:
+                    self.declare_parameter(name, spec.default, descriptor)
+            except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+                override = self._parameter_overrides.get(name)
+                if override is not None:
+                    check_value(name, override.value)   # raises the uniform message
+                raise ValueError(f'{name}: {exc}') from None
+
+    def _values(self, changes=()) -> Dict[str, object]:
+        values = {}
+        for name in PARAMETERS:
+            try:
+                value = self.get_parameter(name).value
+            except ParameterUninitializedException:
+                value = None
+            values[name] = value
+        for parameter in changes:
+            if parameter.name in PARAMETERS:
+                values[parameter.name] = parameter.value
+        return values
+
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        """Refuse a bad value with its reason (nothing changes); apply a good set atomically."""
+        if not any(p.name in PARAMETERS for p in parameters):
+            return SetParametersResult(successful=True)
+        try:
+            settings = resolve(self._values(parameters))
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        previous, self.settings = self.settings, settings
+        self.pipeline.configure(settings)
+        if any(getattr(previous, key) != getattr(settings, key) for key in _SUBSCRIPTION_KEYS):
+            self._subscribe_all()
+        if (previous.config.diagnostics_period != settings.config.diagnostics_period
+                or previous.topic_poll_period != settings.topic_poll_period):
+            self._start_timers()
+        self.get_logger().info('parameters changed: estimator rebuilt')
+        return SetParametersResult(successful=True)
+
+    # -- subscriptions -------------------------------------------------------------------
+    def _qos(self) -> QoSProfile:
+        reliability = (ReliabilityPolicy.BEST_EFFORT if self.settings.input_reliability == 'best_effort'
+                       else ReliabilityPolicy.RELIABLE)
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.settings.input_queue_depth,
+                          reliability=reliability)
+
+    def _subscribe_all(self) -> None:
+        for subscription in self._inputs.values():
+            self.destroy_subscription(subscription)
+        self._inputs = {}
+        self._subscribe(self.settings.airspeed_topic)
+        for topic in self.settings.riser_load_topics:
+            self._subscribe(topic)
+
+    def _subscribe(self, topic: str) -> None:
+        msgtype = input_type(self.settings.airspeed_topic, topic)
+        if msgtype == RISER_LOAD_TYPE:
+            self.pipeline.add_riser_topic(topic)
+        handle = self.pipeline.handle
+        publishers = self._publishers_by_topic
+
+        def callback(raw, topic=topic):
+            try:
+                for out_topic, msg in handle(topic, raw):
+                    publishers[out_topic].publish(msg)
+            except Exception as exc:  # a callback never raises
+                self._callback_error(topic, exc)
+        self._inputs[topic] = self.create_subscription(
+            _MESSAGE_CLASSES[msgtype], topic, callback, self._qos(), raw=True)
+
+    def _callback_error(self, topic: str, exc: Exception) -> None:
+        self._errors += 1
+        self.pipeline.flag(topic, ERROR, f'internal error ({type(exc).__name__}: {exc})')
+        self.get_logger().error(f'{topic}: {type(exc).__name__}: {exc}', throttle_duration_sec=5.0)
+
+    # -- timers --------------------------------------------------------------------------
+    def _start_timers(self) -> None:
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        self._timers = [
+            self.create_timer(self.settings.topic_poll_period, self._poll_graph, clock=self._steady),
+            self.create_timer(self.settings.config.diagnostics_period, self._keep_diagnostics,
+                              clock=self._steady)]
+        self._poll_graph()
+
+    def _poll_graph(self) -> None:
+        """Subscribe to new riser-load topics; check the contract topics' types."""
+        try:
+            graph = dict(self.get_topic_names_and_types())
+            auto = not self.settings.riser_load_topics
+            contract = [self.settings.airspeed_topic, *self.settings.riser_load_topics]
+            if auto:
+                contract += [t for t in graph if t.startswith(RISER_LOAD_PREFIX)]
+            for topic in contract:
+                types = graph.get(topic)
+                if not types:
+                    continue
+                expected = input_type(self.settings.airspeed_topic, topic)
+                if expected not in types:
+                    self._wrong_type(topic, types, expected)
+                    continue
+                self.pipeline.clear_flag(topic)
+                if topic not in self._inputs:
+                    self._subscribe(topic)
+            if auto and not any(t.startswith(RISER_LOAD_PREFIX) for t in self._inputs):
+                self.pipeline.flag('riser_load_topics', WARN,
+                                   f'no {RISER_LOAD_PREFIX}* topic on the graph yet')
+            else:
+                self.pipeline.clear_flag('riser_load_topics')
+        except Exception as exc:  # a timer callback never raises
+            self._callback_error('graph', exc)
+
+    def _wrong_type(self, topic: str, types, expected: str) -> None:
+        reason = f'has type {", ".join(types)}, expected {expected}'
+        if time.monotonic() - self._started < STARTUP_CHECK and not self.fatal.done():
+            self.fatal.set_result(f'topic {topic} {reason}')
+        self.pipeline.flag(topic, ERROR, reason)
+
+    def _keep_diagnostics(self) -> None:
+        """Publish ``/diagnostics`` when the estimator has not (inputs stopped or never came)."""
+        try:
+            seen = self.pipeline.counts_total()
+            if seen == self._seen_at_last_tick:
+                now = self.get_clock().now().nanoseconds * 1e-9
+                last = self.pipeline.last_stamp
+                stamp = now if now > 0 else (last if last and math.isfinite(last) else 0.0)
+                for out_topic, msg in self.pipeline.diagnostics(stamp):
+                    self._publishers_by_topic[out_topic].publish(msg)
+            self._seen_at_last_tick = seen
+        except Exception as exc:
+            self._callback_error('diagnostics', exc)
+
+    _seen_at_last_tick = -1
+
+
+def main(args=None) -> int:
+    """Run the node until Ctrl-C / shutdown; returns the exit status (2: bad configuration)."""
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        node = DecelDragNode()
+        rclpy.spin_until_future_complete(node, node.fatal)
+        if node.fatal.done():
+            print(f'decel-drag-node: error: {node.fatal.result()}', file=sys.stderr)
+            status = 2
+    except ValueError as exc:
+        print(f'decel-drag-node: error: {exc}', file=sys.stderr)
+        status = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,283 @@
+"""The ``decel_drag`` parameters, shared by the node (ROS parameters) and ``replay --params-file``.
+
+One table, :data:`PARAMETERS`, describes every parameter (type, default, unit, allowed range,
+description); :func:`resolve` turns a mapping of values into validated settings, raising a
+``ValueError`` that names the first bad parameter and its allowed range. The node builds its
+``ParameterDescriptor`` s from the same table, so the live node and the offline replay accept and
+refuse exactly the same configurations. This module imports no rclpy.
+"""
+import math
+import re
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Dict, List, Mapping, NamedTuple, Optional, Tuple
+
+from .drop import PARAMETER_RANGES, DropParameters, check_parameter, describe_range
+from .estimator import EstimatorConfig
+from .model import ISA_ALTITUDE_RANGE, isa_density
+
+#: the recording contract's input topics
+AIRSPEED_TOPIC = '/drop/airspeed'
+RISER_LOAD_PREFIX = '/drop/riser_load/'
+AIRSPEED_TYPE = 'geometry_msgs/msg/TwistStamped'
+RISER_LOAD_TYPE = 'geometry_msgs/msg/WrenchStamped'
+RELIABILITIES = ('reliable', 'best_effort')
+
+
+class Spec(NamedTuple):
+    """One parameter: kind ('double', 'int', 'string', 'string_array'), default (None = required
+    or automatic), unit, inclusive range (low, high) or None, description."""
+
+    kind: str
+    default: object
+    unit: str
+    limits: Optional[Tuple[float, float]]
+    description: str
+
+
+def _drop_specs() -> Dict[str, Spec]:
+    specs = {}
+    for name, (unit, low, high, text) in PARAMETER_RANGES.items():
+        specs[name] = Spec('double', None, unit, (max(low, 0.0), high),
+                           f'{text}{", " + unit if unit else ""} ({describe_range(name)})')
+    specs['air_density'] = specs['air_density']._replace(
+        description=specs['air_density'].description + '; or give altitude instead')
+    return specs
+
+
+#: every parameter of the node, by name
+PARAMETERS: Dict[str, Spec] = {
+    **_drop_specs(),
+    'altitude': Spec('double', None, 'm', ISA_ALTITUDE_RANGE,
+                     'drop altitude above MSL, m; sets air_density from the ISA when air_density '
+                     'is not given'),
+    'airspeed_topic': Spec('string', AIRSPEED_TOPIC, '', None,
+                           'geometry_msgs/TwistStamped airspeed input (velocity relative to the air)'),
+    'riser_load_topics': Spec('string_array', None, '', None,
+                              'geometry_msgs/WrenchStamped load-cell inputs; empty = every '
+                              f'{RISER_LOAD_PREFIX}* topic found on the graph'),
+    'input_reliability': Spec('string', 'reliable', '', None,
+                              'QoS reliability of the input subscriptions: reliable or best_effort'),
+    'input_queue_depth': Spec('int', 1000, '', (1, 100000),
+                              'KEEP_LAST depth of each input subscription'),
+    'forecast_rate': Spec('double', 20.0, 'Hz', (20.0, 1000.0),
+                          'forecasts per second of input time (forecast_period = 1 / rate)'),
+    'topic_poll_period': Spec('double', 0.5, 's', (0.05, 60.0),
+                              'wall-clock period of the graph poll for new riser-load topics'),
+}
+
+
+
+def _knob_descriptions() -> Dict[str, str]:
+    """EstimatorConfig's documented attributes: name -> first sentence of its description."""
+    text = EstimatorConfig.__doc__ or ''
+    found = {}
+    for match in re.finditer(r'^ {4}([a-z_, ]+) : [^\n]+\n((?: {8}[^\n]*\n)+)', text, re.M):
+        description = ' '.join(match.group(2).split())
+        for name in match.group(1).split(','):
+            found[name.strip()] = description
+    return found
+
+
+def _knob_specs() -> Dict[str, Spec]:
+    """One parameter per EstimatorConfig knob (riser_cells comes from the topics, and
+    forecast_period from forecast_rate)."""
+    descriptions = _knob_descriptions()
+    specs = {}
+    for f in fields(EstimatorConfig):
+        if f.name in ('riser_cells', 'forecast_period'):
+            continue
+        kind = 'int' if f.type in (int, 'int') else 'double'
+        specs[f.name] = Spec(kind, f.default, '', EstimatorConfig.RANGES[f.name],
+                             descriptions.get(f.name, f.name.replace('_', ' ')))
+    return specs
+
+
+PARAMETERS.update(_knob_specs())
+_DROP_NAMES = tuple(f.name for f in fields(DropParameters))
+#: estimator knobs that map 1:1 onto EstimatorConfig fields
+_CONFIG_NAMES = tuple(f.name for f in fields(EstimatorConfig) if f.name in PARAMETERS)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Validated node / replay settings.
+
+    Attributes
+    ----------
+    drop : DropParameters
+        The drop's constants.
+    config : EstimatorConfig
+        The estimator's knobs.
+    airspeed_topic : str
+        Airspeed input topic.
+    riser_load_topics : tuple of str
+        Load-cell topics; empty = discover every ``/drop/riser_load/*`` topic.
+    input_reliability : str
+        'reliable' or 'best_effort'.
+    input_queue_depth : int
+        Subscription queue depth.
+    topic_poll_period : float
+        Graph poll period, s (wall clock).
+    """
+
+    drop: DropParameters
+    config: EstimatorConfig
+    airspeed_topic: str = AIRSPEED_TOPIC
+    riser_load_topics: Tuple[str, ...] = ()
+    input_reliability: str = 'reliable'
+    input_queue_depth: int = 1000
+    topic_poll_period: float = 0.5
+
+
+def input_type(airspeed_topic: str, topic: str) -> str:
+    """The contract's message type of input ``topic`` (airspeed or a riser load cell)."""
+    return AIRSPEED_TYPE if topic == airspeed_topic else RISER_LOAD_TYPE
+
+
+def describe(name: str) -> str:
+    """Allowed values of parameter ``name`` in words, e.g. ``0 < payload_mass <= 100000 kg``."""
+    if name in PARAMETER_RANGES:
+        return describe_range(name)
+    spec = PARAMETERS[name]
+    if name == 'input_reliability':
+        return 'input_reliability in {reliable, best_effort}'
+    if spec.limits is None:
+        return f'{name}: a {spec.kind.replace("_", " ")}'
+    low, high = spec.limits
+    if name in _CONFIG_NAMES:
+        return f'{low:g} < {name} <= {high:g}'
+    return f'{low:g} <= {name} <= {high:g} {spec.unit}'.rstrip()
+
+
+def _number(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f'{name}={value!r} is not a number (allowed {describe(name)})') from None
+    if not math.isfinite(value):
+        raise ValueError(f'{name}={value!r} is outside the allowed range {describe(name)}')
+    return float(value)
+
+
+def check_value(name: str, value) -> object:
+    """Validate one parameter value; returns it normalised (ints to float for doubles, lists to tuples).
+
+    Raises
+    ------
+    ValueError
+        ``"<name>=<value> is outside the allowed range <range>"`` or an unknown parameter.
+    """
+    if name not in PARAMETERS:
+        raise ValueError(f'unknown parameter {name!r} (known: {", ".join(sorted(PARAMETERS))})')
+    spec = PARAMETERS[name]
+    if spec.kind in ('double', 'int'):
+        number = _number(name, value)
+        if name in PARAMETER_RANGES:
+            return check_parameter(name, number)
+        if spec.kind == 'int':
+            if not number.is_integer():
+                raise ValueError(f'{name}={value!r} is not an integer ({describe(name)})')
+            number = int(number)
+        if name in _CONFIG_NAMES:
+            EstimatorConfig(**{name: number})   # its own range check and message
+        elif not spec.limits[0] <= number <= spec.limits[1]:
+            raise ValueError(f'{name}={value!r} is outside the allowed range {describe(name)}')
+        return number
+    if spec.kind == 'string':
+        if not isinstance(value, str) or not value:
+            raise ValueError(f'{name}={value!r} must be a non-empty string ({describe(name)})')
+        if name == 'input_reliability' and value not in RELIABILITIES:
+            raise ValueError(f'{name}={value!r} is not allowed ({describe(name)})')
+        if name.endswith('_topic'):
+            _check_topic(name, value)
+        return value
+    if isinstance(value, str) or not all(isinstance(v, str) for v in value):
+        raise ValueError(f'{name}={value!r} must be a list of topic names')
+    topics = tuple(v for v in value if v)
+    for topic in topics:
+        _check_topic(name, topic)
+    return topics
+
+
+def _check_topic(name: str, topic: str) -> None:
+    if not topic.startswith('/') or topic.endswith('/') or '//' in topic or not all(
+            c.isalnum() or c in '_/' for c in topic):
+        raise ValueError(f'{name}: {topic!r} is not an absolute ROS topic name')
+
+
+def resolve(values: Mapping[str, object]) -> Settings:
+    """Validate a mapping of parameter values (missing = default) into :class:`Settings`.
+
+    ``air_density`` may be replaced by ``altitude`` (ISA density, :func:`model.isa_density`).
+
+    Raises
+    ------
+    ValueError
+        Naming the first missing, unknown or non-physical parameter and its allowed range.
+    """
+    given = {k: v for k, v in values.items() if v is not None}
+    checked = {name: check_value(name, value) for name, value in given.items()}
+    if 'air_density' not in checked and 'altitude' in checked:
+        checked['air_density'] = float(isa_density(checked['altitude']))
+    missing = [name for name in _DROP_NAMES if name not in checked]
+    if missing:
+        raise ValueError('missing parameter ' + '; '.join(
+            f'{name} ({describe_range(name)}' + (' or altitude)' if name == 'air_density' else ')')
+            for name in missing))
+    drop = DropParameters(**{name: checked[name] for name in _DROP_NAMES})
+    knobs = {name: checked[name] for name in _CONFIG_NAMES if name in checked}
+    if 'forecast_rate' in checked:
+        knobs['forecast_period'] = 1.0 / checked['forecast_rate']
+    try:
+        config = EstimatorConfig(**knobs)
+    except ValueError as exc:
+        raise ValueError(f'estimator configuration: {exc}') from None
+    extra = {name: checked[name] for name in ('airspeed_topic', 'riser_load_topics', 'input_reliability',
+                                             'input_queue_depth', 'topic_poll_period')
+             if name in checked}
+    return Settings(drop=drop, config=config, **extra)
+
+
+def split_known(values: Mapping[str, object]) -> Tuple[Dict[str, object], List[str]]:
+    """(the values of known parameters, the sorted names of unknown ones)."""
+    known = {k: v for k, v in values.items() if k in PARAMETERS}
+    return known, sorted(k for k in values if k not in PARAMETERS)
+
+
+def merge(base: Mapping[str, object], explicit: Mapping[str, object]) -> Dict[str, object]:
+    """``base`` (e.g. a recording's ``drop`` metadata) overridden by ``explicit`` parameters.
+
+    An explicit ``altitude`` without an explicit ``air_density`` replaces the base's density.
+    """
+    merged = {**base, **{k: v for k, v in explicit.items() if v is not None}}
+    if 'altitude' in explicit and 'air_density' not in explicit:
+        merged.pop('air_density', None)
+    return merged
+
+
+def load_params_file(path, node_name: str = 'decel_drag') -> Dict[str, object]:
+    """Read a ROS 2 parameters YAML file (``<node>: ros__parameters: {...}``, ``/**`` wildcard too).
+
+    Raises
+    ------
+    ValueError
+        When the file cannot be read or holds no parameters for ``node_name``.
+    """
+    import yaml
+    try:
+        document = yaml.safe_load(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ValueError(f'cannot read parameters file {path}: {str(exc).splitlines()[0]}') from None
+    if not isinstance(document, dict):
+        raise ValueError(f'parameters file {path} is not a ROS 2 parameters mapping')
+    values: Dict[str, object] = {}
+    for key in ('/**', '**', node_name, '/' + node_name):
+        section = document.get(key)
+        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
+            values.update(section['ros__parameters'])
+    if not values:
+        raise ValueError(f'parameters file {path} has no "{node_name}: ros__parameters:" section')
+    values.pop('use_sim_time', None)
+    return values

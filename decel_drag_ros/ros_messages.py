@@ -1,0 +1,273 @@
+"""Raw input messages -> estimator -> ROS output messages: the one code path of node and replay.
+
+:class:`TelemetryPipeline` decodes each raw CDR input (``cdr.decode_stamped6``), resets the
+estimator when the stamps jump backwards, feeds ``estimator.DropEstimator`` and turns its outputs
+into the ROS messages of the node's contract (issue 4 item 2):
+
+- ``/decel_drag/drag`` ``geometry_msgs/msg/WrenchStamped``: the model drag vector, N;
+- ``/decel_drag/forecast`` ``std_msgs/msg/Float64MultiArray``: row-major N x 6, columns
+  :data:`events.FORECAST_COLUMNS`;
+- ``/decel_drag/trajectory`` ``nav_msgs/msg/Path``: the forecast as poses at their future stamps;
+- ``/diagnostics`` ``diagnostic_msgs/msg/DiagnosticArray``.
+
+The node publishes these message objects, the replay serializes them (:func:`serialize`) into
+MCAP, so both produce byte-identical content. Nothing non-finite is ever converted: an output
+holding NaN or Inf is dropped and counted in the inputs diagnostics.
+"""
+import array
+import math
+from dataclasses import replace
+from typing import Callable, Dict, List, Optional, Tuple
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus as DiagnosticStatusMsg
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from nav_msgs.msg import Path
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from .cdr import CdrError, decode_stamped6
+from .estimator import DropEstimator
+from .events import (ERROR, FORECAST_COLUMNS, OK, WARN, AirspeedSample, DiagnosticsOutput,
+                     DiagnosticStatus, DragOutput, ForecastOutput, RiserLoadSample)
+from .parameters import Settings
+
+DRAG_TOPIC = '/decel_drag/drag'
+FORECAST_TOPIC = '/decel_drag/forecast'
+TRAJECTORY_TOPIC = '/decel_drag/trajectory'
+DIAGNOSTICS_TOPIC = '/diagnostics'
+#: output topic -> message type, as the node publishes and the replay records them
+OUTPUT_TYPES = {
+    DRAG_TOPIC: 'geometry_msgs/msg/WrenchStamped',
+    FORECAST_TOPIC: 'std_msgs/msg/Float64MultiArray',
+    TRAJECTORY_TOPIC: 'nav_msgs/msg/Path',
+    DIAGNOSTICS_TOPIC: 'diagnostic_msgs/msg/DiagnosticArray',
+}
+#: name of the diagnostics status the pipeline adds its per-topic counts and problems to
+INPUTS_STATUS = 'decel_drag: inputs'
+_FORECAST_LABEL = ','.join(FORECAST_COLUMNS)
+
+Message = object
+Outgoing = List[Tuple[str, Message]]
+
+
+def time_message(stamp: float) -> Time:
+    """``builtin_interfaces/Time`` of a stamp in s (rounded to the nanosecond)."""
+    sec, nanosec = divmod(int(round(stamp * 1e9)), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def drag_message(output: DragOutput) -> WrenchStamped:
+    """``/decel_drag/drag``: the model drag vector (N) at the airspeed sample's stamp."""
+    msg = WrenchStamped()
+    msg.header.stamp = time_message(output.stamp)
+    msg.header.frame_id = output.frame_id
+    force = msg.wrench.force
+    force.x, force.y, force.z = float(output.fx), float(output.fy), float(output.fz)
+    return msg
+
+
+def forecast_message(output: ForecastOutput) -> Float64MultiArray:
+    """``/decel_drag/forecast``: ``layout.dim`` = [points (N, stride 6N), columns (6, stride 6)]."""
+    points = np.ascontiguousarray(output.points, dtype=np.float64)
+    n = points.shape[0]
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label='points', size=n, stride=6 * n),
+                      MultiArrayDimension(label=_FORECAST_LABEL, size=6, stride=6)]
+    msg.layout.data_offset = 0
+    msg.data = array.array('d', points.tobytes())
+    return msg
+
+
+def trajectory_message(output: ForecastOutput) -> Path:
+    """``/decel_drag/trajectory``: the forecast as poses stamped at their future times.
+
+    Frame of the airspeed input, origin at the payload at the forecast start: x, y = downrange
+    times the horizontal heading, z = altitude (m). Each orientation turns the x axis onto the
+    flight direction (heading yaw, then pitched down by pi/2 - theta, theta from the vertical).
+    """
+    points = output.points
+    hx, hy = output.heading
+    yaw = math.atan2(hy, hx)
+    pitch = 0.5 * math.pi - points[:, 4]
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    cp, sp = np.cos(0.5 * pitch), np.sin(0.5 * pitch)
+    rows = np.column_stack((output.downrange * hx, output.downrange * hy, points[:, 5],
+                            -sy * sp, cy * sp, sy * cp, cy * cp, points[:, 0])).tolist()
+    msg = Path()
+    msg.header.stamp = time_message(output.stamp)
+    msg.header.frame_id = output.frame_id
+    poses = []
+    for x, y, z, qx, qy, qz, qw, t in rows:
+        pose = PoseStamped()
+        pose.header.stamp = time_message(t)
+        pose.header.frame_id = output.frame_id
+        position, orientation = pose.pose.position, pose.pose.orientation
+        position.x, position.y, position.z = x, y, z
+        orientation.x, orientation.y, orientation.z, orientation.w = qx, qy, qz, qw
+        poses.append(pose)
+    msg.poses = poses
+    return msg
+
+
+def diagnostics_message(output: DiagnosticsOutput) -> DiagnosticArray:
+    """``/diagnostics``: one ``DiagnosticStatus`` per status, values as key/value strings."""
+    msg = DiagnosticArray()
+    msg.header.stamp = time_message(output.stamp)
+    statuses = []
+    for status in output.statuses:
+        item = DiagnosticStatusMsg(name=status.name, message=status.message,
+                                   hardware_id='decel_drag')
+        item.level = bytes([int(status.level)])
+        item.values = [KeyValue(key=str(k), value=str(v)) for k, v in status.values.items()]
+        statuses.append(item)
+    msg.status = statuses
+    return msg
+
+
+def serialize(msg: Message) -> bytes:
+    """CDR bytes of an output message, exactly as rclpy publishes it."""
+    from rclpy.serialization import serialize_message
+    return serialize_message(msg)
+
+
+def _finite_output(output) -> bool:
+    if isinstance(output, DragOutput):
+        return math.isfinite(output.fx) and math.isfinite(output.fy) and math.isfinite(output.fz) \
+            and math.isfinite(output.stamp)
+    if isinstance(output, ForecastOutput):
+        return (output.points.ndim == 2 and output.points.shape[1] == 6 and len(output.points) > 0
+                and bool(np.isfinite(output.points).all()) and bool(np.isfinite(output.downrange).all()))
+    return True
+
+
+class TelemetryPipeline:
+    """Raw input messages in, ROS output messages out; owns the estimator.
+
+    Parameters
+    ----------
+    settings : parameters.Settings
+        Drop, estimator configuration and input topics.
+    observer : callable, optional
+        Passed to :class:`estimator.DropEstimator` (``observer(stamp, total_riser_load, fused_speed)``).
+
+    Attributes
+    ----------
+    counts : dict
+        Input topic -> messages received (decodable or not).
+    messages_out : int
+        Output messages produced.
+    """
+
+    def __init__(self, settings: Settings, observer: Optional[Callable] = None):
+        self._observer = observer
+        self.counts: Dict[str, int] = {}
+        self.messages_out = 0
+        self._kinds: Dict[str, Optional[str]] = {}
+        self._problems: Dict[str, Tuple[int, str]] = {}
+        self._dropped = 0
+        #: stamp of the last decoded input message, s (None before any)
+        self.last_stamp: Optional[float] = None
+        self.last_diagnostics: Optional[DiagnosticsOutput] = None
+        self.configure(settings)
+
+    # -- configuration -------------------------------------------------------------------
+    def configure(self, settings: Settings) -> None:
+        """(Re)build the estimator for ``settings``; input counts and problems are kept."""
+        self.settings = settings
+        cells = tuple(topic.rsplit('/', 1)[-1] for topic in settings.riser_load_topics)
+        config = settings.config
+        if cells:
+            config = replace(config, riser_cells=cells)
+        self.estimator = DropEstimator(settings.drop, config, observer=self._observer)
+        self._kinds = {settings.airspeed_topic: None}
+        self.counts.setdefault(settings.airspeed_topic, 0)
+        for topic in settings.riser_load_topics:
+            self.add_riser_topic(topic)
+
+    def add_riser_topic(self, topic: str) -> None:
+        """Accept ``topic`` as a load cell named by its last component."""
+        self._kinds[topic] = topic.rsplit('/', 1)[-1]
+        self.counts.setdefault(topic, 0)
+
+    def flag(self, topic: str, level: int, reason: str) -> None:
+        """Report a problem with ``topic`` in the inputs diagnostics until :meth:`clear_flag`."""
+        self._problems[topic] = (level, reason)
+
+    def clear_flag(self, topic: str) -> None:
+        """Forget the problem reported for ``topic``."""
+        self._problems.pop(topic, None)
+
+    # -- data ----------------------------------------------------------------------------
+    def handle(self, topic: str, raw) -> Outgoing:
+        """Feed one raw CDR input message; returns the output messages it produced.
+
+        Never raises: an undecodable message is counted and flagged. (The estimator resets
+        itself when the stamps jump backwards.)
+        """
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        try:
+            stamp, frame_id, x, y, z, _, _, _ = decode_stamped6(raw)
+        except CdrError as exc:
+            self.flag(topic, ERROR, f'undecodable message: {exc}')
+            return []
+        cell = self._kinds.get(topic, False)
+        if cell is None:
+            sample = AirspeedSample(topic, stamp, x, y, z, frame_id)
+        elif cell is False:
+            return []
+        else:
+            tension = math.sqrt(x * x + y * y + z * z)
+            sample = RiserLoadSample(topic, stamp, cell, -tension if z < 0.0 else tension)
+        self.last_stamp = stamp
+        outputs = self.estimator.push(sample)
+        return self._convert(outputs) if outputs else []
+
+    def counts_total(self) -> int:
+        """Input messages received so far, all topics."""
+        return sum(self.counts.values())
+
+    def diagnostics(self, stamp: float) -> Outgoing:
+        """The ``/diagnostics`` message for ``stamp`` (s), outside the estimator's own period."""
+        return self._convert([self.estimator.diagnostics(stamp)])
+
+    def _convert(self, outputs) -> Outgoing:
+        messages = []
+        for output in outputs:
+            if not _finite_output(output):
+                self._dropped += 1
+                continue
+            if isinstance(output, DragOutput):
+                messages.append((DRAG_TOPIC, drag_message(output)))
+            elif isinstance(output, ForecastOutput):
+                messages.append((FORECAST_TOPIC, forecast_message(output)))
+                messages.append((TRAJECTORY_TOPIC, trajectory_message(output)))
+            elif isinstance(output, DiagnosticsOutput):
+                self.last_diagnostics = self._with_inputs(output)
+                messages.append((DIAGNOSTICS_TOPIC, diagnostics_message(self.last_diagnostics)))
+        self.messages_out += len(messages)
+        return messages
+
+    def _with_inputs(self, output: DiagnosticsOutput) -> DiagnosticsOutput:
+        """Add per-topic counts, refused outputs, resets and flagged problems to the inputs status."""
+        inputs = next((s for s in output.statuses if s.name == INPUTS_STATUS), None)
+        if inputs is None:
+            inputs = DiagnosticStatus(INPUTS_STATUS, OK, 'inputs ok')
+            output.statuses.append(inputs)
+        values = dict(inputs.values)
+        for topic, count in sorted(self.counts.items()):
+            values[f'{topic} received'] = str(count)
+        values['non-finite outputs withheld'] = str(self._dropped)
+        level, reasons = inputs.level, [inputs.message] if inputs.level != OK else []
+        for topic, (problem_level, reason) in sorted(self._problems.items()):
+            values[f'{topic} problem'] = reason
+            level = max(level, problem_level)
+            reasons.append(f'{topic}: {reason}')
+        if self._dropped:
+            level = max(level, WARN)
+            reasons.append(f'{self._dropped} non-finite outputs withheld')
+        message = '; '.join(reasons) if reasons else inputs.message
+        return DiagnosticsOutput(output.stamp, [
+            DiagnosticStatus(INPUTS_STATUS, level, message, values) if s is inputs else s
+            for s in output.statuses])

@@ -1,0 +1,76 @@
+"""A small drop recording in the recording contract, for the node / replay / play tests.
+
+The motion is the paper's own model, integrated here independently of the package's physics
+(explicit Euler at 1 kHz): a payload falling freely until line stretch, the t^6 inflation of
+Eqs. 17-19, then the post-inflation law of Eq. 20 (C_init, beta). Riser cells at 500 Hz share
+the total load F_r = W cos(theta) - m a equally (in ``force.z``); the airspeed at 50 Hz is the
+exact relative velocity. No noise: the tests here check plumbing, not estimation accuracy.
+"""
+import math
+
+from decel_drag_ros.bag import RecordingWriter
+from decel_drag_ros.cdr import encode_stamped6
+from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
+
+DROP = DropParameters(payload_mass=45.4, canopy_area=9.6, canopy_diameter=3.5,
+                      chute_air_volume=3.0, cd_steady=0.8, air_density=1.1868)
+#: the truth of the synthetic motion
+T0, T_LINE_STRETCH, FILL_TIME, C_INIT, BETA = 100.0, 100.3, 0.5, 2.0, 3.0
+CELLS = ('r0', 'r1', 'r2', 'r3')
+
+
+def motion(duration=4.0, dt=1e-3, v0=45.0, theta0=1.2):
+    """(t, V, theta, riser_load) lists at ``dt`` from T0 (s, m/s, rad, N)."""
+    m, w, rho, s = DROP.payload_mass, DROP.weight, DROP.air_density, DROP.canopy_area
+    b0, b_end = 0.3, C_INIT * s
+    t, v, theta = T0, v0, theta0
+    out = []
+    v_i = None
+    while t < T0 + duration:
+        tau = t - T_LINE_STRETCH
+        if tau < 0:
+            area_c = b0 * 0.2
+        elif tau < FILL_TIME:
+            area_c = b0 + (b_end - b0) * (tau / FILL_TIME) ** 6
+        else:
+            v_i = v_i or v
+            area_c = s * C_INIT * (v / v_i) ** (BETA - 2.0)
+        drag = 0.5 * rho * area_c * v * v
+        added = rho * DROP.chute_air_volume if v_i else 0.0
+        a = (w * math.cos(theta) - drag) / (m + added)
+        load = w * math.cos(theta) - m * a if tau >= 0 else 0.0
+        out.append((t, v, theta, load))
+        v += a * dt
+        theta += -STANDARD_GRAVITY * math.sin(theta) / v * dt
+        t += dt
+    return out
+
+
+def write_recording(path, cells=CELLS, duration=4.0, drop_metadata=True, airspeed_type=None,
+                    riser_type=None, extra_topics=()):
+    """Write the synthetic drop to ``path``; returns {topic: message count}."""
+    samples = motion(duration)
+    airspeed_type = airspeed_type or 'geometry_msgs/msg/TwistStamped'
+    riser_type = riser_type or 'geometry_msgs/msg/WrenchStamped'
+    counts = {}
+    with RecordingWriter(path) as writer:
+        writer.add_channel('/drop/airspeed', airspeed_type)
+        for cell in cells:
+            writer.add_channel(f'/drop/riser_load/{cell}', riser_type)
+        for topic, msgtype in extra_topics:
+            writer.add_channel(topic, msgtype)
+        if drop_metadata:
+            writer.add_metadata('drop', DROP.to_metadata())
+        for i, (t, v, theta, load) in enumerate(samples):
+            ns = int(round(t * 1e9))
+            if i % 2 == 0:
+                for cell in cells:
+                    topic = f'/drop/riser_load/{cell}'
+                    writer.write(topic, ns, encode_stamped6(ns, 'payload',
+                                                            (0.0, 0.0, load / len(cells), 0, 0, 0)))
+                    counts[topic] = counts.get(topic, 0) + 1
+            if i % 20 == 0:
+                velocity = (v * math.sin(theta), 0.0, -v * math.cos(theta), 0.0, 0.0, 0.0)
+                writer.write('/drop/airspeed', ns, encode_stamped6(ns, 'drop_level', velocity))
+                counts['/drop/airspeed'] = counts.get('/drop/airspeed', 0) + 1
+    return counts
