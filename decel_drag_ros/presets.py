@@ -1,0 +1,209 @@
+"""The paper's four test drops and a beta = 2 control, as simulator scenarios; YAML scenarios.
+
+Paper inputs (section "Experimental Conditions", SI from the paper's ft / lb):
+
+=================  ========  ==============================  =========  ==========  ==========
+preset             D         S (reference area)              payload    V_T         Table 3
+=================  ========  ==============================  =========  ==========  ==========
+half_scale_cross   10.7 ft   cross of two 4.2 x 10.7 ft      128 lb     32 ft/s     3.25 1.43 5.29 0.64
+half_scale_c9      15.0 ft   pi D^2 / 4                      100 lb     22 ft/s     3.12 1.33 5.98 2.31
+full_scale_cross   24.0 ft   cross of two 9.2 x 24.0 ft      100 lb     17.8 ft/s   1.06 1.63 2.12 1.24
+full_scale_navy    28.0 ft   pi D^2 / 4                      120 lb     16.6 ft/s   ~1.00 1.41 2.13 3.17
+=================  ========  ==============================  =========  ==========  ==========
+
+The paper gives the cross chutes' terminal speeds and payloads as "17.8 and 32 ft/s ... 100 and
+128 lb" without saying which is which: the full-scale cross (33.2 m^2) carrying 128 lb at 32 ft/s
+would need C_D^steady = 0.37, the half-scale (6.7 m^2) carrying 100 lb at 17.8 ft/s would need
+3.6; the physical assignment is full-scale 100 lb at 17.8 ft/s (C_D 0.77), half-scale 128 lb at
+32 ft/s (C_D 1.46). C_D^steady = 2 m g / (rho S V_T^2) for each, so V_T is the paper's. The Navy
+row gives two values of V_i/V_f and beta; the presets reproduce the second (1.41, 2.13).
+
+Calibration: C_init is Table 3's ratio times C_D^steady; the fill time is set so the simulated
+V_i / V_T matches Table 3 and v_chute so delta(t_i) does (:func:`calibrate`), where physical:
+v_chute is bounded by the inflated canopy's enclosed volume, taken as a hemisphere of
+0.67 D (:func:`enclosed_volume`). Two rows are out of reach (see ``docs/recordings.md``).
+"""
+import math
+from dataclasses import replace
+from pathlib import Path
+from typing import Dict
+
+import numpy as np
+import yaml
+
+from . import model
+from .drop import STANDARD_GRAVITY, DropParameters
+from .simulate import KNOT, RHO_SEA_LEVEL, T0_NS, DropScenario, _flutter, _integrate, _truth
+
+FOOT = 0.3048
+POUND = 0.45359237
+#: the paper's drop altitude (1100 ft MSL) and its ISA density
+DROP_ALTITUDE = 335.0
+AIR_DENSITY = float(model.isa_density(DROP_ALTITUDE))
+
+#: scenario fields a YAML file may set besides the drop parameters
+SCENARIO_FIELDS = ('c_init', 'fill_time', 'b0', 'canopy_mass', 'release_kias', 'deployment_time',
+                   'riser_length', 'riser_frequency', 'riser_damping', 'flutter_amplitude')
+
+
+def cross_area(width: float, length: float) -> float:
+    """Cloth area of a cruciform canopy of two ``width`` x ``length`` panels sewn into a cross, m^2."""
+    return 2.0 * width * length - width * width
+
+
+def disk_area(diameter: float) -> float:
+    """Nominal area pi D^2 / 4 of a flat circular canopy, m^2."""
+    return math.pi * diameter * diameter / 4.0
+
+
+def enclosed_volume(diameter: float) -> float:
+    """Rough upper bound of v_chute: a hemisphere of the inflated diameter 0.67 D, m^3."""
+    radius = 0.335 * diameter
+    return 2.0 / 3.0 * math.pi * radius ** 3
+
+
+def cd_for_terminal_speed(mass: float, area: float, v_terminal: float, air_density: float = AIR_DENSITY) -> float:
+    """C_D^steady giving terminal speed ``v_terminal`` (Eq. 4, a = 0): 2 m g / (rho S V_T^2)."""
+    return 2.0 * mass * STANDARD_GRAVITY / (air_density * area * v_terminal ** 2)
+
+
+def _paper_drop(diameter_ft, area, payload_lb, v_terminal_fts, chute_air_volume) -> DropParameters:
+    mass = payload_lb * POUND
+    return DropParameters(payload_mass=mass, canopy_area=area, canopy_diameter=diameter_ft * FOOT,
+                          chute_air_volume=chute_air_volume,
+                          cd_steady=cd_for_terminal_speed(mass, area, v_terminal_fts * FOOT),
+                          air_density=AIR_DENSITY)
+
+
+def _table3(c_ratio, speed_ratio, beta, delta):
+    return {'c_init_ratio': c_ratio, 'speed_ratio': speed_ratio, 'beta': beta, 'delta_i': delta}
+
+
+def _presets():
+    specs = [
+        # name, D ft, S m^2, payload lb, V_T ft/s, v_chute m^3, C_init/C_D, fill s, b0, canopy kg,
+        # KIAS, deployment s, riser m, Table 3 row
+        ('half_scale_cross', 10.7, cross_area(4.2 * FOOT, 10.7 * FOOT), 128, 32.0, 2.73, 3.25,
+         0.5, 0.25, 0.8, 105.0, 0.35, 4.7, _table3(3.25, 1.43, 5.29, 0.64)),
+        ('half_scale_c9', 15.0, disk_area(15.0 * FOOT), 100, 22.0, 4.8, 3.12,
+         0.6, 0.4, 1.0, 100.0, 0.40, 4.9, _table3(3.12, 1.33, 5.98, 2.31)),
+        ('full_scale_cross', 24.0, cross_area(9.2 * FOOT, 24.0 * FOOT), 100, 17.8, 14.3, 1.06,
+         1.0, 0.8, 2.5, 95.0, 0.50, 7.0, _table3(1.06, 1.63, 2.12, 1.24)),
+        ('full_scale_navy', 28.0, disk_area(28.0 * FOOT), 120, 16.6, 0.0, 1.046,
+         1.2, 1.2, 3.5, 100.0, 0.55, 8.2, _table3(1.00, 1.41, 2.13, 3.17)),
+        ('control_beta2', 15.0, disk_area(15.0 * FOOT), 100, 22.0, 4.8, 1.0,
+         0.6, 0.4, 1.0, 110.0, 0.45, 4.9, {}),
+    ]
+    out = {}
+    for (name, d_ft, area, lb, vt, v_chute, ratio, fill, b0, m_c, kias, deploy, riser, row) in specs:
+        drop = _paper_drop(d_ft, area, lb, vt, v_chute)
+        out[name] = DropScenario(name=name, drop=drop, c_init=ratio * drop.cd_steady, fill_time=fill,
+                                 b0=b0, canopy_mass=m_c, release_kias=kias, deployment_time=deploy,
+                                 riser_length=riser, paper=row)
+    return out
+
+
+#: preset name -> DropScenario
+PRESETS = _presets()
+
+
+def load_scenario(spec):
+    """A :class:`~decel_drag_ros.simulate.DropScenario` from a preset name, a YAML file or drop parameters.
+
+    The YAML file is either a ROS 2 params file (``decel_drag: {ros__parameters: {...}}``, as in
+    ``config/``) or a flat mapping, holding the six drop parameters and optionally any of
+    :data:`SCENARIO_FIELDS` and ``name``. Missing scenario fields get defaults: C_init = 2
+    C_D^steady, fill time t_fill = 8 D / V_release (a solid canopy's fill constant), b0 = 3 % of
+    S, canopy mass 3 % of m.
+
+    Raises
+    ------
+    ValueError
+        Unknown preset, unreadable file, a missing or non-physical value (named).
+    """
+    if isinstance(spec, DropParameters):
+        return _with_defaults('custom', spec, {})
+    if isinstance(spec, str) and spec in PRESETS:
+        return PRESETS[spec]
+    path = Path(spec)
+    if not path.is_file():
+        raise ValueError(f'{spec!r} is neither a preset ({", ".join(PRESETS)}) nor a YAML file')
+    try:
+        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f'cannot read {path}: {exc}') from None
+    if isinstance(data, dict) and len(data) == 1:
+        (inner,) = data.values()
+        if isinstance(inner, dict) and isinstance(inner.get('ros__parameters'), dict):
+            data = inner['ros__parameters']
+    if not isinstance(data, dict):
+        raise ValueError(f'{path}: expected a mapping of drop parameters')
+    drop = DropParameters.from_mapping(data)
+    extra = {}
+    for key in SCENARIO_FIELDS:
+        if key in data:
+            try:
+                extra[key] = float(data[key])
+            except (TypeError, ValueError):
+                raise ValueError(f'{path}: {key}={data[key]!r} is not a number') from None
+    return _with_defaults(str(data.get('name', path.stem)), drop, extra)
+
+
+def _with_defaults(name: str, drop: DropParameters, extra: Dict[str, float]):
+    kias = extra.get('release_kias', 100.0)
+    v_release = kias * KNOT * math.sqrt(RHO_SEA_LEVEL / drop.air_density)
+    values = {'c_init': 2.0 * drop.cd_steady, 'fill_time': 8.0 * drop.canopy_diameter / v_release,
+              'b0': 0.03 * drop.canopy_area, 'canopy_mass': 0.03 * drop.payload_mass}
+    values.update(extra)
+    return DropScenario(name=name, drop=drop, **values)
+
+
+def write_params_file(drop: DropParameters, path) -> Path:
+    """Write ``drop`` as a ROS 2 params file for the ``decel_drag`` node (deterministic text)."""
+    lines = ['# decel_drag node parameters (generated by `decel-drag simulate --all-presets`)',
+             'decel_drag:', '  ros__parameters:']
+    lines += [f'    {key}: {value}' for key, value in drop.to_metadata().items()]
+    path = Path(path)
+    path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    return path
+
+
+def calibrate(scenario, speed_ratio: float, delta_i=None, seed: int = 0):
+    """Fill time (and v_chute) reproducing a Table 3 row's V_i/V_T (and delta(t_i)).
+
+    The fill time is found by bisection on the simulated inflation (V_i decreases with it);
+    v_chute then follows in closed form from delta_i = D (1/2 rho S C_init V_i^2 - W cos theta)
+    / ((m + rho v_chute) V_i^2) and is clipped to [0, :func:`enclosed_volume`].
+
+    Returns
+    -------
+    DropScenario
+        ``scenario`` with the calibrated ``fill_time`` (and ``chute_air_volume``).
+    """
+    flutter = _flutter(np.random.default_rng([seed, 0x5eed]), scenario.flutter_amplitude)
+    d = scenario.drop
+    v_t = model.terminal_speed(d.payload_mass, d.air_density, d.canopy_area, d.cd_steady)
+
+    def ratio(fill):
+        s = replace(scenario, fill_time=fill)
+        series = _integrate(s, flutter, until=s.deployment_time + fill + 0.005)
+        return _truth(s, series)['v_i'] / v_t, s, series
+
+    lo, hi = 0.05, 5.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if ratio(mid)[0] > speed_ratio:
+            lo = mid
+        else:
+            hi = mid
+    _, s, series = ratio(0.5 * (lo + hi))
+    if delta_i is not None:
+        truth = _truth(s, series)
+        v_i = truth['v_i']
+        t_f = truth['t_inflation_end'] - T0_NS * 1e-9
+        vz = float(np.interp(t_f, series['t'], series['vz']))
+        drag = 0.5 * d.air_density * d.canopy_area * s.c_init * v_i ** 2
+        mass = d.canopy_diameter * (drag + d.weight * vz / v_i) / (delta_i * v_i ** 2)
+        volume = min(max((mass - d.payload_mass) / d.air_density, 0.0), enclosed_volume(d.canopy_diameter))
+        s = replace(s, drop=replace(d, chute_air_volume=volume))
+    return s

@@ -1,0 +1,524 @@
+"""A sensor-realistic parachute drop simulator and the ``decel-drag simulate`` subcommand.
+
+The simulator is deliberately richer than the predictor's own equations (Eqs. 17-20), so that a
+predictor cannot pass by re-running them:
+
+* two bodies in the vertical plane (x horizontal along the track, z up): the payload and the
+  canopy, each with its own mass, joined by an elastic, damped riser that carries tension only;
+* release horizontally at the aircraft's true airspeed, a deployment phase with the riser slack
+  (near-zero load), then line stretch;
+* inflation with the paper's drag area law S C = b0 + b1 tau^6 over the fill time (Eq. 18) acting
+  on the canopy along its own air velocity;
+* after inflation the paper's law C = C_init (V/V_i)^(beta-2) (Eq. 9, beta from Eq. 10 with
+  V_T from C_D^steady) and the added air mass rho v_chute carried by the canopy (Eq. 20);
+* fabric flutter (a few seeded sinusoids modulating the drag by about 1.5 %);
+* load cells on four risers with unequal, slowly varying shares; sensors with noise, gain and
+  offset bias, quantisation, a first-order lag (airspeed) and stamp jitter.
+
+The dynamics are integrated with semi-implicit Euler at 0.5 ms; the truth values are computed
+from the simulated state, so integration error never appears as a truth error.
+"""
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Dict, List, Optional, Union
+
+import numpy as np
+from scipy.signal import lfilter
+
+from . import model
+from .bag import AIRSPEED_TOPIC, RISER_TOPIC_PREFIX, TWIST_STAMPED, WRENCH_STAMPED, RecordingWriter
+from .cdr import encode_stamped6
+from .drop import STANDARD_GRAVITY, DropParameters
+from .events import AirspeedSample, RiserLoadSample
+
+#: release time of every simulated drop (absolute stamp, s)
+T0_NS = 1_750_000_000 * 1_000_000_000
+#: integration step, s
+DT = 0.0005
+#: load cell and airspeed sample periods (integration steps)
+CELL_PERIOD_STEPS, AIRSPEED_PERIOD_STEPS, TRUTH_PERIOD_STEPS = 4, 40, 20
+#: knots to m/s
+KNOT = 1852.0 / 3600.0
+#: sea-level ISA density (indicated -> true airspeed), kg/m^3
+RHO_SEA_LEVEL = 1.225
+#: frames written in header.frame_id
+LEVEL_FRAME = 'drop_level'
+TRUTH_DRAG_TOPIC, TRUTH_AIRSPEED_TOPIC, TRUTH_RISER_TOPIC = '/truth/drag', '/truth/airspeed', '/truth/riser_load'
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Sensor errors (SI units). Defaults: the paper's instrumentation class.
+
+    Attributes
+    ----------
+    cells : tuple of str
+        Load cell names (topics ``/drop/riser_load/<name>``).
+    cell_shares : tuple of float
+        Mean share of the total riser tension carried by each cell (normalised).
+    share_variation : float
+        Relative amplitude of each share's slow (0.2-0.6 Hz) variation.
+    cell_noise_fraction, cell_noise_floor : float
+        Cell noise standard deviation = fraction x reading + floor (N).
+    cell_gain_sigma, cell_offset_sigma : float
+        Per-cell gain bias (relative) and offset bias (N), drawn once per drop.
+    cell_quantum : float
+        Cell reading resolution, N.
+    cell_jitter : float
+        Cell stamp jitter standard deviation, s.
+    airspeed_lag : float
+        First-order time constant of the airspeed sensor, s.
+    airspeed_noise : float
+        Per-component noise standard deviation, m/s.
+    airspeed_gain, airspeed_offset : float
+        Scale bias (relative) and offset bias (m/s, per component, signs drawn per drop).
+    airspeed_quantum : float
+        Airspeed resolution, m/s.
+    airspeed_jitter : float
+        Airspeed stamp jitter standard deviation, s (clipped at 2.5 sigma).
+    """
+
+    cells: tuple = ('r0', 'r1', 'r2', 'r3')
+    cell_shares: tuple = (0.28, 0.22, 0.26, 0.24)
+    share_variation: float = 0.04
+    cell_noise_fraction: float = 0.006
+    cell_noise_floor: float = 0.3
+    cell_gain_sigma: float = 0.003
+    cell_offset_sigma: float = 0.4
+    cell_quantum: float = 0.05
+    cell_jitter: float = 20e-6
+    airspeed_lag: float = 0.15
+    airspeed_noise: float = 0.15
+    airspeed_gain: float = 0.012
+    airspeed_offset: float = 0.08
+    airspeed_quantum: float = 0.01
+    airspeed_jitter: float = 1e-3
+
+
+@dataclass(frozen=True)
+class DropScenario:
+    """Everything that defines one simulated drop (SI units unless stated).
+
+    Attributes
+    ----------
+    name : str
+        Preset name (the recording's file stem).
+    drop : DropParameters
+        What the predictor is told: total suspended mass m (payload body + canopy), S, D,
+        v_chute, C_D^steady, rho.
+    c_init : float
+        Drag function at the end of inflation, C_init = S C(t_f) / S (Eq. 18 at tau = t_fill).
+    fill_time : float
+        Inflation (fill) time t_fill from line stretch to full inflation, s.
+    b0 : float
+        Drag area at line stretch S(0) C(0), m^2 (Eq. 18); also the payload-and-pack drag area
+        while the riser deploys.
+    canopy_mass : float
+        Canopy (cloth and lines) mass, part of ``drop.payload_mass``, kg.
+    release_kias : float
+        Aircraft indicated airspeed at release, kt (true airspeed = KIAS sqrt(1.225 / rho)).
+    deployment_time : float
+        Release to line stretch, s (riser slack, near-zero load).
+    riser_length : float
+        Unstretched payload-to-canopy distance, m.
+    riser_frequency : float
+        Riser axial natural frequency with the bare canopy mass, Hz (sets the stiffness).
+    riser_damping : float
+        Riser damping ratio with the bare canopy mass.
+    flutter_amplitude : float
+        Relative drag modulation by fabric flutter.
+    sensors : SensorModel
+    paper : dict
+        The Table 3 row this drop reproduces (for docs and tests), or empty.
+    """
+
+    name: str
+    drop: DropParameters
+    c_init: float
+    fill_time: float
+    b0: float
+    canopy_mass: float
+    release_kias: float = 100.0
+    deployment_time: float = 0.45
+    riser_length: float = 6.0
+    riser_frequency: float = 12.0
+    riser_damping: float = 0.5
+    flutter_amplitude: float = 0.015
+    sensors: SensorModel = field(default_factory=SensorModel)
+    paper: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        for name in ('c_init', 'fill_time', 'b0', 'canopy_mass', 'release_kias', 'deployment_time',
+                     'riser_length', 'riser_frequency', 'riser_damping'):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise ValueError(f'{name}={value!r} must be a positive number')
+        if self.canopy_mass >= 0.5 * self.drop.payload_mass:
+            raise ValueError(f'canopy_mass={self.canopy_mass!r} must be below half of '
+                             f'payload_mass={self.drop.payload_mass!r} (it is part of it)')
+        if self.b0 >= self.c_init * self.drop.canopy_area:
+            raise ValueError(f'b0={self.b0!r} m^2 must be below the final drag area '
+                             f'c_init*canopy_area={self.c_init * self.drop.canopy_area!r} m^2')
+        if not 0 <= self.flutter_amplitude < 0.2:
+            raise ValueError(f'flutter_amplitude={self.flutter_amplitude!r} must be in [0, 0.2)')
+
+    @property
+    def release_speed(self) -> float:
+        """True airspeed at release, m/s."""
+        return self.release_kias * KNOT * math.sqrt(RHO_SEA_LEVEL / self.drop.air_density)
+
+    @property
+    def b1(self) -> float:
+        """Eq. 18 coefficient b1 = (S C(t_f) - b0) / t_fill^6, m^2/s^6."""
+        return (self.c_init * self.drop.canopy_area - self.b0) / self.fill_time ** 6
+
+
+@dataclass
+class SimulatedDrop:
+    """One simulated drop: the recording's content, its truth and the true time series.
+
+    Attributes
+    ----------
+    scenario : DropScenario
+    drop : DropParameters
+    seed : int
+    truth : dict
+        The recording's ``truth`` metadata as floats (see :func:`simulate_drop`).
+    series : dict of numpy.ndarray
+        True state at every integration step: ``t`` (absolute s), ``vx``, ``vz`` (payload air
+        velocity, m/s), ``tension`` (total riser tension, N), ``drag_x``, ``drag_z`` (canopy
+        drag, N), ``altitude`` (payload, m MSL).
+    """
+
+    scenario: DropScenario
+    seed: int
+    truth: Dict[str, float]
+    series: Dict[str, np.ndarray]
+    messages: list  # (log_time_ns, topic, values6, frame_id), log-time order
+
+    @property
+    def drop(self) -> DropParameters:
+        """The drop parameters the recording announces (``drop`` metadata)."""
+        return self.scenario.drop
+
+    def events(self) -> List[Union[AirspeedSample, RiserLoadSample]]:
+        """The contract topics' samples, in the recording's order, exactly as it holds them."""
+        out = []
+        for stamp_ns, topic, values, frame_id in self.messages:
+            stamp = stamp_ns // 1_000_000_000 + (stamp_ns % 1_000_000_000) * 1e-9
+            if topic == AIRSPEED_TOPIC:
+                out.append(AirspeedSample(topic, stamp, values[0], values[1], values[2], frame_id))
+            elif topic.startswith(RISER_TOPIC_PREFIX):
+                out.append(RiserLoadSample(topic, stamp, topic[len(RISER_TOPIC_PREFIX):],
+                                           math.hypot(values[0], values[1], values[2])))
+        return out
+
+    def write(self, path, compression: str = 'zstd') -> Path:
+        """Write the recording (the contract; deterministic bytes) and return its path."""
+        sensors = self.scenario.sensors
+        with RecordingWriter(path, compression=compression) as writer:
+            writer.add_channel(AIRSPEED_TOPIC, TWIST_STAMPED)
+            for cell in sensors.cells:
+                writer.add_channel(RISER_TOPIC_PREFIX + cell, WRENCH_STAMPED)
+            writer.add_channel(TRUTH_DRAG_TOPIC, WRENCH_STAMPED)
+            writer.add_channel(TRUTH_RISER_TOPIC, WRENCH_STAMPED)
+            writer.add_channel(TRUTH_AIRSPEED_TOPIC, TWIST_STAMPED)
+            writer.add_metadata('drop', self.drop.to_metadata())
+            writer.add_metadata('truth', {k: repr(float(v)) for k, v in self.truth.items()})
+            writer.add_metadata('simulation', self.settings())
+            for stamp_ns, topic, values, frame_id in self.messages:
+                writer.write(topic, stamp_ns, encode_stamped6(stamp_ns, frame_id, values))
+        return Path(path)
+
+    def settings(self) -> Dict[str, str]:
+        """The ``simulation`` metadata: scenario name, seed and the simulator's own inputs."""
+        s = self.scenario
+        values = {'scenario': s.name, 'seed': str(self.seed), 'simulator': 'decel_drag_ros.simulate'}
+        for name in ('c_init', 'fill_time', 'b0', 'canopy_mass', 'release_kias', 'deployment_time',
+                     'riser_length', 'riser_frequency', 'riser_damping', 'flutter_amplitude'):
+            values[name] = repr(float(getattr(s, name)))
+        values['b1'] = repr(s.b1)
+        return values
+
+
+def _flutter(rng, amplitude: float):
+    """Seeded fabric flutter: relative drag modulation eps(t) from four sinusoids (2-14 Hz)."""
+    freqs = rng.uniform((2.0, 4.5, 7.0, 10.0), (4.0, 6.5, 9.5, 14.0))
+    phases = rng.uniform(0.0, 2.0 * math.pi, 4)
+    weights = np.array([0.5, 0.3, 0.15, 0.05]) * amplitude
+    return tuple(zip((2.0 * math.pi * freqs).tolist(), phases.tolist(), weights.tolist()))
+
+
+def _integrate(s: DropScenario, flutter, until: Optional[float] = None) -> Dict[str, np.ndarray]:
+    """Integrate the two-body drop (time from release, s) until 2 s after the payload is within
+    0.5 % of V_T, or until ``until``; returns the true series."""
+    d = s.drop
+    g, rho = STANDARD_GRAVITY, d.air_density
+    m_total, m_c = d.payload_mass, s.canopy_mass
+    m_p = m_total - m_c
+    mu = m_p * m_c / m_total
+    k = mu * (2.0 * math.pi * s.riser_frequency) ** 2
+    c = 2.0 * s.riser_damping * math.sqrt(k * mu)
+    length = s.riser_length
+    b0, b1 = s.b0, s.b1
+    n_ls = int(round(s.deployment_time / DT))
+    t_ls, t_fill = n_ls * DT, s.fill_time
+    t_f = t_ls + t_fill
+    area, cd = d.canopy_area, d.cd_steady
+    v_t = model.terminal_speed(m_total, rho, area, cd)
+    added = rho * d.chute_air_volume
+    half_rho = 0.5 * rho
+
+    # payload state (x, z, ux, uz); the canopy is packed with the payload until line stretch
+    xp, zp, uxp, uzp = 0.0, 335.0, s.release_speed, 0.0
+    xc = zc = uxc = uzc = 0.0
+    ts, vxs, vzs, tens, dxs, dzs, alts = [], [], [], [], [], [], []
+    n_max = int(60.0 / DT)
+    v_ic = beta_exp = None
+    settled_at = None
+    dt = DT
+    for n in range(n_max):
+        t = n * dt
+        if n < n_ls:   # deployment: payload and pack fall together, drag area b0, riser slack
+            v = math.hypot(uxp, uzp)
+            q = half_rho * b0 * v / m_total
+            uxp += -q * uxp * dt
+            uzp += (-q * uzp - g) * dt
+            xp += uxp * dt
+            zp += uzp * dt
+            tension = drag_x = drag_z = 0.0
+            if n + 1 == n_ls:   # line stretch: canopy one riser length behind, same velocity
+                v = math.hypot(uxp, uzp)
+                xc, zc = xp - length * uxp / v, zp - length * uzp / v
+                uxc, uzc = uxp, uzp
+        else:
+            rx, rz = xc - xp, zc - zp
+            ell = math.hypot(rx, rz)
+            ex, ez = rx / ell, rz / ell
+            stretch = ell - length
+            tension = 0.0
+            if stretch > 0.0:
+                tension = k * stretch + c * ((uxc - uxp) * ex + (uzc - uzp) * ez)
+                if tension < 0.0:
+                    tension = 0.0
+            vc = math.hypot(uxc, uzc)
+            tau = t - t_ls
+            eps = 0.0
+            for w, phase, amp in flutter:
+                eps += amp * math.sin(w * t + phase)
+            if t < t_f:
+                drag_area = b0 + b1 * tau ** 6
+                eps *= tau / t_fill
+                m_canopy = m_c
+            else:
+                if v_ic is None:
+                    v_ic = vc
+                    if v_ic <= v_t:
+                        raise ValueError(f'the canopy reached terminal speed ({v_t:.2f} m/s) during '
+                                         f'inflation; shorten fill_time={t_fill!r} s')
+                    beta_exp = model.beta_exponent(s.c_init, cd, v_ic, v_t)
+                drag_area = area * s.c_init * (vc / v_ic) ** (beta_exp - 2.0)
+                m_canopy = m_c + added
+            q = half_rho * drag_area * vc * (1.0 + eps)
+            drag_x, drag_z = -q * uxc, -q * uzc
+            uxp += (tension * ex / m_p) * dt
+            uzp += (tension * ez / m_p - g) * dt
+            uxc += ((drag_x - tension * ex) / m_canopy) * dt
+            uzc += ((drag_z - tension * ez - m_c * g) / m_canopy) * dt
+            xp += uxp * dt
+            zp += uzp * dt
+            xc += uxc * dt
+            zc += uzc * dt
+        ts.append(t)
+        vxs.append(uxp)
+        vzs.append(uzp)
+        tens.append(tension)
+        dxs.append(drag_x)
+        dzs.append(drag_z)
+        alts.append(zp)
+        if until is not None and t >= until:
+            break
+        if v_ic is not None:
+            if settled_at is None and abs(math.hypot(uxp, uzp) - v_t) < 0.005 * v_t:
+                settled_at = t
+            if settled_at is not None and t > settled_at + 2.0:
+                break
+    else:
+        raise ValueError(f'{s.name}: no steady descent within 60 s')
+    return {'t': np.array(ts), 'vx': np.array(vxs), 'vz': np.array(vzs), 'tension': np.array(tens),
+            'drag_x': np.array(dxs), 'drag_z': np.array(dzs), 'altitude': np.array(alts)}
+
+
+def _truth(s: DropScenario, series) -> Dict[str, float]:
+    """The truth record from the simulated series (definitions in :func:`simulate_drop`)."""
+    d = s.drop
+    t0 = T0_NS * 1e-9
+    t_ls = round(s.deployment_time / DT) * DT
+    t_f = t_ls + s.fill_time
+    vx = float(np.interp(t_f, series['t'], series['vx']))
+    vz = float(np.interp(t_f, series['t'], series['vz']))
+    v_i = math.hypot(vx, vz)
+    v_t = model.terminal_speed(d.payload_mass, d.air_density, d.canopy_area, d.cd_steady)
+    cos_theta = -vz / v_i
+    drag_i = 0.5 * d.air_density * d.canopy_area * s.c_init * v_i ** 2
+    a_i = (d.weight * cos_theta - drag_i) / (d.payload_mass + d.air_density * d.chute_air_volume)
+    return {
+        'c_init': s.c_init,
+        'beta': model.beta_exponent(s.c_init, d.cd_steady, v_i, v_t),
+        'v_i': v_i,
+        'v_terminal': v_t,
+        'cd_steady': d.cd_steady,
+        'delta_i': model.acceleration_modulus(d.canopy_diameter, a_i, v_i),
+        't_line_stretch': t0 + t_ls,
+        't_inflation_end': t0 + t_f,
+        'peak_riser_load': float(series['tension'].max()),
+    }
+
+
+def _quantise(x, quantum):
+    return np.round(x / quantum) * quantum
+
+
+def _sensors(s: DropScenario, series, rng) -> list:
+    """Sample the sensors and truth topics: (stamp_ns, topic, values6, frame_id), stamp order."""
+    sen = s.sensors
+    t, tension = series['t'], series['tension']
+    n = len(t)
+    out = []
+    shares = np.array(sen.cell_shares, float)
+    shares = shares / shares.sum()
+    share_freq = rng.uniform(0.2, 0.6, len(shares))
+    share_phase = rng.uniform(0.0, 2.0 * math.pi, len(shares))
+    share_t = shares[:, None] * (1.0 + sen.share_variation
+                                 * np.sin(2.0 * math.pi * share_freq[:, None] * t + share_phase[:, None]))
+    share_t /= share_t.sum(axis=0)
+    gains = 1.0 + rng.normal(0.0, sen.cell_gain_sigma, len(shares))
+    offsets = rng.normal(0.0, sen.cell_offset_sigma, len(shares))
+    for j, cell in enumerate(sen.cells):
+        idx = np.arange(j % CELL_PERIOD_STEPS, n, CELL_PERIOD_STEPS)
+        true = share_t[j, idx] * tension[idx]
+        sigma = sen.cell_noise_fraction * true + sen.cell_noise_floor
+        reading = _quantise(gains[j] * true + offsets[j] + sigma * rng.standard_normal(len(idx)), sen.cell_quantum)
+        jitter = np.clip(rng.normal(0.0, sen.cell_jitter, len(idx)), -2.5 * sen.cell_jitter, 2.5 * sen.cell_jitter)
+        stamps = T0_NS + np.round((t[idx] + jitter) * 1e9).astype(np.int64)
+        topic, frame = RISER_TOPIC_PREFIX + cell, f'riser_{cell}'
+        out.extend((int(st), topic, (0.0, 0.0, float(r), 0.0, 0.0, 0.0), frame)
+                   for st, r in zip(stamps.tolist(), reading.tolist()))
+    # airspeed: first-order lag (exact discretisation), scale and offset bias, noise, quantum
+    alpha = 1.0 - math.exp(-DT / sen.airspeed_lag)
+    lagged = [lfilter([alpha], [1.0, alpha - 1.0], series[key], zi=[(1.0 - alpha) * series[key][0]])[0]
+              for key in ('vx', 'vz')]
+    idx = np.arange(0, n, AIRSPEED_PERIOD_STEPS)
+    signs = rng.choice((-1.0, 1.0), 2)
+    gain = 1.0 + sen.airspeed_gain
+    meas = [_quantise(gain * lagged[i][idx] + signs[i] * sen.airspeed_offset
+                      + sen.airspeed_noise * rng.standard_normal(len(idx)), sen.airspeed_quantum)
+            for i in range(2)]
+    jitter = np.clip(rng.normal(0.0, sen.airspeed_jitter, len(idx)), -2.5 * sen.airspeed_jitter,
+                     2.5 * sen.airspeed_jitter)
+    stamps = T0_NS + np.round((t[idx] + jitter) * 1e9).astype(np.int64)
+    out.extend((int(st), AIRSPEED_TOPIC, (float(x), 0.0, float(z), 0.0, 0.0, 0.0), LEVEL_FRAME)
+               for st, x, z in zip(stamps.tolist(), meas[0].tolist(), meas[1].tolist()))
+    # truth topics, exact stamps
+    idx = np.arange(0, n, TRUTH_PERIOD_STEPS)
+    stamps = (T0_NS + np.round(t[idx] * 1e9).astype(np.int64)).tolist()
+    cols = {key: series[key][idx].tolist() for key in ('drag_x', 'drag_z', 'tension', 'vx', 'vz')}
+    for i, st in enumerate(stamps):
+        out.append((st, TRUTH_DRAG_TOPIC, (cols['drag_x'][i], 0.0, cols['drag_z'][i], 0.0, 0.0, 0.0), LEVEL_FRAME))
+        out.append((st, TRUTH_RISER_TOPIC, (0.0, 0.0, cols['tension'][i], 0.0, 0.0, 0.0), LEVEL_FRAME))
+        out.append((st, TRUTH_AIRSPEED_TOPIC, (cols['vx'][i], 0.0, cols['vz'][i], 0.0, 0.0, 0.0), LEVEL_FRAME))
+    out.sort(key=lambda m: (m[0], m[1]))
+    return out
+
+
+def simulate_drop(scenario, seed: int = 0) -> SimulatedDrop:
+    """Simulate one drop.
+
+    Parameters
+    ----------
+    scenario : str, Path, DropScenario or DropParameters
+        A preset name (:data:`decel_drag_ros.presets.PRESETS`), a YAML file (see
+        :func:`decel_drag_ros.presets.load_scenario`), a scenario, or bare drop parameters (then
+        the simulator's defaults fill in the rest).
+    seed : int
+        Seeds flutter, load shares and every sensor error; same seed, same recording.
+
+    Returns
+    -------
+    SimulatedDrop
+        With ``truth`` defined as (absolute stamps in s, SI units):
+
+        * ``c_init`` = S C(t_f) / S, the drag area at the end of inflation over S (Eq. 18);
+        * ``v_i`` = true payload airspeed at t_f;
+        * ``v_terminal`` = :func:`model.terminal_speed` (m, rho, S, C_D^steady), m total mass;
+        * ``beta`` by Eq. 10 from these c_init, cd_steady, v_i, v_terminal;
+        * ``delta_i`` = D |a(t_f)| / V_i^2 (Eq. 6) with a the tangential deceleration just after
+          inflation by Eq. 20: (m + rho v_chute) a = W cos(theta) - 1/2 rho S C_init V_i^2, theta
+          the payload's flight-path angle from the vertical at t_f;
+        * ``t_line_stretch`` (riser taut, inflation starts), ``t_inflation_end`` = t_line_stretch
+          + fill time;
+        * ``peak_riser_load``: maximum true total riser tension, N.
+    """
+    from .presets import load_scenario
+    if isinstance(scenario, DropParameters):
+        scenario = load_scenario(scenario)
+    elif not isinstance(scenario, DropScenario):
+        scenario = load_scenario(scenario)
+    seed = int(seed)
+    rng = np.random.default_rng([seed, 0x5eed])
+    flutter = _flutter(rng, scenario.flutter_amplitude)
+    series = _integrate(scenario, flutter)
+    truth = _truth(scenario, series)
+    messages = _sensors(scenario, series, rng)
+    series['t'] = series['t'] + T0_NS * 1e-9
+    return SimulatedDrop(scenario, seed, truth, series, messages)
+
+
+# ----------------------------------------------------------------------------- CLI
+
+def add_arguments(parser) -> None:
+    """``decel-drag simulate`` arguments."""
+    parser.add_argument('scenario', nargs='?', help='preset name or YAML file of drop parameters')
+    parser.add_argument('-o', '--output', help='output recording (.mcap)')
+    parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    parser.add_argument('--all-presets', action='store_true',
+                        help='write every preset to --bags-dir and its parameters to --config-dir')
+    parser.add_argument('--bags-dir', default='bags', help='directory for --all-presets recordings')
+    parser.add_argument('--config-dir', default='config', help='directory for --all-presets params files')
+    parser.add_argument('--list', action='store_true', help='list the presets and exit')
+
+
+def _summary(sim: SimulatedDrop, path) -> str:
+    t = sim.truth
+    return (f'{path}: c_init={t["c_init"]:.4g} beta={t["beta"]:.4g} v_i={t["v_i"]:.4g} m/s '
+            f'v_terminal={t["v_terminal"]:.4g} m/s delta_i={t["delta_i"]:.3g} '
+            f'peak_riser_load={t["peak_riser_load"]:.4g} N, {len(sim.messages)} messages')
+
+
+def run(args) -> int:
+    """Run ``decel-drag simulate``."""
+    from .cli import CliError
+    from .presets import PRESETS, write_params_file
+    if args.list:
+        for name, preset in PRESETS.items():
+            print(f'{name}: {preset.drop}')
+        return 0
+    try:
+        if args.all_presets:
+            bags, config = Path(args.bags_dir), Path(args.config_dir)
+            bags.mkdir(parents=True, exist_ok=True)
+            config.mkdir(parents=True, exist_ok=True)
+            for name in PRESETS:
+                sim = simulate_drop(name, seed=args.seed)
+                path = sim.write(bags / f'{name}.mcap')
+                write_params_file(sim.drop, config / f'{name}.yaml')
+                print(_summary(sim, path))
+            return 0
+        if not args.scenario or not args.output:
+            raise CliError('give a preset or YAML file and -o FILE.mcap (or --all-presets)')
+        sim = simulate_drop(args.scenario, seed=args.seed)
+        print(_summary(sim, sim.write(args.output)))
+    except (ValueError, OSError) as exc:
+        raise CliError(str(exc)) from None
+    return 0
