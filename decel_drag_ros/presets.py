@@ -84,15 +84,15 @@ def _presets():
         # name, D ft, S m^2, payload lb, V_T ft/s, v_chute m^3, C_init/C_D, fill s, b0, canopy kg,
         # KIAS, deployment s, riser m, Table 3 row
         ('half_scale_cross', 10.7, cross_area(4.2 * FOOT, 10.7 * FOOT), 128, 32.0, 2.73, 3.25,
-         0.5, 0.25, 0.8, 105.0, 0.35, 4.7, _table3(3.25, 1.43, 5.29, 0.64)),
-        ('half_scale_c9', 15.0, disk_area(15.0 * FOOT), 100, 22.0, 4.8, 3.12,
-         0.6, 0.4, 1.0, 100.0, 0.40, 4.9, _table3(3.12, 1.33, 5.98, 2.31)),
-        ('full_scale_cross', 24.0, cross_area(9.2 * FOOT, 24.0 * FOOT), 100, 17.8, 14.3, 1.06,
-         1.0, 0.8, 2.5, 95.0, 0.50, 7.0, _table3(1.06, 1.63, 2.12, 1.24)),
+         1.08356, 0.25, 0.8, 105.0, 0.35, 4.7, _table3(3.25, 1.43, 5.29, 0.64)),
+        ('half_scale_c9', 15.0, disk_area(15.0 * FOOT), 100, 22.0, 7.53, 3.12,
+         0.836356, 0.4, 1.0, 100.0, 0.40, 4.9, _table3(3.12, 1.33, 5.98, 2.31)),
+        ('full_scale_cross', 24.0, cross_area(9.2 * FOOT, 24.0 * FOOT), 100, 17.8, 14.6, 1.06,
+         2.29792, 0.8, 2.5, 95.0, 0.50, 7.0, _table3(1.06, 1.63, 2.12, 1.24)),
         ('full_scale_navy', 28.0, disk_area(28.0 * FOOT), 120, 16.6, 0.0, 1.046,
-         1.2, 1.2, 3.5, 100.0, 0.55, 8.2, _table3(1.00, 1.41, 2.13, 3.17)),
+         3.85212, 1.2, 3.5, 100.0, 0.55, 8.2, _table3(1.00, 1.41, 2.13, 3.17)),
         ('control_beta2', 15.0, disk_area(15.0 * FOOT), 100, 22.0, 4.8, 1.0,
-         0.6, 0.4, 1.0, 110.0, 0.45, 4.9, {}),
+         3.24922, 0.4, 1.0, 110.0, 0.45, 4.9, {}),
     ]
     out = {}
     for (name, d_ft, area, lb, vt, v_chute, ratio, fill, b0, m_c, kias, deploy, riser, row) in specs:
@@ -186,8 +186,11 @@ def calibrate(scenario, speed_ratio: float, delta_i=None, seed: int = 0):
 
     def ratio(fill):
         s = replace(scenario, fill_time=fill)
-        series = _integrate(s, flutter, until=s.deployment_time + fill + 0.005)
-        return _truth(s, series)['v_i'] / v_t, s, series
+        try:
+            series = _integrate(s, flutter, until=s.deployment_time + fill + 0.005)
+            return _truth(s, series)['v_i'] / v_t, s, series
+        except ValueError:  # terminal speed reached during inflation: fill time too long
+            return 0.0, s, None
 
     lo, hi = 0.05, 5.0
     for _ in range(40):
