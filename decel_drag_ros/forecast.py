@@ -11,9 +11,8 @@ and predicted total riser load F_r = W cos(theta) - m dV/dt (m = payload_mass, t
 
 :func:`forecast` is the fast integrator the node calls many times a second: an adaptive
 Dormand-Prince 5(4) in scalar Python (numpy per step is slower than float arithmetic at this
-size) with its 4th-order continuous extension evaluated
-on the ``output_dt`` grid. :func:`forecast_reference` solves the
-same problem with scipy's ``solve_ivp`` (rtol 1e-9) and exists for tests and benchmarks.
+size) with its 4th-order continuous extension evaluated on the ``output_dt`` grid.
+:func:`forecast_reference` solves the same problem with scipy's ``solve_ivp`` (rtol 1e-9) and exists for tests and benchmarks.
 
 Both stop at the first output point where the motion has settled: |V - V_eq| <= stop_fraction
 V_eq and |dV/dt| <= stop_fraction g, with V_eq = (W / k)^(1/beta) the speed where the model drag
@@ -103,7 +102,7 @@ class _Problem:
     """Validated constants of one forecast: F_D = k V^beta, effective mass, weight."""
 
     __slots__ = ('k', 'beta', 'weight', 'mass', 'inv_total_mass', 'gravity', 'v_eq',
-                 'stop_fraction', 'output_dt', 'horizon', 't0', 'v0', 'theta0')
+                 'stop_fraction', 'stops', 'output_dt', 'horizon', 't0', 'v0', 'theta0')
 
     def __init__(self, drop, c_init, v_i, beta, t0, v0, theta0, horizon, output_dt,
                  stop_fraction, gravity):
@@ -123,8 +122,9 @@ class _Problem:
             horizon = MAX_HORIZON
         elif not (isinstance(horizon, numbers.Real) and math.isfinite(horizon) and horizon > 0.0):
             raise ValueError(f'horizon={horizon!r} must be a finite number > 0 s (or None)')
-        if not (isinstance(stop_fraction, numbers.Real) and 0.0 < stop_fraction < 1.0):
-            raise ValueError(f'stop_fraction={stop_fraction!r} must be in (0, 1)')
+        if stop_fraction is not None and not (isinstance(stop_fraction, numbers.Real)
+                                              and 0.0 < stop_fraction < 1.0):
+            raise ValueError(f'stop_fraction={stop_fraction!r} must be in (0, 1) (or None)')
         if not (isinstance(gravity, numbers.Real) and math.isfinite(gravity) and gravity >= 0.0):
             raise ValueError(f'gravity={gravity!r} must be a finite number >= 0 m/s^2')
         rho = drop.air_density
@@ -135,7 +135,8 @@ class _Problem:
         self.gravity = float(gravity)
         self.weight = drop.payload_mass * self.gravity
         self.v_eq = (self.weight / self.k) ** (1.0 / self.beta)
-        self.stop_fraction = float(stop_fraction)
+        self.stops = stop_fraction is not None and self.weight > 0.0
+        self.stop_fraction = float(stop_fraction) if self.stops else 0.0
         self.output_dt = float(output_dt)
         self.horizon = float(horizon)
         self.t0 = float(t0)
@@ -161,7 +162,7 @@ class _Problem:
         w_cos = self.weight * np.cos(theta)
         accel = (w_cos - drag) * self.inv_total_mass
         riser = w_cos - self.mass * accel
-        settled = self.settled(speed, accel) if self.weight > 0.0 else np.zeros(len(rel), bool)
+        settled = self.settled(speed, accel) if self.stops else np.zeros(len(rel), bool)
         reached = bool(settled.any())
         n = int(np.argmax(settled)) + 1 if reached else len(rel)
         return Forecast(t=self.t0 + rel[:n], speed=speed[:n], riser_load=riser[:n], drag=drag[:n],
@@ -205,8 +206,8 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
         Maximum forecast length, s (default :data:`MAX_HORIZON`).
     output_dt : float, optional
         Output grid spacing, s.
-    stop_fraction : float, optional
-        Settling tolerance (see the module docstring).
+    stop_fraction : float or None, optional
+        Settling tolerance (see the module docstring); None integrates to the horizon.
     gravity : float, optional
         g, m/s^2 (0 gives the force-free Eq. 14 motion when theta0 = 0).
 
@@ -242,8 +243,8 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
     dt = min(0.05 / rate, p.output_dt, end)
     t = 0.0
     steps = 0
-    settling = w > 0.0 and not p.settled(v, f1[0])
-    if not settling and w > 0.0:
+    settling = p.stops and not p.settled(v, f1[0])
+    if p.stops and not settling:
         end = 0.0
     while t < end and steps < MAX_STEPS:
         steps += 1
@@ -342,8 +343,8 @@ def forecast_reference(drop: DropParameters, c_init: float, v_i: float, beta: fl
     settle_event.terminal = True
     settle_event.direction = -1
     atol = [rtol * max(p.v_eq, p.v0), 1e-12, 1e-9, 1e-9]
-    events = settle_event if p.weight > 0.0 and settle_event(0.0, [p.v0, p.theta0]) > 0 else None
-    end = p.horizon if events is not None or p.weight == 0.0 else 0.0
+    events = settle_event if p.stops else None
+    end = 0.0 if p.stops and settle_event(0.0, [p.v0, p.theta0]) <= 0 else p.horizon
     rel = p.grid()
     pieces = []
     if end > 0.0:
