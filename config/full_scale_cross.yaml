@@ -4,6 +4,6 @@ decel_drag:
     payload_mass: 45.359237
     canopy_area: 33.1626691584
     canopy_diameter: 7.315200000000001
-    chute_air_volume: 14.6
+    chute_air_volume: 21.8
     cd_steady: 0.7683879382207078
     air_density: 1.1860867782044358

@@ -33,12 +33,11 @@ import yaml
 
 from . import model
 from .drop import STANDARD_GRAVITY, DropParameters
-from .simulate import KNOT, RHO_SEA_LEVEL, T0_NS, DropScenario, _flutter, _integrate, _truth
+from .simulate import DROP_ALTITUDE, KNOT, RHO_SEA_LEVEL, T0_NS, DropScenario, _flutter, _integrate, _truth
 
 FOOT = 0.3048
 POUND = 0.45359237
-#: the paper's drop altitude (1100 ft MSL) and its ISA density
-DROP_ALTITUDE = 335.0
+#: ISA density at the paper's drop altitude (1100 ft MSL)
 AIR_DENSITY = float(model.isa_density(DROP_ALTITUDE))
 
 #: scenario fields a YAML file may set besides the drop parameters
@@ -84,15 +83,15 @@ def _presets():
         # name, D ft, S m^2, payload lb, V_T ft/s, v_chute m^3, C_init/C_D, fill s, b0, canopy kg,
         # KIAS, deployment s, riser m, Table 3 row
         ('half_scale_cross', 10.7, cross_area(4.2 * FOOT, 10.7 * FOOT), 128, 32.0, 2.73, 3.25,
-         1.08356, 0.25, 0.8, 105.0, 0.35, 4.7, _table3(3.25, 1.43, 5.29, 0.64)),
+         1.06272, 0.25, 0.8, 105.0, 0.35, 4.7, _table3(3.25, 1.43, 5.29, 0.64)),
         ('half_scale_c9', 15.0, disk_area(15.0 * FOOT), 100, 22.0, 7.53, 3.12,
-         0.836356, 0.4, 1.0, 100.0, 0.40, 4.9, _table3(3.12, 1.33, 5.98, 2.31)),
-        ('full_scale_cross', 24.0, cross_area(9.2 * FOOT, 24.0 * FOOT), 100, 17.8, 14.6, 1.06,
-         2.29792, 0.8, 2.5, 95.0, 0.50, 7.0, _table3(1.06, 1.63, 2.12, 1.24)),
+         0.890697, 0.4, 1.0, 100.0, 0.40, 4.9, _table3(3.12, 1.33, 5.98, 2.31)),
+        ('full_scale_cross', 24.0, cross_area(9.2 * FOOT, 24.0 * FOOT), 100, 17.8, 21.8, 1.06,
+         1.80410, 0.8, 2.5, 95.0, 0.50, 7.0, _table3(1.06, 1.63, 2.12, 1.24)),
         ('full_scale_navy', 28.0, disk_area(28.0 * FOOT), 120, 16.6, 0.0, 1.046,
-         3.85212, 1.2, 3.5, 100.0, 0.55, 8.2, _table3(1.00, 1.41, 2.13, 3.17)),
+         2.39709, 1.2, 3.5, 100.0, 0.55, 8.2, _table3(1.00, 1.41, 2.13, 3.17)),
         ('control_beta2', 15.0, disk_area(15.0 * FOOT), 100, 22.0, 4.8, 1.0,
-         3.24922, 0.4, 1.0, 110.0, 0.45, 4.9, {}),
+         2.98444, 0.4, 1.0, 110.0, 0.45, 4.9, {}),
     ]
     out = {}
     for (name, d_ft, area, lb, vt, v_chute, ratio, fill, b0, m_c, kias, deploy, riser, row) in specs:

@@ -42,6 +42,8 @@ CELL_PERIOD_STEPS, AIRSPEED_PERIOD_STEPS, TRUTH_PERIOD_STEPS = 4, 40, 20
 KNOT = 1852.0 / 3600.0
 #: sea-level ISA density (indicated -> true airspeed), kg/m^3
 RHO_SEA_LEVEL = 1.225
+#: release altitude (the paper's 1100 ft MSL), m
+DROP_ALTITUDE = 335.0
 #: frames written in header.frame_id
 LEVEL_FRAME = 'drop_level'
 TRUTH_DRAG_TOPIC, TRUTH_AIRSPEED_TOPIC, TRUTH_RISER_TOPIC = '/truth/drag', '/truth/airspeed', '/truth/riser_load'
@@ -142,7 +144,7 @@ class DropScenario:
     release_kias: float = 100.0
     deployment_time: float = 0.45
     riser_length: float = 6.0
-    riser_frequency: float = 12.0
+    riser_frequency: float = 30.0
     riser_damping: float = 0.5
     flutter_amplitude: float = 0.015
     sensors: SensorModel = field(default_factory=SensorModel)
@@ -251,8 +253,24 @@ def _flutter(rng, amplitude: float):
 
 
 def _integrate(s: DropScenario, flutter, until: Optional[float] = None) -> Dict[str, np.ndarray]:
-    """Integrate the two-body drop (time from release, s) until 2 s after the payload is within
-    0.5 % of V_T, or until ``until``; returns the true series."""
+    """Integrate the two-body drop from release (time in s from release).
+
+    Both bodies fly along one flight path of angle theta from the vertical (the canopy trails
+    the payload on the riser, so drag, tension and the along-path weight components act
+    tangentially and only gravity's normal component turns the path, Eq. 19). Along the path:
+
+    * payload: m_p dV_p/dt = m_p g cos(theta) - T;
+    * canopy: (m_c + m_add) dV_c/dt = m_c g cos(theta) + T - D(V_c) (1 + eps(t)), with
+      m_add = rho v_chute after inflation (Eq. 20's added mass), eps the flutter;
+    * riser: T = max(0, k s + c ds/dt), s its stretch (tension only), k and c from the riser's
+      natural frequency and damping ratio with the bare canopy mass;
+    * D = 1/2 rho (b0 + b1 tau^6) V_c^2 during inflation (Eq. 18) and
+      1/2 rho S C_init (V_c/V_ic)^(beta-2) V_c^2 after it (Eq. 9), V_ic the canopy speed at t_f.
+
+    Before line stretch payload and packed canopy fall as one body of drag area b0 with the
+    riser slack. Runs until the payload speed has stayed within 0.5 % of V_T for 1.5 s (or until
+    ``until``); returns the true series.
+    """
     d = s.drop
     g, rho = STANDARD_GRAVITY, d.air_density
     m_total, m_c = d.payload_mass, s.canopy_mass
@@ -260,7 +278,6 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None) -> Dict[
     mu = m_p * m_c / m_total
     k = mu * (2.0 * math.pi * s.riser_frequency) ** 2
     c = 2.0 * s.riser_damping * math.sqrt(k * mu)
-    length = s.riser_length
     b0, b1 = s.b0, s.b1
     n_ls = int(round(s.deployment_time / DT))
     t_ls, t_fill = n_ls * DT, s.fill_time
@@ -270,79 +287,65 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None) -> Dict[
     added = rho * d.chute_air_volume
     half_rho = 0.5 * rho
 
-    # payload state (x, z, ux, uz); the canopy is packed with the payload until line stretch
-    xp, zp, uxp, uzp = 0.0, 335.0, s.release_speed, 0.0
-    xc = zc = uxc = uzc = 0.0
+    x, z, theta = 0.0, DROP_ALTITUDE, 0.5 * math.pi
+    v_p = v_c = s.release_speed
+    stretch = 0.0
     ts, vxs, vzs, tens, dxs, dzs, alts = [], [], [], [], [], [], []
-    n_max = int(60.0 / DT)
-    v_ic = beta_exp = None
-    settled_at = None
+    v_ic = beta_exp = settled_at = None
     dt = DT
-    for n in range(n_max):
+    for n in range(int(60.0 / dt)):
         t = n * dt
-        if n < n_ls:   # deployment: payload and pack fall together, drag area b0, riser slack
-            v = math.hypot(uxp, uzp)
-            q = half_rho * b0 * v / m_total
-            uxp += -q * uxp * dt
-            uzp += (-q * uzp - g) * dt
-            xp += uxp * dt
-            zp += uzp * dt
-            tension = drag_x = drag_z = 0.0
-            if n + 1 == n_ls:   # line stretch: canopy one riser length behind, same velocity
-                v = math.hypot(uxp, uzp)
-                xc, zc = xp - length * uxp / v, zp - length * uzp / v
-                uxc, uzc = uxp, uzp
+        sin_t, cos_t = math.sin(theta), math.cos(theta)
+        if n < n_ls:   # deployment: payload and pack as one body, drag area b0, riser slack
+            drag = half_rho * b0 * v_p * v_p
+            v_p += (g * cos_t - drag / m_total) * dt
+            v_c = v_p
+            tension = drag = 0.0
         else:
-            rx, rz = xc - xp, zc - zp
-            ell = math.hypot(rx, rz)
-            ex, ez = rx / ell, rz / ell
-            stretch = ell - length
-            tension = 0.0
-            if stretch > 0.0:
-                tension = k * stretch + c * ((uxc - uxp) * ex + (uzc - uzp) * ez)
-                if tension < 0.0:
-                    tension = 0.0
-            vc = math.hypot(uxc, uzc)
-            tau = t - t_ls
+            tension = k * stretch + c * (v_p - v_c)
+            if stretch <= 0.0 or tension < 0.0:
+                tension = 0.0
             eps = 0.0
             for w, phase, amp in flutter:
                 eps += amp * math.sin(w * t + phase)
             if t < t_f:
+                tau = t - t_ls
                 drag_area = b0 + b1 * tau ** 6
                 eps *= tau / t_fill
                 m_canopy = m_c
             else:
                 if v_ic is None:
-                    v_ic = vc
+                    v_ic = v_c
                     if v_ic <= v_t:
                         raise ValueError(f'the canopy reached terminal speed ({v_t:.2f} m/s) during '
                                          f'inflation; shorten fill_time={t_fill!r} s')
                     beta_exp = model.beta_exponent(s.c_init, cd, v_ic, v_t)
-                drag_area = area * s.c_init * (vc / v_ic) ** (beta_exp - 2.0)
+                drag_area = area * s.c_init * (v_c / v_ic) ** (beta_exp - 2.0)
                 m_canopy = m_c + added
-            q = half_rho * drag_area * vc * (1.0 + eps)
-            drag_x, drag_z = -q * uxc, -q * uzc
-            uxp += (tension * ex / m_p) * dt
-            uzp += (tension * ez / m_p - g) * dt
-            uxc += ((drag_x - tension * ex) / m_canopy) * dt
-            uzc += ((drag_z - tension * ez - m_c * g) / m_canopy) * dt
-            xp += uxp * dt
-            zp += uzp * dt
-            xc += uxc * dt
-            zc += uzc * dt
+            drag = half_rho * drag_area * v_c * v_c * (1.0 + eps)
+            v_p += (g * cos_t - tension / m_p) * dt
+            v_c += ((m_c * g * cos_t + tension - drag) / m_canopy) * dt
+            stretch += (v_p - v_c) * dt
+        theta -= g * sin_t / v_p * dt
+        x += v_p * sin_t * dt
+        z -= v_p * cos_t * dt
+        vx, vz = v_p * sin_t, -v_p * cos_t
         ts.append(t)
-        vxs.append(uxp)
-        vzs.append(uzp)
+        vxs.append(vx)
+        vzs.append(vz)
         tens.append(tension)
-        dxs.append(drag_x)
-        dzs.append(drag_z)
-        alts.append(zp)
-        if until is not None and t >= until:
-            break
-        if v_ic is not None:
-            if settled_at is None and abs(math.hypot(uxp, uzp) - v_t) < 0.005 * v_t:
+        dxs.append(-drag * sin_t)
+        dzs.append(drag * cos_t)
+        alts.append(z)
+        if until is not None:
+            if t >= until:
+                break
+        elif v_ic is not None:
+            if abs(v_p - v_t) > 0.005 * v_t:
+                settled_at = None
+            elif settled_at is None:
                 settled_at = t
-            if settled_at is not None and t > settled_at + 2.0:
+            elif t > settled_at + 1.5:
                 break
     else:
         raise ValueError(f'{s.name}: no steady descent within 60 s')
