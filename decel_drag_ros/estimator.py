@@ -49,7 +49,9 @@ ESTIMATE_STATUS = 'decel_drag: estimate'
 #: topic name used for faults of the summed riser load (not of one cell)
 RISER_TOTAL = 'riser_load (total)'
 #: airspeed samples this far before line stretch anchor the fused speed during inflation, s
-PRE_LINE_STRETCH_ANCHOR = 0.3
+PRE_LINE_STRETCH_ANCHOR = 0.5
+#: data window of the t_f hinge fit and how far back the hinge is searched, s
+HINGE_WINDOW, HINGE_SEARCH = 0.2, 0.06
 
 
 @dataclass
@@ -103,6 +105,8 @@ class EstimatorConfig:
         Inflation longer than this after line stretch is reported as an error, s.
     anchor_window : float
         Airspeed samples of this long a window anchor the fused speed, s.
+    min_slope_change : float
+        Smallest drop of d ln F_r/dt accepted as the end of inflation, 1/s.
     """
 
     forecast_period: float = 0.05
@@ -128,6 +132,7 @@ class EstimatorConfig:
     min_post_inflation: float = 0.012
     max_inflation_time: float = 5.0
     anchor_window: float = 2.0
+    min_slope_change: float = 0.5
 
     #: name -> (lower bound exclusive, upper bound inclusive)
     RANGES = {
@@ -141,7 +146,7 @@ class EstimatorConfig:
         'max_airspeed': (0.0, 2000.0), 'time_jump_threshold': (0.0, 3600.0),
         'fault_hold': (0.0, 3600.0), 'inflation_check_period': (0.0, 0.05),
         'min_post_inflation': (0.0, 0.05), 'max_inflation_time': (0.0, 60.0),
-        'anchor_window': (0.0, 60.0),
+        'anchor_window': (0.0, 60.0), 'min_slope_change': (0.0, 1000.0),
     }
 
     def __post_init__(self):
@@ -166,46 +171,68 @@ class EstimatorConfig:
                              f'min_airspeed={self.min_airspeed!r}')
 
 
-def locate_inflation_end(tau: np.ndarray, area: np.ndarray, candidates: np.ndarray):
-    """Least-squares hinge fit of the drag area: Eq. 18 before t_f, a straight line after.
+def locate_inflation_end(u: np.ndarray, log_load: np.ndarray, candidates: np.ndarray):
+    """Least-squares hinge fit of the log riser load around the end of inflation.
 
-    Model, for each candidate tau_f: S C(tau) = b0 + b1 min(tau, tau_f)^6 + k max(tau - tau_f, 0),
-    continuous at tau_f; linear in (b0, b1, k).
+    At t_f the drag area stops growing as b0 + b1 tau^6 (Eq. 18) and starts to follow
+    C_init (V/V_i)^(beta-2) S (Eq. 9), and the added air mass rho v_chute joins the canopy
+    (Eq. 20): d ln F_r/dt drops. For each candidate hinge u_c the model
+    ln F = p0 + p1 (u - u_c) + p2 (u - u_c)^2 + d max(u - u_c, 0) (continuous) is fitted by
+    linear least squares; the candidate with the smallest residual wins.
 
     Parameters
     ----------
-    tau : numpy.ndarray
-        Time since line stretch of each sample, s (increasing).
-    area : numpy.ndarray
-        Measured drag area 2 F / (rho V^2), m^2.
+    u : numpy.ndarray
+        Sample times relative to any origin, s (increasing).
+    log_load : numpy.ndarray
+        ln of the total riser load (N).
     candidates : numpy.ndarray
-        Candidate tau_f, s.
+        Candidate hinge times on the same origin, s.
 
     Returns
     -------
     tuple
-        ``(tau_f, b0, b1, k, sse, sse_no_hinge)`` for the best candidate: b0 in m^2, b1 in
-        m^2/s^6, k in m^2/s, sse the residual sum of squares (m^4), sse_no_hinge that of Eq. 18
-        alone over all samples.
+        ``(u_f, d, sse, sse_no_hinge, p0)``: the best hinge, its change of slope d ln F/dt (1/s;
+        negative at the end of inflation), the residual sums of squares with and without the
+        hinge, and the fitted ln F at the hinge.
     """
-    tau6 = tau ** 6
-    x0 = np.column_stack([np.ones_like(tau), tau6])
-    coef0, *_ = np.linalg.lstsq(x0, area, rcond=None)
-    sse0 = float(np.sum((area - x0 @ coef0) ** 2))
-    tf = candidates[:, None]
-    x = np.stack([np.ones((len(candidates), len(tau))), np.minimum(tau, tf) ** 6,
-                  np.maximum(tau - tf, 0.0)], axis=2)          # (C, n, 3)
+    du = u[None, :] - candidates[:, None]                       # (C, n)
+    x = np.stack([np.ones(du.shape), du, du * du, np.maximum(du, 0.0)], axis=2)
     gram = np.einsum('cni,cnj->cij', x, x)
-    rhs = np.einsum('cni,n->ci', x, area)
-    # scale the columns for conditioning of the 3x3 solves
+    rhs = np.einsum('cni,n->ci', x, log_load)
     scale = np.sqrt(np.maximum(np.einsum('cii->ci', gram), 1e-300))
     g = gram / (scale[:, :, None] * scale[:, None, :])
-    coef = np.linalg.solve(g + 1e-12 * np.eye(3), (rhs / scale)[..., None])[..., 0] / scale
-    resid = area[None, :] - np.einsum('cni,ci->cn', x, coef)
+    coef = np.linalg.solve(g + 1e-12 * np.eye(4), (rhs / scale)[..., None])[..., 0] / scale
+    resid = log_load[None, :] - np.einsum('cni,ci->cn', x, coef)
     sse = np.sum(resid ** 2, axis=1)
     j = int(np.argmin(sse))
-    b0, b1, k = (float(c) for c in coef[j])
-    return float(candidates[j]), b0, b1, k, float(sse[j]), sse0
+    x0 = x[0, :, :3]
+    c0, *_ = np.linalg.lstsq(x0, log_load, rcond=None)
+    sse0 = float(np.sum((log_load - x0 @ c0) ** 2))
+    return float(candidates[j]), float(coef[j, 3]), float(sse[j]), sse0, float(coef[j, 0])
+
+
+def fit_inflation_law(tau: np.ndarray, area: np.ndarray, fill_time: float):
+    """Least-squares Eq. 18 on the measured drag area: S C = b0 + b1 tau^6 for 0 <= tau <= t_fill.
+
+    Parameters
+    ----------
+    tau : numpy.ndarray
+        Time since line stretch, s.
+    area : numpy.ndarray
+        Measured drag area 2 F_r / (rho V^2), m^2.
+    fill_time : float
+        t_fill = t_f - t_line_stretch, s.
+
+    Returns
+    -------
+    tuple
+        ``(b0, b1)`` in m^2 and m^2/s^6.
+    """
+    sel = (tau >= 0.0) & (tau <= fill_time)
+    x = np.column_stack([np.ones(int(sel.sum())), tau[sel] ** 6])
+    (b0, b1), *_ = np.linalg.lstsq(x, area[sel], rcond=None)
+    return float(b0), float(b1)
 
 
 class DropEstimator:
@@ -268,6 +295,9 @@ class DropEstimator:
         self._t_quiet = None            # last stamp the total was at the pre-deployment level
         self._above = 0
         self._prev_hinge = None
+        self._peak_load = 0.0
+        self._t_peak = -math.inf
+        self._early_load = [0, 0.0]
         self._model: Optional[Tuple[float, float, float]] = None
         self._airspeed_topics = set()
         self._airspeed_rejects = 0
@@ -436,6 +466,12 @@ class DropEstimator:
         if phase == 'waiting':
             self._watch_line_stretch(t, f)
         elif phase == 'inflation':
+            if f > self._peak_load:
+                self._peak_load, self._t_peak = f, t
+            tau = t - self._estimate.t_line_stretch
+            if 0.05 <= tau <= 0.15:
+                self._early_load[0] += 1
+                self._early_load[1] += f
             if t >= self._next_check:
                 self._next_check = t + cfg.inflation_check_period
                 self._check_inflation_end(t)
@@ -466,7 +502,11 @@ class DropEstimator:
                 self._next_anchor = -math.inf
 
     def _check_inflation_end(self, now: float) -> None:
-        """Search for t_f (see :func:`locate_inflation_end`) and publish the estimate once found."""
+        """Search for t_f (see :func:`locate_inflation_end`) and publish the estimate once found.
+
+        The search starts once the load has passed its peak (the opening-force maximum comes
+        before full inflation) at well above the load just after line stretch.
+        """
         cfg = self.config
         t_ls = self._estimate.t_line_stretch
         fusion = self._fusion
@@ -477,71 +517,80 @@ class DropEstimator:
             self.monitor.fault(RISER_TOTAL, f'no end of inflation within '
                                f'{cfg.max_inflation_time:g} s of line stretch', ERROR, now)
             return
-        if now >= self._next_anchor:
-            fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=True)
-            self._next_anchor = now + cfg.forecast_period
-        else:
-            fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=False)
-        t, v, f, _ = fusion.arrays(t_ls)
-        tau = t - t_ls
-        span = tau[-1] if len(tau) else 0.0
-        if len(tau) < 20 or span < 2.0 * cfg.min_post_inflation + 0.02:
+        early = self._early_load[1] / self._early_load[0] if self._early_load[0] else math.inf
+        if not (self._peak_load > 2.0 * early and self._riser.total < 0.98 * self._peak_load
+                and now - self._t_peak > cfg.min_post_inflation):
             return
-        area = 2.0 * f / (self.drop.air_density * np.maximum(v, 1.0) ** 2)
-        step = max(span / len(tau), 1e-4)
-        lo = max(0.5 * span, span - 0.08, 0.02)
-        hi = span - cfg.min_post_inflation
-        if hi <= lo:
+        t_from = max(now - HINGE_WINDOW, self._t_peak - 0.05)
+        t, _, f, _ = fusion.arrays(t_from)
+        if len(t) < 20:
             return
-        candidates = np.arange(lo, hi + 0.5 * step, step)
-        tau_f, b0, b1, k, sse, sse0 = locate_inflation_end(tau, area, candidates)
-        n = len(tau)
-        slope = 6.0 * b1 * tau_f ** 5
-        a_f = b0 + b1 * tau_f ** 6
-        improvement = (sse0 - sse) / max(sse / (n - 3), 1e-300)
-        ok = (b1 > 0.0 and slope > 0.0 and k < 0.35 * slope and a_f > 1.5 * max(b0, 0.0)
-              and improvement > 25.0 and tau_f < hi - 0.25 * cfg.min_post_inflation)
+        step = (t[-1] - t[0]) / (len(t) - 1)
+        lo = max(now - HINGE_SEARCH, self._t_peak)
+        hi = now - cfg.min_post_inflation
+        if hi <= lo + step:
+            return
+        candidates = np.arange(lo, hi + 0.5 * step, step) - t[0]
+        u = t - t[0]
+        log_f = np.log(np.maximum(f, 1e-3 * self._peak_load))
+        u_f, d, sse, sse0, p0 = locate_inflation_end(u, log_f, candidates)
+        n = len(u)
+        improvement = (sse0 - sse) / max(sse / (n - 4), 1e-300)
+        ok = d < -cfg.min_slope_change and improvement > 20.0 and u_f < candidates[-1] - step
         prev = self._prev_hinge
-        self._prev_hinge = tau_f if ok else None
-        if ok and prev is not None and abs(prev - tau_f) <= 0.006:
-            self._finish_inflation(now, t_ls + tau_f, b0, b1, t, v)
+        t_f = t[0] + u_f
+        self._prev_hinge = t_f if ok else None
+        if ok and prev is not None and abs(prev - t_f) <= 0.006:
+            self._finish_inflation(now, t_f, math.exp(p0))
 
-    def _finish_inflation(self, now: float, t_f: float, b0: float, b1: float,
-                          t: np.ndarray, v: np.ndarray) -> None:
-        """Fill the estimate at t_f and make the first forecast."""
+    def _drag_areas(self, v: np.ndarray, f: np.ndarray, theta: np.ndarray):
+        """Drag areas 2 F_D / (rho V^2) from the riser load, m^2: during inflation F_D = F_r
+        (Eq. 17), after it F_D = F_r - rho v_chute a with a = g cos(theta) - F_r/m (Eq. 20)."""
+        drop = self.drop
+        added = drop.air_density * drop.chute_air_volume
+        q = 2.0 / (drop.air_density * np.maximum(v, 1.0) ** 2)
+        drag_post = f * (1.0 + added / drop.payload_mass) - added * STANDARD_GRAVITY * np.cos(theta)
+        return q * f, q * drag_post
+
+    def _finish_inflation(self, now: float, t_f: float, load_f: float) -> None:
+        """Fill the estimate at t_f (riser load ``load_f`` N, the drag during inflation, Eq. 17)
+        and make the first forecast."""
         drop = self.drop
         est = self._estimate
         fusion = self._fusion
-        fusion.anchor(est.t_line_stretch - PRE_LINE_STRETCH_ANCHOR, fit_lag=True)
-        t, v, f, th = fusion.arrays(est.t_line_stretch)
+        t_ls = est.t_line_stretch
+        fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=True, fit_scale=True, t_knee=t_ls)
+        t, v, f, th = fusion.arrays(t_ls)
         v_i = float(np.interp(t_f, t, v))
         theta_f = float(np.interp(t_f, t, th))
-        area_f = b0 + b1 * (t_f - est.t_line_stretch) ** 6
+        area_f = 2.0 * load_f / (drop.air_density * v_i * v_i)
         c_init = area_f / drop.canopy_area
         est.t_inflation_end = t_f
         est.v_i = v_i
         est.c_init = c_init
-        est.b0, est.b1, est.fill_time = b0, b1, t_f - est.t_line_stretch
+        est.fill_time = t_f - t_ls
+        est.b0, est.b1 = fit_inflation_law(t - t_ls, 2.0 * f / (drop.air_density *
+                                                                np.maximum(v, 1.0) ** 2),
+                                           est.fill_time)
         # Eq. 20 at t_i: (m + rho v_chute) a = W cos(theta) - 1/2 rho S C_init V_i^2
-        a_i = (self.weight * math.cos(theta_f) - 0.5 * drop.air_density * area_f * v_i * v_i) / \
+        a_i = (self.weight * math.cos(theta_f) - load_f) / \
             (drop.payload_mass + drop.air_density * drop.chute_air_volume)
         est.delta_i = model.acceleration_modulus(drop.canopy_diameter, a_i, v_i)
         checks = model.validity_checks(c_init, v_i, self.v_terminal, est.delta_i)
         est.checks = {c.name: c.level for c in checks}
         self._check_messages = {c.name: c.message for c in checks}
+        self._phase = 'deceleration'
         try:
             est.beta = model.beta_exponent(c_init, drop.cd_steady, v_i, self.v_terminal)
         except ValueError as exc:
             est.beta = None
             self._withheld = f'no drag law: {exc}'
             self.monitor.fault('estimator', self._withheld, ERROR, now)
-            self._phase = 'deceleration'
             return
         if self._withheld.startswith('riser-load gap'):
             est.checks['inputs'] = 'warn'
         est.estimate_stamp = now
         self._model = (c_init, v_i, est.beta)
-        self._phase = 'deceleration'
         self._forecast(now)
         self._emit_diagnostics(now)
 
@@ -554,13 +603,13 @@ class DropEstimator:
         self._next_forecast = now + cfg.forecast_period
         fusion = self._fusion
         if self._phase == 'waiting':
-            fusion.anchor(now - cfg.anchor_window, fit_lag=False)
+            fusion.anchor(now - cfg.anchor_window, fit_lag=False, fit_scale=False, t_knee=now)
         elif self._phase != 'inflation':
             t_ls = self._estimate.t_line_stretch
             t_from = now - cfg.anchor_window
             if t_ls is not None:
                 t_from = max(t_from, t_ls - PRE_LINE_STRETCH_ANCHOR)
-            fusion.anchor(t_from, fit_lag=False)
+            fusion.anchor(t_from, fit_lag=False, fit_scale=False, t_knee=t_ls)
             if self._model is not None:
                 self._forecast(now)
         if self._next_diag is not None and now >= self._next_diag:

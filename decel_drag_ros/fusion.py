@@ -13,6 +13,7 @@ by least squares (the sensor model is the lag filter applied to V). All quantiti
 """
 import math
 from collections import deque
+from itertools import islice
 from typing import Callable, List, Optional, Sequence
 
 import numpy as np
@@ -212,11 +213,15 @@ class RiserSum:
 class SpeedFusion:
     """Fused speed and flight-path angle from the riser load and the lagged airspeed.
 
-    V(t) = V_off + I(t) with I(t) = int (g cos(theta) - F_r/m) dt integrated at each total load
-    (trapezoid rule) and theta(t) = theta_int(t) + theta_off with d(theta_int)/dt =
-    -g sin(theta)/V (Eq. 19). :meth:`anchor` fits V_off, theta_off and the airspeed sensor's
-    first-order lag tau: the sensor is modelled as y' = (V - y)/tau, so the fused speed leads
-    the sensor instead of inheriting its lag.
+    V(t) = V_off + I_g(t) - s I_F(t) + c min(t - t_knee, 0), with I_g = int g cos(theta) dt and
+    I_F = int F_r/m dt integrated at each total load (trapezoid rule), i.e. Eq. 17's tangential
+    acceleration a = g cos(theta) - F_r/m. The load scale s absorbs the canopy's share of m (the
+    payload alone is pulled by the risers) and the airspeed gain; the slope c the aerodynamic
+    drag of payload and pack before line stretch (t_knee), which no load cell sees.
+    theta(t) = theta_int(t) + theta_off with d(theta_int)/dt = -g sin(theta)/V (Eq. 19).
+    :meth:`anchor` fits V_off, s, c, theta_off and the airspeed sensor's first-order lag tau by
+    least squares: the sensor is modelled as y' = (V - y)/tau, so the fused speed leads the sensor
+    instead of inheriting its lag.
 
     Parameters
     ----------
@@ -228,12 +233,17 @@ class SpeedFusion:
         Candidate sensor lags tau, s (0 = no lag).
     """
 
-    def __init__(self, mass: float, history: int = 8192,
-                 lags: Sequence[float] = tuple(0.005 * k for k in range(61))):
+    #: allowed range of the load scale s
+    SCALE_RANGE = (1.0, 1.5)
+
+    def __init__(self, mass: float, history: int = 4096,
+                 lags: Sequence[float] = tuple(0.005 * k for k in range(81))):
         self.inv_mass = 1.0 / mass
         self.lags = np.asarray(lags, float)
+        self.history = history
         self.t = deque(maxlen=history)       # load sample times, s
-        self.i = deque(maxlen=history)       # I(t), m/s
+        self.ig = deque(maxlen=history)      # I_g(t), m/s
+        self.if_ = deque(maxlen=history)     # I_F(t), m/s
         self.f = deque(maxlen=history)       # total riser load, N
         self.th = deque(maxlen=history)      # theta_int(t), rad
         self.at = deque(maxlen=history // 8)  # airspeed sample times, s
@@ -243,18 +253,21 @@ class SpeedFusion:
 
     def reset(self) -> None:
         """Forget everything (a new drop or a reset)."""
-        for d in (self.t, self.i, self.f, self.th, self.at, self.av, self.ath):
+        for d in (self.t, self.ig, self.if_, self.f, self.th, self.at, self.av, self.ath):
             d.clear()
         self.v_off = None     # None until the first airspeed sample
+        self.scale = 1.0
+        self.slope = 0.0
+        self.t_knee = None
         self.th_off = 0.0
         self.lag = 0.0
         self.lag_fitted = False
         self.t_last = None
-        self.i_last = 0.0
+        self.ig_last = 0.0
+        self.if_last = 0.0
         self.th_last = 0.0
-        self.a_last = 0.0
+        self.g_last = 0.0
         self.f_last = 0.0
-        self.theta0 = None
 
     @property
     def ready(self) -> bool:
@@ -264,7 +277,9 @@ class SpeedFusion:
     @property
     def speed(self) -> float:
         """Fused speed at the last load sample, m/s (0 before the first airspeed sample)."""
-        return self.v_off + self.i_last if self.v_off is not None else 0.0
+        if self.v_off is None:
+            return 0.0
+        return self.v_off + self.ig_last - self.scale * self.if_last
 
     @property
     def theta(self) -> float:
@@ -273,34 +288,37 @@ class SpeedFusion:
 
     @property
     def accel(self) -> float:
-        """Load-derived tangential acceleration a = g cos(theta) - F_r/m at the last sample, m/s^2."""
-        return self.a_last
+        """Load-derived tangential acceleration g cos(theta) - s F_r/m at the last sample, m/s^2."""
+        return self.g_last - self.scale * self.f_last * self.inv_mass
 
     def load(self, t: float, f: float, max_gap: float) -> None:
         """Integrate to the total riser load ``f`` (N) at ``t`` (s); a gap longer than ``max_gap`` s
-        is bridged with the acceleration held (the next :meth:`anchor` corrects it)."""
+        is bridged with the previous values held (the next :meth:`anchor` corrects it)."""
         th = self.th_last + self.th_off
-        a = STANDARD_GRAVITY * math.cos(th) - f * self.inv_mass
+        gc = STANDARD_GRAVITY * math.cos(th)
         if self.t_last is None:
             self.t_last = t
-            self.a_last = a
+            self.g_last = gc
+            self.f_last = f
         dt = t - self.t_last
         if dt > 0.0:
             if dt > max_gap:
-                a_mid = self.a_last
+                self.ig_last += self.g_last * dt
+                self.if_last += self.f_last * self.inv_mass * dt
             else:
-                a_mid = 0.5 * (a + self.a_last)
-            self.i_last += a_mid * dt
-            v = self.v_off + self.i_last if self.v_off is not None else 0.0
+                self.ig_last += 0.5 * (gc + self.g_last) * dt
+                self.if_last += 0.5 * (f + self.f_last) * self.inv_mass * dt
+            v = self.speed
             if v > 1.0:
                 self.th_last -= STANDARD_GRAVITY * math.sin(th) / v * dt
                 if self.th_last + self.th_off < 0.0:
                     self.th_last = -self.th_off
         self.t_last = t
-        self.a_last = a
+        self.g_last = gc
         self.f_last = f
         self.t.append(t)
-        self.i.append(self.i_last)
+        self.ig.append(self.ig_last)
+        self.if_.append(self.if_last)
         self.f.append(f)
         self.th.append(self.th_last)
 
@@ -310,7 +328,7 @@ class SpeedFusion:
         self.av.append(speed)
         self.ath.append(theta)
         if self.v_off is None:
-            self.v_off = speed - self.i_last
+            self.v_off = speed - self.ig_last + self.scale * self.if_last
             self.th_off = theta - self.th_last
 
     def speed_at(self, t: float) -> float:
@@ -319,28 +337,39 @@ class SpeedFusion:
             return 0.0
         if self.t_last is None:
             return self.v_off
-        return self.v_off + self.i_last + self.a_last * (t - self.t_last)
+        return self.speed + self.accel * (t - self.t_last)
+
+    def _model(self, t, ig, i_f):
+        v = self.v_off + ig - self.scale * i_f
+        if self.t_knee is not None and self.slope:
+            v = v + self.slope * np.minimum(t - self.t_knee, 0.0)
+        return v
 
     def arrays(self, t_from: float):
         """Load history since ``t_from`` s: times, fused speeds, loads, thetas (numpy arrays)."""
-        t = np.fromiter(self.t, float, len(self.t))
+        t = _tail(self.t, None)
         k = int(np.searchsorted(t, t_from))
+        n = len(t) - k
         t = t[k:]
-        i = np.fromiter(self.i, float, len(self.i))[k:]
-        f = np.fromiter(self.f, float, len(self.f))[k:]
-        th = np.fromiter(self.th, float, len(self.th))[k:]
-        return t, (self.v_off or 0.0) + i, f, th + self.th_off
+        ig, i_f, f, th = (_tail(d, n) for d in (self.ig, self.if_, self.f, self.th))
+        return t, self._model(t, ig, i_f), f, th + self.th_off
 
-    def anchor(self, t_from: float, fit_lag: bool, min_span: float = 2.0) -> Optional[float]:
-        """Refit V_off and theta_off (and the lag tau when ``fit_lag``) to the airspeed since ``t_from``.
+    def anchor(self, t_from: float, fit_lag: bool, fit_scale: bool,
+               t_knee: Optional[float] = None, min_span: float = 2.0) -> Optional[float]:
+        """Refit the speed model (and the lag tau when ``fit_lag``) to the airspeed since ``t_from``.
 
         Parameters
         ----------
         t_from : float
             Start of the fit window, s.
         fit_lag : bool
-            Also fit tau on the candidate grid (only if the fused speed spans at least
+            Also fit tau on the candidate grid (only if the load integral spans at least
             ``min_span`` m/s in the window, otherwise the lag is not observable).
+        fit_scale : bool
+            Also fit the load scale s (same observability condition).
+        t_knee : float, optional
+            Fit the pre-line-stretch slope c before this time (line stretch, or now while
+            waiting); None keeps c = 0 and drops the term.
         min_span : float
             See ``fit_lag``, m/s.
 
@@ -352,44 +381,68 @@ class SpeedFusion:
         """
         if self.v_off is None or len(self.t) < 4:
             return None
-        at = np.fromiter(self.at, float, len(self.at))
+        at = _tail(self.at, None)
         k = int(np.searchsorted(at, t_from))
         at = at[k:]
-        if len(at) < 3:
+        if len(at) < 4:
             return None
-        av = np.fromiter(self.av, float, len(self.av))[k:]
-        ath = np.fromiter(self.ath, float, len(self.ath))[k:]
-        lt = np.fromiter(self.t, float, len(self.t))
+        n_a = len(at)
+        av, ath = _tail(self.av, n_a), _tail(self.ath, n_a)
+        lt = _tail(self.t, None)
         j = max(int(np.searchsorted(lt, at[0] - 0.05)) - 1, 0)
+        n_l = len(lt) - j
         lt = lt[j:]
-        li = np.fromiter(self.i, float, len(self.i))[j:]
-        lth = np.fromiter(self.th, float, len(self.th))[j:]
-        if len(lt) < 4 or lt[-1] < at[0]:
+        if n_l < 4 or lt[-1] < at[0]:
             return None
+        ig, i_f, lth = _tail(self.ig, n_l), _tail(self.if_, n_l), _tail(self.th, n_l)
         use = at <= lt[-1]
         at, av, ath = at[use], av[use], ath[use]
-        if len(at) < 3:
+        if len(at) < 4:
             return None
-        dt = (lt[-1] - lt[0]) / (len(lt) - 1)
-        if fit_lag and np.ptp(li) >= min_span:
-            lags = self.lags
-        else:
-            lags = np.asarray([self.lag])
+        dt = (lt[-1] - lt[0]) / (n_l - 1)
+        observable = float(np.ptp(i_f)) >= min_span
+        lags = self.lags if fit_lag and observable else np.asarray([self.lag])
+        fit_scale = fit_scale and observable
+        knee = None if t_knee is None else np.minimum(lt - t_knee, 0.0)
+        if knee is not None and not knee.any():
+            knee = None
         best = None
         for tau in lags:
-            y = _lag_filter(li, tau, dt)
-            r = av - np.interp(at, lt, y)
-            sse = float(np.sum((r - r.mean()) ** 2))
+            cols = [np.ones(len(at))]
+            y = av - np.interp(at, lt, _lag_filter(ig, tau, dt))
+            lf = np.interp(at, lt, _lag_filter(i_f, tau, dt))
+            if fit_scale:
+                cols.append(-lf)
+            else:
+                y = y + self.scale * lf
+            if knee is not None:
+                cols.append(np.interp(at, lt, _lag_filter(knee, tau, dt)))
+            x = np.column_stack(cols)
+            coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+            sse = float(np.sum((y - x @ coef) ** 2))
             if best is None or sse < best[0]:
-                best = (sse, tau, float(r.mean()))
-        sse, tau, off = best
+                best = (sse, tau, coef)
+        sse, tau, coef = best
         if len(lags) > 1:
             self.lag = float(tau)
             self.lag_fitted = True
-        self.v_off = off
+        self.v_off = float(coef[0])
+        if fit_scale:
+            lo, hi = self.SCALE_RANGE
+            self.scale = min(max(float(coef[1]), lo), hi)
+        self.t_knee = t_knee
+        self.slope = float(coef[-1]) if knee is not None else 0.0
         yth = _lag_filter(lth, self.lag, dt)
         self.th_off = float(np.mean(ath - np.interp(at, lt, yth)))
         return math.sqrt(sse / len(at))
+
+
+def _tail(d: deque, n: Optional[int]) -> np.ndarray:
+    """The last ``n`` items of deque ``d`` (all if None) as a float array."""
+    if n is None or n >= len(d):
+        return np.fromiter(d, float, len(d))
+    out = np.fromiter(islice(reversed(d), n), float, n)
+    return out[::-1]
 
 
 def _lag_filter(x: np.ndarray, tau: float, dt: float) -> np.ndarray:
