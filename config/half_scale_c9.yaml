@@ -4,6 +4,6 @@ decel_drag:
     payload_mass: 45.359237
     canopy_area: 16.417322322758928
     canopy_diameter: 4.572
-    chute_air_volume: 7.53
+    chute_air_volume: 7.52
     cd_steady: 1.01606697387566
     air_density: 1.1860867782044358

@@ -591,7 +591,8 @@ class Recording:
         """The contract topics' messages as core input events, in log-time order.
 
         ``/drop/airspeed`` -> :class:`AirspeedSample` (``twist.linear``, m/s);
-        ``/drop/riser_load/<cell>`` -> :class:`RiserLoadSample` with tension |force| (N).
+        ``/drop/riser_load/<cell>`` -> :class:`RiserLoadSample` with tension |force| (N), negative
+        when force.z is (a cell's noise around zero keeps its sign).
         Stamps are ``header.stamp`` (s). Other topics are skipped.
 
         Raises
@@ -606,7 +607,7 @@ class Recording:
                 dispatch[cid] = (True, topic, '')
             elif topic.startswith(RISER_TOPIC_PREFIX):
                 dispatch[cid] = (False, topic, topic[len(RISER_TOPIC_PREFIX):])
-        hypot = math.hypot
+        sqrt = math.sqrt
         for cid, log_ns, _, data in self._iter_raw(set(dispatch)):
             is_airspeed, topic, cell = dispatch[cid]
             try:
@@ -617,7 +618,8 @@ class Recording:
             if is_airspeed:
                 yield AirspeedSample(topic, stamp, x, y, z, frame_id)
             else:
-                yield RiserLoadSample(topic, stamp, cell, hypot(x, y, z))
+                tension = sqrt(x * x + y * y + z * z)
+                yield RiserLoadSample(topic, stamp, cell, -tension if z < 0.0 else tension)
 
     def message_counts(self) -> Dict[str, int]:
         """Topic -> number of messages (for a truncated file: those recovered)."""

@@ -84,7 +84,7 @@ def _presets():
         # KIAS, deployment s, riser m, Table 3 row
         ('half_scale_cross', 10.7, cross_area(4.2 * FOOT, 10.7 * FOOT), 128, 32.0, 2.73, 3.25,
          1.06272, 0.25, 0.8, 105.0, 0.35, 4.7, _table3(3.25, 1.43, 5.29, 0.64)),
-        ('half_scale_c9', 15.0, disk_area(15.0 * FOOT), 100, 22.0, 7.53, 3.12,
+        ('half_scale_c9', 15.0, disk_area(15.0 * FOOT), 100, 22.0, 7.52, 3.12,
          0.890697, 0.4, 1.0, 100.0, 0.40, 4.9, _table3(3.12, 1.33, 5.98, 2.31)),
         ('full_scale_cross', 24.0, cross_area(9.2 * FOOT, 24.0 * FOOT), 100, 17.8, 21.8, 1.06,
          1.80410, 0.8, 2.5, 95.0, 0.50, 7.0, _table3(1.06, 1.63, 2.12, 1.24)),

@@ -211,9 +211,10 @@ class SimulatedDrop:
             stamp = stamp_ns // 1_000_000_000 + (stamp_ns % 1_000_000_000) * 1e-9
             if topic == AIRSPEED_TOPIC:
                 out.append(AirspeedSample(topic, stamp, values[0], values[1], values[2], frame_id))
-            elif topic.startswith(RISER_TOPIC_PREFIX):
+            elif topic.startswith(RISER_TOPIC_PREFIX):   # signed |force| as bag.Recording.events
+                tension = math.sqrt(values[0] ** 2 + values[1] ** 2 + values[2] ** 2)
                 out.append(RiserLoadSample(topic, stamp, topic[len(RISER_TOPIC_PREFIX):],
-                                           math.hypot(values[0], values[1], values[2])))
+                                           -tension if values[2] < 0.0 else tension))
         return out
 
     def write(self, path, compression: str = 'zstd') -> Path:

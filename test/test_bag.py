@@ -274,3 +274,12 @@ def test_undecodable_message_on_contract_topic(tmp_path):
         w.write('/drop/riser_load/r0', T0, b'\x00\x01\x00\x00\x01')
     with pytest.raises(RecordingError, match='undecodable message on /drop/riser_load/r0'):
         list(Recording(path).events())
+
+
+def test_negative_cell_reading_keeps_its_sign(tmp_path):
+    path = tmp_path / 's.mcap'
+    with RecordingWriter(path) as w:
+        w.add_channel('/drop/riser_load/r0', WRENCH_STAMPED)
+        w.write('/drop/riser_load/r0', T0, encode_stamped6(T0, '', (0, 0, -0.35, 0, 0, 0)))
+        w.write('/drop/riser_load/r0', T0 + 1, encode_stamped6(T0 + 1, '', (0, 0, 0.35, 0, 0, 0)))
+    assert [e.tension for e in Recording(path).events()] == [-0.35, 0.35]
