@@ -3,8 +3,9 @@
 State along the ballistic trajectory: speed V, flight-path angle theta from the vertical,
 altitude h and downrange x, with
 
-    (m + rho v_chute) dV/dt = W cos(theta) - F_D(V),  F_D = 1/2 rho S C_init (V/V_i)^(beta-2) V^2   (Eq. 20)
-    d(theta)/dt = -g sin(theta) / V                                                               (Eq. 19)
+    (m + rho v_chute) dV/dt = W cos(theta) - F_D(V)                     (Eq. 20)
+    F_D = 1/2 rho S C_init (V/V_i)^(beta-2) V^2                         (Eqs. 1, 9)
+    d(theta)/dt = -g sin(theta) / V                                     (Eq. 19)
     dh/dt = -V cos(theta),   dx/dt = V sin(theta)
 
 and predicted total riser load F_r = W cos(theta) - m dV/dt (m = payload_mass, the suspended mass).
@@ -12,7 +13,8 @@ and predicted total riser load F_r = W cos(theta) - m dV/dt (m = payload_mass, t
 :func:`forecast` is the fast integrator the node calls many times a second: an adaptive
 Dormand-Prince 5(4) in scalar Python (numpy per step is slower than float arithmetic at this
 size) with its 4th-order continuous extension evaluated on the ``output_dt`` grid.
-:func:`forecast_reference` solves the same problem with scipy's ``solve_ivp`` (rtol 1e-9) and exists for tests and benchmarks.
+:func:`forecast_reference` solves the same problem with scipy's ``solve_ivp`` (rtol 1e-9),
+for tests and benchmarks.
 
 Both stop at the first output point where the motion has settled: |V - V_eq| <= stop_fraction
 V_eq and |dV/dt| <= stop_fraction g, with V_eq = (W / k)^(1/beta) the speed where the model drag
@@ -22,6 +24,7 @@ that baseline's own terminal speed, so the baselines end too.
 """
 import math
 import numbers
+from array import array
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,8 +114,8 @@ class _Problem:
         for name, value in (('c_init', c_init), ('v_i', v_i), ('beta', beta), ('v0', v0),
                             ('output_dt', output_dt)):
             if not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0.0):
-                raise ValueError(f'{name}={value!r} must be a finite number > 0'
-                                 + (' (drag must grow with speed, Eq. 10)' if name == 'beta' else ''))
+                why = ' (drag must grow with speed, Eq. 10)' if name == 'beta' else ''
+                raise ValueError(f'{name}={value!r} must be a finite number > 0{why}')
         if not (isinstance(t0, numbers.Real) and math.isfinite(t0)):
             raise ValueError(f't0={t0!r} is not a finite number')
         if not (isinstance(theta0, numbers.Real) and 0.0 <= theta0 < math.pi):
@@ -144,7 +147,7 @@ class _Problem:
         self.theta0 = float(theta0)
 
     def grid(self):
-        """Output times relative to t0: multiples of output_dt up to the horizon, plus the horizon."""
+        """Output times relative to t0: multiples of output_dt to the horizon, and the horizon."""
         n = int(math.floor(self.horizon / self.output_dt + 1e-9)) + 1
         rel = np.arange(n) * self.output_dt
         if self.horizon - rel[-1] > 1e-9 * self.output_dt:
@@ -237,7 +240,8 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
     th_scale = RTOL
     v, th, h, x = p.v0, p.theta0, 0.0, 0.0
     f1 = rhs(v, th)
-    t_olds, dts, y_olds, stages = [], [], [], []
+    # accepted steps, flat (array('d') converts to numpy far faster than lists of tuples)
+    t_olds, dts, y_olds, stages = array('d'), array('d'), array('d'), array('d')
     # initial step: a small fraction of the local time scales V/|a| and 1/|dtheta/dt|
     rate = abs(f1[0]) / v + abs(f1[1]) + 1e-12
     dt = min(0.05 / rate, p.output_dt, end)
@@ -278,9 +282,10 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
             continue
         t_olds.append(t)
         dts.append(dt)
-        y_olds.append((v, th, h, x))
-        stages.append((k1v, k1t, k1h, k1x, k2v, k2t, k2h, k2x, k3v, k3t, k3h, k3x,
-                       k4v, k4t, k4h, k4x, k5v, k5t, k5h, k5x, k6v, k6t, k6h, k6x) + f7)
+        y_olds.extend((v, th, h, x))
+        stages.extend((k1v, k1t, k1h, k1x, k2v, k2t, k2h, k2x, k3v, k3t, k3h, k3x,
+                       k4v, k4t, k4h, k4x, k5v, k5t, k5h, k5x, k6v, k6t, k6h, k6x))
+        stages.extend(f7)
         h += dt * (_B1 * k1h + _B3 * k3h + _B4 * k4h + _B5 * k5h + _B6 * k6h)
         x += dt * (_B1 * k1x + _B3 * k3x + _B4 * k4x + _B5 * k5x + _B6 * k6x)
         t += dt
@@ -297,8 +302,8 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
     if not dts:
         y = np.repeat(np.array([[p.v0], [p.theta0], [0.0], [0.0]]), len(rel), axis=1)
     else:
-        y = _dense_output(np.asarray(t_olds), np.asarray(dts), np.asarray(y_olds),
-                          np.asarray(stages), rel)
+        y = _dense_output(np.frombuffer(t_olds), np.frombuffer(dts),
+                          np.frombuffer(y_olds).reshape(-1, 4), np.frombuffer(stages), rel)
     return p.finish(rel, y[0], y[1], y[2], y[3])
 
 
@@ -306,21 +311,22 @@ def _dense_output(t_old, dt, y_old, stages, rel):
     """Dormand-Prince 4th-order continuous extension evaluated at times ``rel``.
 
     ``t_old``, ``dt``: step starts and lengths (n,); ``y_old``: states at the step starts
-    (n, 4); ``stages``: the seven stage derivatives of each step (n, 28). Returns (4, len(rel)).
+    (n, 4); ``stages``: the seven stage derivatives of each step, flat (n * 28).
+    Returns (4, len(rel)).
     """
-    idx = np.clip(np.searchsorted(t_old, rel, side='right') - 1, 0, len(t_old) - 1)
-    q = np.einsum('nsv,sp->nvp', stages.reshape(-1, 7, 4), _DENSE_P)  # (n, 4 vars, 4 powers)
+    idx = np.searchsorted(t_old, rel, side='right') - 1  # in [0, n-1]: 0 <= rel <= t_end
+    q = stages.reshape(-1, 7, 4).transpose(0, 2, 1) @ _DENSE_P  # (n, 4 vars, 4 powers)
     u = (rel - t_old[idx]) / dt[idx]
-    powers = np.cumprod(np.repeat(u[None, :], 4, axis=0), axis=0)  # u, u^2, u^3, u^4
-    y = y_old[idx].T + dt[idx] * np.einsum('mvp,pm->vm', q[idx], powers)
-    return y
+    u2 = u * u
+    powers = np.stack([u, u2, u2 * u, u2 * u2], axis=1)[:, :, None]
+    return (y_old[idx] + dt[idx, None] * (q[idx] @ powers)[:, :, 0]).T
 
 
 def forecast_reference(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: float,
                        v0: float, theta0: float, horizon=None, output_dt: float = 0.02,
                        stop_fraction: float = 0.01, gravity: float = STANDARD_GRAVITY,
-                       rtol: float = 1e-9) -> Forecast:
-    """:func:`forecast` computed with scipy's ``solve_ivp`` (DOP853, ``rtol``) on the same grid.
+                       rtol: float = 1e-9, method: str = 'DOP853') -> Forecast:
+    """:func:`forecast` computed by scipy's ``solve_ivp`` (``method``, ``rtol``) on its grid.
 
     Same parameters, criterion and output as :func:`forecast`; slow, for tests and benchmarks.
     """
@@ -348,13 +354,13 @@ def forecast_reference(drop: DropParameters, c_init: float, v_i: float, beta: fl
     rel = p.grid()
     pieces = []
     if end > 0.0:
-        sol = solve_ivp(rhs, (0.0, end), [p.v0, p.theta0, 0.0, 0.0], method='DOP853',
+        sol = solve_ivp(rhs, (0.0, end), [p.v0, p.theta0, 0.0, 0.0], method=method,
                         rtol=rtol, atol=atol, dense_output=True, events=events)
         pieces.append((sol.t[-1], sol.sol))
         if sol.status == 1:  # settled: continue to the next output point
             t_next = min(p.horizon, _next_grid_time(sol.t[-1], p.output_dt))
             if t_next > sol.t[-1]:
-                tail = solve_ivp(rhs, (sol.t[-1], t_next), sol.y[:, -1], method='DOP853',
+                tail = solve_ivp(rhs, (sol.t[-1], t_next), sol.y[:, -1], method=method,
                                  rtol=rtol, atol=atol, dense_output=True)
                 pieces.append((t_next, tail.sol))
         end = pieces[-1][0]

@@ -69,7 +69,8 @@ def drag_area(tau, b0, b1, t_fill):
 
 
 def integrate_inflation(drop: DropParameters, b0: float, b1: float, t_fill: float, v0: float,
-                        theta0: float, t, gravity: float = STANDARD_GRAVITY) -> InflationTrajectory:
+                        theta0: float, t,
+                        gravity: float = STANDARD_GRAVITY) -> InflationTrajectory:
     """Integrate Eqs. 17-19 from line stretch and evaluate at times ``t``.
 
     Parameters
@@ -104,7 +105,8 @@ def integrate_inflation(drop: DropParameters, b0: float, b1: float, t_fill: floa
     if not (isinstance(theta0, (int, float, np.floating)) and 0.0 <= theta0 < math.pi):
         raise ValueError(f'theta0={theta0!r} must be in [0, pi) rad')
     t = np.asarray(t, dtype=float)
-    if t.ndim != 1 or len(t) == 0 or not np.isfinite(t).all() or t[0] < 0 or np.any(np.diff(t) < 0):
+    if (t.ndim != 1 or len(t) == 0 or not np.isfinite(t).all() or t[0] < 0
+            or np.any(np.diff(t) < 0)):
         raise ValueError('t must be a non-empty, non-decreasing array of times >= 0 s')
     m, rho = drop.payload_mass, drop.air_density
     w = m * gravity
@@ -287,14 +289,16 @@ def fit_inflation(t, riser_load, drop: DropParameters, theta0: Optional[float] =
     keep = t >= t_ls
     tau, load = t[keep] - t_ls, load[keep]
     if len(tau) < 10 or np.any(np.diff(tau) <= 0):
-        raise ValueError(f'need at least 10 increasing samples after line stretch (got {len(tau)})')
+        raise ValueError(f'need at least 10 increasing samples after line stretch '
+                         f'(got {len(tau)})')
     fit_theta = theta0 is None
     theta_guess = 1.0 if fit_theta else float(theta0)
     if not 0.0 <= theta_guess < math.pi:
         raise ValueError(f'theta0={theta0!r} must be in [0, pi) rad')
     guesses = _initial_guesses(tau, load, drop, theta_guess, v0_guess, gravity)
     if not guesses:
-        raise ValueError('no inflation starting point fits the riser load (is it from line stretch?)')
+        raise ValueError('no inflation starting point fits the riser load '
+                         '(does it start at line stretch?)')
 
     def unpack(x):
         b0, dsc, t_fill, v0 = x[:4]

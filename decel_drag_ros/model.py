@@ -146,7 +146,10 @@ def drag_function_from_force(force, v, air_density, area):
 
 
 def galilean_speed(v, v_ref):
-    """Speed seen from a frame moving at constant V_ref along the motion, Eq. 2: V' = V - V_ref, m/s."""
+    """Speed seen from a frame moving at constant V_ref along the motion, Eq. 2: V' = V - V_ref.
+
+    Speeds in m/s; returns V', m/s.
+    """
     return _out(_finite('v', v) - _finite('v_ref', v_ref))
 
 
@@ -238,7 +241,9 @@ def drag_function(v, c_init, v_i, beta):
 
 
 def model_drag_force(v, air_density, area, c_init, v_i, beta):
-    """Decelerating-body drag force, Eqs. 1 + 9: F_D = 1/2 rho S C_init (V/V_i)^(beta-2) V^2 ∝ V^beta.
+    """Decelerating-body drag force, Eqs. 1 + 9: F_D = 1/2 rho S C_init (V/V_i)^(beta-2) V^2.
+
+    F_D grows as V^beta.
 
     Parameters are those of :func:`drag_function` and :func:`drag_force`; returns F_D in N.
     """
@@ -274,7 +279,7 @@ def beta_exponent(c_init, cd_steady, v_i, v_terminal):
 
 
 def terminal_speed(mass, air_density, area, cd_steady, gravity=STANDARD_GRAVITY):
-    """Terminal speed, where drag balances the weight (Eq. 4 with a = 0): V_T = sqrt(2 m g / (rho S C_D^steady)).
+    """Terminal speed, drag balancing the weight (Eq. 4, a = 0): V_T = sqrt(2 m g / rho S C_D).
 
     Parameters
     ----------
@@ -302,7 +307,7 @@ def terminal_speed(mass, air_density, area, cd_steady, gravity=STANDARD_GRAVITY)
     return _out(np.sqrt(2.0 * m * g / (rho * s * cd)))
 
 
-# --------------------------------------------------------------------------- Eqs. 11-13, Tables 1-2
+# ------------------------------------------------------------------------ Eqs. 11-13, Tables 1-2
 
 def disk_drag_coefficient(delta, cd_steady=DISK_CD_STEADY):
     """Accelerating-disk drag function from the acceleration modulus, Eqs. 11-12.
@@ -326,8 +331,8 @@ def disk_drag_coefficient(delta, cd_steady=DISK_CD_STEADY):
     d = _non_negative('delta', delta)
     cd = _positive('cd_steady', cd_steady)
     if (np.asarray(d) > DISK_DELTA_MAX).any():
-        raise ValueError(f'delta={float(np.max(d))!r} is above {DISK_DELTA_MAX:g}, outside Eqs. 11-12; '
-                         f'use Eq. 13 (disk_drag_coefficient_eq13) for delta >> 10')
+        raise ValueError(f'delta={float(np.max(d))!r} is above {DISK_DELTA_MAX:g}, outside '
+                         f'Eqs. 11-12; use Eq. 13 (disk_drag_coefficient_eq13) for delta >> 10')
     if _is_scalar(d):
         if d < DISK_DELTA_BREAK:
             return cd * EQ11_BASE ** (d ** EQ11_EXPONENT)
@@ -338,7 +343,9 @@ def disk_drag_coefficient(delta, cd_steady=DISK_CD_STEADY):
 
 
 def disk_drag_coefficient_eq13(delta, k, v_disk, area, diameter, cd_steady=DISK_CD_STEADY):
-    """Accelerating-disk drag function at large modulus, Eq. 13: C_disk = C_D^steady + 2 K (v_disk / S D) delta.
+    """Accelerating-disk drag function at large modulus, Eq. 13.
+
+    C_disk = C_D^steady + 2 K (v_disk / S D) delta.
 
     Parameters
     ----------
@@ -471,7 +478,7 @@ def deceleration_timescale(v_i, air_density, area, c_init, mass):
 
 
 def free_deceleration_modulus(c_init, diameter, area, air_density, mass):
-    """Constant acceleration modulus of a free deceleration, Eq. 16: delta_i = C_init D S rho / (2 m).
+    """Constant acceleration modulus of a free deceleration, Eq. 16: delta_i = C_init D S rho / 2m.
 
     Parameters
     ----------
@@ -611,7 +618,8 @@ def validity_checks(c_init: float, v_i: float, v_f: float,
         checks.append(Check('c_init_positive', 'ok' if ok else 'error',
                             f'C_init={c_init:.4g} {">" if ok else "<="} 0'))
     else:
-        checks.append(Check('c_init_positive', 'error', f'C_init={c_init!r} is not a finite number'))
+        checks.append(Check('c_init_positive', 'error',
+                            f'C_init={c_init!r} is not a finite number'))
     if finite(v_i) and finite(v_f) and v_f > 0.0:
         ratio = v_i / v_f
         ok = ratio < SPEED_RATIO_LIMIT
@@ -622,12 +630,14 @@ def validity_checks(c_init: float, v_i: float, v_f: float,
                             f'V_i/V_f undefined (V_i={v_i!r}, V_f={v_f!r})'))
     if delta_i is not None:
         if not finite(delta_i):
-            checks.append(Check('delta_i_below_1', 'error', f'delta_i={delta_i!r} is not a finite number'))
+            checks.append(Check('delta_i_below_1', 'error',
+                                f'delta_i={delta_i!r} is not a finite number'))
         elif delta_i <= DELTA_WARN:
-            checks.append(Check('delta_i_below_1', 'ok', f'delta_i={delta_i:.3g} <= {DELTA_WARN:g}'))
+            checks.append(Check('delta_i_below_1', 'ok',
+                                f'delta_i={delta_i:.3g} <= {DELTA_WARN:g}'))
         elif delta_i <= DELTA_ERROR:
-            checks.append(Check('delta_i_below_1', 'warn',
-                                f'delta_i={delta_i:.3g} > {DELTA_WARN:g}: C(t) may depend on a(t)'))
+            checks.append(Check('delta_i_below_1', 'warn', f'delta_i={delta_i:.3g} > '
+                                f'{DELTA_WARN:g}: C(t) may depend on a(t)'))
         else:
             checks.append(Check('delta_i_below_1', 'error',
                                 f'delta_i={delta_i:.3g} > {DELTA_ERROR:g}: far outside the model'))

@@ -18,7 +18,10 @@ from .inflation import integrate_inflation
 
 
 class Table3Row(NamedTuple):
-    """One column of the paper's Table 3: C_init/C_D^steady, V_i/V_f (V_f = V_T), beta, delta(t_i)."""
+    """One column of the paper's Table 3.
+
+    C_init/C_D^steady, V_i/V_f (V_f = V_T), beta, delta(t_i).
+    """
 
     c_init_ratio: float
     speed_ratio: float

@@ -44,7 +44,7 @@ def test_agrees_with_solve_ivp(name):
 
 
 def test_reduces_to_eq14_without_external_force():
-    """v_chute = 0, theta = 0, g -> 0 (F_ext -> 0), beta = 2: Eq. 20 is Eq. 14, solved by Eq. 15."""
+    """v_chute = 0, theta = 0, g -> 0 (F_ext -> 0), beta = 2: Eq. 20 is Eq. 14 (closed form 15)."""
     drop = DropParameters(payload_mass=45.36, canopy_area=16.4, canopy_diameter=4.57,
                           chute_air_volume=0.0, cd_steady=1.02, air_density=1.186)
     f = forecast(drop, 2.0, 30.0, 2.0, 5.0, 30.0, 0.0, horizon=2.0, gravity=0.0)
@@ -54,15 +54,16 @@ def test_reduces_to_eq14_without_external_force():
     assert not f.reached_terminal and f.t[-1] == pytest.approx(7.0)
     # with W = 0 and no added mass the riser carries exactly the drag: F_r = -m a = F_D
     np.testing.assert_allclose(f.riser_load, f.drag, rtol=1e-12)
-    np.testing.assert_allclose(f.drag, model.drag_force(exact, drop.air_density, drop.canopy_area, 2.0),
-                               rtol=2e-4)
+    np.testing.assert_allclose(
+        f.drag, model.drag_force(exact, drop.air_density, drop.canopy_area, 2.0), rtol=2e-4)
     np.testing.assert_allclose(f.theta, 0.0)
     # delta stays at the Eq. 16 value along the whole free deceleration (T_decel = 0.08 s)
     f = forecast(drop, 2.0, 30.0, 2.0, 5.0, 30.0, 0.0, horizon=0.5, output_dt=2e-4, gravity=0.0)
     accel = np.gradient(f.speed, f.t, edge_order=2)
     delta = model.acceleration_modulus(drop.canopy_diameter, accel[1:-1], f.speed[1:-1])
-    np.testing.assert_allclose(delta, model.free_deceleration_modulus(
-        2.0, drop.canopy_diameter, drop.canopy_area, drop.air_density, drop.payload_mass), rtol=2e-3)
+    delta_i = model.free_deceleration_modulus(2.0, drop.canopy_diameter, drop.canopy_area,
+                                              drop.air_density, drop.payload_mass)
+    np.testing.assert_allclose(delta, delta_i, rtol=2e-3)
 
 
 def test_settles_at_the_papers_terminal_speed():
@@ -83,7 +84,8 @@ def test_constant_c_baselines_settle_at_their_own_terminal_speed():
     expected = model.terminal_speed(C9.payload_mass, C9.air_density, C9.canopy_area, C_INIT)
     assert ci.v_terminal == pytest.approx(expected, rel=1e-12) and ci.reached_terminal
     # the drag law is F_D = 1/2 rho S C V^2 with constant C = C_init
-    np.testing.assert_allclose(ci.drag, model.drag_force(ci.speed, C9.air_density, C9.canopy_area, C_INIT))
+    np.testing.assert_allclose(
+        ci.drag, model.drag_force(ci.speed, C9.air_density, C9.canopy_area, C_INIT))
 
 
 def test_riser_load_and_kinematics_follow_from_the_trajectory():

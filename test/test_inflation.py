@@ -35,14 +35,16 @@ def test_t6_law_and_riser_load_identity():
     w = C9.weight
     np.testing.assert_allclose(run.riser_load[1:-1],
                                (w * np.cos(run.theta) - C9.payload_mass * accel)[1:-1], rtol=1e-3)
-    np.testing.assert_allclose(run.riser_load, 0.5 * C9.air_density * run.drag_area * run.speed ** 2)
+    np.testing.assert_allclose(run.riser_load,
+                               0.5 * C9.air_density * run.drag_area * run.speed ** 2)
     dtheta = np.gradient(run.theta, tau, edge_order=2)
-    np.testing.assert_allclose(dtheta[1:-1], (-STANDARD_GRAVITY * np.sin(run.theta) / run.speed)[1:-1],
-                               rtol=1e-4)
+    np.testing.assert_allclose(
+        dtheta[1:-1], (-STANDARD_GRAVITY * np.sin(run.theta) / run.speed)[1:-1], rtol=1e-4)
     assert run.speed[0] == 35.0 and run.altitude[-1] < 0 and run.downrange[-1] > 0
     # early on the packed canopy barely slows the payload: gravity speeds it up along the path
     assert run.acceleration[0] == pytest.approx(
-        STANDARD_GRAVITY * math.cos(1.2) - 0.5 * C9.air_density * 0.5 * 35.0 ** 2 / C9.payload_mass)
+        STANDARD_GRAVITY * math.cos(1.2)
+        - 0.5 * C9.air_density * 0.5 * 35.0 ** 2 / C9.payload_mass)
     assert run.riser_load.max() > 5 * w                          # opening shock
 
 
@@ -62,7 +64,8 @@ def test_fit_recovers_known_parameters_from_noisy_load():
         assert getattr(fit, name) == pytest.approx(value, rel=0.01), name
     assert fit.b1 == pytest.approx((fit.sc_f - fit.b0) / fit.t_fill ** 6)
     assert fit.rms == pytest.approx(0.02 * C9.weight, rel=0.15)  # residual is the noise
-    end = integrate_inflation(C9, TRUE['b0'], (TRUE['sc_f'] - TRUE['b0']), 1.0, 35.0, 1.2, [0, 1.0])
+    end = integrate_inflation(C9, TRUE['b0'], TRUE['sc_f'] - TRUE['b0'], 1.0, 35.0, 1.2,
+                              [0, 1.0])
     assert fit.v_fill == pytest.approx(end.speed[-1], rel=0.01)
     assert fit.theta_fill == pytest.approx(end.theta[-1], rel=0.01)
 

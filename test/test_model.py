@@ -67,7 +67,8 @@ def test_eq11_and_eq12_meet_near_delta_0_3():
     # slope (3.40 vs 3.50 per unit delta): close, not equal.
     assert above / below - 1.0 == pytest.approx(0.0247, abs=0.001)
     eps = 1e-6
-    slope11 = (model.disk_drag_coefficient(0.3 - eps) - model.disk_drag_coefficient(0.3 - 2 * eps)) / eps
+    slope11 = (model.disk_drag_coefficient(0.3 - eps)
+               - model.disk_drag_coefficient(0.3 - 2 * eps)) / eps
     slope12 = (model.disk_drag_coefficient(0.3 + eps) - above) / eps
     assert slope11 == pytest.approx(3.40, abs=0.01)
     assert slope12 == pytest.approx(0.46 * above / 0.3, rel=1e-4)
@@ -110,11 +111,13 @@ def test_acceleration_modulus_constant_along_free_deceleration():
     h = 1e-6
     accel = (model.free_deceleration_speed(t + h, v_i, rho, s, c_init, m)
              - model.free_deceleration_speed(t, v_i, rho, s, c_init, m)) / h
-    delta = model.acceleration_modulus(d, accel, model.free_deceleration_speed(t, v_i, rho, s, c_init, m))
+    speed = model.free_deceleration_speed(t, v_i, rho, s, c_init, m)
+    delta = model.acceleration_modulus(d, accel, speed)
     delta_i = model.free_deceleration_modulus(c_init, d, s, rho, m)
     assert delta_i == pytest.approx(c_init * d * s * rho / (2 * m))
     np.testing.assert_allclose(delta, delta_i, rtol=1e-4)
-    # after a towed acceleration at 0.3 < delta < 10: delta_i = [20 delta(t_i - eps)]^0.46 D S rho / 2m
+    # after a towed acceleration at 0.3 < delta < 10:
+    # delta_i = [20 delta(t_i - eps)]^0.46 D S rho / 2m
     assert model.free_deceleration_modulus(model.towed_c_init(2.0), d, s, rho, m) == pytest.approx(
         40.0 ** 0.46 * d * s * rho / (2 * m))
 
@@ -130,7 +133,7 @@ def test_eq5_wind_drifter_equals_decelerating_body():
     def body(_t, y):                  # still air, Eqs. 4, 9
         return [(f_ext - model.model_drag_force(y[0], rho, s, c_init, v_i, beta)) / m]
 
-    def drifter(_t, y):               # wind frame, drag ~ |V' - V'_wind|^beta along the wind (Eq. 7)
+    def drifter(_t, y):               # wind frame, drag ~ |V' - V'_wind|^beta (Eq. 7)
         rel = y[0] - wind
         return [(f_ext - k * abs(rel) ** beta * math.copysign(1.0, rel)) / m]
 
@@ -139,14 +142,15 @@ def test_eq5_wind_drifter_equals_decelerating_body():
     dr = solve_ivp(drifter, (0, 4), [model.galilean_speed(v_i, v_ref)], t_eval=t,
                    rtol=1e-11, atol=1e-12).y[0]
     np.testing.assert_allclose(dr, model.galilean_speed(b, v_ref), rtol=1e-8)   # Eq. 2
-    assert dr[0] == pytest.approx(-6.0) and dr[-1] < dr[0]                      # accelerates downwind
-    c_body = model.drag_function_from_force(m * -np.gradient(b, t, edge_order=2) + f_ext, b, rho, s)
+    assert dr[0] == pytest.approx(-6.0) and dr[-1] < dr[0]      # accelerates downwind
+    f_body = f_ext - m * np.gradient(b, t, edge_order=2)
+    c_body = model.drag_function_from_force(f_body, b, rho, s)
     np.testing.assert_allclose(c_body, model.drag_function(b, c_init, v_i, beta), rtol=3e-4)
     f_drifter = f_ext - m * np.gradient(dr, t, edge_order=2)
     c_drifter = model.drag_function_from_force(f_drifter, dr, rho, s)
     np.testing.assert_allclose(c_drifter, model.galilean_drag_function(c_body, b, dr), rtol=1e-6)
     np.testing.assert_allclose(c_drifter * dr ** 2, c_body * b ** 2, rtol=1e-6)
-    assert not np.allclose(c_drifter, c_body, rtol=0.1)                         # C alone is not invariant
+    assert not np.allclose(c_drifter, c_body, rtol=0.1)         # C alone is not invariant
 
 
 def test_drag_force_law_and_inverse():
@@ -157,7 +161,8 @@ def test_drag_force_law_and_inverse():
     f2 = model.model_drag_force(10.0, 1.2, 2.0, 3.0, 10.0, 5.29)
     assert f2 / f1 == pytest.approx(2 ** 5.29)
     assert model.drag_function(10.0, 3.0, 10.0, 5.29) == 3.0
-    np.testing.assert_allclose(model.drag_function(np.array([5.0, 20.0]), 3.0, 10.0, 4.0), [0.75, 12.0])
+    np.testing.assert_allclose(model.drag_function(np.array([5.0, 20.0]), 3.0, 10.0, 4.0),
+                               [0.75, 12.0])
 
 
 def test_drag_function_reaches_cd_steady_at_terminal_speed():
@@ -214,7 +219,8 @@ def test_validity_checks_on_table3_rows():
     (lambda: model.disk_drag_coefficient(12.0), 'delta=12.0'),
     (lambda: model.disk_drag_coefficient(-0.1), 'delta=-0.1'),
     (lambda: model.free_deceleration_speed(1.0, 10.0, 1.2, 10.0, 2.0, -5.0), 'mass=-5.0'),
-    (lambda: model.free_deceleration_modulus(2.0, 3.0, 10.0, 1.2, np.array([45.0, 0.0])), 'mass=0.0'),
+    (lambda: model.free_deceleration_modulus(2.0, 3.0, 10.0, 1.2, np.array([45.0, 0.0])),
+     'mass=0.0'),
     (lambda: model.drag_function_from_force(100.0, 0.0, 1.2, 2.0), 'v=0'),
     (lambda: model.isa_density(30000.0), 'altitude=30000.0'),
     (lambda: model.galilean_drag_function(1.0, 5.0, 0.0), 'v_prime=0.0'),

@@ -39,8 +39,8 @@ def test_end_of_inflation_fixes_the_post_inflation_law(run):
 
 def test_drag_function_decays_to_cd_steady(run):
     post = run.inflated
-    np.testing.assert_allclose(run.drag_function[post],
-                               run.c_init * (run.speed[post] / run.v_i) ** (run.beta - 2), rtol=1e-9)
+    eq9 = run.c_init * (run.speed[post] / run.v_i) ** (run.beta - 2)
+    np.testing.assert_allclose(run.drag_function[post], eq9, rtol=1e-9)
     assert run.drag_function[-1] == pytest.approx(C9.cd_steady, rel=0.01 * run.beta)
     assert abs(run.speed[-1] - run.v_terminal) <= 0.01 * run.v_terminal
     assert run.riser_load[-1] == pytest.approx(C9.weight, rel=0.03)
@@ -61,7 +61,8 @@ def test_checks_and_fixed_end():
     short = paper_drop(C9, 0.5, 52.0, 0.8, 35.0, 1.2, t_end=1.5)
     assert short.t[-1] == pytest.approx(1.5)
     names = [c.name for c in short.checks]
-    assert names == ['v_i_above_v_terminal', 'c_init_positive', 'speed_ratio_below_4', 'delta_i_below_1']
+    assert names == ['v_i_above_v_terminal', 'c_init_positive', 'speed_ratio_below_4',
+                     'delta_i_below_1']
     levels = {c.name: c.level for c in short.checks}
     assert levels['v_i_above_v_terminal'] == 'ok'
     assert levels['delta_i_below_1'] == ('ok' if short.delta_i <= 1 else 'warn')
