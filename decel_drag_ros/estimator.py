@@ -192,9 +192,9 @@ def locate_inflation_end(u: np.ndarray, log_load: np.ndarray, candidates: np.nda
     Returns
     -------
     tuple
-        ``(u_f, d, sse, sse_no_hinge, p0)``: the best hinge, its change of slope d ln F/dt (1/s;
-        negative at the end of inflation), the residual sums of squares with and without the
-        hinge, and the fitted ln F at the hinge.
+        ``(u_f, d, sse, sse_no_hinge, p0, p1)``: the best hinge, its change of slope d ln F/dt
+        (1/s; negative at the end of inflation), the residual sums of squares with and without
+        the hinge, the fitted ln F at the hinge and d ln F/dt just before it (1/s).
     """
     du = u[None, :] - candidates[:, None]                       # (C, n)
     x = np.stack([np.ones(du.shape), du, du * du, np.maximum(du, 0.0)], axis=2)
@@ -209,7 +209,8 @@ def locate_inflation_end(u: np.ndarray, log_load: np.ndarray, candidates: np.nda
     x0 = x[0, :, :3]
     c0, *_ = np.linalg.lstsq(x0, log_load, rcond=None)
     sse0 = float(np.sum((log_load - x0 @ c0) ** 2))
-    return float(candidates[j]), float(coef[j, 3]), float(sse[j]), sse0, float(coef[j, 0])
+    return (float(candidates[j]), float(coef[j, 3]), float(sse[j]), sse0, float(coef[j, 0]),
+            float(coef[j, 1]))
 
 
 def fit_inflation_law(tau: np.ndarray, area: np.ndarray, fill_time: float):
@@ -518,11 +519,11 @@ class DropEstimator:
                                f'{cfg.max_inflation_time:g} s of line stretch', ERROR, now)
             return
         early = self._early_load[1] / self._early_load[0] if self._early_load[0] else math.inf
-        if not (self._peak_load > 2.0 * early and self._riser.total < 0.98 * self._peak_load
+        if not (self._peak_load > 1.3 * early and self._riser.total < 0.98 * self._peak_load
                 and now - self._t_peak > cfg.min_post_inflation):
             return
         t_from = max(now - HINGE_WINDOW, self._t_peak - 0.05)
-        t, _, f, _ = fusion.arrays(t_from)
+        t, v, f, _ = fusion.arrays(t_from)
         if len(t) < 20:
             return
         step = (t[-1] - t[0]) / (len(t) - 1)
@@ -533,10 +534,19 @@ class DropEstimator:
         candidates = np.arange(lo, hi + 0.5 * step, step) - t[0]
         u = t - t[0]
         log_f = np.log(np.maximum(f, 1e-3 * self._peak_load))
-        u_f, d, sse, sse0, p0 = locate_inflation_end(u, log_f, candidates)
+        u_f, d, sse, sse0, p0, p1 = locate_inflation_end(u, log_f, candidates)
         n = len(u)
         improvement = (sse0 - sse) / max(sse / (n - 4), 1e-300)
-        ok = d < -cfg.min_slope_change and improvement > 20.0 and u_f < candidates[-1] - step
+        # the hinge must end the drag area's growth: d ln(S C)/dt = d ln F/dt - 2 a/V is well
+        # positive before it (Eq. 18: about 6/tau) and mostly gone after it
+        j = min(int(np.searchsorted(u, u_f)), n - 1)
+        a_over_v = (STANDARD_GRAVITY * 0.0 - fusion.scale * f[j] / self.drop.payload_mass) / \
+            max(v[j], 1.0)
+        growth = p1 - 2.0 * a_over_v
+        tau_f = t[0] + u_f - t_ls
+        ok = (d < -cfg.min_slope_change and improvement > 20.0 and u_f < candidates[-1] - step
+              and growth > 1.0 / max(tau_f, 1e-3) and growth + d < 0.5 * growth
+              and p0 > math.log(0.4 * self._peak_load) and sse < 0.05 ** 2 * n)
         prev = self._prev_hinge
         t_f = t[0] + u_f
         self._prev_hinge = t_f if ok else None
@@ -604,6 +614,10 @@ class DropEstimator:
         fusion = self._fusion
         if self._phase == 'waiting':
             fusion.anchor(now - cfg.anchor_window, fit_lag=False, fit_scale=False, t_knee=now)
+        elif self._phase == 'inflation':
+            t_ls = self._estimate.t_line_stretch
+            fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=False, fit_scale=False,
+                          t_knee=t_ls)
         elif self._phase != 'inflation':
             t_ls = self._estimate.t_line_stretch
             t_from = now - cfg.anchor_window
