@@ -144,7 +144,7 @@ class DropScenario:
     release_kias: float = 100.0
     deployment_time: float = 0.45
     riser_length: float = 6.0
-    riser_frequency: float = 30.0
+    riser_frequency: float = 60.0
     riser_damping: float = 0.5
     flutter_amplitude: float = 0.015
     sensors: SensorModel = field(default_factory=SensorModel)
@@ -190,7 +190,7 @@ class SimulatedDrop:
     series : dict of numpy.ndarray
         True state at every integration step: ``t`` (absolute s), ``vx``, ``vz`` (payload air
         velocity, m/s), ``tension`` (total riser tension, N), ``drag_x``, ``drag_z`` (canopy
-        drag, N), ``altitude`` (payload, m MSL).
+        drag, N), ``altitude`` (payload, m MSL), ``canopy_speed`` (m/s).
     """
 
     scenario: DropScenario
@@ -291,7 +291,7 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None) -> Dict[
     x, z, theta = 0.0, DROP_ALTITUDE, 0.5 * math.pi
     v_p = v_c = s.release_speed
     stretch = 0.0
-    ts, vxs, vzs, tens, dxs, dzs, alts = [], [], [], [], [], [], []
+    ts, vxs, vzs, tens, dxs, dzs, alts, vcs = [], [], [], [], [], [], [], []
     v_ic = beta_exp = settled_at = None
     dt = DT
     for n in range(int(60.0 / dt)):
@@ -338,6 +338,7 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None) -> Dict[
         dxs.append(-drag * sin_t)
         dzs.append(drag * cos_t)
         alts.append(z)
+        vcs.append(v_c)
         if until is not None:
             if t >= until:
                 break
@@ -351,7 +352,8 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None) -> Dict[
     else:
         raise ValueError(f'{s.name}: no steady descent within 60 s')
     return {'t': np.array(ts), 'vx': np.array(vxs), 'vz': np.array(vzs), 'tension': np.array(tens),
-            'drag_x': np.array(dxs), 'drag_z': np.array(dzs), 'altitude': np.array(alts)}
+            'drag_x': np.array(dxs), 'drag_z': np.array(dzs), 'altitude': np.array(alts),
+            'canopy_speed': np.array(vcs)}
 
 
 def _truth(s: DropScenario, series) -> Dict[str, float]:
