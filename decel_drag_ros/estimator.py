@@ -73,7 +73,9 @@ class EstimatorConfig:
     riser_cells : tuple of str
         Expected cell names (the last topic component, e.g. ``r0``); empty = learn from the data.
     riser_group_tolerance : float
-        Cell stamps within this of each other are one sample time, s.
+        Cell samples stamped within this after a group's first stamp belong to that group, s
+        (just under the 2 ms cell period: cells sampled at staggered or jittered times still
+        sum at one sample time).
     line_stretch_threshold : float
         Line stretch when the total load rises this many W above the pre-deployment level.
     negative_load_limit : float
@@ -115,7 +117,7 @@ class EstimatorConfig:
     diagnostics_period: float = 0.5
     stale_timeout: float = 0.5
     riser_cells: tuple = ()
-    riser_group_tolerance: float = 0.001
+    riser_group_tolerance: float = 0.0018
     line_stretch_threshold: float = 0.1
     negative_load_limit: float = 0.1
     max_load: float = 1.0e7
@@ -420,7 +422,9 @@ class DropEstimator:
             self._reject(ts, s.topic, 'negative airspeed (velocity points upwards)', stamp)
             return
         fusion = self._fusion
-        if fusion.ready and self._t_total is not None and stamp - self._t_total < cfg.max_gap:
+        if fusion.ready and self._t_total is not None and stamp - self._t_total < cfg.max_gap \
+                and abs(fusion.accel) * max(fusion.lag, 0.2) < 0.1 * fusion.speed:
+            # (only while the lagged sensor can agree with the leading fused speed)
             predicted = fusion.speed_at(stamp)
             if abs(speed - predicted) > cfg.airspeed_spike * max(predicted, self.v_terminal) and \
                     self._airspeed_rejects < cfg.airspeed_spike_samples:
@@ -738,5 +742,9 @@ class DropEstimator:
         dead = self._riser.dead_cells()
         if dead:
             mon.fault(RISER_TOTAL, f'dead cell(s) {", ".join(dead)}: total restored from the '
-                      'live cells\' shares', WARN, stamp)
+                      'live cells\' shares', ERROR, stamp)
+        if self._t_start is not None and stamp - self._t_start > self.config.stale_timeout:
+            for cell in self._riser.order:
+                if not cell.seen:
+                    mon.fault(f'riser cell {cell.name}', 'never published', ERROR, stamp)
         return mon.status(stamp)

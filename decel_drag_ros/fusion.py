@@ -94,6 +94,7 @@ class RiserSum:
         self.vsum = 0.0        # sum of live cells' tensions in the open group, N
         self.total = 0.0       # last completed total, N
         self.t_done = -math.inf  # stamp of the last completed group, s
+        self.t0_done = -math.inf  # first stamp of the last completed group, s
         self.scale = 1.0       # dead-cell compensation factor
         self.n_live = len(self.order)
         self.late = 0          # samples older than the last completed group
@@ -115,14 +116,16 @@ class RiserSum:
                 return
             c = self._add_cell(cell_name)
             self._update_scale()
-        if stamp < self.t_done + self.tolerance and self.n == 0 or \
+        if stamp < self.t0_done + self.tolerance and self.n == 0 or \
                 self.n and stamp < self.t0 - self.tolerance:
             self.late += 1            # its time's total is already out: keep as last value only
             c.last = tension
             return
         if self.n and (stamp - self.t0 > self.tolerance or c.gid == self.gid):
             self._complete()
-        c.seen = True
+        if not c.seen:
+            c.seen = True
+            self._update_scale()
         c.missing = 0
         # single-sample spike guard
         thr = self.spike_jump * max(self.weight, abs(c.last))
@@ -157,8 +160,8 @@ class RiserSum:
         self.tsum += stamp
         if not c.dead:
             self.vsum += tension
-        if self.n >= len(self.order):
-            self._complete()
+        if self.n >= len(self.order) and (self.t_done > -math.inf or not self.learn):
+            self._complete()        # (while learning, the first group ends on a newer stamp)
 
     def _set_dead(self, c: Cell, reason: str, stamp: float) -> None:
         c.dead = reason
@@ -167,8 +170,9 @@ class RiserSum:
         self._update_scale()
 
     def _update_scale(self) -> None:
-        total_share = sum(c.share for c in self.order)
-        live_share = sum(c.share for c in self.order if not c.dead)
+        # a cell never seen carries no known share: it is reported, not compensated
+        total_share = sum(c.share for c in self.order if c.seen)
+        live_share = sum(c.share for c in self.order if c.seen and not c.dead)
         self.n_live = sum(1 for c in self.order if not c.dead)
         self.scale = total_share / live_share if live_share > 0.0 else 1.0
 
@@ -185,6 +189,7 @@ class RiserSum:
                         self._set_dead(c, 'cell silent: no samples' if c.seen else
                                        'cell never published', self.t0)
         stamp = self.tsum / self.n
+        self.t0_done = self.t0
         self.n = 0
         self.tsum = 0.0
         self.vsum = 0.0
@@ -192,10 +197,11 @@ class RiserSum:
             return
         total = vsum * self.scale if self.n_live else 0.0
         self._share_tick += 1
-        if self._share_tick >= 8 and self.n_live == len(self.order) and total > 0.5 * self.weight:
+        if self._share_tick >= 8 and self.n_live == len(self.order) and \
+                total > 0.5 * self.weight and all(c.run < 3 for c in self.order):
             self._share_tick = 0
             for c in self.order:
-                c.share += 0.02 * (c.last / total - c.share)
+                c.share += 0.1 * (c.last / total - c.share)
         self.total = total
         self.t_done = stamp
         self.on_total(stamp, total)

@@ -1,0 +1,181 @@
+"""Issue 6 item 1, core side: bad telemetry never raises, never yields non-finite output, is named
+in the diagnostics (topic and reason), degrades or withholds the estimate, and recovery follows."""
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from decel_drag_ros.estimator import DropEstimator, EstimatorConfig
+from decel_drag_ros.events import (ERROR, OK, WARN, AirspeedSample, DiagnosticsOutput, DragOutput,
+                                   ForecastOutput, RiserLoadSample)
+from decel_drag_ros.simulate import simulate_drop
+
+AIR = '/drop/airspeed'
+
+
+@pytest.fixture(scope='module')
+def sim():
+    return simulate_drop('half_scale_cross', seed=0)
+
+
+def _run(drop, events, **config):
+    est = DropEstimator(drop, EstimatorConfig(**config))
+    outputs = []
+    for e in events:
+        outputs.extend(est.push(e))
+    for out in outputs:
+        if isinstance(out, DragOutput):
+            assert all(math.isfinite(x) for x in out[1:4])
+        elif isinstance(out, ForecastOutput):
+            assert np.isfinite(out.points).all()
+    return est, outputs
+
+
+class _Inputs:
+    """The inputs statuses over a run: highest level and all messages."""
+
+    def __init__(self, level, message):
+        self.level, self.message = level, message
+
+
+def _inputs_message(est, outputs=()):
+    statuses = [o.statuses[1] for o in outputs if isinstance(o, DiagnosticsOutput)]
+    statuses.append(est.diagnostics(est._now).statuses[1])
+    return _Inputs(max(s.level for s in statuses), ' | '.join(s.message for s in statuses))
+
+
+def _until(sim, dt):
+    end = sim.truth['t_inflation_end'] + dt
+    return [e for e in sim.events() if e.stamp <= end]
+
+
+@pytest.mark.parametrize('values, reason', [
+    ((math.nan, 0.0, -5.0), 'non-finite airspeed'), ((math.inf, 0.0, -5.0), 'non-finite airspeed'),
+    ((0.0, 0.0, 0.0), 'zero airspeed'), ((-40.0, 0.0, 30.0), 'negative airspeed')])
+def test_bad_airspeed_is_rejected_and_named(sim, values, reason):
+    events = _until(sim, 0.2)
+    k = next(i for i, e in enumerate(events) if isinstance(e, AirspeedSample)
+             and e.stamp > sim.truth['t_line_stretch'])
+    events[k] = events[k]._replace(vx=values[0], vy=values[1], vz=values[2])
+    est, outputs = _run(sim.drop, events)
+    status = _inputs_message(est, outputs)
+    assert status.level == WARN and AIR in status.message and reason in status.message
+    assert est.estimate.t_inflation_end == pytest.approx(sim.truth['t_inflation_end'], abs=0.02)
+
+
+@pytest.mark.parametrize('tension, reason', [(-5000.0, 'negative load'), (2e7, 'absurd load'),
+                                             (math.nan, 'non-finite load')])
+def test_bad_loads_are_rejected_and_named(sim, tension, reason):
+    events = _until(sim, 0.2)
+    k = next(i for i, e in enumerate(events) if isinstance(e, RiserLoadSample)
+             and e.stamp > sim.truth['t_line_stretch'] + 0.3)
+    topic = events[k].topic
+    events[k] = events[k]._replace(tension=tension)
+    est, outputs = _run(sim.drop, events)
+    status = _inputs_message(est, outputs)
+    assert topic in status.message and reason in status.message
+    assert est.estimate.t_inflation_end == pytest.approx(sim.truth['t_inflation_end'], abs=0.02)
+
+
+def test_small_negative_cell_noise_is_kept():
+    from decel_drag_ros.drop import DropParameters
+    drop = DropParameters(45.4, 9.6, 3.5, 3.0, 0.8, 1.1868)
+    seen = []
+    est = DropEstimator(drop, observer=lambda t, f, v: seen.append(f))
+    for k in range(5):
+        est.push(RiserLoadSample('/drop/riser_load/r0', 1.0 + 0.002 * k, 'r0', -2.0))
+    assert seen and seen[0] == -2.0
+    assert est.monitor.topics['/drop/riser_load/r0'].invalid == 0
+
+
+def test_spike_duplicates_and_out_of_order_stamps(sim):
+    events = _until(sim, 0.2)
+    k = next(i for i, e in enumerate(events) if isinstance(e, RiserLoadSample)
+             and e.stamp > sim.truth['t_line_stretch'] + 0.3)
+    events[k] = events[k]._replace(tension=events[k].tension + 20000.0)    # single-sample spike
+    events.insert(k + 8, events[k + 8])                                    # duplicate
+    events.insert(k + 20, events[k + 10])                                  # out of order
+    est, outputs = _run(sim.drop, events)
+    message = _inputs_message(est, outputs).message
+    for reason in ('spike', 'duplicate stamp', 'out-of-order stamp'):
+        assert reason in message
+    assert est.estimate.t_inflation_end == pytest.approx(sim.truth['t_inflation_end'], abs=0.02)
+
+
+@pytest.mark.parametrize('gap', [0.1, 1.0])
+def test_riser_gap_is_reported_and_estimation_recovers(sim, gap):
+    t_a = sim.truth['t_line_stretch'] + 0.2
+    events = [e for e in _until(sim, 0.3) if not (isinstance(e, RiserLoadSample)
+                                                    and t_a <= e.stamp < t_a + gap)]
+    est, outputs = _run(sim.drop, events)
+    diag = [o for o in outputs if isinstance(o, DiagnosticsOutput)]
+    assert any('gap of' in d.statuses[1].message for d in diag)
+    assert est.estimate.phase != 'waiting'
+
+
+def test_dead_cell_is_named_and_compensated(sim):
+    events = [e._replace(tension=0.0) if isinstance(e, RiserLoadSample) and e.cell == 'r2' else e
+              for e in _until(sim, 0.2)]
+    est, outputs = _run(sim.drop, events)
+    status = _inputs_message(est, outputs)
+    assert status.level == ERROR and 'r2' in status.message and 'dead cell' in status.message
+    assert est.estimate.t_inflation_end == pytest.approx(sim.truth['t_inflation_end'], abs=0.02)
+
+
+def test_riser_topic_that_never_publishes(sim):
+    est, outputs = _run(sim.drop, _until(sim, 0.2), riser_cells=('r0', 'r1', 'r2', 'r3', 'r4'))
+    status = _inputs_message(est, outputs)
+    assert status.level == ERROR and 'r4' in status.message and 'never published' in status.message
+
+
+def test_silent_airspeed_withholds_the_estimate(sim):
+    events = [e for e in _until(sim, 0.2) if not isinstance(e, AirspeedSample)]
+    est, outputs = _run(sim.drop, events)
+    assert est.estimate.c_init is None and est.first_forecast is None
+    assert not any(isinstance(o, (DragOutput, ForecastOutput)) for o in outputs)
+    status = _inputs_message(est, outputs)
+    assert status.level == ERROR and 'no airspeed' in status.message
+
+
+def test_zero_stamps_are_rejected(sim):
+    events = _until(sim, 0.2)
+    events[100] = events[100]._replace(stamp=0.0)
+    est, outputs = _run(sim.drop, events)
+    assert 'zero stamp' in _inputs_message(est, outputs).message
+
+
+def test_backward_time_jump_resets_and_the_estimate_returns(sim):
+    events = _until(sim, 0.2)
+    est, outputs = _run(sim.drop, events + events)      # a looped replay
+    assert est.resets == 1
+    assert 'time jumped backwards' in _inputs_message(est, outputs).message
+    assert est.estimate.t_inflation_end == pytest.approx(sim.truth['t_inflation_end'], abs=0.02)
+
+
+_finite = st.floats(allow_nan=True, allow_infinity=True, width=64)
+_stamp = st.one_of(st.floats(0.0, 20.0), st.just(0.0), st.just(math.nan))
+_sample = st.one_of(
+    st.builds(AirspeedSample, st.just(AIR), _stamp, _finite, _finite, _finite, st.just('f')),
+    st.builds(lambda t, c, x: RiserLoadSample(f'/drop/riser_load/{c}', t, c, x), _stamp,
+              st.sampled_from(['r0', 'r1', 'r2']), _finite))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(_sample, max_size=300))
+def test_random_streams_never_raise_nor_emit_non_finite(samples):
+    from decel_drag_ros.drop import DropParameters
+    drop = DropParameters(45.4, 9.6, 3.5, 3.0, 0.8, 1.1868)
+    est = DropEstimator(drop)
+    for s in sorted(samples, key=lambda s: s.stamp if s.stamp == s.stamp else 0.0):
+        for out in est.push(s):
+            if isinstance(out, DragOutput):
+                assert all(math.isfinite(x) for x in out[1:4])
+            elif isinstance(out, ForecastOutput):
+                assert np.isfinite(out.points).all()
+            else:
+                for status in out.statuses:
+                    assert status.level in (OK, WARN, ERROR)
+    assert not any('internal error' in r for (_, r) in est.monitor.faults)
+    fusion = est._fusion
+    assert len(fusion.t) <= fusion.history and len(est.monitor.faults) <= 64
