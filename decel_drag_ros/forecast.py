@@ -17,10 +17,11 @@ size) with its 4th-order continuous extension evaluated on the ``output_dt`` gri
 for tests and benchmarks.
 
 Both stop at the first output point where the motion has settled: |V - V_eq| <= stop_fraction
-V_eq and |dV/dt| <= stop_fraction g, with V_eq = (W / k)^(1/beta) the speed where the model drag
-k V^beta equals the weight. V_eq is the paper's V_T = sqrt(2 W / (rho S C_D^steady)) whenever
-beta comes from Eq. 10; for a constant-C baseline (beta = 2, C = C_init != C_D^steady) it is
-that baseline's own terminal speed, so the baselines end too.
+V_eq and |dV/dt| <= stop_fraction g, with V_eq = V_i (W / F_D(V_i))^(1/beta) the speed where
+the model drag F_D(V_i) (V/V_i)^beta equals the weight. V_eq is the paper's
+V_T = sqrt(2 W / (rho S C_D^steady)) whenever beta comes from Eq. 10; for a constant-C baseline
+(beta = 2, C = C_init != C_D^steady) it is that baseline's own terminal speed, so the baselines
+end too.
 """
 import math
 import numbers
@@ -102,9 +103,13 @@ class Forecast:
 
 
 class _Problem:
-    """Validated constants of one forecast: F_D = k V^beta, effective mass, weight."""
+    """Validated constants of one forecast: F_D = f_i (V/V_i)^beta, effective mass, weight.
 
-    __slots__ = ('k', 'beta', 'weight', 'mass', 'inv_total_mass', 'gravity', 'v_eq',
+    The drag law is kept as f_i (V/V_i)^beta, f_i = 1/2 rho S C_init V_i^2 (Eqs. 1, 9), rather
+    than k V^beta: with a large beta (V_i close to V_T) V_i^-beta would underflow.
+    """
+
+    __slots__ = ('f_i', 'inv_v_i', 'beta', 'weight', 'mass', 'inv_total_mass', 'gravity', 'v_eq',
                  'stop_fraction', 'stops', 'output_dt', 'horizon', 't0', 'v0', 'theta0')
 
     def __init__(self, drop, c_init, v_i, beta, t0, v0, theta0, horizon, output_dt,
@@ -132,12 +137,13 @@ class _Problem:
             raise ValueError(f'gravity={gravity!r} must be a finite number >= 0 m/s^2')
         rho = drop.air_density
         self.beta = float(beta)
-        self.k = 0.5 * rho * drop.canopy_area * c_init * v_i ** (2.0 - self.beta)
+        self.f_i = 0.5 * rho * drop.canopy_area * c_init * v_i * v_i
+        self.inv_v_i = 1.0 / v_i
         self.mass = drop.payload_mass
         self.inv_total_mass = 1.0 / (drop.payload_mass + rho * drop.chute_air_volume)
         self.gravity = float(gravity)
         self.weight = drop.payload_mass * self.gravity
-        self.v_eq = (self.weight / self.k) ** (1.0 / self.beta)
+        self.v_eq = v_i * (self.weight / self.f_i) ** (1.0 / self.beta)
         self.stops = stop_fraction is not None and self.weight > 0.0
         self.stop_fraction = float(stop_fraction) if self.stops else 0.0
         self.output_dt = float(output_dt)
@@ -161,7 +167,7 @@ class _Problem:
 
     def finish(self, rel, speed, theta, altitude, downrange):
         """Derived outputs on the grid, truncated at the first settled point."""
-        drag = self.k * speed ** self.beta
+        drag = self.f_i * (speed * self.inv_v_i) ** self.beta
         w_cos = self.weight * np.cos(theta)
         accel = (w_cos - drag) * self.inv_total_mass
         riser = w_cos - self.mass * accel
@@ -179,7 +185,7 @@ def _next_grid_time(t, output_dt):
 
 
 class _StepFailed(Exception):
-    """A trial stage left the physical domain (V <= 0): retry with a smaller step."""
+    """A trial stage left the physical domain (V <= 0)."""
 
 
 def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: float, v0: float,
@@ -225,7 +231,7 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
     """
     p = _Problem(drop, c_init, v_i, beta, t0, v0, theta0, horizon, output_dt, stop_fraction,
                  gravity)
-    k, b, w, g, inv_m = p.k, p.beta, p.weight, p.gravity, p.inv_total_mass
+    f_i, inv_v_i, b, w, g, inv_m = p.f_i, p.inv_v_i, p.beta, p.weight, p.gravity, p.inv_total_mass
     sin, cos = math.sin, math.cos
 
     def rhs(v, th):
@@ -233,13 +239,17 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
             raise _StepFailed
         s = sin(th)
         c = cos(th)
-        return (w * c - k * v ** b) * inv_m, -g * s / v, -v * c, v * s
+        return (w * c - f_i * (v * inv_v_i) ** b) * inv_m, -g * s / v, -v * c, v * s
 
     end = p.horizon
     v_scale = max(p.v_eq, p.v0) * RTOL
     th_scale = RTOL
     v, th, h, x = p.v0, p.theta0, 0.0, 0.0
-    f1 = rhs(v, th)
+    try:
+        f1 = rhs(v, th)
+    except OverflowError:
+        raise ValueError(f'drag overflows at v0={v0!r} with beta={beta!r}, v_i={v_i!r} '
+                         f'(F_D ~ (V/V_i)^beta)') from None
     # accepted steps, flat (array('d') converts to numpy far faster than lists of tuples)
     t_olds, dts, y_olds, stages = array('d'), array('d'), array('d'), array('d')
     # initial step: a small fraction of the local time scales V/|a| and 1/|dtheta/dt|
@@ -269,7 +279,7 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
             v_new = v + dt * (_B1 * k1v + _B3 * k3v + _B4 * k4v + _B5 * k5v + _B6 * k6v)
             th_new = th + dt * (_B1 * k1t + _B3 * k3t + _B4 * k4t + _B5 * k5t + _B6 * k6t)
             f7 = rhs(v_new, th_new)
-        except _StepFailed:
+        except (_StepFailed, OverflowError):  # a trial stage left the domain: smaller step
             dt *= 0.25
             continue
         k7v, k7t = f7[0], f7[1]
@@ -334,16 +344,17 @@ def forecast_reference(drop: DropParameters, c_init: float, v_i: float, beta: fl
 
     p = _Problem(drop, c_init, v_i, beta, t0, v0, theta0, horizon, output_dt, stop_fraction,
                  gravity)
-    k, b, w, g, inv_m = p.k, p.beta, p.weight, p.gravity, p.inv_total_mass
+    f_i, inv_v_i, b, w, g, inv_m = p.f_i, p.inv_v_i, p.beta, p.weight, p.gravity, p.inv_total_mass
 
     def rhs(_t, y):
         v, th = y[0], y[1]
-        return [(w * math.cos(th) - k * max(v, 1e-300) ** b) * inv_m, -g * math.sin(th) / v,
+        drag = f_i * (max(v, 1e-300) * inv_v_i) ** b
+        return [(w * math.cos(th) - drag) * inv_m, -g * math.sin(th) / v,
                 -v * math.cos(th), v * math.sin(th)]
 
     def settle_event(_t, y):
         v, th = y[0], y[1]
-        a = (w * math.cos(th) - k * v ** b) * inv_m
+        a = (w * math.cos(th) - f_i * (v * inv_v_i) ** b) * inv_m
         return max(abs(v - p.v_eq) - p.stop_fraction * p.v_eq, abs(a) - p.stop_fraction * g)
 
     settle_event.terminal = True

@@ -18,13 +18,14 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-from scipy.integrate import solve_ivp
 from scipy.optimize import least_squares
 
 from .drop import STANDARD_GRAVITY, DropParameters
 
-#: solve_ivp relative tolerance for Eqs. 17-19
-RTOL = 1.0e-8
+#: fixed RK4 steps per fill time (Eqs. 17-19). S C changes on a t_fill/6 scale near the end of
+#: inflation, so the relative error is ~ (6 / STEPS_PER_FILL)^4 ~ 1e-8; a fixed step makes the
+#: solution a smooth function of the parameters, as the finite-difference fit needs.
+STEPS_PER_FILL = 400
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,49 @@ def drag_area(tau, b0, b1, t_fill):
     """Eq. 18: S C = b1 tau^6 + b0 for 0 <= tau <= t_fill, S C_f = b1 t_fill^6 + b0 after, m^2."""
     tau = np.minimum(np.asarray(tau, dtype=float), t_fill)
     return b1 * tau ** 6 + b0
+
+
+def _rk4_hermite(half_rho_over_m, b0, b1, t_fill, v0, theta0, t, gravity):
+    """Fixed-step RK4 of Eqs. 17-19 (state V, theta, h, x), cubic Hermite output at ``t``.
+
+    Returns the (4, len(t)) states. Steps are t_fill / STEPS_PER_FILL, so one lands on t_fill.
+    """
+    sin, cos = math.sin, math.cos
+
+    def rhs(tau, v, th):
+        if not v > 0.0:
+            raise ValueError(f'the speed fell to {v!r} m/s during inflation (Eq. 19 needs V > 0)')
+        sc = b1 * min(tau, t_fill) ** 6 + b0
+        c, s = cos(th), sin(th)
+        return gravity * c - half_rho_over_m * sc * v * v, -gravity * s / v, -v * c, v * s
+
+    h = t_fill / STEPS_PER_FILL
+    n = max(1, math.ceil(float(t[-1]) / h - 1e-9))
+    nodes = np.empty((n + 1, 4))
+    slopes = np.empty((n + 1, 4))
+    v, th, alt, x = v0, theta0, 0.0, 0.0
+    f = rhs(0.0, v, th)
+    nodes[0] = (v, th, alt, x)
+    slopes[0] = f
+    for i in range(n):
+        tau = i * h
+        k2 = rhs(tau + 0.5 * h, v + 0.5 * h * f[0], th + 0.5 * h * f[1])
+        k3 = rhs(tau + 0.5 * h, v + 0.5 * h * k2[0], th + 0.5 * h * k2[1])
+        k4 = rhs(tau + h, v + h * k3[0], th + h * k3[1])
+        v += h / 6 * (f[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        th += h / 6 * (f[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        alt += h / 6 * (f[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+        x += h / 6 * (f[3] + 2 * k2[3] + 2 * k3[3] + k4[3])
+        f = rhs(tau + h, v, th)
+        nodes[i + 1] = (v, th, alt, x)
+        slopes[i + 1] = f
+    # cubic Hermite between nodes (the kink of S C at t_fill falls on a node)
+    idx = np.minimum((t / h).astype(int), n - 1)
+    u = (t / h - idx)[:, None]
+    h00, h10 = (1 + 2 * u) * (1 - u) ** 2, u * (1 - u) ** 2 * h
+    h01, h11 = u * u * (3 - 2 * u), u * u * (u - 1) * h
+    return (h00 * nodes[idx] + h10 * slopes[idx] + h01 * nodes[idx + 1]
+            + h11 * slopes[idx + 1]).T
 
 
 def integrate_inflation(drop: DropParameters, b0: float, b1: float, t_fill: float, v0: float,
@@ -110,31 +154,7 @@ def integrate_inflation(drop: DropParameters, b0: float, b1: float, t_fill: floa
         raise ValueError('t must be a non-empty, non-decreasing array of times >= 0 s')
     m, rho = drop.payload_mass, drop.air_density
     w = m * gravity
-    half_rho_over_m = 0.5 * rho / m
-
-    def rhs(tau, y):
-        v, th = y[0], y[1]
-        sc = b1 * min(tau, t_fill) ** 6 + b0
-        c, s = math.cos(th), math.sin(th)
-        return [gravity * c - half_rho_over_m * sc * v * abs(v), -gravity * s / abs(v),
-                -v * c, v * s]
-
-    y = np.empty((4, len(t)))
-    state = [v0, theta0, 0.0, 0.0]
-    start = 0.0
-    # two pieces, so the integrator never steps across the kink of S C at t_fill
-    for end, sel in ((t_fill, t <= t_fill), (max(t[-1], t_fill), t > t_fill)):
-        if end > start:
-            sol = solve_ivp(rhs, (start, end), state, method='RK45', rtol=RTOL,
-                            atol=[RTOL * v0, 1e-10, 1e-8, 1e-8], dense_output=True)
-            if not sol.success:
-                raise ValueError(f'inflation integration failed: {sol.message}')
-            if sel.any():
-                y[:, sel] = sol.sol(t[sel])
-            state = sol.y[:, -1]
-        elif sel.any():
-            y[:, sel] = np.asarray(state)[:, None]
-        start = end
+    y = _rk4_hermite(0.5 * rho / m, b0, b1, t_fill, v0, theta0, t, gravity)
     speed, theta = y[0], y[1]
     area = drag_area(t, b0, b1, t_fill)
     riser = 0.5 * rho * area * speed * np.abs(speed)
@@ -197,7 +217,7 @@ def model_riser_load(drop: DropParameters, b0: float, sc_f: float, t_fill: float
         return integrate_inflation(drop, b0, (sc_f - b0) / t_fill ** 6, t_fill, v0, theta0, tau,
                                    gravity).riser_load
     spacing = float(np.median(np.diff(tau))) if len(tau) > 1 else t_fill / 50
-    dt = min(max(spacing, 1e-4), t_fill / 10)
+    dt = min(max(spacing, t_fill / 500), t_fill / 10)  # model grid; F_r interpolated onto tau
     try:
         drop_run = paper_drop(drop, b0, sc_f, t_fill, v0, theta0, t_end=float(tau[-1]), dt=dt,
                               gravity=gravity)
@@ -317,7 +337,7 @@ def fit_inflation(t, riser_load, drop: DropParameters, theta0: Optional[float] =
             [theta_guess] if fit_theta else [])
         x0 = np.clip(x0, np.array(lower) * (1 + 1e-9), upper)
         sol = least_squares(residual, x0, bounds=(lower, upper), x_scale=np.abs(x0),
-                            diff_step=1e-5, loss='soft_l1', f_scale=f_scale, max_nfev=200)
+                            diff_step=1e-5, loss='soft_l1', f_scale=f_scale, max_nfev=60)
         if best is None or sol.cost < best.cost:
             best = sol
     b0, sc_f, t_fill, v0, th0 = unpack(best.x)
