@@ -131,6 +131,18 @@ def test_extreme_but_valid_inputs_never_give_nan():
         assert f.reached_terminal
 
 
+def test_large_beta_near_terminal_speed_stays_finite():
+    """V_i just above V_T makes beta huge (Eq. 10); the drag law must not over- or underflow."""
+    v_i = 1.002 * V_T
+    beta = model.beta_exponent(C_INIT, C9.cd_steady, v_i, V_T)
+    assert beta > 500
+    f = forecast(C9, C_INIT, v_i, beta, 0.0, v_i, 0.2)
+    assert np.isfinite(f.points()).all() and f.reached_terminal
+    assert f.v_terminal == pytest.approx(V_T, rel=1e-9)
+    with pytest.raises(ValueError, match='drag overflows'):
+        forecast(C9, C_INIT, v_i, beta, 0.0, 10 * v_i, 0.2)  # 10^beta > 1e308
+
+
 @pytest.mark.parametrize('kwargs, text', [
     (dict(v0=0.0), 'v0=0.0'),
     (dict(v0=float('nan')), 'v0=nan'),

@@ -103,6 +103,10 @@ def test_eq15_matches_numerical_integration_of_eq14():
     t_decel = model.deceleration_timescale(v_i, rho, s, c_init, m)
     assert t_decel == pytest.approx(2 * m / (v_i * rho * s * c_init))
     assert model.free_deceleration_speed(t_decel, v_i, rho, s, c_init, m) == pytest.approx(v_i / 2)
+    # after a towed acceleration at 0.3 < delta < 10 the paper prints T_decel =
+    # 2m / V_i rho S [208(t_i - eps)]^0.46, a typesetting slip for [20 delta(t_i - eps)]^0.46
+    assert model.deceleration_timescale(v_i, rho, s, model.towed_c_init(2.0), m) == pytest.approx(
+        2 * m / (v_i * rho * s * (20 * 2.0) ** 0.46))
 
 
 def test_acceleration_modulus_constant_along_free_deceleration():
