@@ -324,9 +324,14 @@ def fit_inflation(t, riser_load, drop: DropParameters, theta0: Optional[float] =
         b0, dsc, t_fill, v0 = x[:4]
         return b0, b0 + dsc, t_fill, v0, (x[4] if fit_theta else theta_guess)
 
+    penalty = np.full(len(load), 10.0 * float(np.max(np.abs(load))))
+
     def residual(x):
         b0, sc_f, t_fill, v0, th0 = unpack(x)
-        return model_riser_load(drop, b0, sc_f, t_fill, v0, th0, tau, gravity) - load
+        try:
+            return model_riser_load(drop, b0, sc_f, t_fill, v0, th0, tau, gravity) - load
+        except ValueError:  # a trial far outside the physical region (V fell to 0)
+            return penalty
 
     lower = [1e-6, 1e-6, 3 * float(np.median(np.diff(tau))), 1.0] + ([0.0] if fit_theta else [])
     upper = [np.inf, np.inf, float(tau[-1]), 400.0] + ([math.pi - 1e-3] if fit_theta else [])

@@ -77,6 +77,7 @@ def _positive(name: str, value):
 
 
 def _non_negative(name: str, value):
+    """Return ``value`` if finite and >= 0 everywhere, else raise ValueError naming it."""
     x = _finite(name, value)
     bad = ~(np.asarray(x) >= 0.0)
     if bad.any():
