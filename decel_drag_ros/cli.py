@@ -59,4 +59,7 @@ def main(argv=None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # ``python -m decel_drag_ros.cli``: run the package's module, not this ``__main__`` copy, so
+    # that the subcommands' ``from .cli import CliError`` is the class caught in main()
+    from decel_drag_ros.cli import main as package_main
+    sys.exit(package_main())

@@ -1,0 +1,199 @@
+"""decel-drag report (issue 7): figures, Table 3 campaign table, parallel runs, failed recordings."""
+import csv
+import dataclasses
+import json
+import math
+import os
+import subprocess
+import sys
+
+import pytest
+from conftest import BAGS, REPO
+from matplotlib import image
+
+from decel_drag_ros import cli, report
+from decel_drag_ros.bag import Recording
+from decel_drag_ros.events import Estimate
+from decel_drag_ros.figures import FIGURES, render_figures
+from decel_drag_ros.presets import PRESETS
+from decel_drag_ros.replay import replay_recording
+
+NAMES = ('half_scale_c9', 'full_scale_navy')
+
+
+def _command(*args):
+    return [sys.executable, '-m', 'decel_drag_ros.cli', *map(str, args)]
+
+
+def _env():
+    return dict(os.environ, PYTHONPATH=str(REPO))
+
+
+def _cli(*args):
+    return subprocess.run(_command(*args), capture_output=True, text=True, env=_env(), timeout=120)
+
+
+@pytest.fixture(scope='module')
+def rendered(tmp_path_factory):
+    """``decel-drag report`` over two bundled drops and a non-MCAP file, two workers."""
+    tmp = tmp_path_factory.mktemp('report')
+    bad = tmp / 'not_a_recording.mcap'
+    bad.write_bytes(b'this is not MCAP\n' * 8)
+    out = tmp / 'out'
+    proc = _cli('report', *(BAGS / f'{n}.mcap' for n in NAMES), bad, '-o', out, '--jobs', '2')
+    with open(out / 'table3.csv', newline='', encoding='utf-8') as f:
+        rows = {row['recording']: row for row in csv.DictReader(f)}
+    return proc, out, rows
+
+
+@pytest.fixture(scope='module')
+def replay_json():
+    """``decel-drag replay --json`` of each bag, in its own process (run concurrently)."""
+    procs = {name: subprocess.Popen(_command('replay', BAGS / f'{name}.mcap', '--json'), env=_env(),
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for name in NAMES}
+    result = {}
+    for name, proc in procs.items():
+        out, err = proc.communicate(timeout=120)
+        assert proc.returncode == 0, err
+        result[name] = json.loads(out)
+    return result
+
+
+def test_files_and_exit_status(rendered):
+    proc, out, rows = rendered
+    assert proc.returncode == 0, proc.stderr  # some recordings succeeded
+    assert proc.stdout.strip() == str(out / 'report.md')
+    for name in ('report.md', 'table3.md', 'table3.csv'):
+        assert (out / name).stat().st_size > 200
+    assert list(rows) == list(NAMES) + ['not_a_recording']  # input order, not completion order
+    index = (out / 'report.md').read_text(encoding='utf-8')
+    assert (out / 'table3.md').read_text(encoding='utf-8') in index
+    for name in NAMES:
+        for fig in FIGURES:
+            link = f'figures/{name}_{fig}.png'
+            assert f']({link})' in index
+            assert (out / link).is_file()
+
+
+def test_progress_and_failure_on_stderr(rendered):
+    proc, _, _ = rendered
+    lines = proc.stderr.splitlines()
+    progress = [line for line in lines if line.startswith('report [')]
+    assert len(progress) == 3 and progress[-1].startswith('report [' + '#' * report.Progress.WIDTH + '] 3/3')
+    assert any('not_a_recording: failed' in line and 'not an MCAP file' in line for line in lines)
+    assert 'Traceback' not in proc.stderr
+
+
+def test_images_are_not_blank(rendered):
+    _, out, _ = rendered
+    for name in NAMES:
+        for fig in FIGURES:
+            path = out / 'figures' / f'{name}_{fig}.png'
+            assert path.stat().st_size > 15_000
+            pixels = image.imread(path)[..., :3]
+            assert pixels.shape[0] > 300 and pixels.shape[1] > 600
+            assert pixels.std() > 0.05
+            # curves in colour (not only axes and text): some saturated pixels
+            saturation = pixels.max(axis=2) - pixels.min(axis=2)
+            assert (saturation > 0.3).mean() > 0.002, f'{path.name} has no coloured curve'
+
+
+def _float(cell):
+    return None if cell == '' else float(cell)
+
+
+def test_table_equals_replay_json(rendered, replay_json):
+    _, out, rows = rendered
+    markdown = (out / 'table3.md').read_text(encoding='utf-8')
+    for name, summary in replay_json.items():
+        row = rows[name]
+        assert row['status'] == 'ok' and row['reason'] == ''
+        for key in report.SUMMARY_COLUMNS + ('beta', 'delta_i'):
+            assert _float(row[key]) == summary[key], key  # full precision: exactly the same numbers
+        assert _float(row['c_init_ratio']) == pytest.approx(summary['c_init'] / summary['cd_steady'], rel=1e-15)
+        assert _float(row['speed_ratio']) == pytest.approx(summary['v_i'] / summary['v_terminal'], rel=1e-15)
+        assert _float(row['t_f']) == pytest.approx(summary['t_inflation_end'] - summary['t_line_stretch'],
+                                                   rel=1e-12)
+        # the paper's Table 3 row and the recording's truth beside the estimate
+        paper = PRESETS[name].paper
+        for key in ('c_init_ratio', 'speed_ratio', 'beta', 'delta_i'):
+            assert _float(row[f'paper_{key}']) == paper[key]
+        truth = Recording(BAGS / f'{name}.mcap').truth()
+        assert _float(row['truth_beta']) == truth['beta']
+        assert _float(row['truth_c_init_ratio']) == pytest.approx(truth['c_init'] / truth['cd_steady'], rel=1e-15)
+        assert _float(row['beta_error']) == pytest.approx((summary['beta'] - truth['beta']) / truth['beta'])
+        # the Markdown row shows the same numbers, rounded: estimate / truth / paper
+        line = next(line for line in markdown.splitlines() if line.startswith(f'| {name} | {row["parachute"]}'))
+        expected = ' / '.join(report.number(v) for v in (summary['beta'], truth['beta'], paper['beta']))
+        assert f'| {expected} |' in line
+        assert f'| {report.number(summary["forecast_rms_error"])} |' in markdown
+
+
+def test_bad_recording_is_a_failed_row(rendered):
+    _, _, rows = rendered
+    row = rows['not_a_recording']
+    assert row['status'] == 'failed'
+    assert 'not an MCAP file' in row['reason'] and '\n' not in row['reason']
+    assert all(row[key] == '' for key in report.SUMMARY_COLUMNS)
+    for good in NAMES:  # numbers are finite where present: never NaN in the table
+        assert all(math.isfinite(float(v)) for k, v in rows[good].items()
+                   if v and k not in ('recording', 'parachute', 'status', 'reason', 'path'))
+
+
+def test_all_failed_exits_1_and_usage_errors_2(tmp_path, capsys):
+    bad = tmp_path / 'bad.mcap'
+    bad.write_text('garbage')
+    index = report.write_report([bad, tmp_path / 'missing.mcap'], tmp_path / 'out', progress=False)
+    assert index == tmp_path / 'out' / 'report.md'
+    assert '0 estimated, 0 without a post-inflation estimate, 2 failed' in index.read_text(encoding='utf-8')
+    capsys.readouterr()
+    assert cli.main(['report', str(bad), '-o', str(tmp_path / 'out2'), '-q']) == 1
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'bad: failed: ' in err
+    assert cli.main(['report', str(bad), '-o', str(tmp_path / 'out3'), '--jobs', '-1']) == 2
+    assert capsys.readouterr().err.strip() == \
+        'decel-drag report: error: jobs=-1 must be an integer >= 0 (0: one per CPU)'
+
+
+def test_figures_without_an_estimate(tmp_path):
+    """A replay that never left inflation still gets its four figures, with a note."""
+    result = replay_recording(BAGS / 'half_scale_c9.mcap')
+    unknown = ('c_init', 'beta', 'v_i', 'delta_i', 't_line_stretch', 't_inflation_end', 'estimate_stamp',
+               'forecast_rms_error', 'baseline_steady_rms_error', 'baseline_cinit_rms_error')
+    stuck = dataclasses.replace(result, estimate=Estimate(phase='inflation', cd_steady=result.drop.cd_steady),
+                                summary=dict(result.summary, **dict.fromkeys(unknown)),
+                                first_forecast=None, baselines={})
+    paths, notes = render_figures(stuck, tmp_path, 'stuck')
+    assert sorted(paths) == sorted(FIGURES)
+    assert all(p.stat().st_size > 10_000 for p in paths.values())
+    assert any('no line stretch' in n for n in notes)
+    assert any('no post-inflation forecast (estimator phase: inflation)' in n for n in notes)
+    row = report.table_row('half_scale_c9', stuck)
+    assert row['status'] == report.NO_ESTIMATE and row['c_init_ratio'] is None
+    assert row['paper_beta'] == 5.98
+
+
+def test_formatting_and_helpers(tmp_path):
+    assert [report.number(v) for v in (None, 5.2523, 1.0, 0.06399, 102.7, 5518.95)] == \
+        ['–', '5.25', '1.00', '0.0640', '103', '5519']
+    assert report._unique_stems([tmp_path / 'a.mcap', tmp_path / 'x' / 'a.mcap', tmp_path / 'b.mcap']) == \
+        ['a', 'a-2', 'b']
+    (tmp_path / 'd').mkdir()
+    for n in ('z.mcap', 'y.mcap', 'notes.txt'):
+        (tmp_path / 'd' / n).write_text('')
+    assert report.recording_paths([tmp_path / 'd']) == [tmp_path / 'd' / 'y.mcap', tmp_path / 'd' / 'z.mcap']
+
+    class Stream(list):
+        def write(self, text):
+            self.append(text)
+
+        def flush(self):
+            pass
+
+    stream = Stream()
+    bar = report.Progress(4, stream)
+    bar.step('one')
+    assert stream == ['report [########----------------------] 1/4 one\n']
+    with pytest.raises(ValueError, match='no recordings'):
+        report.write_report([], tmp_path / 'out')
