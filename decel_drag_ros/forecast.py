@@ -335,8 +335,11 @@ def _dense_output(t_old, dt, y_old, stages, rel):
 def forecast_reference(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: float,
                        v0: float, theta0: float, horizon=None, output_dt: float = 0.02,
                        stop_fraction: float = 0.01, gravity: float = STANDARD_GRAVITY,
-                       rtol: float = 1e-9, method: str = 'DOP853') -> Forecast:
+                       rtol: float = 1e-9, method: str = 'RK45') -> Forecast:
     """:func:`forecast` computed by scipy's ``solve_ivp`` (``method``, ``rtol``) on its grid.
+
+    The default is solve_ivp's own default method (RK45) at rtol 1e-9, the reference of issues
+    2 and 5; ``method='DOP853'`` is the stronger 8th-order alternative.
 
     Same parameters, criterion and output as :func:`forecast`; slow, for tests and benchmarks.
     """
