@@ -1,4 +1,4 @@
-"""The paper's four test drops and a beta = 2 control, as simulator scenarios; YAML scenarios.
+"""The paper's four test drops, a beta = 2 control and a fault-injection drop; YAML scenarios.
 
 Paper inputs (section "Experimental Conditions", SI from the paper's ft / lb):
 
@@ -33,7 +33,7 @@ import yaml
 
 from . import model
 from .drop import STANDARD_GRAVITY, DropParameters
-from .simulate import DROP_ALTITUDE, KNOT, RHO_SEA_LEVEL, T0_NS, DropScenario, _flutter, _integrate, _truth
+from .simulate import DROP_ALTITUDE, KNOT, RHO_SEA_LEVEL, T0_NS, DropScenario, FaultModel, _flutter, _integrate, _truth
 
 FOOT = 0.3048
 POUND = 0.45359237
@@ -78,6 +78,14 @@ def _table3(c_ratio, speed_ratio, beta, delta):
     return {'c_init_ratio': c_ratio, 'speed_ratio': speed_ratio, 'beta': beta, 'delta_i': delta}
 
 
+#: the faults of ``fault_injection`` (issue 6): the full-scale cross drop, same seed, with a cell
+#: stuck from t_f + 1 s, a 100 ms loss of every cell during inflation, a 1 s airspeed gap after
+#: t_f, six cell and three airspeed single-sample spikes, and the airspeed clock jumping back
+#: 0.8 s at t_f + 2.5 s
+FAULTS = FaultModel(dead_cell='r2', dead_cell_at=1.0, cell_gap=(-0.6, 0.1), airspeed_gap=(0.5, 1.0),
+                    cell_spikes=6, airspeed_spikes=3, airspeed_clock_jump=(2.5, -0.8))
+
+
 def _presets():
     specs = [
         # name, D ft, S m^2, payload lb, V_T ft/s, v_chute m^3, C_init/C_D, fill s, b0, canopy kg,
@@ -99,6 +107,7 @@ def _presets():
         out[name] = DropScenario(name=name, drop=drop, c_init=ratio * drop.cd_steady, fill_time=fill,
                                  b0=b0, canopy_mass=m_c, release_kias=kias, deployment_time=deploy,
                                  riser_length=riser, paper=row)
+    out['fault_injection'] = replace(out['full_scale_cross'], name='fault_injection', faults=FAULTS)
     return out
 
 

@@ -99,6 +99,42 @@ class SensorModel:
 
 
 @dataclass(frozen=True)
+class FaultModel:
+    """Telemetry faults injected into the sensor streams (none by default).
+
+    Times are relative to the end of inflation t_f, in s.
+
+    Attributes
+    ----------
+    dead_cell : str
+        Cell that dies (e.g. ``'r2'``), or '' for none.
+    dead_cell_at : float
+        From then on the dead cell reads ``dead_cell_value``, or (None) its reading at that time.
+    dead_cell_value : float or None
+        Stuck reading, N.
+    cell_gap : tuple
+        ``(start, duration)``: every cell silent (telemetry packet loss), or () for none.
+    airspeed_gap : tuple
+        ``(start, duration)``: the airspeed topic silent, or ().
+    cell_spikes, airspeed_spikes : int
+        Single-sample spikes (+8 W on a random cell; +25 m/s on vx), at seeded times from 0.2 s
+        before line stretch on, never within 50 ms of t_f.
+    airspeed_clock_jump : tuple
+        ``(at, jump)``: from ``at`` on the airspeed stamps are offset by ``jump`` s (a sensor
+        clock reset when negative); log times stay true. () for none.
+    """
+
+    dead_cell: str = ''
+    dead_cell_at: float = 1.0
+    dead_cell_value: Optional[float] = None
+    cell_gap: tuple = ()
+    airspeed_gap: tuple = ()
+    cell_spikes: int = 0
+    airspeed_spikes: int = 0
+    airspeed_clock_jump: tuple = ()
+
+
+@dataclass(frozen=True)
 class DropScenario:
     """Everything that defines one simulated drop (SI units unless stated).
 
@@ -131,6 +167,8 @@ class DropScenario:
     flutter_amplitude : float
         Relative drag modulation by fabric flutter.
     sensors : SensorModel
+    faults : FaultModel
+        Injected telemetry faults (none by default).
     paper : dict
         The Table 3 row this drop reproduces (for docs and tests), or empty.
     """
@@ -148,6 +186,7 @@ class DropScenario:
     riser_damping: float = 0.5
     flutter_amplitude: float = 0.015
     sensors: SensorModel = field(default_factory=SensorModel)
+    faults: FaultModel = field(default_factory=FaultModel)
     paper: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -197,7 +236,8 @@ class SimulatedDrop:
     seed: int
     truth: Dict[str, float]
     series: Dict[str, np.ndarray]
-    messages: list  # (log_time_ns, topic, values6, frame_id), log-time order
+    messages: list  # (log_time_ns, stamp_ns, topic, values6, frame_id), log-time order
+    faults: Dict[str, str] = field(default_factory=dict)
 
     @property
     def drop(self) -> DropParameters:
@@ -207,7 +247,7 @@ class SimulatedDrop:
     def events(self) -> List[Union[AirspeedSample, RiserLoadSample]]:
         """The contract topics' samples, in the recording's order, exactly as it holds them."""
         out = []
-        for stamp_ns, topic, values, frame_id in self.messages:
+        for _, stamp_ns, topic, values, frame_id in self.messages:
             stamp = stamp_ns // 1_000_000_000 + (stamp_ns % 1_000_000_000) * 1e-9
             if topic == AIRSPEED_TOPIC:
                 out.append(AirspeedSample(topic, stamp, values[0], values[1], values[2], frame_id))
@@ -230,8 +270,10 @@ class SimulatedDrop:
             writer.add_metadata('drop', self.drop.to_metadata())
             writer.add_metadata('truth', {k: repr(float(v)) for k, v in self.truth.items()})
             writer.add_metadata('simulation', self.settings())
-            for stamp_ns, topic, values, frame_id in self.messages:
-                writer.write(topic, stamp_ns, encode_stamped6(stamp_ns, frame_id, values))
+            if self.faults:
+                writer.add_metadata('faults', self.faults)
+            for log_ns, stamp_ns, topic, values, frame_id in self.messages:
+                writer.write(topic, log_ns, encode_stamped6(stamp_ns, frame_id, values))
         return Path(path)
 
     def settings(self) -> Dict[str, str]:
@@ -386,12 +428,20 @@ def _quantise(x, quantum):
     return np.round(x / quantum) * quantum
 
 
-def _sensors(s: DropScenario, series, rng) -> list:
-    """Sample the sensors and truth topics: (stamp_ns, topic, values6, frame_id), stamp order."""
+def _sensors(s: DropScenario, series, rng) -> Dict[str, list]:
+    """Sample the sensors and truth topics: topic -> [log_ns, stamp_ns, values (N, 6), frame_id]."""
     sen = s.sensors
     t, tension = series['t'], series['tension']
     n = len(t)
-    out = []
+    streams = {}
+
+    def stream(topic, idx, stamps, columns, frame):
+        values = np.zeros((len(idx), 6))
+        for k, column in columns.items():
+            values[:, k] = column
+        log = T0_NS + np.round(t[idx] * 1e9).astype(np.int64) if stamps is None else stamps
+        streams[topic] = [log, log.copy(), values, frame]
+
     shares = np.array(sen.cell_shares, float)
     shares = shares / shares.sum()
     share_freq = rng.uniform(0.2, 0.6, len(shares))
@@ -408,9 +458,7 @@ def _sensors(s: DropScenario, series, rng) -> list:
         reading = _quantise(gains[j] * true + offsets[j] + sigma * rng.standard_normal(len(idx)), sen.cell_quantum)
         jitter = np.clip(rng.normal(0.0, sen.cell_jitter, len(idx)), -2.5 * sen.cell_jitter, 2.5 * sen.cell_jitter)
         stamps = T0_NS + np.round((t[idx] + jitter) * 1e9).astype(np.int64)
-        topic, frame = RISER_TOPIC_PREFIX + cell, f'riser_{cell}'
-        out.extend((int(st), topic, (0.0, 0.0, float(r), 0.0, 0.0, 0.0), frame)
-                   for st, r in zip(stamps.tolist(), reading.tolist()))
+        stream(RISER_TOPIC_PREFIX + cell, idx, stamps, {2: reading}, f'riser_{cell}')
     # airspeed: first-order lag (exact discretisation), scale and offset bias, noise, quantum
     alpha = 1.0 - math.exp(-DT / sen.airspeed_lag)
     lagged = [lfilter([alpha], [1.0, alpha - 1.0], series[key], zi=[(1.0 - alpha) * series[key][0]])[0]
@@ -424,17 +472,75 @@ def _sensors(s: DropScenario, series, rng) -> list:
     jitter = np.clip(rng.normal(0.0, sen.airspeed_jitter, len(idx)), -2.5 * sen.airspeed_jitter,
                      2.5 * sen.airspeed_jitter)
     stamps = T0_NS + np.round((t[idx] + jitter) * 1e9).astype(np.int64)
-    out.extend((int(st), AIRSPEED_TOPIC, (float(x), 0.0, float(z), 0.0, 0.0, 0.0), LEVEL_FRAME)
-               for st, x, z in zip(stamps.tolist(), meas[0].tolist(), meas[1].tolist()))
+    stream(AIRSPEED_TOPIC, idx, stamps, {0: meas[0], 2: meas[1]}, LEVEL_FRAME)
     # truth topics, exact stamps
     idx = np.arange(0, n, TRUTH_PERIOD_STEPS)
-    stamps = (T0_NS + np.round(t[idx] * 1e9).astype(np.int64)).tolist()
-    cols = {key: series[key][idx].tolist() for key in ('drag_x', 'drag_z', 'tension', 'vx', 'vz')}
-    for i, st in enumerate(stamps):
-        out.append((st, TRUTH_DRAG_TOPIC, (cols['drag_x'][i], 0.0, cols['drag_z'][i], 0.0, 0.0, 0.0), LEVEL_FRAME))
-        out.append((st, TRUTH_RISER_TOPIC, (0.0, 0.0, cols['tension'][i], 0.0, 0.0, 0.0), LEVEL_FRAME))
-        out.append((st, TRUTH_AIRSPEED_TOPIC, (cols['vx'][i], 0.0, cols['vz'][i], 0.0, 0.0, 0.0), LEVEL_FRAME))
-    out.sort(key=lambda m: (m[0], m[1]))
+    stream(TRUTH_DRAG_TOPIC, idx, None, {0: series['drag_x'][idx], 2: series['drag_z'][idx]}, LEVEL_FRAME)
+    stream(TRUTH_RISER_TOPIC, idx, None, {2: tension[idx]}, LEVEL_FRAME)
+    stream(TRUTH_AIRSPEED_TOPIC, idx, None, {0: series['vx'][idx], 2: series['vz'][idx]}, LEVEL_FRAME)
+    return streams
+
+
+def _inject_faults(s: DropScenario, streams, truth, rng) -> Dict[str, str]:
+    """Apply ``s.faults`` to the sensor streams in place; returns the ``faults`` metadata."""
+    f, sen = s.faults, s.sensors
+    t_f_ns = int(round(truth['t_inflation_end'] * 1e9))
+    t_ls_ns = int(round(truth['t_line_stretch'] * 1e9))
+    cells = [RISER_TOPIC_PREFIX + c for c in sen.cells]
+    done = {}
+
+    def rel(seconds):
+        return t_f_ns + int(round(seconds * 1e9))
+
+    def drop_window(topic, start, duration):
+        log, stamp, values, frame = streams[topic]
+        keep = (log < rel(start)) | (log >= rel(start + duration))
+        streams[topic] = [log[keep], stamp[keep], values[keep], frame]
+
+    if f.cell_gap:
+        for topic in cells:
+            drop_window(topic, *f.cell_gap)
+        done['cell_gap'] = f'every cell silent for {f.cell_gap[1]:g} s from t_f{f.cell_gap[0]:+g} s'
+    if f.airspeed_gap:
+        drop_window(AIRSPEED_TOPIC, *f.airspeed_gap)
+        done['airspeed_gap'] = f'{AIRSPEED_TOPIC} silent for {f.airspeed_gap[1]:g} s from t_f{f.airspeed_gap[0]:+g} s'
+    spikes = []
+    for topic, count, column, size in ((None, f.cell_spikes, 2, 8.0 * s.drop.weight),
+                                       (AIRSPEED_TOPIC, f.airspeed_spikes, 0, 25.0)):
+        for _ in range(count):
+            name = topic or cells[int(rng.integers(len(cells)))]
+            log, _, values, _ = streams[name]
+            ok = np.flatnonzero((log > t_ls_ns - 200_000_000) & (np.abs(log - t_f_ns) > 50_000_000))
+            k = int(ok[int(rng.integers(len(ok)))])
+            values[k, column] += size
+            spikes.append(f'{name}@{log[k] * 1e-9:.4f}')
+    if spikes:
+        done['spikes'] = ' '.join(spikes)
+    if f.dead_cell:
+        topic = RISER_TOPIC_PREFIX + f.dead_cell
+        if topic not in streams:
+            raise ValueError(f'dead_cell={f.dead_cell!r} is not one of the cells {", ".join(sen.cells)}')
+        log, _, values, _ = streams[topic]
+        dead = log >= rel(f.dead_cell_at)
+        if dead.any():
+            values[dead, 2] = values[np.argmax(dead), 2] if f.dead_cell_value is None else f.dead_cell_value
+        stuck = float(values[dead, 2][0]) if dead.any() else 0.0
+        done['dead_cell'] = f'{topic} stuck at {stuck:.2f} N from t_f{f.dead_cell_at:+g} s'
+    if f.airspeed_clock_jump:
+        at, jump = f.airspeed_clock_jump
+        log, stamp, _, _ = streams[AIRSPEED_TOPIC]
+        stamp[log >= rel(at)] += int(round(jump * 1e9))
+        done['airspeed_clock_jump'] = f'{AIRSPEED_TOPIC} stamps {jump:+g} s from t_f{at:+g} s on'
+    return done
+
+
+def _messages(streams) -> list:
+    """Flatten the streams into (log_ns, stamp_ns, topic, values6, frame_id) in log-time order."""
+    out = []
+    for topic, (log, stamp, values, frame) in streams.items():
+        out.extend((lg, st, topic, tuple(v), frame)
+                   for lg, st, v in zip(log.tolist(), stamp.tolist(), values.tolist()))
+    out.sort(key=lambda m: (m[0], m[2]))
     return out
 
 
@@ -476,9 +582,11 @@ def simulate_drop(scenario, seed: int = 0) -> SimulatedDrop:
     flutter = _flutter(rng, scenario.flutter_amplitude)
     series = _integrate(scenario, flutter)
     truth = _truth(scenario, series)
-    messages = _sensors(scenario, series, rng)
+    streams = _sensors(scenario, series, rng)
+    faults = _inject_faults(scenario, streams, truth, np.random.default_rng([seed, 0xfa17]))
+    messages = _messages(streams)
     series['t'] = series['t'] + T0_NS * 1e-9
-    return SimulatedDrop(scenario, seed, truth, series, messages)
+    return SimulatedDrop(scenario, seed, truth, series, messages, faults)
 
 
 # ----------------------------------------------------------------------------- CLI

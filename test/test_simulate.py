@@ -244,3 +244,42 @@ def test_cli(tmp_path, capsys):
     assert sorted(p.name for p in (tmp_path / 'b').iterdir()) == sorted(f'{n}.mcap' for n in PRESETS)
     assert (tmp_path / 'c' / 'full_scale_navy.yaml').read_text() == (CONFIG / 'full_scale_navy.yaml').read_text()
     assert sim_mod.T0_NS == 1_750_000_000 * 10 ** 9
+
+
+# ---------------------------------------------------------------------------- fault injection
+
+def test_fault_injection_drop(drops):
+    faulty, clean = drops['fault_injection'], drops['full_scale_cross']
+    assert faulty.truth == clean.truth and faulty.drop == clean.drop
+    t_f = faulty.truth['t_inflation_end']
+    assert set(faulty.faults) == {'dead_cell', 'cell_gap', 'airspeed_gap', 'spikes', 'airspeed_clock_jump'}
+    by_topic = {}
+    for log_ns, stamp_ns, topic, values, _ in faulty.messages:
+        by_topic.setdefault(topic, []).append((log_ns * 1e-9, stamp_ns * 1e-9, values[0], values[2]))
+    # the dead cell reads one constant from t_f + 1 s on, the others keep varying
+    dead = np.array([z for log, _, _, z in by_topic['/drop/riser_load/r2'] if log >= t_f + 1.0])
+    alive = np.array([z for log, _, _, z in by_topic['/drop/riser_load/r1'] if log >= t_f + 1.0])
+    assert len(dead) > 500 and np.ptp(dead) == 0.0 and np.ptp(alive) > 5.0
+    # 100 ms without any cell during inflation; 1 s without airspeed after t_f
+    for topic in ('/drop/riser_load/r0', '/drop/riser_load/r3'):
+        logs = np.array([m[0] for m in by_topic[topic]])
+        assert not ((logs >= t_f - 0.6) & (logs < t_f - 0.5)).any()
+        assert np.diff(logs).max() == pytest.approx(0.102, abs=0.002)
+    air = np.array(by_topic['/drop/airspeed'])
+    assert not ((air[:, 0] >= t_f + 0.5) & (air[:, 0] < t_f + 1.5)).any()
+    # the airspeed clock jumps back 0.8 s at t_f + 2.5 s; log times stay true
+    late = air[:, 0] >= t_f + 2.5
+    assert np.allclose(air[late, 0] - air[late, 1], 0.8, atol=1e-8)
+    assert np.allclose(air[~late, 0], air[~late, 1])
+    # single-sample spikes: +8 W on cells, +25 m/s on the airspeed
+    clean_air = {m[0]: m[2] for m in ((l * 1e-9, s, v[0]) for l, s, t, v, _ in clean.messages if t == '/drop/airspeed')}
+    jumps = [vx - clean_air[log] for log, _, vx, _ in air if log in clean_air]
+    assert sum(1 for j in jumps if j == pytest.approx(25.0)) == 3
+    assert faulty.faults['spikes'].count('/drop/riser_load/') == 6
+
+
+def test_fault_injection_recording(tmp_path, drops):
+    rec = Recording(drops['fault_injection'].write(tmp_path / 'f.mcap'))
+    assert rec.metadata['faults'] == drops['fault_injection'].faults
+    air = [e.stamp for e in rec.events() if isinstance(e, AirspeedSample)]
+    assert min(np.diff(air)) == pytest.approx(-0.78, abs=0.01)    # stamps as recorded
