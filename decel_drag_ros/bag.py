@@ -498,12 +498,6 @@ class Recording:
         name, pos = _string(buf, body, end)
         self.metadata[name], _ = _string_map(buf, pos, end)
 
-    def _count_messages(self) -> Dict[int, int]:
-        counts: Dict[int, int] = {}
-        for raw in self._iter_raw(None):
-            counts[raw[0]] = counts.get(raw[0], 0) + 1
-        return counts
-
     # -- message stream
     def _chunk_buffers(self) -> Iterator[Tuple[int, bytes, bool]]:
         """(offset, records, complete) for each chunk in file order, or top-level message runs."""
@@ -518,10 +512,12 @@ class Recording:
                     yield offset, _OPLEN.pack(op, len(content)) + content, True
 
     def _chunk_messages(self, offset: int, buf, complete: bool, wanted) -> list:
-        """(log_ns, channel_id, publish_ns, data) of one chunk's messages, sorted by log time."""
+        """(log_ns, channel_id, publish_ns, data) of one chunk's messages on channels ``wanted``,
+        sorted by log time."""
         out = []
         append = out.append
         unpack_head, unpack_msg = _OPLEN.unpack_from, _MSG.unpack_from
+        known = self._channel_ids
         view = memoryview(buf)
         pos, n, last, ordered = 0, len(buf), -1, True
         while pos + 9 <= n:
@@ -533,28 +529,32 @@ class Recording:
                 break
             if op == 5 and length >= 22:
                 cid, _, log_ns, pub_ns = unpack_msg(buf, pos + 9)
-                if wanted is None or cid in wanted:
+                if cid in wanted:
                     if log_ns < last:
                         ordered = False
                     last = log_ns
                     append((log_ns, cid, pub_ns, view[pos + 31:end]))
+                elif cid not in known:
+                    raise RecordingError(f'{self.path}: corrupted message (unknown channel {cid}) '
+                                         f'in the chunk at byte {offset}')
             pos = end
         if not ordered:
             out.sort(key=lambda m: m[0])
         return out
 
-    def _iter_raw(self, wanted) -> Iterator[Tuple[int, int, int, memoryview]]:
-        """(channel_id, log_ns, publish_ns, data) in log-time order."""
-        overlapping = any(b.start_ns < a.end_ns for a, b in zip(self._chunks, self._chunks[1:]))
+    def _blocks(self, wanted) -> Iterator[list]:
+        """Lists of (log_ns, channel_id, publish_ns, data) that concatenate in log-time order."""
         blocks = (self._chunk_messages(o, b, c, wanted) for o, b, c in self._chunk_buffers())
-        stream = heapq.merge(*blocks, key=lambda m: m[0]) if overlapping else \
-            (m for block in blocks for m in block)
-        known = self._channel_ids
-        for log_ns, cid, pub_ns, data in stream:
-            if cid not in known:
-                raise RecordingError(f'{self.path}: corrupted message (unknown channel {cid}) '
-                                     f'at t={log_ns * 1e-9:.3f} s')
-            yield cid, log_ns, pub_ns, data
+        if any(b.start_ns < a.end_ns for a, b in zip(self._chunks, self._chunks[1:])):
+            blocks = [list(heapq.merge(*blocks, key=lambda m: m[0]))]   # overlapping chunks
+        return iter(blocks)
+
+    def _count_messages(self) -> Dict[int, int]:
+        counts: Dict[int, int] = {}
+        for block in self._blocks(set(self._channel_ids)):
+            for m in block:
+                counts[m[1]] = counts.get(m[1], 0) + 1
+        return counts
 
     def messages(self, topics=None) -> Iterator[RawMessage]:
         """The stored messages (all, or those on ``topics``) in log-time order.
@@ -565,10 +565,12 @@ class Recording:
             On corrupted data met while reading (a truncated end just stops the stream).
         """
         ids = self._channel_ids
-        wanted = None if topics is None else {cid for cid, (t, _) in ids.items() if t in set(topics)}
-        for cid, log_ns, pub_ns, data in self._iter_raw(wanted):
-            topic, msgtype = ids[cid]
-            yield RawMessage(topic, msgtype, log_ns, pub_ns, data)
+        chosen = None if topics is None else set(topics)
+        wanted = {cid for cid, (t, _) in ids.items() if chosen is None or t in chosen}
+        for block in self._blocks(wanted):
+            for log_ns, cid, pub_ns, data in block:
+                topic, msgtype = ids[cid]
+                yield RawMessage(topic, msgtype, log_ns, pub_ns, data)
 
     def riser_topics(self) -> List[str]:
         """The contract's riser load topics present, sorted."""
@@ -607,19 +609,20 @@ class Recording:
                 dispatch[cid] = (True, topic, '')
             elif topic.startswith(RISER_TOPIC_PREFIX):
                 dispatch[cid] = (False, topic, topic[len(RISER_TOPIC_PREFIX):])
-        sqrt = math.sqrt
-        for cid, log_ns, _, data in self._iter_raw(set(dispatch)):
-            is_airspeed, topic, cell = dispatch[cid]
-            try:
-                stamp, frame_id, x, y, z, _, _, _ = decode_stamped6(data)
-            except CdrError as exc:
-                raise RecordingError(f'{self.path}: undecodable message on {topic} at '
-                                     f't={log_ns * 1e-9:.3f} s ({exc})') from None
-            if is_airspeed:
-                yield AirspeedSample(topic, stamp, x, y, z, frame_id)
-            else:
-                tension = sqrt(x * x + y * y + z * z)
-                yield RiserLoadSample(topic, stamp, cell, -tension if z < 0.0 else tension)
+        sqrt, decode = math.sqrt, decode_stamped6
+        for block in self._blocks(set(dispatch)):
+            for log_ns, cid, _, data in block:
+                is_airspeed, topic, cell = dispatch[cid]
+                try:
+                    stamp, frame_id, x, y, z, _, _, _ = decode(data)
+                except CdrError as exc:
+                    raise RecordingError(f'{self.path}: undecodable message on {topic} at '
+                                         f't={log_ns * 1e-9:.3f} s ({exc})') from None
+                if is_airspeed:
+                    yield AirspeedSample(topic, stamp, x, y, z, frame_id)
+                else:
+                    tension = sqrt(x * x + y * y + z * z)
+                    yield RiserLoadSample(topic, stamp, cell, -tension if z < 0.0 else tension)
 
     def message_counts(self) -> Dict[str, int]:
         """Topic -> number of messages (for a truncated file: those recovered)."""
