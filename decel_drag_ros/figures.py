@@ -13,7 +13,7 @@ From one :class:`~decel_drag_ros.replay.ReplayResult`:
 * ``forecast_error``: predicted minus measured riser force vs time for the forecast and the
   baselines, the scoring window of ``replay`` shaded.
 
-Times are relative to line stretch (s). Figures are drawn on :class:`matplotlib.figure.Figure`
+Times are relative to line stretch (s), or to the first riser-load sample if none was detected. Figures are drawn on :class:`matplotlib.figure.Figure`
 with the Agg canvas, never through ``pyplot``, so no display and no global state is involved
 and worker processes can render in parallel. Missing pieces (no line stretch detected, no
 post-inflation estimate) leave their curves out and say so on the figure.
@@ -43,6 +43,7 @@ PARACHUTE_NAMES = {
     'full_scale_cross': 'full-scale cross (cruciform)',
     'full_scale_navy': 'full-scale U.S. Navy (flat circular)',
     'control_beta2': 'beta = 2 control (flat circular)',
+    'fault_injection': 'full-scale cross with sensor faults',
 }
 #: baseline name -> legend label
 BASELINE_LABELS = {'steady': r'constant $C_D^{steady}$ ($\beta$ = 2)',
@@ -69,6 +70,8 @@ class Curves:
     ----------
     t0 : float
         The time origin on the recording's clock: line stretch, else the first riser-load sum, s.
+    line_stretch : bool
+        Whether t0 is line stretch.
     weight : float
         Payload weight W, N.
     t_fill : float or None
@@ -87,6 +90,7 @@ class Curves:
 
     t0: float
     weight: float
+    line_stretch: bool = True
     t_fill: Optional[float] = None
     inflation: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
     forecast: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
@@ -132,7 +136,7 @@ def curves(result: ReplayResult) -> Curves:
         t0 = float(result.measured_t[0]) if len(result.measured_t) else 0.0
     else:
         t0 = float(t_ls)
-    out = Curves(t0=t0, weight=drop.weight)
+    out = Curves(t0=t0, weight=drop.weight, line_stretch=t_ls is not None)
     if t_ls is None:
         out.notes.append('no line stretch detected: time from the first riser-load sample')
     if est.t_inflation_end is not None and t_ls is not None:
@@ -171,6 +175,10 @@ def forecast_residual(t, predicted, measured_t, measured, t_start: float, t_end:
     return measured_t[inside], np.interp(measured_t[inside], t, predicted) - measured[inside]
 
 
+def _time_label(c: Curves) -> str:
+    return 'time since line stretch (s)' if c.line_stretch else 'time since the first riser-load sample (s)'
+
+
 def _new_figure(title: str, xlabel: str, ylabel: str):
     fig = Figure(figsize=SIZE, dpi=DPI)
     FigureCanvasAgg(fig)
@@ -185,7 +193,7 @@ def _new_figure(title: str, xlabel: str, ylabel: str):
 
 def _mark_times(ax, c: Curves) -> None:
     """Vertical lines at line stretch and t_f, labelled along them near the bottom."""
-    marks = [(0.0, 'line stretch', '-.')]
+    marks = [(0.0, 'line stretch', '-.')] if c.line_stretch else []
     if c.t_fill is not None:
         marks.append((c.t_fill, f'$t_f$ = {c.t_fill:.3g} s', '--'))
     for t, label, style in marks:
@@ -225,7 +233,7 @@ def _x_limits(ax, result: ReplayResult, c: Curves) -> None:
 def riser_force_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
     """Total riser force per unit payload weight vs time since line stretch (paper Figs. 3-6)."""
     fig, ax = _new_figure(f'{title}\nriser force per unit payload weight',
-                          'time since line stretch (s)', 'total riser force / W (-)')
+                          _time_label(c), 'total riser force / W (-)')
     w = c.weight
     ax.plot(result.measured_t - c.t0, result.measured_load / w, label='measured (sum of cells)',
             **_STYLE['measured'])
@@ -247,7 +255,7 @@ def riser_force_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
 
 def speed_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
     """Speed vs time: sensor, fused estimate, fitted inflation, forecast, terminal speed V_T."""
-    fig, ax = _new_figure(f'{title}\nspeed relative to the air', 'time since line stretch (s)', 'speed V (m/s)')
+    fig, ax = _new_figure(f'{title}\nspeed relative to the air', _time_label(c), 'speed V (m/s)')
     ax.plot(result.airspeed_t - c.t0, result.airspeed, label='airspeed sensor', **_STYLE['sensor'])
     ax.plot(result.measured_t - c.t0, result.fused_speed, label='fused estimate', **_STYLE['fused'])
     if c.inflation is not None:
@@ -269,7 +277,7 @@ def speed_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
 
 def drag_function_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
     """C(t) after inflation along the forecast speed, Eq. 9 (paper Figs. 8-11)."""
-    fig, ax = _new_figure(f'{title}\ndrag function after inflation', 'time since line stretch (s)',
+    fig, ax = _new_figure(f'{title}\ndrag function after inflation', _time_label(c),
                           'drag function C(t) (-)')
     est = result.estimate
     if c.drag_function is not None:
@@ -292,7 +300,7 @@ def drag_function_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
 
 def forecast_error_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
     """Predicted minus measured riser force vs time, from the first post-inflation forecast on."""
-    fig, ax = _new_figure(f'{title}\nforecast error (predicted - measured)', 'time since line stretch (s)',
+    fig, ax = _new_figure(f'{title}\nforecast error (predicted - measured)', _time_label(c),
                           'riser force error (N)')
     s = result.summary
     rms = {'forecast': s.get('forecast_rms_error'), 'steady': s.get('baseline_steady_rms_error'),

@@ -121,7 +121,7 @@ def report_recording(path, figure_dir, stem: str) -> dict:
         figures, out['notes'] = render_figures(result, figure_dir, stem, name)
         out['figures'] = {key: str(p) for key, p in figures.items()}
     except Exception as exc:  # noqa: BLE001 - the row stands without its figures
-        out['notes'] = [f'figures: {_one_line(exc)}']
+        out['notes'] = [f'not drawn: {_one_line(exc)}']
     return out
 
 
@@ -342,7 +342,7 @@ def report_markdown(results: List[dict], table: str, out_dir: Path) -> str:
                   + (f': {row["reason"]}' if row.get('reason') else ''), '']
         if r['checks']:
             lines += ['validity checks: ' + ', '.join(f'{k} {v}' for k, v in r['checks'].items()), '']
-        lines += [f'- warning: {w}' for w in r['warnings']] + [f'- not drawn: {n}' for n in r['notes']]
+        lines += [f'- warning: {w}' for w in r['warnings']] + [f'- figures: {n}' for n in r['notes']]
         if r['warnings'] or r['notes']:
             lines.append('')
         for key, path in r['figures'].items():
