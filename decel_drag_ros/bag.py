@@ -260,7 +260,7 @@ class Recording:
     Parameters
     ----------
     path : str or Path
-        The ``.mcap`` file.
+        The ``.mcap`` file, or a rosbag2 bag directory holding exactly one.
 
     Attributes
     ----------
@@ -280,6 +280,12 @@ class Recording:
 
     def __init__(self, path):
         self.path = Path(path)
+        if self.path.is_dir():   # a rosbag2 bag directory: its single .mcap file
+            files = sorted(self.path.glob('*.mcap'))
+            if len(files) != 1:
+                raise RecordingError(f'{self.path} is a directory with {len(files)} .mcap files; '
+                                     f'give one file')
+            self.path = files[0]
         self.channels: Dict[str, str] = {}
         self.metadata: Dict[str, Dict[str, str]] = {}
         self.warnings: List[str] = []

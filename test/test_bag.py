@@ -58,6 +58,15 @@ def test_schema_text_is_rosbag2s_layout():
     assert [p.split('\n', 1)[0] for p in twist[1:]][:2] == ['MSG: geometry_msgs/Twist', 'MSG: geometry_msgs/Vector3']
 
 
+@pytest.mark.parametrize('msgtype', ['nav_msgs/msg/Path', 'diagnostic_msgs/msg/DiagnosticArray',
+                                     'std_msgs/msg/Float64MultiArray', 'rosgraph_msgs/msg/Clock'])
+def test_schema_dependencies_match_rosbags(msgtype):
+    from rosbags.typesys import Stores, get_typestore
+    ours = schema_text(msgtype).split(SEPARATOR)[1:]
+    theirs = get_typestore(Stores.ROS2_JAZZY).generate_msgdef(msgtype, ros_version=2)[0].split('=' * 80 + '\n')[1:]
+    assert sorted(p.split('\n', 1)[0] for p in ours) == sorted(p.split('\n', 1)[0] for p in theirs)
+
+
 def test_schema_text_unknown_type():
     with pytest.raises(RecordingError, match='no_such_msgs/msg/Foo'):
         schema_text('no_such_msgs/msg/Foo')
@@ -184,6 +193,12 @@ def test_not_mcap(tmp_path):
         Recording(path)
     with pytest.raises(RecordingError, match='cannot read'):
         Recording(tmp_path / 'absent.mcap')
+    bag_dir = tmp_path / 'bag'
+    bag_dir.mkdir()
+    (bag_dir / 'a.mcap').write_bytes(b'')
+    (bag_dir / 'b.mcap').write_bytes(b'')
+    with pytest.raises(RecordingError, match='directory with 2 .mcap files'):
+        Recording(bag_dir)
 
 
 def test_truncated_mid_chunk_is_read_up_to_the_damage(tmp_path, drop_file):

@@ -78,6 +78,7 @@ def test_recording_reads_a_rosbags_written_bag(tmp_path):
                 writer.write(air, t, STORE.serialize_cdr(msg, TWIST_STAMPED))
                 expected.append(AirspeedSample(AIRSPEED_TOPIC, seconds, 40.0 - k * 0.1, 0.0, -1.0, 'level'))
     (mcap_file,) = out.glob('*.mcap')
+    assert Recording(out).path == mcap_file     # the bag directory works too
     rec = Recording(mcap_file)
     assert rec.warnings == []
     assert rec.channels[AIRSPEED_TOPIC] == TWIST_STAMPED
