@@ -109,6 +109,10 @@ class EstimatorConfig:
         Airspeed samples of this long a window anchor the fused speed, s.
     min_slope_change : float
         Smallest drop of d ln F_r/dt accepted as the end of inflation, 1/s.
+    refine_delay : float
+        Input time after the first estimate when the drag law is refined once, s: by then the
+        lagged airspeed has seen the whole inflation deceleration, so the sensor lag and the
+        load scale are observable (t_f and F(t_f) stay as first published).
     """
 
     forecast_period: float = 0.05
@@ -135,6 +139,7 @@ class EstimatorConfig:
     max_inflation_time: float = 5.0
     anchor_window: float = 2.0
     min_slope_change: float = 0.5
+    refine_delay: float = 1.0
 
     #: name -> (lower bound exclusive, upper bound inclusive)
     RANGES = {
@@ -149,6 +154,7 @@ class EstimatorConfig:
         'fault_hold': (0.0, 3600.0), 'inflation_check_period': (0.0, 0.05),
         'min_post_inflation': (0.0, 0.05), 'max_inflation_time': (0.0, 60.0),
         'anchor_window': (0.0, 60.0), 'min_slope_change': (0.0, 1000.0),
+        'refine_delay': (0.0, 10.0),
     }
 
     def __post_init__(self):
@@ -298,12 +304,16 @@ class DropEstimator:
         self._t_quiet = None            # last stamp the total was at the pre-deployment level
         self._above = 0
         self._prev_hinge = None
+        self._refine_at = None          # input time of the drag-law refinement, s
+        self._refined_stamp = None
+        self._load_f = None
         self._peak_load = 0.0
         self._t_peak = -math.inf
         self._early_load = [0, 0.0]
         self._model: Optional[Tuple[float, float, float]] = None
         self._airspeed_topics = set()
         self._airspeed_rejects = 0
+        self._airspeed_offset = 0.0     # airspeed stamp correction after a sensor clock jump, s
         self._withheld = ''             # why the estimate is withheld ('' = not withheld)
 
     def reset(self, reason: str) -> None:
@@ -353,20 +363,36 @@ class DropEstimator:
                                ERROR, self._now if math.isfinite(self._now) else 0.0)
         return out
 
-    def _check_stamp(self, ts, topic: str, stamp) -> bool:
-        """Accept ``stamp`` for topic stats ``ts``: False (counted) if it must be dropped."""
+    def _check_stamp(self, ts, topic: str, stamp, airspeed: bool = False) -> Optional[float]:
+        """The accepted stamp of a sample of ``topic`` (stats ``ts``), or None (counted) to drop it.
+
+        The riser loads are the input clock: a riser stamp more than ``time_jump_threshold``
+        behind the latest input time resets the estimator (a looped replay). An airspeed stamp
+        that jumps while the loads keep their clock is a sensor clock fault: its stamps are
+        re-based on the loads' clock (and the fault reported) instead.
+        """
         if not (stamp > 0.0 and stamp < math.inf):
             reason = 'zero stamp' if stamp == 0.0 else f'invalid stamp {stamp!r}'
             self._reject(ts, topic, reason, self._now if math.isfinite(self._now) else 0.0)
-            return False
-        if self._now - stamp > self.config.time_jump_threshold:
+            return None
+        cfg = self.config
+        if airspeed:
+            loads_live = self._t_total is not None and self._now - self._t_total < cfg.stale_timeout
+            shifted = stamp + self._airspeed_offset
+            if loads_live and abs(self._now - shifted) > cfg.time_jump_threshold:
+                offset = self._now - stamp
+                self.monitor.fault(topic, f'sensor clock jumped by {self._airspeed_offset - offset:+.3f} s:'
+                                   ' stamps re-based on the riser loads\' clock', WARN, self._now)
+                self._airspeed_offset = offset
+                shifted = self._now
+            stamp = shifted
+        if self._now - stamp > cfg.time_jump_threshold:
             self.reset(f'time jumped backwards from {self._now:.3f} s to {stamp:.3f} s on {topic}')
-            ts = self.monitor.stats(topic)
         elif stamp <= ts.last_stamp:
             self._reject(ts, topic, 'duplicate stamp' if stamp == ts.last_stamp
                          else 'out-of-order stamp', stamp)
-            return False
-        return True
+            return None
+        return stamp
 
     def _reject(self, ts, topic: str, reason: str, stamp: float) -> None:
         if ts is not None:
@@ -378,7 +404,7 @@ class DropEstimator:
         ts = self.monitor.topics.get(s.topic) or self.monitor.stats(s.topic)
         if ts is None:
             return
-        if not self._check_stamp(ts, s.topic, stamp):
+        if self._check_stamp(ts, s.topic, stamp) is None:
             return
         ts = self.monitor.topics.get(s.topic) or self.monitor.stats(s.topic)
         x = s.tension
@@ -400,9 +426,11 @@ class DropEstimator:
         self._riser.add(s.cell, stamp, x)
 
     def _push_airspeed(self, s: AirspeedSample) -> None:
-        stamp = s.stamp
         ts = self.monitor.stats(s.topic)
-        if ts is None or not self._check_stamp(ts, s.topic, stamp):
+        if ts is None:
+            return
+        stamp = self._check_stamp(ts, s.topic, s.stamp, airspeed=True)
+        if stamp is None:
             return
         ts = self.monitor.stats(s.topic)
         vx, vy, vz = s.vx, s.vy, s.vz
@@ -442,7 +470,7 @@ class DropEstimator:
                 self._start(stamp)
         theta = math.atan2(math.sqrt(vx * vx + vy * vy), -vz)
         fusion.airspeed(stamp, speed, theta)
-        self._nowcast(s, speed)
+        self._nowcast(s, stamp, speed)
 
     def _start(self, stamp: float) -> None:
         self._t_start = stamp
@@ -557,32 +585,39 @@ class DropEstimator:
         if ok and prev is not None and abs(prev - t_f) <= 0.006:
             self._finish_inflation(now, t_f, math.exp(p0))
 
-    def _drag_areas(self, v: np.ndarray, f: np.ndarray, theta: np.ndarray):
-        """Drag areas 2 F_D / (rho V^2) from the riser load, m^2: during inflation F_D = F_r
-        (Eq. 17), after it F_D = F_r - rho v_chute a with a = g cos(theta) - F_r/m (Eq. 20)."""
-        drop = self.drop
-        added = drop.air_density * drop.chute_air_volume
-        q = 2.0 / (drop.air_density * np.maximum(v, 1.0) ** 2)
-        drag_post = f * (1.0 + added / drop.payload_mass) - added * STANDARD_GRAVITY * np.cos(theta)
-        return q * f, q * drag_post
-
     def _finish_inflation(self, now: float, t_f: float, load_f: float) -> None:
-        """Fill the estimate at t_f (riser load ``load_f`` N, the drag during inflation, Eq. 17)
-        and make the first forecast."""
+        """Publish the first estimate at t_f (riser load ``load_f`` N, the drag during inflation,
+        Eq. 17) and make the first forecast."""
+        est = self._estimate
+        est.t_inflation_end = t_f
+        est.fill_time = t_f - est.t_line_stretch
+        self._load_f = load_f
+        self._phase = 'deceleration'
+        self._refine_at = now + self.config.refine_delay
+        if not self._drag_law(now):
+            return
+        est.estimate_stamp = now
+        self._forecast(now)
+        self._emit_diagnostics(now)
+
+    def _drag_law(self, now: float) -> bool:
+        """(Re)compute V_i, C_init, beta, delta_i and the checks from t_f and the fused speed.
+
+        The speed model (sensor lag, load scale) is refitted to every airspeed sample since
+        before line stretch; returns False (estimate withheld, ERROR) if Eq. 10 has no solution.
+        """
         drop = self.drop
         est = self._estimate
         fusion = self._fusion
-        t_ls = est.t_line_stretch
+        t_ls, t_f, load_f = est.t_line_stretch, est.t_inflation_end, self._load_f
         fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=True, fit_scale=True, t_knee=t_ls)
         t, v, f, th = fusion.arrays(t_ls)
         v_i = float(np.interp(t_f, t, v))
         theta_f = float(np.interp(t_f, t, th))
         area_f = 2.0 * load_f / (drop.air_density * v_i * v_i)
         c_init = area_f / drop.canopy_area
-        est.t_inflation_end = t_f
         est.v_i = v_i
         est.c_init = c_init
-        est.fill_time = t_f - t_ls
         est.b0, est.b1 = fit_inflation_law(t - t_ls, 2.0 * f / (drop.air_density *
                                                                 np.maximum(v, 1.0) ** 2),
                                            est.fill_time)
@@ -593,20 +628,18 @@ class DropEstimator:
         checks = model.validity_checks(c_init, v_i, self.v_terminal, est.delta_i)
         est.checks = {c.name: c.level for c in checks}
         self._check_messages = {c.name: c.message for c in checks}
-        self._phase = 'deceleration'
+        if self._withheld.startswith('riser-load gap'):
+            est.checks['inputs'] = 'warn'
         try:
             est.beta = model.beta_exponent(c_init, drop.cd_steady, v_i, self.v_terminal)
         except ValueError as exc:
             est.beta = None
+            self._model = None
             self._withheld = f'no drag law: {exc}'
             self.monitor.fault('estimator', self._withheld, ERROR, now)
-            return
-        if self._withheld.startswith('riser-load gap'):
-            est.checks['inputs'] = 'warn'
-        est.estimate_stamp = now
+            return False
         self._model = (c_init, v_i, est.beta)
-        self._forecast(now)
-        self._emit_diagnostics(now)
+        return True
 
     # ------------------------------------------------------------------ outputs
 
@@ -622,7 +655,19 @@ class DropEstimator:
             t_ls = self._estimate.t_line_stretch
             fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=False, fit_scale=False,
                           t_knee=t_ls)
-        elif self._phase != 'inflation':
+        elif self._refine_at is not None and now >= self._refine_at and \
+                self._airspeed_since(self._estimate.t_inflation_end) < 25.0 * cfg.refine_delay \
+                and now < self._refine_at + 2.0 * cfg.refine_delay:
+            self._refine_at += cfg.forecast_period     # airspeed gap: wait for more samples
+        elif self._refine_at is not None and now >= self._refine_at:
+            # the sensor has now seen the whole inflation deceleration: the lag and the load
+            # scale are observable, so the drag law is refined once (same t_f and F(t_f))
+            self._refine_at = None
+            self._refined_stamp = now
+            if self._drag_law(now) and self._estimate.estimate_stamp is None:
+                self._estimate.estimate_stamp = now
+            self._forecast(now)
+        else:
             t_ls = self._estimate.t_line_stretch
             t_from = now - cfg.anchor_window
             if t_ls is not None:
@@ -632,6 +677,11 @@ class DropEstimator:
                 self._forecast(now)
         if self._next_diag is not None and now >= self._next_diag:
             self._emit_diagnostics(now)
+
+    def _airspeed_since(self, t: float) -> int:
+        """Number of accepted airspeed samples stamped after ``t`` s (still in the buffer)."""
+        times = self._fusion.at
+        return len(times) - int(np.searchsorted(np.fromiter(times, float, len(times)), t))
 
     def _forecast(self, now: float) -> None:
         """Forecast Eqs. 19-20 from the fused state at ``now`` until 1 % of V_T."""
@@ -665,14 +715,14 @@ class DropEstimator:
     def _heading(self) -> Tuple[float, float]:
         return self._last_heading
 
-    def _nowcast(self, s: AirspeedSample, speed: float) -> None:
+    def _nowcast(self, s: AirspeedSample, stamp: float, speed: float) -> None:
         """Drag vector at an airspeed sample (see the module docstring for each phase)."""
         self._frame_id = s.frame_id
         h = math.hypot(s.vx, s.vy)
         if h > 1e-6:
             self._last_heading = (s.vx / h, s.vy / h)
         if self._phase == 'waiting' or self._t_total is None or \
-                s.stamp - self._t_total > self.config.max_gap:
+                stamp - self._t_total > self.config.max_gap:
             return
         if self._model is None:
             if self._phase != 'inflation':
@@ -680,7 +730,7 @@ class DropEstimator:
             magnitude = self._riser.total
         else:
             c_init, v_i, beta = self._model
-            v = self._fusion.speed_at(s.stamp)
+            v = self._fusion.speed_at(stamp)
             if not v > 0.0:
                 return
             magnitude = model.model_drag_force(v, self.drop.air_density, self.drop.canopy_area,
@@ -688,7 +738,7 @@ class DropEstimator:
         if not (magnitude >= 0.0 and magnitude < math.inf):
             return
         k = -magnitude / speed
-        self._out.append(DragOutput(s.stamp, k * s.vx, k * s.vy, k * s.vz, s.frame_id))
+        self._out.append(DragOutput(stamp, k * s.vx, k * s.vy, k * s.vz, s.frame_id))
 
     def _emit_diagnostics(self, now: float) -> None:
         self._next_diag = now + self.config.diagnostics_period
@@ -711,7 +761,8 @@ class DropEstimator:
             't_inflation_end': text(est.t_inflation_end, '.6f'),
             'estimate_stamp': text(est.estimate_stamp, '.6f'),
             'b0': text(est.b0), 'b1': text(est.b1), 'fill_time': text(est.fill_time),
-            'airspeed_lag': text(self._fusion.lag),
+            'airspeed_lag': text(self._fusion.lag), 'load_scale': text(self._fusion.scale),
+            'refined_stamp': text(self._refined_stamp, '.6f'),
         }
         level = OK
         messages = []

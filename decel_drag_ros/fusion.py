@@ -412,23 +412,15 @@ class SpeedFusion:
         knee = None if t_knee is None else np.minimum(lt - t_knee, 0.0)
         if knee is not None and not knee.any():
             knee = None
-        best = None
-        for tau in lags:
-            cols = [np.ones(len(at))]
-            y = av - np.interp(at, lt, _lag_filter(ig, tau, dt))
-            lf = np.interp(at, lt, _lag_filter(i_f, tau, dt))
-            if fit_scale:
-                cols.append(-lf)
-            else:
-                y = y + self.scale * lf
-            if knee is not None:
-                cols.append(np.interp(at, lt, _lag_filter(knee, tau, dt)))
-            x = np.column_stack(cols)
-            coef, *_ = np.linalg.lstsq(x, y, rcond=None)
-            sse = float(np.sum((y - x @ coef) ** 2))
-            if best is None or sse < best[0]:
-                best = (sse, tau, coef)
-        sse, tau, coef = best
+        best = self._fit_lags(lags, at, av, lt, ig, i_f, knee, dt, fit_scale, None)
+        # one robust pass: drop airspeed samples far off the best fit (spikes, faults), refit
+        resid = best[3]
+        mad = float(np.median(np.abs(resid - np.median(resid))))
+        keep = np.abs(resid) <= max(6.0 * 1.4826 * mad, 1.0)
+        if not keep.all() and keep.sum() >= 4:
+            best = self._fit_lags(lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep)
+            at, av, ath = at[keep], av[keep], ath[keep]
+        sse, tau, coef, _ = best
         if len(lags) > 1:
             self.lag = float(tau)
             self.lag_fitted = True
@@ -442,6 +434,31 @@ class SpeedFusion:
         self.th_off = float(np.mean(ath - np.interp(at, lt, yth)))
         return math.sqrt(sse / len(at))
 
+
+
+    def _fit_lags(self, lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep):
+        """Least squares of the lagged speed model for each candidate lag: the best
+        ``(sse, tau, coef, residuals)``; ``keep`` selects the airspeed samples (None = all)."""
+        if keep is not None:
+            at, av = at[keep], av[keep]
+        best = None
+        for tau in lags:
+            cols = [np.ones(len(at))]
+            y = av - np.interp(at, lt, _lag_filter(ig, tau, dt))
+            lf = np.interp(at, lt, _lag_filter(i_f, tau, dt))
+            if fit_scale:
+                cols.append(-lf)
+            else:
+                y = y + self.scale * lf
+            if knee is not None:
+                cols.append(np.interp(at, lt, _lag_filter(knee, tau, dt)))
+            x = np.column_stack(cols)
+            coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+            resid = y - x @ coef
+            sse = float(resid @ resid)
+            if best is None or sse < best[0]:
+                best = (sse, tau, coef, resid)
+        return best
 
 def _tail(d: deque, n: Optional[int]) -> np.ndarray:
     """The last ``n`` items of deque ``d`` (all if None) as a float array."""
