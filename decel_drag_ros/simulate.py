@@ -92,8 +92,8 @@ class SensorModel:
     cell_jitter: float = 20e-6
     airspeed_lag: float = 0.15
     airspeed_noise: float = 0.15
-    airspeed_gain: float = 0.012
-    airspeed_offset: float = 0.08
+    airspeed_gain: float = 0.005
+    airspeed_offset: float = 0.05
     airspeed_quantum: float = 0.01
     airspeed_jitter: float = 1e-3
 
