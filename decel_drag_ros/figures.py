@@ -195,7 +195,7 @@ def _mark_times(ax, c: Curves) -> None:
     """Vertical lines at line stretch and t_f, labelled along them near the bottom."""
     marks = [(0.0, 'line stretch', '-.')] if c.line_stretch else []
     if c.t_fill is not None:
-        marks.append((c.t_fill, f'$t_f$ = {c.t_fill:.3g} s', '--'))
+        marks.append((c.t_fill, f'$t_f$ = {c.t_fill:#.3g} s', '--'))
     for t, label, style in marks:
         ax.axvline(t, color='k', lw=0.8, ls=style)
         ax.annotate(label, (t, 0.03), xycoords=('data', 'axes fraction'), xytext=(-3, 0),

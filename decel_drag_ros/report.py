@@ -306,7 +306,7 @@ def table_markdown(rows: List[dict]) -> str:
               '| recording | C_init | C_D^steady | t_f (s) | peak load (N) | peak / W | '
               f'forecast RMS (N) | const. C_D^steady RMS (N) | const. C_init RMS (N) | '
               'error C_init | error β | error V_i | error δ(t_i) | error t_f (ms) |',
-              '|---|' + '---:|' * 14]
+              '|---|' + '---:|' * 13]
     for row in rows:
         cells = [number(row.get(k)) for k in ('c_init', 'cd_steady', 't_f', 'peak_riser_load',
                                               'peak_load_per_weight', 'forecast_rms_error',

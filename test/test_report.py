@@ -68,7 +68,12 @@ def test_files_and_exit_status(rendered):
         assert (out / name).stat().st_size > 200
     assert list(rows) == list(NAMES) + ['not_a_recording']  # input order, not completion order
     index = (out / 'report.md').read_text(encoding='utf-8')
-    assert (out / 'table3.md').read_text(encoding='utf-8') in index
+    table = (out / 'table3.md').read_text(encoding='utf-8')
+    assert table in index
+    for block in table.split('\n\n'):  # a Markdown table: every line has the header's cells
+        if block.startswith('|'):
+            cells = {line.replace('\\|', '').count('|') for line in block.splitlines()}
+            assert len(cells) == 1, block
     for name in NAMES:
         for fig in FIGURES:
             link = f'figures/{name}_{fig}.png'
