@@ -2,6 +2,7 @@
 #   make demo   replay a bundled drop, print its estimate beside the truth, write the report
 #   make test   the whole test suite (unit, bag interoperability, colcon build, live DDS)
 #   make bags   regenerate bags/*.mcap and config/*.yaml from the simulator presets
+#   make report the paper's figures and Table 3 for every bag, in out/report
 #   make bench  performance benchmarks (ratios against rclpy and mcap measured in the same run)
 PYTHON ?= python3
 VENV := $(CURDIR)/.venv
@@ -37,6 +38,9 @@ bags: $(VENV)/.installed
 
 bench: $(VENV)/.installed
 	$(VENV)/bin/decel-drag bench
+
+report: $(VENV)/.installed
+	$(VENV)/bin/decel-drag report bags/*.mcap -o out/report --jobs 0
 
 clean:
 	rm -rf $(VENV) build install log decel_drag_ros.egg-info out
