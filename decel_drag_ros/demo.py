@@ -63,7 +63,7 @@ def run(args) -> int:
             from .report import write_report
         except ImportError:  # reports not installed in this build
             return 0
-        index = write_report(bags, args.report)
+        index = write_report(bags, args.report, jobs=0)
         print(f'report: {index}')
     sys.stdout.flush()
     return 0
