@@ -196,7 +196,8 @@ class RecordingWriter:
             topic=topic, message_encoding='cdr', schema_id=self._schemas[msgtype], metadata=metadata)
         self._sequence[topic] = 0
 
-    def write(self, topic: str, log_time_ns: int, data: bytes, publish_time_ns: Optional[int] = None) -> None:
+    def write(self, topic: str, log_time_ns: int, data: bytes,
+              publish_time_ns: Optional[int] = None) -> None:
         """Write one CDR message on ``topic`` at ``log_time_ns`` (publish time defaults to it)."""
         try:
             channel = self._channels[topic]
@@ -363,7 +364,8 @@ class Recording:
             op, length = _OPLEN.unpack(f.read(9))
             self._check_length(offset, length, self._size)
             if op != _OP_METADATA:
-                raise RecordingError(f'{self.path}: corrupted metadata index (no metadata record at byte {offset})')
+                raise RecordingError(f'{self.path}: corrupted metadata index '
+                                     f'(no metadata record at byte {offset})')
             self._add_metadata(f.read(length), 0, length)
         self._counts = counts
         self._chunks.sort()
@@ -652,7 +654,8 @@ class Recording:
         try:
             return DropParameters.from_mapping(values)
         except ValueError as exc:
-            where = '' if 'drop' in self.metadata else ' (the recording has no "drop" metadata; give them as parameters)'
+            where = '' if 'drop' in self.metadata else \
+                ' (the recording has no "drop" metadata; give them as parameters)'
             raise RecordingError(f'{self.path}: {exc}{where}') from None
 
     def truth(self) -> Optional[Dict[str, float]]:

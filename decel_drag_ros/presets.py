@@ -28,12 +28,11 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Dict
 
-import numpy as np
 import yaml
 
 from . import model
 from .drop import STANDARD_GRAVITY, DropParameters
-from .simulate import DROP_ALTITUDE, KNOT, RHO_SEA_LEVEL, T0_NS, DropScenario, FaultModel, _flutter, _integrate, _truth
+from .simulate import DROP_ALTITUDE, KNOT, RHO_SEA_LEVEL, DropScenario, FaultModel, inflation_end_state
 
 FOOT = 0.3048
 POUND = 0.45359237
@@ -61,7 +60,8 @@ def enclosed_volume(diameter: float) -> float:
     return 2.0 / 3.0 * math.pi * radius ** 3
 
 
-def cd_for_terminal_speed(mass: float, area: float, v_terminal: float, air_density: float = AIR_DENSITY) -> float:
+def cd_for_terminal_speed(mass: float, area: float, v_terminal: float,
+                          air_density: float = AIR_DENSITY) -> float:
     """C_D^steady giving terminal speed ``v_terminal`` (Eq. 4, a = 0): 2 m g / (rho S V_T^2)."""
     return 2.0 * mass * STANDARD_GRAVITY / (air_density * area * v_terminal ** 2)
 
@@ -116,7 +116,7 @@ PRESETS = _presets()
 
 
 def load_scenario(spec):
-    """A :class:`~decel_drag_ros.simulate.DropScenario` from a preset name, a YAML file or drop parameters.
+    """A :class:`~decel_drag_ros.simulate.DropScenario` from a preset, a YAML file or drop parameters.
 
     The YAML file is either a ROS 2 params file (``decel_drag: {ros__parameters: {...}}``, as in
     ``config/``) or a flat mapping, holding the six drop parameters and optionally any of
@@ -188,33 +188,28 @@ def calibrate(scenario, speed_ratio: float, delta_i=None, seed: int = 0):
     DropScenario
         ``scenario`` with the calibrated ``fill_time`` (and ``chute_air_volume``).
     """
-    flutter = _flutter(np.random.default_rng([seed, 0x5eed]), scenario.flutter_amplitude)
     d = scenario.drop
     v_t = model.terminal_speed(d.payload_mass, d.air_density, d.canopy_area, d.cd_steady)
 
     def ratio(fill):
-        s = replace(scenario, fill_time=fill)
         try:
-            series = _integrate(s, flutter, until=s.deployment_time + fill + 0.005)
-            return _truth(s, series)['v_i'] / v_t, s, series
+            return inflation_end_state(replace(scenario, fill_time=fill), seed)[0] / v_t
         except ValueError:  # terminal speed reached during inflation: fill time too long
-            return 0.0, s, None
+            return 0.0
 
     lo, hi = 0.05, 5.0
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        if ratio(mid)[0] > speed_ratio:
+        if ratio(mid) > speed_ratio:
             lo = mid
         else:
             hi = mid
-    _, s, series = ratio(0.5 * (lo + hi))
+    s = replace(scenario, fill_time=0.5 * (lo + hi))
     if delta_i is not None:
-        truth = _truth(s, series)
-        v_i = truth['v_i']
-        t_f = truth['t_inflation_end'] - T0_NS * 1e-9
-        vz = float(np.interp(t_f, series['t'], series['vz']))
+        v_i, cos_theta = inflation_end_state(s, seed)
         drag = 0.5 * d.air_density * d.canopy_area * s.c_init * v_i ** 2
-        mass = d.canopy_diameter * (drag + d.weight * vz / v_i) / (delta_i * v_i ** 2)
-        volume = min(max((mass - d.payload_mass) / d.air_density, 0.0), enclosed_volume(d.canopy_diameter))
+        mass = d.canopy_diameter * (drag - d.weight * cos_theta) / (delta_i * v_i ** 2)
+        volume = (mass - d.payload_mass) / d.air_density
+        volume = min(max(volume, 0.0), enclosed_volume(d.canopy_diameter))
         s = replace(s, drop=replace(d, chute_air_volume=volume))
     return s

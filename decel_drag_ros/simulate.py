@@ -21,7 +21,7 @@ from the simulated state, so integration error never appears as a truth error.
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, List, Optional, Union
+from typing import Dict, List, Optional, Tuple, Union
 
 import numpy as np
 from scipy.signal import lfilter
@@ -46,7 +46,9 @@ RHO_SEA_LEVEL = 1.225
 DROP_ALTITUDE = 335.0
 #: frames written in header.frame_id
 LEVEL_FRAME = 'drop_level'
-TRUTH_DRAG_TOPIC, TRUTH_AIRSPEED_TOPIC, TRUTH_RISER_TOPIC = '/truth/drag', '/truth/airspeed', '/truth/riser_load'
+TRUTH_DRAG_TOPIC = '/truth/drag'
+TRUTH_AIRSPEED_TOPIC = '/truth/airspeed'
+TRUTH_RISER_TOPIC = '/truth/riser_load'
 
 
 @dataclass(frozen=True)
@@ -322,7 +324,7 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None) -> Dict[
     k = mu * (2.0 * math.pi * s.riser_frequency) ** 2
     c = 2.0 * s.riser_damping * math.sqrt(k * mu)
     b0, b1 = s.b0, s.b1
-    n_ls = int(round(s.deployment_time / DT))
+    n_ls = int(round(_line_stretch_time(s) / DT))
     t_ls, t_fill = n_ls * DT, s.fill_time
     t_f = t_ls + t_fill
     area, cd = d.canopy_area, d.cd_steady
@@ -398,17 +400,44 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None) -> Dict[
             'canopy_speed': np.array(vcs)}
 
 
+def _line_stretch_time(s: DropScenario) -> float:
+    """Line stretch, s from release (on the integration grid)."""
+    return round(s.deployment_time / DT) * DT
+
+
+def _at_inflation_end(s: DropScenario, series) -> Tuple[float, float]:
+    """(payload speed V_i in m/s, cos theta) at t_f from the true series."""
+    t_f = _line_stretch_time(s) + s.fill_time
+    vx = float(np.interp(t_f, series['t'], series['vx']))
+    vz = float(np.interp(t_f, series['t'], series['vz']))
+    v_i = math.hypot(vx, vz)
+    return v_i, -vz / v_i
+
+
+def inflation_end_state(scenario: DropScenario, seed: int = 0) -> Tuple[float, float]:
+    """Simulate only up to the end of inflation: (V_i in m/s, cos theta(t_f)).
+
+    The fast path for calibrating presets (``presets.calibrate``); the flutter is the one of
+    ``simulate_drop(scenario, seed)``, so V_i is the same.
+
+    Raises
+    ------
+    ValueError
+        When the canopy reaches terminal speed before the end of inflation.
+    """
+    flutter = _flutter(np.random.default_rng([int(seed), 0x5eed]), scenario.flutter_amplitude)
+    until = _line_stretch_time(scenario) + scenario.fill_time + 0.005
+    return _at_inflation_end(scenario, _integrate(scenario, flutter, until=until))
+
+
 def _truth(s: DropScenario, series) -> Dict[str, float]:
     """The truth record from the simulated series (definitions in :func:`simulate_drop`)."""
     d = s.drop
     t0 = T0_NS * 1e-9
-    t_ls = round(s.deployment_time / DT) * DT
+    t_ls = _line_stretch_time(s)
     t_f = t_ls + s.fill_time
-    vx = float(np.interp(t_f, series['t'], series['vx']))
-    vz = float(np.interp(t_f, series['t'], series['vz']))
-    v_i = math.hypot(vx, vz)
+    v_i, cos_theta = _at_inflation_end(s, series)
     v_t = model.terminal_speed(d.payload_mass, d.air_density, d.canopy_area, d.cd_steady)
-    cos_theta = -vz / v_i
     drag_i = 0.5 * d.air_density * d.canopy_area * s.c_init * v_i ** 2
     a_i = (d.weight * cos_theta - drag_i) / (d.payload_mass + d.air_density * d.chute_air_volume)
     return {
@@ -446,8 +475,8 @@ def _sensors(s: DropScenario, series, rng) -> Dict[str, list]:
     shares = shares / shares.sum()
     share_freq = rng.uniform(0.2, 0.6, len(shares))
     share_phase = rng.uniform(0.0, 2.0 * math.pi, len(shares))
-    share_t = shares[:, None] * (1.0 + sen.share_variation
-                                 * np.sin(2.0 * math.pi * share_freq[:, None] * t + share_phase[:, None]))
+    phase = 2.0 * math.pi * share_freq[:, None] * t + share_phase[:, None]
+    share_t = shares[:, None] * (1.0 + sen.share_variation * np.sin(phase))
     share_t /= share_t.sum(axis=0)
     gains = 1.0 + rng.normal(0.0, sen.cell_gain_sigma, len(shares))
     offsets = rng.normal(0.0, sen.cell_offset_sigma, len(shares))
@@ -455,8 +484,10 @@ def _sensors(s: DropScenario, series, rng) -> Dict[str, list]:
         idx = np.arange(j % CELL_PERIOD_STEPS, n, CELL_PERIOD_STEPS)
         true = share_t[j, idx] * tension[idx]
         sigma = sen.cell_noise_fraction * true + sen.cell_noise_floor
-        reading = _quantise(gains[j] * true + offsets[j] + sigma * rng.standard_normal(len(idx)), sen.cell_quantum)
-        jitter = np.clip(rng.normal(0.0, sen.cell_jitter, len(idx)), -2.5 * sen.cell_jitter, 2.5 * sen.cell_jitter)
+        noise = sigma * rng.standard_normal(len(idx))
+        reading = _quantise(gains[j] * true + offsets[j] + noise, sen.cell_quantum)
+        limit = 2.5 * sen.cell_jitter
+        jitter = np.clip(rng.normal(0.0, sen.cell_jitter, len(idx)), -limit, limit)
         stamps = T0_NS + np.round((t[idx] + jitter) * 1e9).astype(np.int64)
         stream(RISER_TOPIC_PREFIX + cell, idx, stamps, {2: reading}, f'riser_{cell}')
     # airspeed: first-order lag (exact discretisation), scale and offset bias, noise, quantum
@@ -475,7 +506,8 @@ def _sensors(s: DropScenario, series, rng) -> Dict[str, list]:
     stream(AIRSPEED_TOPIC, idx, stamps, {0: meas[0], 2: meas[1]}, LEVEL_FRAME)
     # truth topics, exact stamps
     idx = np.arange(0, n, TRUTH_PERIOD_STEPS)
-    stream(TRUTH_DRAG_TOPIC, idx, None, {0: series['drag_x'][idx], 2: series['drag_z'][idx]}, LEVEL_FRAME)
+    stream(TRUTH_DRAG_TOPIC, idx, None, {0: series['drag_x'][idx], 2: series['drag_z'][idx]},
+           LEVEL_FRAME)
     stream(TRUTH_RISER_TOPIC, idx, None, {2: tension[idx]}, LEVEL_FRAME)
     stream(TRUTH_AIRSPEED_TOPIC, idx, None, {0: series['vx'][idx], 2: series['vz'][idx]}, LEVEL_FRAME)
     return streams
@@ -503,7 +535,8 @@ def _inject_faults(s: DropScenario, streams, truth, rng) -> Dict[str, str]:
         done['cell_gap'] = f'every cell silent for {f.cell_gap[1]:g} s from t_f{f.cell_gap[0]:+g} s'
     if f.airspeed_gap:
         drop_window(AIRSPEED_TOPIC, *f.airspeed_gap)
-        done['airspeed_gap'] = f'{AIRSPEED_TOPIC} silent for {f.airspeed_gap[1]:g} s from t_f{f.airspeed_gap[0]:+g} s'
+        start, duration = f.airspeed_gap
+        done['airspeed_gap'] = f'{AIRSPEED_TOPIC} silent for {duration:g} s from t_f{start:+g} s'
     spikes = []
     for topic, count, column, size in ((None, f.cell_spikes, 2, 8.0 * s.drop.weight),
                                        (AIRSPEED_TOPIC, f.airspeed_spikes, 0, 25.0)):
@@ -523,7 +556,8 @@ def _inject_faults(s: DropScenario, streams, truth, rng) -> Dict[str, str]:
         log, _, values, _ = streams[topic]
         dead = log >= rel(f.dead_cell_at)
         if dead.any():
-            values[dead, 2] = values[np.argmax(dead), 2] if f.dead_cell_value is None else f.dead_cell_value
+            stuck = values[np.argmax(dead), 2] if f.dead_cell_value is None else f.dead_cell_value
+            values[dead, 2] = stuck
         stuck = float(values[dead, 2][0]) if dead.any() else 0.0
         done['dead_cell'] = f'{topic} stuck at {stuck:.2f} N from t_f{f.dead_cell_at:+g} s'
     if f.airspeed_clock_jump:
@@ -599,7 +633,8 @@ def add_arguments(parser) -> None:
     parser.add_argument('--all-presets', action='store_true',
                         help='write every preset to --bags-dir and its parameters to --config-dir')
     parser.add_argument('--bags-dir', default='bags', help='directory for --all-presets recordings')
-    parser.add_argument('--config-dir', default='config', help='directory for --all-presets params files')
+    parser.add_argument('--config-dir', default='config',
+                        help='directory for --all-presets params files')
     parser.add_argument('--list', action='store_true', help='list the presets and exit')
 
 

@@ -32,9 +32,11 @@ def write_drop(path, n=3000, compression='zstd', cells=('r0', 'r1'), airspeed_ty
         for i in range(n):
             t = T0 + i * 2_000_000
             for j, c in enumerate(cells):
-                w.write(f'/drop/riser_load/{c}', t, encode_stamped6(t, 'cell', (3.0, 0.0, 4.0 * (i + j), 0, 0, 0)))
+                data = encode_stamped6(t, 'cell', (3.0, 0.0, 4.0 * (i + j), 0, 0, 0))
+                w.write(f'/drop/riser_load/{c}', t, data)
             if i % 10 == 0:
-                w.write(AIRSPEED_TOPIC, t, encode_stamped6(t, 'level', (50.0 - i * 0.01, 0.0, -2.0, 0, 0, 0)))
+                data = encode_stamped6(t, 'level', (50.0 - i * 0.01, 0.0, -2.0, 0, 0, 0))
+                w.write(AIRSPEED_TOPIC, t, data)
     return path
 
 
@@ -55,7 +57,8 @@ def test_schema_text_is_rosbag2s_layout():
                      'MSG: builtin_interfaces/Time']
     assert 'float64 x' in parts[2] and 'uint32 nanosec' in parts[4]
     twist = schema_text(TWIST_STAMPED).split(SEPARATOR)
-    assert [p.split('\n', 1)[0] for p in twist[1:]][:2] == ['MSG: geometry_msgs/Twist', 'MSG: geometry_msgs/Vector3']
+    assert [p.split('\n', 1)[0] for p in twist[1:3]] == ['MSG: geometry_msgs/Twist',
+                                                         'MSG: geometry_msgs/Vector3']
 
 
 @pytest.mark.parametrize('msgtype', ['nav_msgs/msg/Path', 'diagnostic_msgs/msg/DiagnosticArray',
@@ -63,7 +66,8 @@ def test_schema_text_is_rosbag2s_layout():
 def test_schema_dependencies_match_rosbags(msgtype):
     from rosbags.typesys import Stores, get_typestore
     ours = schema_text(msgtype).split(SEPARATOR)[1:]
-    theirs = get_typestore(Stores.ROS2_JAZZY).generate_msgdef(msgtype, ros_version=2)[0].split('=' * 80 + '\n')[1:]
+    msgdef, _ = get_typestore(Stores.ROS2_JAZZY).generate_msgdef(msgtype, ros_version=2)
+    theirs = msgdef.split('=' * 80 + '\n')[1:]
     assert sorted(p.split('\n', 1)[0] for p in ours) == sorted(p.split('\n', 1)[0] for p in theirs)
 
 

@@ -77,8 +77,10 @@ def test_truth_definitions(drops, name):
     d, s = drops[name], PRESETS[name]
     truth, series, p = d.truth, d.series, d.drop
     rho, area = p.air_density, p.canopy_area
-    assert truth['v_terminal'] == pytest.approx(math.sqrt(2 * p.payload_mass * STANDARD_GRAVITY / (rho * area * p.cd_steady)))
-    assert truth['beta'] == pytest.approx(2 + math.log(truth['c_init'] / p.cd_steady) / math.log(truth['v_i'] / truth['v_terminal']))
+    v_t = math.sqrt(2 * p.payload_mass * STANDARD_GRAVITY / (rho * area * p.cd_steady))
+    assert truth['v_terminal'] == pytest.approx(v_t)
+    beta = 2 + math.log(truth['c_init'] / p.cd_steady) / math.log(truth['v_i'] / v_t)
+    assert truth['beta'] == pytest.approx(beta)
     assert truth['c_init'] == pytest.approx((s.b0 + s.b1 * s.fill_time ** 6) / area)
     assert truth['t_inflation_end'] - truth['t_line_stretch'] == pytest.approx(s.fill_time, abs=1e-6)
     t_f = truth['t_inflation_end']
@@ -242,7 +244,8 @@ def test_cli(tmp_path, capsys):
     assert main(['simulate', '--all-presets', '--bags-dir', str(tmp_path / 'b'),
                  '--config-dir', str(tmp_path / 'c')]) == 0
     assert sorted(p.name for p in (tmp_path / 'b').iterdir()) == sorted(f'{n}.mcap' for n in PRESETS)
-    assert (tmp_path / 'c' / 'full_scale_navy.yaml').read_text() == (CONFIG / 'full_scale_navy.yaml').read_text()
+    written = (tmp_path / 'c' / 'full_scale_navy.yaml').read_text()
+    assert written == (CONFIG / 'full_scale_navy.yaml').read_text()
     assert sim_mod.T0_NS == 1_750_000_000 * 10 ** 9
 
 
@@ -252,7 +255,8 @@ def test_fault_injection_drop(drops):
     faulty, clean = drops['fault_injection'], drops['full_scale_cross']
     assert faulty.truth == clean.truth and faulty.drop == clean.drop
     t_f = faulty.truth['t_inflation_end']
-    assert set(faulty.faults) == {'dead_cell', 'cell_gap', 'airspeed_gap', 'spikes', 'airspeed_clock_jump'}
+    assert set(faulty.faults) == {'dead_cell', 'cell_gap', 'airspeed_gap', 'spikes',
+                                  'airspeed_clock_jump'}
     by_topic = {}
     for log_ns, stamp_ns, topic, values, _ in faulty.messages:
         by_topic.setdefault(topic, []).append((log_ns * 1e-9, stamp_ns * 1e-9, values[0], values[2]))
@@ -272,7 +276,8 @@ def test_fault_injection_drop(drops):
     assert np.allclose(air[late, 0] - air[late, 1], 0.8, atol=1e-8)
     assert np.allclose(air[~late, 0], air[~late, 1])
     # single-sample spikes: +8 W on cells, +25 m/s on the airspeed
-    clean_air = {m[0]: m[2] for m in ((l * 1e-9, s, v[0]) for l, s, t, v, _ in clean.messages if t == '/drop/airspeed')}
+    clean_air = {log * 1e-9: values[0] for log, _, topic, values, _ in clean.messages
+                 if topic == '/drop/airspeed'}
     jumps = [vx - clean_air[log] for log, _, vx, _ in air if log in clean_air]
     assert sum(1 for j in jumps if j == pytest.approx(25.0)) == 3
     assert faulty.faults['spikes'].count('/drop/riser_load/') == 6
