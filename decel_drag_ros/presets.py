@@ -107,12 +107,16 @@ def _presets():
         out[name] = DropScenario(name=name, drop=drop, c_init=ratio * drop.cd_steady, fill_time=fill,
                                  b0=b0, canopy_mass=m_c, release_kias=kias, deployment_time=deploy,
                                  riser_length=riser, paper=row)
-    out['fault_injection'] = replace(out['full_scale_cross'], name='fault_injection', faults=FAULTS)
     return out
 
 
-#: preset name -> DropScenario
+#: preset name -> DropScenario: the paper's four drops and the beta = 2 control
 PRESETS = _presets()
+#: fault-injection drops (issue 6): kept apart so that code iterating the clean drops skips them
+FAULT_PRESETS = {'fault_injection': replace(PRESETS['full_scale_cross'], name='fault_injection',
+                                            faults=FAULTS)}
+#: every preset ``make bags`` writes
+ALL_PRESETS = {**PRESETS, **FAULT_PRESETS}
 
 
 def load_scenario(spec):
@@ -131,11 +135,11 @@ def load_scenario(spec):
     """
     if isinstance(spec, DropParameters):
         return _with_defaults('custom', spec, {})
-    if isinstance(spec, str) and spec in PRESETS:
-        return PRESETS[spec]
+    if isinstance(spec, str) and spec in ALL_PRESETS:
+        return ALL_PRESETS[spec]
     path = Path(spec)
     if not path.is_file():
-        raise ValueError(f'{spec!r} is neither a preset ({", ".join(PRESETS)}) nor a YAML file')
+        raise ValueError(f'{spec!r} is neither a preset ({", ".join(ALL_PRESETS)}) nor a YAML file')
     try:
         data = yaml.safe_load(path.read_text(encoding='utf-8'))
     except (OSError, yaml.YAMLError) as exc:

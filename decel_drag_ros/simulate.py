@@ -584,7 +584,7 @@ def simulate_drop(scenario, seed: int = 0) -> SimulatedDrop:
     Parameters
     ----------
     scenario : str, Path, DropScenario or DropParameters
-        A preset name (:data:`decel_drag_ros.presets.PRESETS`), a YAML file (see
+        A preset name (:data:`decel_drag_ros.presets.ALL_PRESETS`), a YAML file (see
         :func:`decel_drag_ros.presets.load_scenario`), a scenario, or bare drop parameters (then
         the simulator's defaults fill in the rest).
     seed : int
@@ -648,9 +648,9 @@ def _summary(sim: SimulatedDrop, path) -> str:
 def run(args) -> int:
     """Run ``decel-drag simulate``."""
     from .cli import CliError
-    from .presets import PRESETS, write_params_file
+    from .presets import ALL_PRESETS, write_params_file
     if args.list:
-        for name, preset in PRESETS.items():
+        for name, preset in ALL_PRESETS.items():
             print(f'{name}: {preset.drop}')
         return 0
     try:
@@ -658,7 +658,7 @@ def run(args) -> int:
             bags, config = Path(args.bags_dir), Path(args.config_dir)
             bags.mkdir(parents=True, exist_ok=True)
             config.mkdir(parents=True, exist_ok=True)
-            for name in PRESETS:
+            for name in ALL_PRESETS:
                 sim = simulate_drop(name, seed=args.seed)
                 path = sim.write(bags / f'{name}.mcap')
                 write_params_file(sim.drop, config / f'{name}.yaml')

@@ -9,14 +9,14 @@ from rosbags.typesys import Stores, get_typestore
 from conftest import BAGS
 from decel_drag_ros.bag import AIRSPEED_TOPIC, TWIST_STAMPED, WRENCH_STAMPED, Recording
 from decel_drag_ros.events import AirspeedSample, RiserLoadSample
-from decel_drag_ros.presets import PRESETS
+from decel_drag_ros.presets import ALL_PRESETS
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 BAG_FILES = sorted(BAGS.glob('*.mcap'))
 
 
 def test_every_preset_has_a_bag():
-    assert {p.stem for p in BAG_FILES} >= set(PRESETS)
+    assert {p.stem for p in BAG_FILES} >= set(ALL_PRESETS)
 
 
 @pytest.mark.parametrize('path', BAG_FILES, ids=lambda p: p.stem)

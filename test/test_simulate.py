@@ -11,8 +11,8 @@ from decel_drag_ros.bag import Recording
 from decel_drag_ros.cli import main
 from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
 from decel_drag_ros.events import AirspeedSample, RiserLoadSample
-from decel_drag_ros.presets import (PRESETS, calibrate, cross_area, enclosed_volume, load_scenario,
-                                    write_params_file)
+from decel_drag_ros.presets import (ALL_PRESETS, PRESETS, calibrate, cross_area, enclosed_volume,
+                                    load_scenario, write_params_file)
 from decel_drag_ros.simulate import simulate_drop
 
 #: rows whose delta(t_i) no physical v_chute reaches (docs/recordings.md): the value the
@@ -22,7 +22,7 @@ DELTA_OUT_OF_REACH = {'half_scale_cross': 0.98, 'full_scale_navy': 2.00}
 
 @pytest.fixture(scope='module')
 def drops():
-    return {name: simulate_drop(name) for name in PRESETS}
+    return {name: simulate_drop(name) for name in ALL_PRESETS}
 
 
 def cell_totals(events):
@@ -178,7 +178,7 @@ def test_events_are_what_the_recording_holds(drops, tmp_path):
 
 # ---------------------------------------------------------------------------- committed files
 
-@pytest.mark.parametrize('name', list(PRESETS))
+@pytest.mark.parametrize('name', list(ALL_PRESETS))
 def test_committed_bag_and_config_are_regenerated_exactly(drops, name, tmp_path):
     path = drops[name].write(tmp_path / f'{name}.mcap')
     committed = BAGS / f'{name}.mcap'
@@ -243,7 +243,8 @@ def test_cli(tmp_path, capsys):
     assert err.count('\n') == 1 and 'neither a preset' in err
     assert main(['simulate', '--all-presets', '--bags-dir', str(tmp_path / 'b'),
                  '--config-dir', str(tmp_path / 'c')]) == 0
-    assert sorted(p.name for p in (tmp_path / 'b').iterdir()) == sorted(f'{n}.mcap' for n in PRESETS)
+    written = sorted(p.name for p in (tmp_path / 'b').iterdir())
+    assert written == sorted(f'{n}.mcap' for n in ALL_PRESETS)
     written = (tmp_path / 'c' / 'full_scale_navy.yaml').read_text()
     assert written == (CONFIG / 'full_scale_navy.yaml').read_text()
     assert sim_mod.T0_NS == 1_750_000_000 * 10 ** 9
