@@ -50,6 +50,8 @@ ESTIMATE_STATUS = 'decel_drag: estimate'
 RISER_TOTAL = 'riser_load (total)'
 #: airspeed samples this far before line stretch anchor the fused speed during inflation, s
 PRE_LINE_STRETCH_ANCHOR = 0.5
+#: input time between batch anchorings of the fused speed before the first estimate, s
+BATCH_ANCHOR_PERIOD = 0.2
 #: data window of the t_f hinge fit and how far back the hinge is searched, s
 HINGE_WINDOW, HINGE_SEARCH = 0.2, 0.06
 
@@ -106,7 +108,8 @@ class EstimatorConfig:
     max_inflation_time : float
         Inflation longer than this after line stretch is reported as an error, s.
     anchor_window : float
-        Airspeed samples of this long a window anchor the fused speed, s.
+        Before line stretch, the fused speed is fitted to this long a window of airspeed
+        samples; after the estimate, it follows the airspeed with this time constant, s.
     min_slope_change : float
         Smallest drop of d ln F_r/dt accepted as the end of inflation, 1/s.
     refine_delay : float
@@ -206,17 +209,17 @@ def locate_inflation_end(u: np.ndarray, log_load: np.ndarray, candidates: np.nda
     """
     du = u[None, :] - candidates[:, None]                       # (C, n)
     x = np.stack([np.ones(du.shape), du, du * du, np.maximum(du, 0.0)], axis=2)
-    gram = np.einsum('cni,cnj->cij', x, x)
-    rhs = np.einsum('cni,n->ci', x, log_load)
-    scale = np.sqrt(np.maximum(np.einsum('cii->ci', gram), 1e-300))
+    xt = x.transpose(0, 2, 1)
+    gram = xt @ x                                                # (C, 4, 4)
+    rhs = xt @ log_load                                          # (C, 4)
+    scale = np.sqrt(np.maximum(np.diagonal(gram, axis1=1, axis2=2), 1e-300))
     g = gram / (scale[:, :, None] * scale[:, None, :])
     coef = np.linalg.solve(g + 1e-12 * np.eye(4), (rhs / scale)[..., None])[..., 0] / scale
-    resid = log_load[None, :] - np.einsum('cni,ci->cn', x, coef)
-    sse = np.sum(resid ** 2, axis=1)
+    yy = float(log_load @ log_load)
+    sse = np.maximum(yy - np.sum(coef * rhs, axis=1), 0.0)      # normal equations
     j = int(np.argmin(sse))
-    x0 = x[0, :, :3]
-    c0, *_ = np.linalg.lstsq(x0, log_load, rcond=None)
-    sse0 = float(np.sum((log_load - x0 @ c0) ** 2))
+    c0 = np.linalg.solve(gram[0, :3, :3] + 1e-12 * np.eye(3), rhs[0, :3])
+    sse0 = max(yy - float(c0 @ rhs[0, :3]), 0.0)
     return (float(candidates[j]), float(coef[j, 3]), float(sse[j]), sse0, float(coef[j, 0]),
             float(coef[j, 1]))
 
@@ -314,6 +317,7 @@ class DropEstimator:
         self._airspeed_topics = set()
         self._airspeed_rejects = 0
         self._airspeed_offset = 0.0     # airspeed stamp correction after a sensor clock jump, s
+        self._airspeed_after_tf = 0     # airspeed samples accepted since the first estimate
         self._withheld = ''             # why the estimate is withheld ('' = not withheld)
 
     def reset(self, reason: str) -> None:
@@ -469,6 +473,8 @@ class DropEstimator:
             if self._t_start is None:
                 self._start(stamp)
         theta = math.atan2(math.sqrt(vx * vx + vy * vy), -vz)
+        if self._phase != 'waiting' and self._phase != 'inflation':
+            self._airspeed_after_tf += 1
         fusion.airspeed(stamp, speed, theta)
         self._nowcast(s, stamp, speed)
 
@@ -492,7 +498,7 @@ class DropEstimator:
             if self._phase == 'inflation' and gap > 4 * cfg.min_post_inflation:
                 self._withheld = f'riser-load gap of {gap * 1e3:.0f} ms during inflation'
         self._t_total = t
-        fusion.load(t, f, cfg.max_gap)
+        fusion.load(t, f)
         if self.observer is not None:
             self.observer(t, f, fusion.speed if fusion.ready else math.nan)
         phase = self._phase
@@ -594,6 +600,7 @@ class DropEstimator:
         self._load_f = load_f
         self._phase = 'deceleration'
         self._refine_at = now + self.config.refine_delay
+        self._fusion.track = self.config.anchor_window
         if not self._drag_law(now):
             return
         est.estimate_stamp = now
@@ -650,14 +657,18 @@ class DropEstimator:
         self._next_forecast = now + cfg.forecast_period
         fusion = self._fusion
         if self._phase == 'waiting':
-            fusion.anchor(now - cfg.anchor_window, fit_lag=False, fit_scale=False, t_knee=now)
+            if now >= self._next_anchor:
+                self._next_anchor = now + BATCH_ANCHOR_PERIOD
+                fusion.anchor(now - cfg.anchor_window, fit_lag=False, fit_scale=False, t_knee=now)
         elif self._phase == 'inflation':
-            t_ls = self._estimate.t_line_stretch
-            fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=False, fit_scale=False,
-                          t_knee=t_ls)
+            if now >= self._next_anchor:
+                self._next_anchor = now + BATCH_ANCHOR_PERIOD
+                t_ls = self._estimate.t_line_stretch
+                fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=False, fit_scale=False,
+                              t_knee=t_ls)
         elif self._refine_at is not None and now >= self._refine_at and \
-                self._airspeed_since(self._estimate.t_inflation_end) < 25.0 * cfg.refine_delay \
-                and now < self._refine_at + 2.0 * cfg.refine_delay:
+                (self._airspeed_after_tf < 25.0 * cfg.refine_delay or
+                 now - fusion.at[-1] > 0.1) and now < self._refine_at + 2.0 * cfg.refine_delay:
             self._refine_at += cfg.forecast_period     # airspeed gap: wait for more samples
         elif self._refine_at is not None and now >= self._refine_at:
             # the sensor has now seen the whole inflation deceleration: the lag and the load
@@ -667,21 +678,10 @@ class DropEstimator:
             if self._drag_law(now) and self._estimate.estimate_stamp is None:
                 self._estimate.estimate_stamp = now
             self._forecast(now)
-        else:
-            t_ls = self._estimate.t_line_stretch
-            t_from = now - cfg.anchor_window
-            if t_ls is not None:
-                t_from = max(t_from, t_ls - PRE_LINE_STRETCH_ANCHOR)
-            fusion.anchor(t_from, fit_lag=False, fit_scale=False, t_knee=t_ls)
-            if self._model is not None:
-                self._forecast(now)
+        elif self._model is not None:
+            self._forecast(now)           # (the fused speed is anchored online meanwhile)
         if self._next_diag is not None and now >= self._next_diag:
             self._emit_diagnostics(now)
-
-    def _airspeed_since(self, t: float) -> int:
-        """Number of accepted airspeed samples stamped after ``t`` s (still in the buffer)."""
-        times = self._fusion.at
-        return len(times) - int(np.searchsorted(np.fromiter(times, float, len(times)), t))
 
     def _forecast(self, now: float) -> None:
         """Forecast Eqs. 19-20 from the fused state at ``now`` until 1 % of V_T."""

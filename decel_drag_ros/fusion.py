@@ -274,6 +274,10 @@ class SpeedFusion:
         self.th_last = 0.0
         self.g_last = 0.0
         self.f_last = 0.0
+        self.y_lag = None     # lag-filtered I_g - s I_F: the sensor model without V_off, m/s
+        self.y_th = 0.0       # lag-filtered theta_int, rad
+        self.track = 0.0      # time constant of the online anchoring, s (0 = batch only)
+        self.t_air = None
 
     @property
     def ready(self) -> bool:
@@ -297,9 +301,9 @@ class SpeedFusion:
         """Load-derived tangential acceleration g cos(theta) - s F_r/m at the last sample, m/s^2."""
         return self.g_last - self.scale * self.f_last * self.inv_mass
 
-    def load(self, t: float, f: float, max_gap: float) -> None:
-        """Integrate to the total riser load ``f`` (N) at ``t`` (s); a gap longer than ``max_gap`` s
-        is bridged with the previous values held (the next :meth:`anchor` corrects it)."""
+    def load(self, t: float, f: float) -> None:
+        """Integrate to the total riser load ``f`` (N) at ``t`` (s), trapezoid rule (a gap in the
+        loads is bridged linearly)."""
         th = self.th_last + self.th_off
         gc = STANDARD_GRAVITY * math.cos(th)
         if self.t_last is None:
@@ -308,17 +312,17 @@ class SpeedFusion:
             self.f_last = f
         dt = t - self.t_last
         if dt > 0.0:
-            if dt > max_gap:
-                self.ig_last += self.g_last * dt
-                self.if_last += self.f_last * self.inv_mass * dt
-            else:
-                self.ig_last += 0.5 * (gc + self.g_last) * dt
-                self.if_last += 0.5 * (f + self.f_last) * self.inv_mass * dt
+            self.ig_last += 0.5 * (gc + self.g_last) * dt
+            self.if_last += 0.5 * (f + self.f_last) * self.inv_mass * dt
             v = self.speed
             if v > 1.0:
                 self.th_last -= STANDARD_GRAVITY * math.sin(th) / v * dt
                 if self.th_last + self.th_off < 0.0:
                     self.th_last = -self.th_off
+            if self.y_lag is not None:     # the sensor model, run online (first-order lag)
+                a = 1.0 - math.exp(-dt / self.lag) if self.lag > 0.0 else 1.0
+                self.y_lag += a * (self.ig_last - self.scale * self.if_last - self.y_lag)
+                self.y_th += a * (self.th_last - self.y_th)
         self.t_last = t
         self.g_last = gc
         self.f_last = f
@@ -336,6 +340,12 @@ class SpeedFusion:
         if self.v_off is None:
             self.v_off = speed - self.ig_last + self.scale * self.if_last
             self.th_off = theta - self.th_last
+        elif self.track > 0.0 and self.y_lag is not None and self.t_air is not None:
+            # online anchoring: V_off and theta_off follow the sensor against the lagged model
+            k = min(1.0, (t - self.t_air) / self.track)
+            self.v_off += k * (speed - self.v_off - self.y_lag)
+            self.th_off += k * (theta - self.th_off - self.y_th)
+        self.t_air = t
 
     def speed_at(self, t: float) -> float:
         """Fused speed extrapolated from the last load sample to ``t`` s, m/s."""
@@ -432,6 +442,9 @@ class SpeedFusion:
         self.slope = float(coef[-1]) if knee is not None else 0.0
         yth = _lag_filter(lth, self.lag, dt)
         self.th_off = float(np.mean(ath - np.interp(at, lt, yth)))
+        x = ig - self.scale * i_f + (self.slope * knee if knee is not None else 0.0)
+        self.y_lag = float(_lag_filter(x, self.lag, dt)[-1])
+        self.y_th = float(yth[-1])
         return math.sqrt(sse / len(at))
 
 

@@ -112,7 +112,7 @@ def test_speed_fusion_fits_the_sensor_lag_and_leads_the_sensor():
     for k, tk in enumerate(t):
         if k % 10 == 0:
             fusion.airspeed(tk, sensor[k] + 0.0, 0.0)
-        fusion.load(tk, load[k] + m * STANDARD_GRAVITY, 0.05)   # theta = 0: g cos(theta) = g
+        fusion.load(tk, load[k] + m * STANDARD_GRAVITY)   # theta = 0: g cos(theta) = g
     fusion.anchor(0.0, fit_lag=True, fit_scale=True)
     assert fusion.lag == pytest.approx(0.12, abs=0.006)
     assert fusion.speed == pytest.approx(v[-1], abs=0.1)
