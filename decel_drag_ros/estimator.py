@@ -3,32 +3,41 @@
 Pipeline (all times are input times, i.e. message stamps in s; all quantities SI):
 
 1. Validation of every sample (:class:`~decel_drag_ros.input_monitor.InputMonitor` counts the
-   rejects): zero or non-finite stamps, duplicate and out-of-order stamps per topic, non-finite,
-   zero, upward-pointing or spiking airspeed, non-finite, strongly negative (< -0.1 W; small
-   negative cell noise is kept) and absurd (> 1e7 N) loads. A stamp more than
+   rejects and names topic and reason in ``/diagnostics``): zero or non-finite stamps,
+   duplicate and out-of-order stamps per topic, non-finite, zero, upward-pointing or spiking
+   airspeed, non-finite, strongly negative (< -0.1 W; small negative cell noise is kept) and
+   absurd (> 1e7 N) loads. The riser loads are the input clock: a riser stamp more than
    ``time_jump_threshold`` behind the latest input time resets the estimator (a looped replay,
-   as robot_localization does).
-2. :class:`~decel_drag_ros.fusion.RiserSum` adds the cells at matching sample times;
+   as robot_localization does); an airspeed clock jump is re-based on the loads' clock.
+2. :class:`~decel_drag_ros.fusion.RiserSum` adds the cells at matching sample times (single-
+   sample spikes replaced, dead cells restored from their learned share);
    :class:`~decel_drag_ros.fusion.SpeedFusion` integrates a = g cos(theta) - F_r/m (Eq. 17) and
-   Eq. 19 from the loads and anchors them to the lagged airspeed.
+   Eq. 19 from the loads and fits the lagged airspeed with it (sensor lag, load scale and offset
+   by least squares), so the fused speed leads the sensor instead of inheriting its lag.
 3. Phases: ``waiting`` until line stretch (the total load leaves the pre-deployment noise by
-   ``line_stretch_threshold`` W); ``inflation`` until t_f, found by fitting the measured drag area
-   S C = 2 F_r/(rho V^2) with the paper's inflation law S C = b0 + b1 tau^6 (Eq. 18, tau = t -
-   t_line_stretch) continued after t_f by a straight line (the post-inflation drag area
-   C_init (V/V_i)^(beta-2) S falls for beta > 2 and stays flat for beta = 2): t_f is the hinge
-   that minimises the squared residual, accepted once it stands out of the noise; then
-   ``deceleration`` with the estimate fixed (C_init = (b0 + b1 tau_f^6)/S, V_i = V(t_f),
-   V_T, beta by Eq. 10, delta(t_i) by Eq. 6 with Eq. 20's a(t_i), the paper's validity checks),
-   and ``terminal`` once the fused speed is within 1 % of V_T.
+   ``line_stretch_threshold`` W); ``inflation`` until t_f. After the opening-force peak (which
+   comes before full inflation), t_f is the hinge of ln F_r where its slope drops
+   (:func:`locate_inflation_end`): there the drag area stops growing as b0 + b1 tau^6
+   (Eq. 18) and turns to C_init (V/V_i)^(beta-2) S (Eq. 9), and the added air mass joins the
+   canopy (Eq. 20). It is accepted when it ends the drag area's growth, stands out of the
+   noise and is found twice in a row. Then ``deceleration``: V_i = V(t_f) (fused), C_init =
+   2 F(t_f)/(rho S V_i^2) with F(t_f) the hinge fit's load (Eq. 1; during inflation the riser
+   carries the drag), V_T from C_D^steady, beta by Eq. 10, delta(t_i) by Eq. 6 with Eq. 20's
+   a(t_i), b0 and b1 by least squares of Eq. 18 on the measured drag area, and the paper's
+   validity checks; ``estimate_stamp`` is the input time of this first publication. After
+   ``refine_delay`` s the lagged airspeed has seen the whole inflation deceleration and the
+   drag law is refined once (same t_f and F(t_f), refitted speed). ``terminal`` once the fused
+   speed is within 1 % of V_T.
 4. Outputs: a :class:`~decel_drag_ros.events.ForecastOutput` (Eqs. 19-20 from the fused state
    until 1 % of V_T) at t_f and then every ``forecast_period``; a
-   :class:`~decel_drag_ros.events.DragOutput` at each airspeed sample: during inflation the
-   measured total riser load (Eq. 17: the riser carries the drag), afterwards the model drag
-   (Eqs. 1, 9) at the fused speed, opposite the airspeed vector; nothing while waiting; a
-   :class:`~decel_drag_ros.events.DiagnosticsOutput` every ``diagnostics_period``.
+   :class:`~decel_drag_ros.events.DragOutput` at each airspeed sample: nothing while waiting,
+   during inflation the measured total riser load (Eq. 17: the riser carries the drag),
+   afterwards the model drag (Eqs. 1, 9) at the fused speed; always opposite the airspeed
+   vector; a :class:`~decel_drag_ros.events.DiagnosticsOutput` every ``diagnostics_period``
+   (and at the first estimate).
 
-:meth:`DropEstimator.push` never raises and never emits a non-finite number; all buffers are
-bounded.
+:meth:`DropEstimator.push` never raises (an internal failure becomes an ERROR diagnostic) and
+never emits a non-finite number; all buffers are bounded.
 """
 import math
 from dataclasses import dataclass, fields
@@ -666,20 +675,21 @@ class DropEstimator:
                 t_ls = self._estimate.t_line_stretch
                 fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=False, fit_scale=False,
                               t_knee=t_ls)
-        elif self._refine_at is not None and now >= self._refine_at and \
-                (self._airspeed_after_tf < 25.0 * cfg.refine_delay or
-                 now - fusion.at[-1] > 0.1) and now < self._refine_at + 2.0 * cfg.refine_delay:
-            self._refine_at += cfg.forecast_period     # airspeed gap: wait for more samples
-        elif self._refine_at is not None and now >= self._refine_at:
-            # the sensor has now seen the whole inflation deceleration: the lag and the load
-            # scale are observable, so the drag law is refined once (same t_f and F(t_f))
-            self._refine_at = None
-            self._refined_stamp = now
-            if self._drag_law(now) and self._estimate.estimate_stamp is None:
-                self._estimate.estimate_stamp = now
-            self._forecast(now)
-        elif self._model is not None:
-            self._forecast(now)           # (the fused speed is anchored online meanwhile)
+        else:
+            if self._refine_at is not None and now >= self._refine_at:
+                if (self._airspeed_after_tf < 25.0 * cfg.refine_delay
+                        or now - fusion.at[-1] > 0.1) and \
+                        now < self._refine_at + 2.0 * cfg.refine_delay:
+                    self._refine_at += cfg.forecast_period   # airspeed gap: wait for samples
+                else:
+                    # the sensor has now seen the whole inflation deceleration: the lag and the
+                    # load scale are observable, so the drag law is refined once (same t_f, F)
+                    self._refine_at = None
+                    self._refined_stamp = now
+                    if self._drag_law(now) and self._estimate.estimate_stamp is None:
+                        self._estimate.estimate_stamp = now
+            if self._model is not None:
+                self._forecast(now)           # (the fused speed is anchored online meanwhile)
         if self._next_diag is not None and now >= self._next_diag:
             self._emit_diagnostics(now)
 

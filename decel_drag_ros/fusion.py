@@ -62,7 +62,8 @@ class RiserSum:
         the next sample returns, the held one was a spike and is replaced by the last value.
     dead_samples : int
         A cell repeating the identical value this many times while the total changes by more
-        than ``dead_change * W``, or missing from this many groups, is dead.
+        than ``dead_change * W`` (or four times as many times in any case: a live cell's noise
+        exceeds its quantum), or missing from this many groups, is dead.
     dead_change : float
         See ``dead_samples``.
     on_total : callable
@@ -144,8 +145,9 @@ class RiserSum:
             if c.run == 1:
                 c.run_total = self.total
             elif c.run >= self.dead_samples and not c.dead and \
-                    abs(self.total - c.run_total) > self.dead_change:
-                self._set_dead(c, f'dead cell: stuck at {tension:.6g} N while the load changes',
+                    (abs(self.total - c.run_total) > self.dead_change
+                     or c.run >= 4 * self.dead_samples):   # a live cell's noise never repeats
+                self._set_dead(c, f'dead cell: stuck at {tension:.6g} N for {c.run} samples',
                                stamp)
         else:
             c.run = 0

@@ -11,7 +11,7 @@ from decel_drag_ros.estimator import (DropEstimator, EstimatorConfig, fit_inflat
                                       locate_inflation_end)
 from decel_drag_ros.events import DiagnosticsOutput, DragOutput, ForecastOutput
 from decel_drag_ros.fusion import RiserSum, SpeedFusion, _lag_filter
-from decel_drag_ros.presets import PRESETS
+from decel_drag_ros.presets import ALL_PRESETS
 from decel_drag_ros.simulate import simulate_drop
 
 DROP = DropParameters(payload_mass=45.4, canopy_area=9.6, canopy_diameter=3.5,
@@ -131,7 +131,7 @@ def _replay(sim, **config):
 
 @pytest.fixture(scope='module')
 def preset_runs():
-    return {name: (sim, *_replay(sim)) for name in PRESETS
+    return {name: (sim, *_replay(sim)) for name in ALL_PRESETS
             for sim in [simulate_drop(name, seed=0)]}
 
 
@@ -145,7 +145,7 @@ def _finite_outputs(outputs):
             assert isinstance(out, DiagnosticsOutput)
 
 
-@pytest.mark.parametrize('name', list(PRESETS))
+@pytest.mark.parametrize('name', list(ALL_PRESETS))
 def test_preset_timing_targets(preset_runs, name):
     """t_inflation_end within 20 ms; estimate published <= 50 ms after the true t_f; V_T 2 %."""
     sim, est, outputs = preset_runs[name]
@@ -158,7 +158,7 @@ def test_preset_timing_targets(preset_runs, name):
     _finite_outputs(outputs)
 
 
-@pytest.mark.parametrize('name', list(PRESETS))
+@pytest.mark.parametrize('name', list(ALL_PRESETS))
 def test_preset_forecasts_at_20_hz_to_terminal_speed(preset_runs, name):
     sim, est, outputs = preset_runs[name]
     stamps = [o.stamp for o in outputs if isinstance(o, ForecastOutput)]
@@ -170,17 +170,42 @@ def test_preset_forecasts_at_20_hz_to_terminal_speed(preset_runs, name):
     assert drags and all(o.stamp >= est.estimate.t_line_stretch for o in drags)
 
 
-@pytest.mark.parametrize('name', list(PRESETS))
+@pytest.mark.parametrize('name', list(ALL_PRESETS))
 def test_preset_drag_law_targets(preset_runs, name):
-    """C_init within 5 %, V_i within 3 %, beta within 5 % (issue 4 targets)."""
+    """C_init within 5 %, V_i within 3 %, beta within 5 % (issue 4 targets), refined estimate."""
     sim, est, _ = preset_runs[name]
     truth, e = sim.truth, est.estimate
-    errors = {k: getattr(e, k) / truth[k] - 1.0 for k in ('c_init', 'v_i', 'beta')}
-    if not (abs(errors['c_init']) <= 0.05 and abs(errors['v_i']) <= 0.03
-            and abs(errors['beta']) <= 0.05):
-        pytest.xfail(f'known shortfall (fused speed biased by the airspeed gain and the lag fit, '
-                     f'payload vs canopy speed): {errors}')
-    model.validity_checks(e.c_init, e.v_i, e.v_terminal, e.delta_i)
+    assert e.c_init == pytest.approx(truth['c_init'], rel=0.05)
+    assert e.v_i == pytest.approx(truth['v_i'], rel=0.03)
+    assert e.beta == pytest.approx(truth['beta'], rel=0.05)
+    assert e.delta_i == pytest.approx(truth['delta_i'], rel=0.25)
+    assert set(e.checks) >= {'v_i_above_v_terminal', 'c_init_positive', 'speed_ratio_below_4',
+                             'delta_i_below_1'}
+
+
+@pytest.mark.parametrize('name', list(ALL_PRESETS))
+@pytest.mark.parametrize('seed', [1, 2])
+def test_unseen_seeds_first_and_refined_estimates(name, seed):
+    """Other seeds (unseen flutter, shares, sensor errors): the timing targets hold; the first
+    estimate (t_f + ~25 ms, lagged airspeed not yet past the deceleration) and the refined one
+    stay within the envelopes measured when this test was written (refined: C_init 5.9 %,
+    V_i 2.7 %, beta 9.5 % worst; first: C_init 9.1 %, V_i 4.6 %)."""
+    sim = simulate_drop(name, seed=seed)
+    truth = sim.truth
+    est = DropEstimator(sim.drop)
+    first = None
+    for sample in sim.events():
+        est.push(sample)
+        if first is None and est.estimate.estimate_stamp is not None:
+            first = (est.estimate.c_init, est.estimate.v_i)
+    e = est.estimate
+    assert e.t_inflation_end == pytest.approx(truth['t_inflation_end'], abs=0.020)
+    assert 0.0 <= e.estimate_stamp - truth['t_inflation_end'] <= 0.050
+    assert first[0] == pytest.approx(truth['c_init'], rel=0.12)
+    assert first[1] == pytest.approx(truth['v_i'], rel=0.06)
+    assert e.c_init == pytest.approx(truth['c_init'], rel=0.07)
+    assert e.v_i == pytest.approx(truth['v_i'], rel=0.03)
+    assert e.beta == pytest.approx(truth['beta'], rel=0.11)
 
 
 def test_observer_sees_every_total_with_the_fused_speed():
