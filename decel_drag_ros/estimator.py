@@ -41,7 +41,7 @@ never emits a non-finite number; all buffers are bounded.
 """
 import math
 from dataclasses import dataclass, fields
-from typing import Callable, List, Optional, Tuple
+from typing import Callable, Optional, Tuple
 
 import numpy as np
 
@@ -328,9 +328,11 @@ class DropEstimator:
         self._airspeed_offset = 0.0     # airspeed stamp correction after a sensor clock jump, s
         self._airspeed_after_tf = 0     # airspeed samples accepted since the first estimate
         self._withheld = ''             # why the estimate is withheld ('' = not withheld)
+        self._frame_id = ''             # frame of the airspeed input
+        self._heading = (1.0, 0.0)      # unit horizontal direction of the last airspeed
 
     def reset(self, reason: str) -> None:
-        """Forget the drop (estimate, fusion, phase) and start over; ``reason`` goes to diagnostics."""
+        """Forget the drop (estimate, fusion, phase) and start over; ``reason`` is diagnosed."""
         stamp = self._now if math.isfinite(self._now) else 0.0
         self.resets += 1
         self.monitor.clear()
@@ -339,7 +341,7 @@ class DropEstimator:
 
     @property
     def estimate(self) -> Estimate:
-        """The current :class:`~decel_drag_ros.events.Estimate` (phase and, once found, the drag law)."""
+        """The current :class:`~decel_drag_ros.events.Estimate` (phase; drag law once found)."""
         self._estimate.phase = self._phase
         return self._estimate
 
@@ -394,8 +396,9 @@ class DropEstimator:
             shifted = stamp + self._airspeed_offset
             if loads_live and abs(self._now - shifted) > cfg.time_jump_threshold:
                 offset = self._now - stamp
-                self.monitor.fault(topic, f'sensor clock jumped by {self._airspeed_offset - offset:+.3f} s:'
-                                   ' stamps re-based on the riser loads\' clock', WARN, self._now)
+                jump = self._airspeed_offset - offset
+                self.monitor.fault(topic, f'sensor clock jumped by {jump:+.3f} s: stamps re-based '
+                                   'on the riser loads\' clock', WARN, self._now)
                 self._airspeed_offset = offset
                 shifted = self._now
             stamp = shifted
@@ -712,25 +715,18 @@ class DropEstimator:
         if not np.isfinite(points).all() or not np.isfinite(fc.downrange).all():
             self.monitor.fault('estimator', 'forecast produced non-finite values', ERROR, now)
             return
-        heading = self._heading()
         out = ForecastOutput(stamp=float(points[0, 0]), points=points, downrange=fc.downrange,
-                             heading=heading, frame_id=self._frame_id)
+                             heading=self._heading, frame_id=self._frame_id)
         if self.first_forecast is None:
             self.first_forecast = out
         self._out.append(out)
-
-    _frame_id = ''
-    _last_heading = (1.0, 0.0)
-
-    def _heading(self) -> Tuple[float, float]:
-        return self._last_heading
 
     def _nowcast(self, s: AirspeedSample, stamp: float, speed: float) -> None:
         """Drag vector at an airspeed sample (see the module docstring for each phase)."""
         self._frame_id = s.frame_id
         h = math.hypot(s.vx, s.vy)
         if h > 1e-6:
-            self._last_heading = (s.vx / h, s.vy / h)
+            self._heading = (s.vx / h, s.vy / h)
         if self._phase == 'waiting' or self._t_total is None or \
                 stamp - self._t_total > self.config.max_gap:
             return
@@ -755,7 +751,7 @@ class DropEstimator:
         self._out.append(self.diagnostics(now))
 
     def diagnostics(self, stamp: float) -> DiagnosticsOutput:
-        """The ``decel_drag: estimate`` and ``decel_drag: inputs`` statuses at input time ``stamp``."""
+        """The ``decel_drag: estimate`` and ``decel_drag: inputs`` statuses at ``stamp`` (s)."""
         return DiagnosticsOutput(stamp, [self._estimate_status(stamp), self._inputs_status(stamp)])
 
     def _estimate_status(self, stamp: float) -> DiagnosticStatus:

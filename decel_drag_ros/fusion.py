@@ -98,7 +98,6 @@ class RiserSum:
         self.t0_done = -math.inf  # first stamp of the last completed group, s
         self.scale = 1.0       # dead-cell compensation factor
         self.n_live = len(self.order)
-        self.late = 0          # samples older than the last completed group
         self._share_tick = 0
 
     def _add_cell(self, name: str) -> Cell:
@@ -119,7 +118,7 @@ class RiserSum:
             self._update_scale()
         if stamp < self.t0_done + self.tolerance and self.n == 0 or \
                 self.n and stamp < self.t0 - self.tolerance:
-            self.late += 1            # its time's total is already out: keep as last value only
+            # its time's total is already out: keep it as the cell's last value only
             c.last = tension
             return
         if self.n and (stamp - self.t0 > self.tolerance or c.gid == self.gid):
@@ -138,7 +137,8 @@ class RiserSum:
                 c.suspect = None       # two consecutive samples agree: a real change
         elif c.suspect is not None:
             c.suspect = None
-            self.on_fault(c.name, 'single-sample spike replaced by the previous value', False, stamp)
+            self.on_fault(c.name, 'single-sample spike replaced by the previous value', False,
+                          stamp)
         # dead-cell guard: identical values while the rest of the load changes
         if tension == c.last:
             c.run += 1
@@ -269,7 +269,6 @@ class SpeedFusion:
         self.t_knee = None
         self.th_off = 0.0
         self.lag = 0.0
-        self.lag_fitted = False
         self.t_last = None
         self.ig_last = 0.0
         self.if_last = 0.0
@@ -335,7 +334,7 @@ class SpeedFusion:
         self.th.append(self.th_last)
 
     def airspeed(self, t: float, speed: float, theta: float) -> None:
-        """Record an accepted airspeed sample (speed m/s, theta rad from the vertical) at ``t`` s."""
+        """Record an accepted airspeed sample at ``t`` s: speed m/s, theta rad from the vertical."""
         self.at.append(t)
         self.av.append(speed)
         self.ath.append(theta)
@@ -374,7 +373,7 @@ class SpeedFusion:
 
     def anchor(self, t_from: float, fit_lag: bool, fit_scale: bool,
                t_knee: Optional[float] = None, min_span: float = 2.0) -> Optional[float]:
-        """Refit the speed model (and the lag tau when ``fit_lag``) to the airspeed since ``t_from``.
+        """Refit the speed model (and tau when ``fit_lag``) to the airspeed since ``t_from`` s.
 
         Parameters
         ----------
@@ -435,7 +434,6 @@ class SpeedFusion:
         sse, tau, coef, _ = best
         if len(lags) > 1:
             self.lag = float(tau)
-            self.lag_fitted = True
         self.v_off = float(coef[0])
         if fit_scale:
             lo, hi = self.SCALE_RANGE
@@ -484,7 +482,7 @@ def _tail(d: deque, n: Optional[int]) -> np.ndarray:
 
 
 def _lag_filter(x: np.ndarray, tau: float, dt: float) -> np.ndarray:
-    """First-order lag y' = (x - y)/tau on a uniform grid of step ``dt``, started at rest at x[0]."""
+    """First-order lag y' = (x - y)/tau on a uniform grid of step ``dt``, at rest at x[0]."""
     if tau <= 0.0:
         return x
     alpha = 1.0 - math.exp(-dt / tau)

@@ -9,7 +9,7 @@ status returns to OK when good data returns. All times are input times (message 
 """
 from typing import Dict, Iterable, Optional, Tuple
 
-from .events import ERROR, OK, STALE, WARN, DiagnosticStatus
+from .events import ERROR, OK, WARN, DiagnosticStatus
 
 #: name of the inputs status in ``/diagnostics``
 INPUTS_STATUS = 'decel_drag: inputs'
@@ -54,7 +54,7 @@ class InputMonitor:
         self._rate_stamp: Optional[float] = None
 
     def stats(self, topic: str) -> Optional[TopicStats]:
-        """The counters of ``topic``, created on first use (None once :data:`MAX_TOPICS` are tracked)."""
+        """The counters of ``topic``, created on first use (None beyond :data:`MAX_TOPICS`)."""
         ts = self.topics.get(topic)
         if ts is None and len(self.topics) < MAX_TOPICS:
             ts = self.topics[topic] = TopicStats(topic)
@@ -87,9 +87,8 @@ class InputMonitor:
         now : float
             Current input time, s.
         expected : iterable of str
-            Topics that must publish: one never seen is an ERROR, one silent for more than
-            ``stale_timeout`` a WARN (STALE-worthy, reported as WARN so ``/diagnostics``
-            aggregators show it).
+            Topics that must publish: one never seen is an ERROR. Any topic silent for more
+            than ``stale_timeout`` is a WARN.
         """
         span = None if self._rate_stamp is None else now - self._rate_stamp
         values = {}
@@ -115,7 +114,6 @@ class InputMonitor:
         self._rate_stamp = now
         for lvl, _ in problems:
             level = max(level, lvl)
-        level = min(level, ERROR) if level != STALE else WARN
         message = '; '.join(text for _, text in sorted(problems, key=lambda p: -p[0])) or 'ok'
         return DiagnosticStatus(INPUTS_STATUS, level, message, values)
 

@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pytest
 
-from decel_drag_ros import model
 from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
 from decel_drag_ros.estimator import (DropEstimator, EstimatorConfig, fit_inflation_law,
                                       locate_inflation_end)
