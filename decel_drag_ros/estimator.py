@@ -151,7 +151,7 @@ class EstimatorConfig:
     max_inflation_time: float = 5.0
     anchor_window: float = 2.0
     min_slope_change: float = 0.5
-    refine_delay: float = 1.0
+    refine_delay: float = 1.5
 
     #: name -> (lower bound exclusive, upper bound inclusive)
     RANGES = {

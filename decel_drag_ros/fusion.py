@@ -431,15 +431,10 @@ class SpeedFusion:
         if not keep.all() and keep.sum() >= 4:
             best = self._fit_lags(lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep)
             at, av, ath = at[keep], av[keep], ath[keep]
-        sse, tau, coef, _ = best
+        sse, tau, (self.v_off, self.scale, self.slope), _ = best
         if len(lags) > 1:
             self.lag = float(tau)
-        self.v_off = float(coef[0])
-        if fit_scale:
-            lo, hi = self.SCALE_RANGE
-            self.scale = min(max(float(coef[1]), lo), hi)
         self.t_knee = t_knee
-        self.slope = float(coef[-1]) if knee is not None else 0.0
         yth = _lag_filter(lth, self.lag, dt)
         self.th_off = float(np.mean(ath - np.interp(at, lt, yth)))
         x = ig - self.scale * i_f + (self.slope * knee if knee is not None else 0.0)
@@ -451,26 +446,38 @@ class SpeedFusion:
 
     def _fit_lags(self, lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep):
         """Least squares of the lagged speed model for each candidate lag: the best
-        ``(sse, tau, coef, residuals)``; ``keep`` selects the airspeed samples (None = all)."""
+        ``(sse, tau, (V_off, s, c), residuals)``; ``keep`` selects the airspeed samples (None =
+        all). A fitted s outside :attr:`SCALE_RANGE` is clamped and the rest refitted."""
         if keep is not None:
             at, av = at[keep], av[keep]
+        lo, hi = self.SCALE_RANGE
         best = None
         for tau in lags:
-            cols = [np.ones(len(at))]
-            y = av - np.interp(at, lt, _lag_filter(ig, tau, dt))
+            base = av - np.interp(at, lt, _lag_filter(ig, tau, dt))
             lf = np.interp(at, lt, _lag_filter(i_f, tau, dt))
-            if fit_scale:
-                cols.append(-lf)
-            else:
-                y = y + self.scale * lf
+            cols = [np.ones(len(at))]
             if knee is not None:
                 cols.append(np.interp(at, lt, _lag_filter(knee, tau, dt)))
-            x = np.column_stack(cols)
-            coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+            scale = self.scale
+            if fit_scale:
+                x = np.column_stack(cols + [-lf])
+                coef, *_ = np.linalg.lstsq(x, base, rcond=None)
+                scale = float(coef[-1])
+            if not fit_scale or not lo <= scale <= hi:
+                scale = min(max(scale, lo), hi) if fit_scale else scale
+                x = np.column_stack(cols)
+                y = base + scale * lf
+                coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+            else:
+                y = base
+                coef = coef[:-1]
+                x = x[:, :-1]
+                y = base + scale * lf
             resid = y - x @ coef
             sse = float(resid @ resid)
             if best is None or sse < best[0]:
-                best = (sse, tau, coef, resid)
+                best = (sse, tau, (float(coef[0]), scale,
+                                   float(coef[1]) if knee is not None else 0.0), resid)
         return best
 
 def _tail(d: deque, n: Optional[int]) -> np.ndarray:

@@ -187,8 +187,9 @@ def test_preset_drag_law_targets(preset_runs, name):
 def test_unseen_seeds_first_and_refined_estimates(name, seed):
     """Other seeds (unseen flutter, shares, sensor errors): the timing targets hold; the first
     estimate (t_f + ~25 ms, lagged airspeed not yet past the deceleration) and the refined one
-    stay within the envelopes measured when this test was written (refined: C_init 5.9 %,
-    V_i 2.7 %, beta 9.5 % worst; first: C_init 9.1 %, V_i 4.6 %)."""
+    stay within the envelopes measured when this test was written (refined: C_init 3.5 %,
+    V_i 2.7 %, beta 9.5 % worst, the beta = 6 C-9 drop being the most sensitive; first:
+    C_init 10.0 %, V_i 4.6 %)."""
     sim = simulate_drop(name, seed=seed)
     truth = sim.truth
     est = DropEstimator(sim.drop)
@@ -202,7 +203,7 @@ def test_unseen_seeds_first_and_refined_estimates(name, seed):
     assert 0.0 <= e.estimate_stamp - truth['t_inflation_end'] <= 0.050
     assert first[0] == pytest.approx(truth['c_init'], rel=0.12)
     assert first[1] == pytest.approx(truth['v_i'], rel=0.06)
-    assert e.c_init == pytest.approx(truth['c_init'], rel=0.07)
+    assert e.c_init == pytest.approx(truth['c_init'], rel=0.05)
     assert e.v_i == pytest.approx(truth['v_i'], rel=0.03)
     assert e.beta == pytest.approx(truth['beta'], rel=0.11)
 
