@@ -17,7 +17,6 @@ from itertools import islice
 from typing import Callable, List, Optional, Sequence
 
 import numpy as np
-from scipy.signal import lfilter
 
 from .drop import STANDARD_GRAVITY
 
@@ -489,9 +488,23 @@ def _tail(d: deque, n: Optional[int]) -> np.ndarray:
 
 
 def _lag_filter(x: np.ndarray, tau: float, dt: float) -> np.ndarray:
-    """First-order lag y' = (x - y)/tau on a uniform grid of step ``dt``, at rest at x[0]."""
-    if tau <= 0.0:
+    """First-order lag y' = (x - y)/tau on a uniform grid of step ``dt``, at rest at x[0].
+
+    The exact recursion y[n] = r y[n-1] + (1 - r) x[n], r = exp(-dt/tau), evaluated in
+    vectorised blocks (y[n] = r^n (y[-1] + (1 - r) sum_k x[k] r^-k) within a block, blocks
+    short enough that r^-k stays below e^18), so the core needs no scipy.signal.
+    """
+    if tau <= 0.0 or len(x) == 0:
         return x
-    alpha = 1.0 - math.exp(-dt / tau)
-    y, _ = lfilter([alpha], [1.0, alpha - 1.0], x, zi=[x[0] * (1.0 - alpha)])
+    log_r = -dt / tau
+    alpha = -math.expm1(log_r)
+    block = max(1, int(18.0 / -log_r))
+    y = np.empty(len(x))
+    prev = float(x[0])
+    for start in range(0, len(x), block):
+        seg = x[start:start + block]
+        w = np.exp(-log_r * np.arange(1, len(seg) + 1))      # r^-(k+1)
+        out = (prev + alpha * np.cumsum(seg * w)) / w
+        y[start:start + len(seg)] = out
+        prev = float(out[-1])
     return y

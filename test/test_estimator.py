@@ -99,6 +99,15 @@ def test_riser_sum_restores_a_dead_cell_from_its_share():
     assert f_last == pytest.approx(400.0 + 5.0 * 399, rel=0.03)
 
 
+@pytest.mark.parametrize('tau', [0.001, 0.02, 0.15, 0.4])
+def test_lag_filter_equals_scipy_lfilter(tau):
+    from scipy.signal import lfilter
+    x = np.cumsum(np.random.default_rng(3).normal(size=3000))
+    alpha = 1.0 - math.exp(-0.002 / tau)
+    ref, _ = lfilter([alpha], [1.0, alpha - 1.0], x, zi=[x[0] * (1.0 - alpha)])
+    np.testing.assert_allclose(_lag_filter(x, tau, 0.002), ref, rtol=0, atol=1e-9)
+
+
 def test_speed_fusion_fits_the_sensor_lag_and_leads_the_sensor():
     """A synthetic deceleration a = -F/m seen by a sensor with a 0.12 s first-order lag."""
     m, dt = 50.0, 0.002
