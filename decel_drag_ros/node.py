@@ -231,10 +231,13 @@ class DecelDragNode(Node):
         self.pipeline.flag(topic, ERROR, reason)
 
     def _keep_diagnostics(self) -> None:
-        """Publish ``/diagnostics`` when the estimator has not (inputs stopped or never came)."""
+        """When no input came for a period: release the samples held for ordering and publish
+        ``/diagnostics`` (the estimator publishes it only as inputs arrive)."""
         try:
             seen = self.pipeline.counts_total()
             if seen == self._seen_at_last_tick:
+                for out_topic, msg in self.pipeline.flush():
+                    self._publishers_by_topic[out_topic].publish(msg)
                 now = self.get_clock().now().nanoseconds * 1e-9
                 last = self.pipeline.last_stamp
                 stamp = now if now > 0 else (last if last and math.isfinite(last) else 0.0)
@@ -254,6 +257,7 @@ def main(args=None) -> int:
     status = 0
     try:
         node = DecelDragNode()
+        # SingleThreadedExecutor: rclpy 7.1.6's EventsExecutor does not return on SIGINT
         rclpy.spin_until_future_complete(node, node.fatal)
         if node.fatal.done():
             print(f'decel-drag-node: error: {node.fatal.result()}', file=sys.stderr)

@@ -94,6 +94,7 @@ def _knob_specs() -> Dict[str, Spec]:
 
 
 PARAMETERS.update(_knob_specs())
+_CHOICES = {'input_reliability': RELIABILITIES}
 _DROP_NAMES = tuple(f.name for f in fields(DropParameters))
 #: estimator knobs that map 1:1 onto EstimatorConfig fields
 _CONFIG_NAMES = tuple(f.name for f in fields(EstimatorConfig) if f.name in PARAMETERS)
@@ -140,8 +141,8 @@ def describe(name: str) -> str:
     if name in PARAMETER_RANGES:
         return describe_range(name)
     spec = PARAMETERS[name]
-    if name == 'input_reliability':
-        return 'input_reliability in {reliable, best_effort}'
+    if name in _CHOICES:
+        return f'{name} in {{{", ".join(_CHOICES[name])}}}'
     if spec.limits is None:
         return f'{name}: a {spec.kind.replace("_", " ")}'
     low, high = spec.limits
@@ -188,7 +189,7 @@ def check_value(name: str, value) -> object:
     if spec.kind == 'string':
         if not isinstance(value, str) or not value:
             raise ValueError(f'{name}={value!r} must be a non-empty string ({describe(name)})')
-        if name == 'input_reliability' and value not in RELIABILITIES:
+        if name in _CHOICES and value not in _CHOICES[name]:
             raise ValueError(f'{name}={value!r} is not allowed ({describe(name)})')
         if name.endswith('_topic'):
             _check_topic(name, value)

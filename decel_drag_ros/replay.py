@@ -220,8 +220,9 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
             if writer is not None:
                 for topic, msg in outgoing:
                     writer.write(topic, log_ns, serialize(msg))
+        final = pipeline.flush()
         last = pipeline.last_stamp
-        final = pipeline.diagnostics(last if last is not None and math.isfinite(last) else log_ns * 1e-9)
+        final += pipeline.diagnostics(last if last is not None and math.isfinite(last) else log_ns * 1e-9)
         if writer is not None:
             for topic, msg in final:
                 writer.write(topic, log_ns, serialize(msg))

@@ -15,6 +15,7 @@ MCAP, so both produce byte-identical content. Nothing non-finite is ever convert
 holding NaN or Inf is dropped and counted in the inputs diagnostics.
 """
 import array
+import heapq
 import math
 from dataclasses import replace
 from typing import Callable, Dict, List, Optional, Tuple
@@ -142,6 +143,64 @@ def _finite_output(output) -> bool:
     return True
 
 
+class StampOrder:
+    """Re-sequences input samples into stamp order before the estimator (a watermark merge).
+
+    DDS keeps each topic in order, but an executor serving several subscriptions does not keep
+    the order between topics (after a stall it takes one message per topic per round, so the
+    50 Hz airspeed runs ahead of the 500 Hz cells by up to the stall). A sample is released once
+    every riser topic heard from within ``hold`` s of input time has reached its stamp; ties are
+    broken by topic name. The node and the replay therefore feed the estimator the same sequence
+    (the recording's stamp order), and the live estimate equals the replay's. Cost: an airspeed
+    sample waits for the cells' next samples (<= one cell period, 2 ms at 500 Hz).
+
+    Parameters
+    ----------
+    hold : float
+        A riser topic silent for longer than this (s of input time) stops holding the others.
+    jump : float
+        A stamp this far behind the newest one is a time jump: everything pending is released
+        first (the estimator then resets itself).
+    """
+
+    #: bound on the samples held (memory stays bounded whatever the stamps)
+    MAX_PENDING = 10000
+
+    def __init__(self, hold: float, jump: float):
+        self.hold, self.jump = hold, jump
+        self._heap: list = []
+        self._latest: Dict[str, float] = {}
+        self._newest = -math.inf
+        self._seq = 0
+
+    def push(self, sample, is_riser: bool) -> list:
+        """Add one sample; returns the samples now due, in stamp order."""
+        stamp = sample.stamp
+        if not 0.0 < stamp < math.inf:   # invalid stamps go straight on: the estimator rejects them
+            return [sample]
+        released = self.flush() if stamp < self._newest - self.jump else []
+        if stamp > self._newest:
+            self._newest = stamp
+        if is_riser and stamp > self._latest.get(sample.topic, -math.inf):
+            self._latest[sample.topic] = stamp
+        heap = self._heap
+        self._seq += 1
+        heapq.heappush(heap, (stamp, sample.topic, self._seq, sample))
+        floor = self._newest - self.hold
+        watermark = min((t for t in self._latest.values() if t >= floor), default=self._newest)
+        while heap and (heap[0][0] <= watermark or len(heap) > self.MAX_PENDING):
+            released.append(heapq.heappop(heap)[3])
+        return released
+
+    def flush(self) -> list:
+        """Release every pending sample (end of input, or a time jump); forget the topics."""
+        released = [item[3] for item in sorted(self._heap)]
+        self._heap.clear()
+        self._latest.clear()
+        self._newest = -math.inf
+        return released
+
+
 class TelemetryPipeline:
     """Raw input messages in, ROS output messages out; owns the estimator.
 
@@ -181,6 +240,7 @@ class TelemetryPipeline:
         if cells:
             config = replace(config, riser_cells=cells)
         self.estimator = DropEstimator(settings.drop, config, observer=self._observer)
+        self._order = StampOrder(hold=config.max_gap, jump=config.time_jump_threshold)
         self._kinds = {settings.airspeed_topic: None}
         self.counts.setdefault(settings.airspeed_topic, 0)
         for topic in settings.riser_load_topics:
@@ -203,8 +263,9 @@ class TelemetryPipeline:
     def handle(self, topic: str, raw) -> Outgoing:
         """Feed one raw CDR input message; returns the output messages it produced.
 
-        Never raises: an undecodable message is counted and flagged. (The estimator resets
-        itself when the stamps jump backwards.)
+        Samples reach the estimator in stamp order (:class:`StampOrder`), so an output may
+        come from an earlier message. Never raises: an undecodable message is counted and
+        flagged. (The estimator resets itself when the stamps jump backwards.)
         """
         self.counts[topic] = self.counts.get(topic, 0) + 1
         try:
@@ -221,7 +282,17 @@ class TelemetryPipeline:
             tension = math.sqrt(x * x + y * y + z * z)
             sample = RiserLoadSample(topic, stamp, cell, -tension if z < 0.0 else tension)
         self.last_stamp = stamp
-        outputs = self.estimator.push(sample)
+        return self._feed(self._order.push(sample, cell is not None))
+
+    def flush(self) -> Outgoing:
+        """Feed the estimator every sample still held for ordering (input ended or paused)."""
+        return self._feed(self._order.flush())
+
+    def _feed(self, samples) -> Outgoing:
+        push = self.estimator.push
+        outputs = []
+        for sample in samples:
+            outputs += push(sample)
         return self._convert(outputs) if outputs else []
 
     def counts_total(self) -> int:

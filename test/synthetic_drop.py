@@ -7,6 +7,7 @@ the total load F_r = W cos(theta) - m a equally (in ``force.z``); the airspeed a
 exact relative velocity. No noise: the tests here check plumbing, not estimation accuracy.
 """
 import math
+from pathlib import Path
 
 from decel_drag_ros.bag import RecordingWriter
 from decel_drag_ros.cdr import encode_stamped6
@@ -74,3 +75,24 @@ def write_recording(path, cells=CELLS, duration=4.0, drop_metadata=True, airspee
                 writer.write('/drop/airspeed', ns, encode_stamped6(ns, 'drop_level', velocity))
                 counts['/drop/airspeed'] = counts.get('/drop/airspeed', 0) + 1
     return counts
+
+
+def write_params_file(path, drop=DROP, **extra):
+    """A ROS 2 parameters file for the ``decel_drag`` node holding ``drop`` (plus ``extra``)."""
+    import yaml
+    values = {k: float(v) for k, v in drop.to_metadata().items()}
+    values.update(extra)
+    Path(path).write_text(yaml.safe_dump({'decel_drag': {'ros__parameters': values}}))
+    return path
+
+
+def bundled_or_synthetic(tmp_path, name='half_scale_cross'):
+    """(bag, params file): the bundled ``bags/<name>.mcap`` and ``config/<name>.yaml`` when they
+    exist, else the synthetic drop written into ``tmp_path``."""
+    from conftest import BAGS, CONFIG
+    bag, params = BAGS / f'{name}.mcap', CONFIG / f'{name}.yaml'
+    if bag.exists() and params.exists():
+        return bag, params
+    bag = tmp_path / 'synthetic.mcap'
+    write_recording(bag)
+    return bag, write_params_file(tmp_path / 'synthetic.yaml')

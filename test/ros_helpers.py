@@ -1,0 +1,123 @@
+"""Shared by the DDS tests: the project's console scripts as processes, and an output listener."""
+import math
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from conftest import REPO
+
+BIN = Path(sys.prefix) / 'bin'
+
+
+def script(name):
+    """Command line of one of the package's console scripts (the venv's, else ``-m``)."""
+    path = BIN / name
+    if path.exists():
+        return [sys.executable, str(path)]
+    module = {'decel-drag-node': 'decel_drag_ros.node', 'decel-drag': 'decel_drag_ros.cli'}[name]
+    return [sys.executable, '-m', module]
+
+
+def env():
+    """The tests' environment for child processes: loopback DDS, this run's domain, this tree."""
+    result = dict(os.environ)
+    result['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    result['PYTHONPATH'] = os.pathsep.join([str(REPO), result.get('PYTHONPATH', '')]).rstrip(os.pathsep)
+    result['PYTHONUNBUFFERED'] = '1'
+    return result
+
+
+def run(name, *args, timeout=120, **kwargs):
+    """Run a console script to completion; returns the CompletedProcess (text)."""
+    return subprocess.run(script(name) + [str(a) for a in args], env=env(), capture_output=True,
+                          text=True, timeout=timeout, **kwargs)
+
+
+def start(name, *args):
+    """Start a console script in the background (stdout/stderr captured)."""
+    return subprocess.Popen(script(name) + [str(a) for a in args], env=env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def stop(process, timeout=10.0):
+    """SIGINT a process started by :func:`start`; returns (returncode, stdout, stderr)."""
+    if process.poll() is None:
+        process.send_signal(2)
+    try:
+        out, err = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        out, err = process.communicate()
+    return process.returncode, out, err
+
+
+class Listener:
+    """Subscribes (own rclpy context, background executor) to the node's four outputs."""
+
+    def __init__(self):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import WrenchStamped
+        from nav_msgs.msg import Path as PathMsg
+        from std_msgs.msg import Float64MultiArray
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('decel_drag_test_listener', context=self.context)
+        self.lock = threading.Lock()
+        self.messages = {'drag': [], 'forecast': [], 'trajectory': [], 'diagnostics': []}
+        for key, msgtype, topic in (('drag', WrenchStamped, '/decel_drag/drag'),
+                                    ('forecast', Float64MultiArray, '/decel_drag/forecast'),
+                                    ('trajectory', PathMsg, '/decel_drag/trajectory'),
+                                    ('diagnostics', DiagnosticArray, '/diagnostics')):
+            self.node.create_subscription(msgtype, topic, self._keep(key), 1000)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _keep(self, key):
+        def callback(msg):
+            with self.lock:
+                self.messages[key].append(msg)
+        return callback
+
+    def _spin(self):
+        try:
+            self.executor.spin()
+        except Exception:   # context shut down
+            pass
+
+    def status(self, name):
+        """Key/values of the newest diagnostics status ``name`` (None if none yet)."""
+        with self.lock:
+            arrays = list(self.messages['diagnostics'])
+        for array in reversed(arrays):
+            for status in array.status:
+                if status.name == name:
+                    return {kv.key: kv.value for kv in status.values}, status.level[0], status.message
+        return None
+
+    def wait_for(self, predicate, timeout):
+        """Poll ``predicate()`` until true or ``timeout`` s; returns its last value."""
+        deadline = time.monotonic() + timeout
+        value = predicate()
+        while not value and time.monotonic() < deadline:
+            time.sleep(0.1)
+            value = predicate()
+        return value
+
+    def close(self):
+        import rclpy
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self.thread.join(timeout=5)
+
+
+def finite(values):
+    """True when every value is a finite number."""
+    return all(math.isfinite(v) for v in values)

@@ -1,0 +1,99 @@
+"""End to end over real DDS (issue 4 item 5): ``decel-drag-node`` as its own process under
+``use_sim_time``, a drop played into it by ``decel-drag play --clock``, its outputs received by a
+separate subscriber; no input lost, and the live estimate equal to ``decel-drag replay``'s."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+import ros_helpers
+from decel_drag_ros.bag import Recording
+from synthetic_drop import bundled_or_synthetic
+
+#: play at most this long (s of wall time): long recordings are played faster
+MAX_PLAY_SECONDS = 20.0
+
+
+@pytest.fixture(scope='module')
+def live_run(tmp_path_factory):
+    """Replay JSON, bag counts and the listener's messages of one live run of a drop."""
+    tmp_path = tmp_path_factory.mktemp('live')
+    bag, params = bundled_or_synthetic(tmp_path)
+    replay = ros_helpers.run('decel-drag', 'replay', bag, '--params-file', params, '--json')
+    assert replay.returncode == 0, replay.stderr
+    expected = json.loads(replay.stdout)
+    recording = Recording(bag)
+    counts = {t: n for t, n in recording.message_counts().items() if t.startswith('/drop/')}
+    stamps = [m.log_time_ns for m in recording.messages()]
+    duration = (stamps[-1] - stamps[0]) * 1e-9
+    rate = max(1.0, duration / MAX_PLAY_SECONDS)
+
+    listener = ros_helpers.Listener()
+    node = ros_helpers.start('decel-drag-node', '--ros-args', '-p', 'use_sim_time:=true',
+                             '--params-file', params)
+    try:
+        # the node is up once its watchdog publishes /diagnostics
+        assert listener.wait_for(lambda: listener.status('decel_drag: inputs'), 20.0), \
+            'the node published no /diagnostics'
+        play = ros_helpers.run('decel-drag', 'play', bag, '--clock', '--rate', rate, timeout=90)
+        assert play.returncode == 0, play.stderr
+
+        def all_received():
+            status = listener.status('decel_drag: inputs')
+            values = status[0] if status else {}
+            return all(values.get(f'{t} received') == str(n) for t, n in counts.items())
+        listener.wait_for(all_received, 15.0)
+        inputs = listener.status('decel_drag: inputs')
+        estimate = listener.status('decel_drag: estimate')
+        with listener.lock:
+            messages = {k: list(v) for k, v in listener.messages.items()}
+    finally:
+        returncode, _, node_err = ros_helpers.stop(node)
+        listener.close()
+    return dict(expected=expected, counts=counts, inputs=inputs, estimate=estimate,
+                messages=messages, returncode=returncode, node_err=node_err)
+
+
+def test_no_input_lost(live_run):
+    values = live_run['inputs'][0]
+    received = {t: int(values.get(f'{t} received', -1)) for t in live_run['counts']}
+    assert received == live_run['counts']
+    assert live_run['expected']['messages_in'] == sum(live_run['counts'].values())
+
+
+def test_live_estimate_agrees_with_replay(live_run):
+    values, level, message = live_run['estimate']
+    expected = live_run['expected']
+    for key in ('c_init', 'beta', 'v_i'):
+        assert expected[key] is not None, key
+        assert float(values[key]) == pytest.approx(expected[key], rel=0.005), key
+    assert abs(float(values['t_inflation_end']) - expected['t_inflation_end']) <= 0.005
+
+
+def test_outputs_follow_the_contract(live_run):
+    messages = live_run['messages']
+    assert messages['drag'] and messages['forecast'] and messages['trajectory']
+    for wrench in messages['drag']:
+        force = wrench.wrench.force
+        assert ros_helpers.finite((force.x, force.y, force.z))
+    forecast = messages['forecast'][0]
+    rows, columns = forecast.layout.dim
+    assert (columns.label, columns.size, columns.stride) == ('t,speed,riser_load,drag,theta,altitude', 6, 6)
+    assert rows.label == 'points' and rows.stride == 6 * rows.size == len(forecast.data)
+    points = np.asarray(forecast.data).reshape(rows.size, 6)
+    assert np.isfinite(points).all()
+    assert points[0, 5] == 0.0 and np.all(np.diff(points[:, 0]) > 0)
+    # the forecast starts at the input time it was made, after the end of inflation
+    assert points[0, 0] >= live_run['expected']['t_inflation_end'] - 1e-6
+    path = messages['trajectory'][0]
+    assert len(path.poses) == rows.size
+    last = path.poses[-1]
+    assert last.header.stamp.sec + last.header.stamp.nanosec * 1e-9 == pytest.approx(points[-1, 0], abs=1e-6)
+    assert last.pose.position.z == pytest.approx(points[-1, 5])
+    assert math.hypot(last.pose.position.x, last.pose.position.y) > 0
+
+
+def test_node_exits_cleanly(live_run):
+    assert live_run['returncode'] == 0, live_run['node_err']
+    assert 'Traceback' not in live_run['node_err']
