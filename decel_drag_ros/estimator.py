@@ -63,8 +63,6 @@ PRE_LINE_STRETCH_ANCHOR = 0.5
 BATCH_ANCHOR_PERIOD = 0.2
 #: data window of the t_f hinge fit and how far back the hinge is searched, s
 HINGE_WINDOW, HINGE_SEARCH = 0.2, 0.06
-#: riser response times tried when the accepted hinge is located finely, s
-RISER_RESPONSES = (0.0, 0.004, 0.008, 0.012, 0.016)
 
 
 @dataclass
@@ -193,18 +191,14 @@ class EstimatorConfig:
                              f'min_airspeed={self.min_airspeed!r}')
 
 
-def locate_inflation_end(u: np.ndarray, log_load: np.ndarray, candidates: np.ndarray,
-                         response: float = 0.0):
+def locate_inflation_end(u: np.ndarray, log_load: np.ndarray, candidates: np.ndarray):
     """Least-squares hinge fit of the log riser load around the end of inflation.
 
     At t_f the drag area stops growing as b0 + b1 tau^6 (Eq. 18) and starts to follow
     C_init (V/V_i)^(beta-2) S (Eq. 9), and the added air mass rho v_chute joins the canopy
     (Eq. 20): d ln F_r/dt drops. For each candidate hinge u_c the model
-    ln F = p0 + p1 (u - u_c) + p2 (u - u_c)^2 + d h(u - u_c) (continuous) is fitted by
-    linear least squares; the candidate with the smallest residual wins. h is the ramp
-    max(x, 0) seen through the risers' first-order response of time constant ``response``:
-    h(x) = x - r (1 - exp(-x/r)) for x > 0 (elastic lines pass the canopy's change on within
-    milliseconds, not at once).
+    ln F = p0 + p1 (u - u_c) + p2 (u - u_c)^2 + d max(u - u_c, 0) (continuous) is fitted by
+    linear least squares; the candidate with the smallest residual wins.
 
     Parameters
     ----------
@@ -214,8 +208,6 @@ def locate_inflation_end(u: np.ndarray, log_load: np.ndarray, candidates: np.nda
         ln of the total riser load (N).
     candidates : numpy.ndarray
         Candidate hinge times on the same origin, s.
-    response : float, optional
-        Riser response time r, s (0 = a sharp hinge).
 
     Returns
     -------
@@ -225,10 +217,7 @@ def locate_inflation_end(u: np.ndarray, log_load: np.ndarray, candidates: np.nda
         the hinge, the fitted ln F at the hinge and d ln F/dt just before it (1/s).
     """
     du = u[None, :] - candidates[:, None]                       # (C, n)
-    ramp = np.maximum(du, 0.0)
-    if response > 0.0:
-        ramp = ramp - response * -np.expm1(-ramp / response)
-    x = np.stack([np.ones(du.shape), du, du * du, ramp], axis=2)
+    x = np.stack([np.ones(du.shape), du, du * du, np.maximum(du, 0.0)], axis=2)
     xt = x.transpose(0, 2, 1)
     gram = xt @ x                                                # (C, 4, 4)
     rhs = xt @ log_load                                          # (C, 4)
@@ -612,13 +601,7 @@ class DropEstimator:
         t_f = t[0] + u_f
         self._prev_hinge = t_f if ok else None
         if ok and prev is not None and abs(prev - t_f) <= 0.006:
-            # locate the accepted hinge finely, with the risers' response time fitted too
-            fine = np.arange(max(u_f - 0.01, candidates[0]), min(u_f + 0.004, candidates[-1]),
-                             0.0005)
-            if len(fine):
-                fits = [locate_inflation_end(u, log_f, fine, r) for r in RISER_RESPONSES]
-                u_f, _, _, _, p0, _ = min(fits, key=lambda fit: fit[2])
-            self._finish_inflation(now, t[0] + u_f, math.exp(p0))
+            self._finish_inflation(now, t_f, math.exp(p0))
 
     def _finish_inflation(self, now: float, t_f: float, load_f: float) -> None:
         """Publish the first estimate at t_f (riser load ``load_f`` N, the drag during inflation,
