@@ -57,6 +57,8 @@ from .input_monitor import InputMonitor
 ESTIMATE_STATUS = 'decel_drag: estimate'
 #: topic name used for faults of the summed riser load (not of one cell)
 RISER_TOTAL = 'riser_load (total)'
+#: why the estimate is withheld while no airspeed sample anchored the speed
+NO_AIRSPEED = 'no airspeed sample: speed unknown'
 #: airspeed samples this far before line stretch anchor the fused speed during inflation, s
 PRE_LINE_STRETCH_ANCHOR = 0.5
 #: input time between batch anchorings of the fused speed before the first estimate, s
@@ -328,6 +330,7 @@ class DropEstimator:
         self._airspeed_offset = 0.0     # airspeed stamp correction after a sensor clock jump, s
         self._airspeed_after_tf = 0     # airspeed samples accepted since the first estimate
         self._withheld = ''             # why the estimate is withheld ('' = not withheld)
+        self._check_messages = {}       # validity check name -> its message
         self._frame_id = ''             # frame of the airspeed input
         self._heading = (1.0, 0.0)      # unit horizontal direction of the last airspeed
 
@@ -562,8 +565,10 @@ class DropEstimator:
         t_ls = self._estimate.t_line_stretch
         fusion = self._fusion
         if not fusion.ready:
-            self._withheld = 'no airspeed sample: speed unknown'
+            self._withheld = NO_AIRSPEED
             return
+        if self._withheld == NO_AIRSPEED:
+            self._withheld = ''
         if now - t_ls > cfg.max_inflation_time:
             self.monitor.fault(RISER_TOTAL, f'no end of inflation within '
                                f'{cfg.max_inflation_time:g} s of line stretch', ERROR, now)
@@ -758,7 +763,7 @@ class DropEstimator:
         est = self.estimate
 
         def text(x, fmt='.6g'):
-            return 'nan' if x is None else format(x, fmt)
+            return '' if x is None else format(x, fmt)      # unknown yet: empty, never 'nan'
 
         values = {
             'phase': est.phase, 'c_init': text(est.c_init), 'cd_steady': text(est.cd_steady),
@@ -776,11 +781,11 @@ class DropEstimator:
             values[f'check {name}'] = lvl
             if lvl != 'ok':
                 level = max(level, WARN if lvl == 'warn' else ERROR)
-                messages.append(getattr(self, '_check_messages', {}).get(name, name))
-        if self._withheld:
-            level = max(level, WARN if est.c_init is not None else ERROR
-                        if est.phase != 'waiting' else WARN)
-            messages.insert(0, f'estimate degraded or withheld: {self._withheld}')
+                messages.append(self._check_messages.get(name, name))
+        if self._withheld:      # degraded (an estimate exists) or withheld (none)
+            level = max(level, WARN if est.c_init is not None else ERROR)
+            messages.insert(0, f'estimate {"degraded" if est.c_init is not None else "withheld"}'
+                            f': {self._withheld}')
         if not messages:
             messages.append({'waiting': 'waiting for line stretch',
                              'inflation': 'inflating: waiting for the end of inflation'}.get(

@@ -179,3 +179,27 @@ def test_random_streams_never_raise_nor_emit_non_finite(samples):
     assert not any('internal error' in r for (_, r) in est.monitor.faults)
     fusion = est._fusion
     assert len(fusion.t) <= fusion.history and len(est.monitor.faults) <= 64
+
+
+def test_inputs_status_recovers_when_good_data_returns(sim):
+    events = _until(sim, 1.0)
+    k = next(i for i, e in enumerate(events) if isinstance(e, AirspeedSample)
+             and e.stamp > sim.truth['t_line_stretch'])
+    events[k] = events[k]._replace(vx=math.nan)
+    est, outputs = _run(sim.drop, events)
+    diag = [o for o in outputs if isinstance(o, DiagnosticsOutput)]
+    bad = [d for d in diag if 'non-finite airspeed' in d.statuses[1].message]
+    assert bad and bad[0].statuses[1].level == WARN
+    last = est.diagnostics(est._now).statuses[1]
+    assert last.level == OK and last.message == 'ok'           # the fault has aged out
+
+
+def test_airspeed_returning_during_inflation_releases_the_estimate(sim):
+    t_back = sim.truth['t_line_stretch'] + 0.5
+    events = [e for e in _until(sim, 0.3) if not (isinstance(e, AirspeedSample)
+                                                    and e.stamp < t_back)]
+    est, outputs = _run(sim.drop, events)
+    e = est.estimate
+    assert e.c_init is not None and e.t_inflation_end == pytest.approx(
+        sim.truth['t_inflation_end'], abs=0.02)
+    assert 'withheld' not in est.diagnostics(est._now).statuses[0].message
