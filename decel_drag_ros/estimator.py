@@ -574,8 +574,10 @@ class DropEstimator:
                                f'{cfg.max_inflation_time:g} s of line stretch', ERROR, now)
             return
         early = self._early_load[1] / self._early_load[0] if self._early_load[0] else math.inf
+        loads = fusion.f
         if not (self._peak_load > 1.3 * early and self._riser.total < 0.98 * self._peak_load
-                and now - self._t_peak > cfg.min_post_inflation):
+                and now - self._t_peak > cfg.min_post_inflation
+                and len(loads) > 8 and loads[-1] < loads[-8]):    # and falling now
             return
         t_from = max(now - HINGE_WINDOW, self._t_peak - 0.05)
         t, v, f, th = fusion.arrays(t_from)

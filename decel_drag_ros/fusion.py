@@ -13,7 +13,7 @@ by least squares (the sensor model is the lag filter applied to V). All quantiti
 """
 import math
 from collections import deque
-from itertools import islice
+from itertools import islice, takewhile
 from typing import Callable, List, Optional, Sequence
 
 import numpy as np
@@ -363,10 +363,8 @@ class SpeedFusion:
 
     def arrays(self, t_from: float):
         """Load history since ``t_from`` s: times, fused speeds, loads, thetas (numpy arrays)."""
-        t = _tail(self.t, None)
-        k = int(np.searchsorted(t, t_from))
-        n = len(t) - k
-        t = t[k:]
+        n = sum(1 for _ in takewhile(t_from.__le__, reversed(self.t)))
+        t = _tail(self.t, n)
         ig, i_f, f, th = (_tail(d, n) for d in (self.ig, self.if_, self.f, self.th))
         return t, self._model(t, ig, i_f), f, th + self.th_off
 
