@@ -38,8 +38,9 @@ from .ros_messages import OUTPUT_TYPES, TelemetryPipeline
 
 NODE_NAME = 'decel_drag'
 #: a contract topic of the wrong type seen within this many wall-clock seconds of start-up
-#: stops the node; later it is reported as a diagnostics ERROR
-STARTUP_CHECK = 2.0
+#: stops the node (DDS discovery may take one 3 s announcement period); later it is a
+#: diagnostics ERROR
+STARTUP_CHECK = 5.0
 #: output queue depth
 OUTPUT_DEPTH = 100
 _MESSAGE_CLASSES = {AIRSPEED_TYPE: TwistStamped, RISER_LOAD_TYPE: WrenchStamped}
@@ -198,20 +199,20 @@ class DecelDragNode(Node):
         self._poll_graph()
 
     def _poll_graph(self) -> None:
-        """Subscribe to new riser-load topics; check the contract topics' types."""
+        """Subscribe to new riser-load topics; check the types the contract topics are published with."""
         try:
-            graph = dict(self.get_topic_names_and_types())
             auto = not self.settings.riser_load_topics
             contract = [self.settings.airspeed_topic, *self.settings.riser_load_topics]
             if auto:
-                contract += [t for t in graph if t.startswith(RISER_LOAD_PREFIX)]
+                contract += [t for t, _ in self.get_topic_names_and_types()
+                             if t.startswith(RISER_LOAD_PREFIX) and t not in contract]
             for topic in contract:
-                types = graph.get(topic)
+                types = sorted({info.topic_type for info in self.get_publishers_info_by_topic(topic)})
                 if not types:
                     continue
                 expected = input_type(self.settings.airspeed_topic, topic)
-                if expected not in types:
-                    self._wrong_type(topic, types, expected)
+                if types != [expected]:
+                    self._wrong_type(topic, [t for t in types if t != expected], expected)
                     continue
                 self.pipeline.clear_flag(topic)
                 if topic not in self._inputs:

@@ -1,0 +1,177 @@
+"""The ``decel_drag`` node's configuration (issue 4 item 2, issue 6 item 2) and its callbacks.
+
+Start-up errors run ``decel-drag-node`` as a process (exit status, one line on stderr); runtime
+``set_parameters`` and the callbacks use a node in this process, in its own rclpy context.
+"""
+import math
+
+import pytest
+
+import ros_helpers
+from decel_drag_ros import parameters
+from decel_drag_ros.cdr import encode_stamped6
+from synthetic_drop import DROP, motion
+
+DROP_ARGS = [f'{k}:={float(v)!r}' for k, v in DROP.to_metadata().items()]
+
+
+def node_args(**overrides):
+    values = dict(a.split(':=') for a in DROP_ARGS)
+    values.update({k: str(v) for k, v in overrides.items()})
+    args = ['--ros-args']
+    for name, value in values.items():
+        if value is not None and value != 'None':
+            args += ['-p', f'{name}:={value}']
+    return args
+
+
+@pytest.mark.parametrize('overrides, expected', [
+    ({'payload_mass': None}, 'missing parameter payload_mass (0 < payload_mass <= 100000 kg)'),
+    ({'payload_mass': -45.0}, 'payload_mass=-45.0 is outside the allowed range 0 < payload_mass <= 100000 kg'),
+    ({'canopy_area': 0.0}, 'canopy_area=0.0 is outside the allowed range 0 < canopy_area <= 10000 m^2'),
+    ({'cd_steady': -1.0}, 'cd_steady=-1.0 is outside the allowed range 0 < cd_steady <= 10'),
+    ({'air_density': 0.0}, 'air_density=0.0 is outside the allowed range 0 < air_density <= 2 kg/m^3'),
+    ({'air_density': None}, 'air_density (0 < air_density <= 2 kg/m^3 or altitude)'),
+    ({'input_reliability': 'sometimes'}, "input_reliability='sometimes' is not allowed"),
+    ({'airspeed_topic': 'no_slash'}, "airspeed_topic: 'no_slash' is not an absolute ROS topic name"),
+    ({'forecast_rate': 5.0}, 'forecast_rate=5.0 is outside the allowed range 20 <= forecast_rate <= 1000 Hz'),
+])
+def test_bad_configuration_stops_the_node_with_one_line(overrides, expected):
+    result = ros_helpers.run('decel-drag-node', *node_args(**overrides), timeout=60)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith('decel-drag-node: error: ')
+    assert expected in lines[0]
+
+
+def test_params_file_integer_and_altitude_accepted():
+    settings = parameters.resolve({**DROP.to_metadata(), 'payload_mass': 45, 'air_density': None,
+                                   'altitude': 335.0})
+    assert settings.drop.payload_mass == 45.0
+    # ISA troposphere at 335 m (the paper's drop altitude): rho0 (T/T0)^(g/(R L) - 1)
+    h = 6356766.0 * 335.0 / (6356766.0 + 335.0)
+    isa = 1.225 * ((288.15 - 0.0065 * h) / 288.15) ** (9.80665 / (287.05287 * 0.0065) - 1.0)
+    assert settings.drop.air_density == pytest.approx(isa, rel=1e-4)
+
+
+def test_every_estimator_knob_is_a_parameter():
+    from dataclasses import fields
+    from decel_drag_ros.estimator import EstimatorConfig
+    knobs = {f.name for f in fields(EstimatorConfig)} - {'riser_cells', 'forecast_period'}
+    assert knobs <= set(parameters.PARAMETERS)
+    assert parameters.resolve({**DROP.to_metadata(), 'forecast_rate': 50.0}).config.forecast_period == 0.02
+
+
+@pytest.fixture
+def node():
+    """A DecelDragNode in its own context (not spun: callbacks are called directly)."""
+    import rclpy
+    from decel_drag_ros.node import DecelDragNode
+    context = rclpy.Context()
+    rclpy.init(context=context, args=node_args())
+    instance = DecelDragNode(context=context)
+    yield instance
+    instance.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def test_runtime_bad_value_is_refused_and_nothing_changes(node):
+    from rclpy.parameter import Parameter
+    estimator = node.pipeline.estimator
+    results = node.set_parameters([Parameter('payload_mass', value=0.0)])
+    assert not results[0].successful
+    assert 'payload_mass=0.0 is outside the allowed range 0 < payload_mass <= 100000 kg' in results[0].reason
+    assert node.get_parameter('payload_mass').value == DROP.payload_mass
+    assert node.pipeline.estimator is estimator and node.settings.drop == DROP
+    # atomically: one bad value refuses the whole set
+    results = node.set_parameters_atomically([Parameter('canopy_area', value=5.0),
+                                              Parameter('max_load', value=-1.0)])
+    assert not results.successful and 'max_load' in results.reason
+    assert node.get_parameter('canopy_area').value == DROP.canopy_area
+
+
+def test_runtime_good_value_rebuilds_the_estimator(node):
+    from rclpy.parameter import Parameter
+    estimator = node.pipeline.estimator
+    results = node.set_parameters([Parameter('payload_mass', value=60)])
+    assert results[0].successful
+    assert node.settings.drop.payload_mass == 60.0
+    assert node.pipeline.estimator is not estimator
+    assert node.pipeline.estimator.drop.payload_mass == 60.0
+
+
+def test_descriptors_carry_ranges_and_descriptions(node):
+    descriptor = node.describe_parameter('payload_mass')
+    assert 'total suspended mass' in descriptor.description
+    assert descriptor.floating_point_range[0].to_value == 1.0e5
+    assert node.describe_parameter('input_queue_depth').integer_range[0].from_value == 1
+
+
+def _feed(node, topic, raw):
+    """Call the subscription callback of ``topic`` as the executor would; returns what it published."""
+    published = []
+    original = {t: p.publish for t, p in node._publishers_by_topic.items()}
+    for topic_name, publisher in node._publishers_by_topic.items():
+        publisher.publish = lambda msg, t=topic_name: published.append((t, msg))
+    try:
+        node._inputs[topic].callback(raw)
+    finally:
+        for topic_name, publisher in node._publishers_by_topic.items():
+            publisher.publish = original[topic_name]
+    return published
+
+
+def test_callbacks_never_raise_and_never_publish_non_finite(node):
+    node.pipeline.add_riser_topic('/drop/riser_load/r0')
+    node._subscribe('/drop/riser_load/r0')
+    outputs = []
+    for i, (t, v, theta, load) in enumerate(motion(2.0)):
+        ns = int(t * 1e9)
+        if i % 2 == 0:
+            value = math.nan if i == 700 else (1e9 if i == 702 else load)
+            outputs += _feed(node, '/drop/riser_load/r0', encode_stamped6(ns, 'p', (0, 0, value, 0, 0, 0)))
+        if i % 20 == 0:
+            vx = math.inf if i == 800 else v * math.sin(theta)
+            outputs += _feed(node, '/drop/airspeed', encode_stamped6(ns, 'l', (vx, 0, -v * math.cos(theta), 0, 0, 0)))
+    outputs += _feed(node, '/drop/airspeed', b'\x00\x01\x00\x00garbage')
+    outputs += node.pipeline.diagnostics(200.0)
+    drags = [m for t, m in outputs if t == '/decel_drag/drag']
+    assert drags
+    for msg in drags:
+        assert all(math.isfinite(c) for c in (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z))
+    for t, msg in outputs:
+        if t == '/decel_drag/forecast':
+            assert all(math.isfinite(x) for x in msg.data)
+    diagnostics = [m for t, m in outputs if t == '/diagnostics'][-1]
+    inputs = next(s for s in diagnostics.status if s.name == 'decel_drag: inputs')
+    values = {kv.key: kv.value for kv in inputs.values}
+    assert inputs.level[0] == 2 and 'undecodable' in values['/drop/airspeed problem']
+    assert values['/drop/riser_load/r0 received'] == '1000'
+
+
+IMPOSTOR = """
+import sys, time, rclpy
+from std_msgs.msg import String
+rclpy.init()
+node = rclpy.create_node('impostor')
+node.create_publisher(String, '/drop/airspeed', 10)
+print('ready', flush=True)
+sys.stdin.read()
+"""
+
+
+def test_wrong_type_on_a_contract_topic_stops_the_node_at_start_up():
+    import subprocess
+    import sys
+    impostor = subprocess.Popen([sys.executable, '-c', IMPOSTOR], env=ros_helpers.env(),
+                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert impostor.stdout.readline().strip() == 'ready'
+        result = ros_helpers.run('decel-drag-node', *node_args(), timeout=30)
+    finally:
+        impostor.communicate('', timeout=10)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines()[-1] == (
+        'decel-drag-node: error: topic /drop/airspeed has type std_msgs/msg/String, '
+        'expected geometry_msgs/msg/TwistStamped')
