@@ -103,13 +103,16 @@ class EstimatorConfig:
         A longer gap between riser sample times is reported, s.
     airspeed_spike : float
         An airspeed more than this fraction off the fused speed is rejected (for at most
-        ``airspeed_spike_samples`` samples in a row; then the sensor is believed again).
+        ``airspeed_spike_samples`` samples in a row; then the sensor is believed again). Not
+        checked while the deceleration is too fast for the lagged sensor to agree; the speed
+        fits then drop outliers themselves.
     airspeed_spike_samples : int
         See ``airspeed_spike``.
     min_airspeed, max_airspeed : float
         Accepted speed range of an airspeed sample, m/s.
     time_jump_threshold : float
-        A stamp this far behind the latest input time resets the estimator, s.
+        A riser-load stamp this far behind the latest input time resets the estimator; an
+        airspeed stamp this far off the loads' clock is re-based on it (sensor clock jump), s.
     fault_hold : float
         A fault stays in the diagnostics this long after its last occurrence, s.
     inflation_check_period : float
