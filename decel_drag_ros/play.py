@@ -159,11 +159,15 @@ def run(args) -> int:
         topics = select_topics(recording, args.topics)
         for topic in topics:
             message_class(recording.channels[topic])
+        for _ in recording.messages(topics=topics):   # damage is reported before anything is sent
+            pass
     except (RecordingError, ValueError) as exc:
         raise CliError(str(exc)) from None
+    for warning in recording.warnings:
+        print(f'decel-drag play: warning: {warning}', file=sys.stderr)
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    rclpy.init(args=['--ros-args', '-r', '__node:=decel_drag_play'])
+    rclpy.init(args=[])
     node = rclpy.create_node('decel_drag_play')
     try:
         sent = play(recording, node, topics, rate=args.rate, clock=args.clock, loop=args.loop,
@@ -175,7 +179,5 @@ def run(args) -> int:
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    for warning in recording.warnings:
-        print(f'decel-drag play: warning: {warning}', file=sys.stderr)
     print(f'decel-drag play: {sent} messages published from {recording.path.name}', file=sys.stderr)
     return 0

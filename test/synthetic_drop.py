@@ -48,13 +48,13 @@ def motion(duration=4.0, dt=1e-3, v0=45.0, theta0=1.2):
 
 
 def write_recording(path, cells=CELLS, duration=4.0, drop_metadata=True, airspeed_type=None,
-                    riser_type=None, extra_topics=()):
+                    riser_type=None, extra_topics=(), chunk_size=1 << 16):
     """Write the synthetic drop to ``path``; returns {topic: message count}."""
     samples = motion(duration)
     airspeed_type = airspeed_type or 'geometry_msgs/msg/TwistStamped'
     riser_type = riser_type or 'geometry_msgs/msg/WrenchStamped'
     counts = {}
-    with RecordingWriter(path) as writer:
+    with RecordingWriter(path, chunk_size=chunk_size) as writer:
         writer.add_channel('/drop/airspeed', airspeed_type)
         for cell in cells:
             writer.add_channel(f'/drop/riser_load/{cell}', riser_type)
@@ -96,3 +96,18 @@ def bundled_or_synthetic(tmp_path, name='half_scale_cross'):
     bag = tmp_path / 'synthetic.mcap'
     write_recording(bag)
     return bag, write_params_file(tmp_path / 'synthetic.yaml')
+
+
+def chunk_spans(path):
+    """(start, end) byte offsets of the MCAP chunk records of ``path``, in file order."""
+    import struct
+    data = Path(path).read_bytes()
+    spans, pos = [], 8
+    while pos + 9 <= len(data):
+        opcode, length = struct.unpack_from('<BQ', data, pos)
+        if opcode == 0x0F:   # data end
+            break
+        if opcode == 0x06:
+            spans.append((pos, pos + 9 + length))
+        pos += 9 + length
+    return spans

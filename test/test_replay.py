@@ -1,0 +1,192 @@
+"""``decel-drag replay`` (issue 4 item 3) and its answers to damaged recordings (issue 6 item 3)."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+import ros_helpers
+from decel_drag_ros import cli
+from decel_drag_ros.bag import Recording
+from decel_drag_ros.replay import replay_recording, rms_error
+from synthetic_drop import (DROP, bundled_or_synthetic, chunk_spans, write_params_file,
+                            write_recording)
+
+#: issue 4 item 3, verbatim
+JSON_KEYS = ['c_init', 'cd_steady', 'beta', 'v_i', 'v_terminal', 'delta_i', 't_line_stretch',
+             't_inflation_end', 'estimate_stamp', 'peak_riser_load', 'forecast_rms_error',
+             'baseline_steady_rms_error', 'baseline_cinit_rms_error', 'checks', 'messages_in',
+             'messages_out']
+
+
+def replay_cli(capsys, *args):
+    """(status, stdout, stderr) of ``decel-drag replay ARGS`` run in this process."""
+    status = cli.main(['replay', *[str(a) for a in args]])
+    captured = capsys.readouterr()
+    return status, captured.out, captured.err
+
+
+@pytest.fixture(scope='module')
+def synthetic(tmp_path_factory):
+    path = tmp_path_factory.mktemp('replay') / 'synthetic.mcap'
+    counts = write_recording(path)
+    return path, counts
+
+
+def test_json_has_exactly_the_issue_keys(tmp_path, capsys):
+    bag, params = bundled_or_synthetic(tmp_path)
+    status, out, err = replay_cli(capsys, bag, '--json')
+    assert status == 0, err
+    summary = json.loads(out)
+    assert list(summary) == JSON_KEYS
+    for key, value in summary.items():
+        if key == 'checks':
+            assert value and set(value.values()) <= {'ok', 'warn', 'error'}
+        else:
+            assert value is None or (isinstance(value, (int, float)) and math.isfinite(value)), key
+    counts = Recording(bag).message_counts()
+    assert summary['messages_in'] == sum(n for t, n in counts.items() if t.startswith('/drop/'))
+    # the same recording gives the same answer, explicit parameters equal to the metadata too
+    status, again, _ = replay_cli(capsys, bag, '--json', '--params-file', params)
+    assert status == 0 and json.loads(again) == summary
+
+
+def test_replay_of_the_synthetic_drop_finds_its_motion(synthetic):
+    path, counts = synthetic
+    result = replay_recording(path)
+    s = result.summary
+    assert s['messages_in'] == sum(counts.values())
+    # the synthetic motion's truth (noise-free paper model): C_init 2, beta 3, t_f at 100.8 s
+    assert s['c_init'] == pytest.approx(2.0, rel=0.05)
+    assert s['beta'] == pytest.approx(3.0, rel=0.05)
+    assert s['t_inflation_end'] == pytest.approx(100.8, abs=0.02)
+    assert s['peak_riser_load'] == pytest.approx(float(np.max(result.measured_load)))
+    # the first forecast beats the constant-coefficient baselines on a beta = 3 drop
+    assert s['forecast_rms_error'] < s['baseline_steady_rms_error']
+    assert s['forecast_rms_error'] < s['baseline_cinit_rms_error']
+    assert len(result.airspeed) == counts['/drop/airspeed']
+    assert set(result.baselines) == {'steady', 'cinit'}
+
+
+def test_output_mcap_holds_every_output_at_its_input_time(synthetic, tmp_path):
+    from rclpy.serialization import deserialize_message
+    from geometry_msgs.msg import WrenchStamped
+    from std_msgs.msg import Float64MultiArray
+    path, _ = synthetic
+    out = tmp_path / 'out.mcap'
+    result = replay_recording(path, output=out)
+    recording = Recording(out)
+    assert recording.channels == {
+        '/decel_drag/drag': 'geometry_msgs/msg/WrenchStamped',
+        '/decel_drag/forecast': 'std_msgs/msg/Float64MultiArray',
+        '/decel_drag/trajectory': 'nav_msgs/msg/Path',
+        '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
+    assert sum(recording.message_counts().values()) == result.summary['messages_out']
+    input_times = {m.log_time_ns for m in Recording(path).messages()}
+    drags = 0
+    for message in recording.messages():
+        assert message.log_time_ns in input_times
+        if message.topic == '/decel_drag/drag':
+            msg = deserialize_message(bytes(message.data), WrenchStamped)
+            stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            assert stamp_ns <= message.log_time_ns   # produced by (or after) its airspeed sample
+            drags += 1
+        elif message.topic == '/decel_drag/forecast':
+            msg = deserialize_message(bytes(message.data), Float64MultiArray)
+            assert msg.layout.dim[0].stride == len(msg.data) == 6 * msg.layout.dim[0].size
+    assert drags > 0
+
+
+def test_explicit_parameters_win_over_the_metadata(synthetic, tmp_path):
+    path, _ = synthetic
+    result = replay_recording(path, overrides={'cd_steady': 1.2})
+    assert result.drop.cd_steady == 1.2 and result.summary['cd_steady'] == 1.2
+    assert result.drop.payload_mass == DROP.payload_mass
+
+
+def test_rms_error_against_an_independent_computation():
+    t = np.linspace(0.0, 3.0, 301)
+    measured = 100.0 + 10.0 * np.sin(t)
+    # prediction: a constant 100 N, defined on [0, 1] only (held after its end)
+    value = rms_error([0.0, 1.0], [100.0, 100.0], t, measured, t0=0.0, window=2.0)
+    inside = t <= 2.0
+    assert value == pytest.approx(math.sqrt(np.mean((10.0 * np.sin(t[inside])) ** 2)))
+    assert rms_error([0.0], [1.0], t, measured, t0=10.0) is None
+
+
+# -- damaged recordings (issue 6 item 3): one line, non-zero status, no traceback --------------
+
+def _one_line_error(status, err, *fragments):
+    assert status != 0
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith('decel-drag replay: error: ')
+    for fragment in fragments:
+        assert fragment in lines[0]
+
+
+def test_not_an_mcap_file(tmp_path, capsys):
+    path = tmp_path / 'notes.mcap'
+    path.write_text('not a recording\n')
+    _one_line_error(*replay_cli(capsys, path)[::2])
+
+
+def test_huge_record_length_is_refused_with_bounded_memory(synthetic, tmp_path, capsys):
+    data = bytearray(synthetic[0].read_bytes())
+    data[9:17] = (1 << 62).to_bytes(8, 'little')   # the header record's length field
+    path = tmp_path / 'huge.mcap'
+    path.write_bytes(bytes(data))
+    _one_line_error(*replay_cli(capsys, path)[::2])
+
+
+def test_corrupted_bytes(synthetic, tmp_path, capsys):
+    data = bytearray(synthetic[0].read_bytes())
+    start, end = chunk_spans(synthetic[0])[1]
+    middle = (start + end) // 2
+    data[middle:middle + 64] = bytes(64)   # inside the second chunk's compressed records
+    path = tmp_path / 'corrupt.mcap'
+    path.write_bytes(bytes(data))
+    _one_line_error(*replay_cli(capsys, path)[::2])
+
+
+def test_wrong_type_on_a_contract_topic(tmp_path, capsys):
+    path = tmp_path / 'wrong.mcap'
+    write_recording(path, duration=0.5, airspeed_type='geometry_msgs/msg/WrenchStamped')
+    _one_line_error(*replay_cli(capsys, path)[::2], '/drop/airspeed', 'geometry_msgs/msg/TwistStamped')
+
+
+def test_missing_drop_metadata_needs_parameters(tmp_path, capsys):
+    path = tmp_path / 'bare.mcap'
+    write_recording(path, duration=0.5, drop_metadata=False)
+    _one_line_error(*replay_cli(capsys, path)[::2], 'payload_mass', '"drop" metadata')
+    params = write_params_file(tmp_path / 'drop.yaml')
+    status, out, err = replay_cli(capsys, path, '--params-file', params, '--json')
+    assert status == 0, err
+    assert json.loads(out)['cd_steady'] == DROP.cd_steady
+
+
+def test_no_riser_topics(tmp_path, capsys):
+    path = tmp_path / 'airspeed_only.mcap'
+    write_recording(path, duration=0.5, cells=())
+    _one_line_error(*replay_cli(capsys, path)[::2], 'riser')
+
+
+def test_bad_params_file(synthetic, tmp_path, capsys):
+    params = write_params_file(tmp_path / 'bad.yaml', payload_mass=-3.0)
+    _one_line_error(*replay_cli(capsys, synthetic[0], '--params-file', params)[::2],
+                    'payload_mass=-3.0 is outside the allowed range 0 < payload_mass <= 100000 kg')
+
+
+def test_truncated_file_is_replayed_up_to_the_damage(synthetic, tmp_path):
+    data = synthetic[0].read_bytes()
+    spans = chunk_spans(synthetic[0])
+    assert len(spans) > 3
+    start, end = spans[len(spans) // 2]
+    path = tmp_path / 'truncated.mcap'
+    path.write_bytes(data[:(start + end) // 2])   # mid-chunk
+    result = ros_helpers.run('decel-drag', 'replay', path, '--json', timeout=60)
+    assert result.returncode == 0, result.stderr
+    warnings = [line for line in result.stderr.splitlines() if 'warning' in line]
+    assert warnings and 'Traceback' not in result.stderr
+    summary = json.loads(result.stdout)
+    assert 0 < summary['messages_in'] < sum(synthetic[1].values())
