@@ -21,6 +21,10 @@ import numpy as np
 from .drop import STANDARD_GRAVITY
 
 
+#: most load cells summed (further cells are reported and ignored; memory stays bounded)
+MAX_CELLS = 32
+
+
 class Cell:
     """State of one load cell inside :class:`RiserSum`."""
 
@@ -111,7 +115,8 @@ class RiserSum:
         """Add one accepted sample of ``cell_name`` (tension in N at ``stamp`` s)."""
         c = self.cells.get(cell_name)
         if c is None:
-            if not self.learn or len(self.order) >= 32:
+            if not self.learn or len(self.order) >= MAX_CELLS:
+                self.on_fault(cell_name, 'not an expected cell: ignored', False, stamp)
                 return
             c = self._add_cell(cell_name)
             self._update_scale()

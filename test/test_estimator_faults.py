@@ -203,3 +203,14 @@ def test_airspeed_returning_during_inflation_releases_the_estimate(sim):
     assert e.c_init is not None and e.t_inflation_end == pytest.approx(
         sim.truth['t_inflation_end'], abs=0.02)
     assert 'withheld' not in est.diagnostics(est._now).statuses[0].message
+
+
+def test_unexpected_cell_is_reported_and_ignored(sim):
+    events = []
+    for e in _until(sim, 0.2):
+        events.append(e)
+        if isinstance(e, RiserLoadSample) and e.cell == 'r0':
+            events.append(RiserLoadSample('/drop/riser_load/zz', e.stamp, 'zz', 1000.0))
+    est, outputs = _run(sim.drop, events, riser_cells=('r0', 'r1', 'r2', 'r3'))
+    assert 'zz: not an expected cell' in _inputs_message(est, outputs).message
+    assert est.estimate.t_inflation_end == pytest.approx(sim.truth['t_inflation_end'], abs=0.02)
