@@ -321,7 +321,8 @@ class TelemetryPipeline:
         return messages
 
     def _with_inputs(self, output: DiagnosticsOutput) -> DiagnosticsOutput:
-        """Add per-topic counts, refused outputs, resets and flagged problems to the inputs status."""
+        """Add per-topic counts, silent topics, withheld outputs and flagged problems to the inputs
+        status (the estimator's, whose per-topic rates and faults it keeps)."""
         inputs = next((s for s in output.statuses if s.name == INPUTS_STATUS), None)
         if inputs is None:
             inputs = DiagnosticStatus(INPUTS_STATUS, OK, 'inputs ok')
@@ -331,7 +332,11 @@ class TelemetryPipeline:
             values[f'{topic} received'] = str(count)
         values['non-finite outputs withheld'] = str(self._dropped)
         level, reasons = inputs.level, [inputs.message] if inputs.level != OK else []
-        for topic, (problem_level, reason) in sorted(self._problems.items()):
+        problems = dict(self._problems)
+        if any(self.counts.values()):
+            problems.update({topic: (WARN, 'no message received') for topic, count
+                             in self.counts.items() if count == 0 and topic not in problems})
+        for topic, (problem_level, reason) in sorted(problems.items()):
             values[f'{topic} problem'] = reason
             level = max(level, problem_level)
             reasons.append(f'{topic}: {reason}')

@@ -111,3 +111,69 @@ def chunk_spans(path):
             spans.append((pos, pos + 9 + length))
         pos += 9 + length
     return spans
+
+
+#: the faults of :func:`write_faulty_recording`: (topic, what the diagnostics must name)
+FAULTS = (('/drop/airspeed', 'non-finite / zero / upward airspeed, zero stamp, 1 s gap'),
+          ('/drop/riser_load/r0', 'absurd and strongly negative loads'),
+          ('/drop/riser_load/r1', 'single-sample spike'),
+          ('/drop/riser_load/r2', 'duplicate and out-of-order stamps'),
+          ('/drop/riser_load/r3', 'dead cell stuck at a constant'),
+          ('/drop/riser_load/r9', 'a riser topic that never publishes'))
+
+
+def write_faulty_recording(path, duration=4.0):
+    """The synthetic drop with the faults of issue 6 item 1, then the clean drop again with the
+    stamps jumping back to the start (log times keep increasing, as in a looped replay).
+
+    Returns {topic: message count}.
+    """
+    samples = motion(duration)
+    weight = DROP.weight
+    counts = {}
+    with RecordingWriter(path, chunk_size=1 << 16) as writer:
+        writer.add_channel('/drop/airspeed', 'geometry_msgs/msg/TwistStamped')
+        for cell in CELLS + ('r9',):
+            writer.add_channel(f'/drop/riser_load/{cell}', 'geometry_msgs/msg/WrenchStamped')
+        writer.add_metadata('drop', DROP.to_metadata())
+
+        def put(topic, log_ns, stamp_ns, values, frame):
+            writer.write(topic, log_ns, encode_stamped6(stamp_ns, frame, values))
+            counts[topic] = counts.get(topic, 0) + 1
+
+        for lap in (0, 1):
+            offset = lap * int(round((duration + 0.5) * 1e9))
+            for i, (t, v, theta, load) in enumerate(samples):
+                ns = int(round(t * 1e9))
+                log = ns + offset
+                if lap == 0 and 101.5 <= t < 101.6:      # a 100 ms gap on every topic
+                    continue
+                if i % 2 == 0:
+                    for cell in CELLS:
+                        share = load / len(CELLS)
+                        if lap == 0 and t < T_LINE_STRETCH:
+                            share = -0.5 if i % 4 == 0 else share   # small negative cell noise: kept
+                        if lap == 0:
+                            if cell == 'r0' and i in (1200, 1210):
+                                share = 1e8 if i == 1200 else -2.0 * weight
+                            if cell == 'r1' and i == 1600:
+                                share *= 6.0
+                            if cell == 'r3' and t > 102.5:
+                                share = 123.0
+                        stamp = ns
+                        if lap == 0 and cell == 'r2' and i == 1400:
+                            stamp = ns - 4_000_000                  # out of order
+                        put(f'/drop/riser_load/{cell}', log, stamp, (0.0, 0.0, share, 0, 0, 0), 'payload')
+                        if lap == 0 and cell == 'r2' and i == 1300:
+                            put(f'/drop/riser_load/{cell}', log, stamp, (0.0, 0.0, share, 0, 0, 0), 'payload')
+                if i % 20 == 0:
+                    if lap == 0 and 102.0 <= t < 103.0:     # airspeed silent for 1 s
+                        continue
+                    vx, vz = v * math.sin(theta), -v * math.cos(theta)
+                    stamp = ns
+                    if lap == 0:
+                        vx = {1100: math.nan, 1140: math.inf, 1180: 0.0}.get(i, vx)
+                        vz = {1180: 0.0, 1220: abs(vz)}.get(i, vz)
+                        stamp = 0 if i == 1260 else ns
+                    put('/drop/airspeed', log, stamp, (vx, 0.0, vz, 0.0, 0.0, 0.0), 'drop_level')
+    return counts

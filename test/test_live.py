@@ -9,17 +9,15 @@ import pytest
 
 import ros_helpers
 from decel_drag_ros.bag import Recording
-from synthetic_drop import bundled_or_synthetic
+from synthetic_drop import (FAULTS, bundled_or_synthetic, write_faulty_recording,
+                            write_params_file)
 
 #: play at most this long (s of wall time): long recordings are played faster
 MAX_PLAY_SECONDS = 20.0
 
 
-@pytest.fixture(scope='module')
-def live_run(tmp_path_factory):
-    """Replay JSON, bag counts and the listener's messages of one live run of a drop."""
-    tmp_path = tmp_path_factory.mktemp('live')
-    bag, params = bundled_or_synthetic(tmp_path)
+def live_session(bag, params):
+    """Replay JSON, bag counts and the listener's messages of one live run of ``bag``."""
     replay = ros_helpers.run('decel-drag', 'replay', bag, '--params-file', params, '--json')
     assert replay.returncode == 0, replay.stderr
     expected = json.loads(replay.stdout)
@@ -53,6 +51,21 @@ def live_run(tmp_path_factory):
         listener.close()
     return dict(expected=expected, counts=counts, inputs=inputs, estimate=estimate,
                 messages=messages, returncode=returncode, node_err=node_err)
+
+
+@pytest.fixture(scope='module')
+def live_run(tmp_path_factory):
+    """A bundled drop (or the synthetic one) played into the node."""
+    return live_session(*bundled_or_synthetic(tmp_path_factory.mktemp('live')))
+
+
+@pytest.fixture(scope='module')
+def faulty_run(tmp_path_factory):
+    """The synthetic drop with every fault of issue 6 item 1, then clean after a clock jump."""
+    tmp_path = tmp_path_factory.mktemp('faulty')
+    bag = tmp_path / 'faulty.mcap'
+    write_faulty_recording(bag)
+    return live_session(bag, write_params_file(tmp_path / 'faulty.yaml'))
 
 
 def test_no_input_lost(live_run):
@@ -97,3 +110,29 @@ def test_outputs_follow_the_contract(live_run):
 def test_node_exits_cleanly(live_run):
     assert live_run['returncode'] == 0, live_run['node_err']
     assert 'Traceback' not in live_run['node_err']
+
+
+def test_faults_through_a_live_node(faulty_run):
+    """Never a non-finite output; each faulty topic named in a WARN/ERROR; recovery after the
+    clock jump: the final estimate equals the replay's (the clean second lap)."""
+    messages = faulty_run['messages']
+    for wrench in messages['drag']:
+        force = wrench.wrench.force
+        assert ros_helpers.finite((force.x, force.y, force.z))
+    for forecast in messages['forecast']:
+        assert ros_helpers.finite(forecast.data)
+    named = set()
+    for array in messages['diagnostics']:
+        for status in array.status:
+            if status.name == 'decel_drag: inputs' and status.level[0] >= 1:
+                named.update(topic for topic, _ in FAULTS if topic in status.message)
+    assert named == {topic for topic, _ in FAULTS}
+    assert any('reset' in s.message and 'time jumped backwards' in s.message
+               for a in messages['diagnostics'] for s in a.status)
+    received = {t: int(faulty_run['inputs'][0].get(f'{t} received', -1)) for t in faulty_run['counts']}
+    assert received == faulty_run['counts']
+    values = faulty_run['estimate'][0]
+    expected = faulty_run['expected']
+    for key in ('c_init', 'beta', 'v_i'):
+        assert float(values[key]) == pytest.approx(expected[key], rel=0.005), key
+    assert faulty_run['returncode'] == 0 and 'Traceback' not in faulty_run['node_err']
