@@ -214,3 +214,32 @@ def test_unexpected_cell_is_reported_and_ignored(sim):
     est, outputs = _run(sim.drop, events, riser_cells=('r0', 'r1', 'r2', 'r3'))
     assert 'zz: not an expected cell' in _inputs_message(est, outputs).message
     assert est.estimate.t_inflation_end == pytest.approx(sim.truth['t_inflation_end'], abs=0.02)
+
+
+def test_memory_stays_bounded_over_a_long_descent(sim):
+    """20 s of steady descent after the drop: every buffer stops at its bound."""
+    import tracemalloc
+    events = sim.events()
+    est, _ = _run(sim.drop, events)
+    t_end = events[-1].stamp
+    w = sim.drop.weight / 4.0
+
+    def tail(t0, seconds):
+        for k in range(int(seconds / 0.002)):
+            t = t0 + 0.002 * k
+            for cell in ('r0', 'r1', 'r2', 'r3'):
+                yield RiserLoadSample(f'/drop/riser_load/{cell}', t, cell, w + 0.1 * (k % 7))
+            if k % 10 == 0:
+                yield AirspeedSample(AIR, t, 0.5, 0.0, -est.v_terminal, 'f')
+
+    for s in tail(t_end + 0.002, 9.0):
+        est.push(s)
+    tracemalloc.start()
+    before = tracemalloc.get_traced_memory()[0]
+    for s in tail(t_end + 9.002, 11.0):
+        est.push(s)
+    grown = tracemalloc.get_traced_memory()[0] - before
+    tracemalloc.stop()
+    fusion = est._fusion
+    assert len(fusion.t) == fusion.t.maxlen and len(fusion.at) == fusion.at.maxlen
+    assert grown < 2_000_000          # bytes: nothing accumulates per message
