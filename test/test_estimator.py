@@ -186,7 +186,11 @@ def test_preset_drag_law_targets(preset_runs, name):
     assert e.c_init == pytest.approx(truth['c_init'], rel=0.05)
     assert e.v_i == pytest.approx(truth['v_i'], rel=0.03)
     assert e.beta == pytest.approx(truth['beta'], rel=0.05)
-    assert e.delta_i == pytest.approx(truth['delta_i'], rel=0.25)
+    assert e.delta_i == pytest.approx(truth['delta_i'], rel=0.1)
+    scenario = sim.scenario                       # the simulator's own Eq. 18 inflation
+    assert e.b1 == pytest.approx(scenario.b1, rel=0.1)
+    assert e.b0 == pytest.approx(scenario.b0, rel=0.2)
+    assert e.fill_time == pytest.approx(scenario.fill_time, abs=0.02)
     assert set(e.checks) >= {'v_i_above_v_terminal', 'c_init_positive', 'speed_ratio_below_4',
                              'delta_i_below_1'}
 
