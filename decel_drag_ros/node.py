@@ -96,8 +96,6 @@ class DecelDragNode(Node):
             topic: self.create_publisher(_output_class(msgtype), topic, OUTPUT_DEPTH)
             for topic, msgtype in OUTPUT_TYPES.items()}
         self._inputs: Dict[str, object] = {}
-        self._last_diagnostics = time.monotonic()
-        self._errors = 0
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._subscribe_all()
         self._timers = []
@@ -140,12 +138,16 @@ class DecelDragNode(Node):
             return SetParametersResult(successful=True)
         try:
             settings = resolve(self._values(parameters))
+            self.pipeline.configure(settings)
         except ValueError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         previous, self.settings = self.settings, settings
-        self.pipeline.configure(settings)
         if any(getattr(previous, key) != getattr(settings, key) for key in _SUBSCRIPTION_KEYS):
-            self._subscribe_all()
+            self._subscribe_all()   # auto-discovered cells come back at the next graph poll
+        else:
+            for topic in self._inputs:
+                if topic != settings.airspeed_topic:
+                    self.pipeline.add_riser_topic(topic)
         if (previous.config.diagnostics_period != settings.config.diagnostics_period
                 or previous.topic_poll_period != settings.topic_poll_period):
             self._start_timers()
@@ -184,7 +186,6 @@ class DecelDragNode(Node):
             _MESSAGE_CLASSES[msgtype], topic, callback, self._qos(), raw=True)
 
     def _callback_error(self, topic: str, exc: Exception) -> None:
-        self._errors += 1
         self.pipeline.flag(topic, ERROR, f'internal error ({type(exc).__name__}: {exc})')
         self.get_logger().error(f'{topic}: {type(exc).__name__}: {exc}', throttle_duration_sec=5.0)
 

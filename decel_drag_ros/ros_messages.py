@@ -233,13 +233,19 @@ class TelemetryPipeline:
 
     # -- configuration -------------------------------------------------------------------
     def configure(self, settings: Settings) -> None:
-        """(Re)build the estimator for ``settings``; input counts and problems are kept."""
-        self.settings = settings
+        """(Re)build the estimator for ``settings``; input counts and problems are kept.
+
+        Raises
+        ------
+        ValueError
+            From the estimator; the pipeline is then unchanged.
+        """
         cells = tuple(topic.rsplit('/', 1)[-1] for topic in settings.riser_load_topics)
         config = settings.config
         if cells:
             config = replace(config, riser_cells=cells)
         self.estimator = DropEstimator(settings.drop, config, observer=self._observer)
+        self.settings = settings
         self._order = StampOrder(hold=config.max_gap, jump=config.time_jump_threshold)
         self._kinds = {settings.airspeed_topic: None}
         self.counts.setdefault(settings.airspeed_topic, 0)

@@ -93,12 +93,17 @@ def test_runtime_bad_value_is_refused_and_nothing_changes(node):
 
 def test_runtime_good_value_rebuilds_the_estimator(node):
     from rclpy.parameter import Parameter
+    node._subscribe('/drop/riser_load/r0')   # as if discovered on the graph
     estimator = node.pipeline.estimator
     results = node.set_parameters([Parameter('payload_mass', value=60)])
     assert results[0].successful
     assert node.settings.drop.payload_mass == 60.0
     assert node.pipeline.estimator is not estimator
     assert node.pipeline.estimator.drop.payload_mass == 60.0
+    # the discovered cell still feeds the new estimator
+    _feed(node, '/drop/riser_load/r0', encode_stamped6(100_000_000_000, 'p', (0, 0, 5.0, 0, 0, 0)))
+    _feed(node, '/drop/riser_load/r0', encode_stamped6(100_002_000_000, 'p', (0, 0, 5.0, 0, 0, 0)))
+    assert '/drop/riser_load/r0' in node.pipeline.estimator.monitor.topics
 
 
 def test_descriptors_carry_ranges_and_descriptions(node):
