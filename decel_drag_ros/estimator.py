@@ -331,6 +331,8 @@ class DropEstimator:
         self._airspeed_topics = set()
         self._airspeed_rejects = 0
         self._airspeed_offset = 0.0     # airspeed stamp correction after a sensor clock jump, s
+        self._airspeed_period = 0.02    # running mean airspeed sample period, s
+        self._loads_since_airspeed = 0  # riser samples accepted since the last airspeed one
         self._airspeed_after_tf = 0     # airspeed samples accepted since the first estimate
         self._withheld = ''             # why the estimate is withheld ('' = not withheld)
         self._check_messages = {}       # validity check name -> its message
@@ -377,8 +379,8 @@ class DropEstimator:
                 self.monitor.fault('estimator', f'unknown input {type(sample).__name__}', WARN,
                                    self._now if math.isfinite(self._now) else 0.0)
                 return out
-            if self._now >= self._next_forecast:
-                self._periodic()
+            if self._next_diag is not None and self._now >= self._next_diag:
+                self._emit_diagnostics(self._now)
         except Exception as exc:  # noqa: BLE001 - push must never raise
             self.monitor.fault('estimator', f'internal error: {type(exc).__name__}: {exc}',
                                ERROR, self._now if math.isfinite(self._now) else 0.0)
@@ -387,29 +389,31 @@ class DropEstimator:
     def _check_stamp(self, ts, topic: str, stamp, airspeed: bool = False) -> Optional[float]:
         """The accepted stamp of a sample of ``topic`` (stats ``ts``), or None (counted) to drop it.
 
-        The riser loads are the input clock: a riser stamp more than ``time_jump_threshold``
-        behind the latest input time resets the estimator (a looped replay). An airspeed stamp
-        that jumps while the loads keep their clock is a sensor clock fault: its stamps are
-        re-based on the loads' clock (and the fault reported) instead.
+        Jumps are judged on each topic's own clock, so topics delivered with different
+        latencies never trigger them. A riser stamp more than ``time_jump_threshold`` behind
+        its topic's last one resets the estimator (a looped replay). An airspeed stamp that
+        jumps back while the loads keep streaming is a sensor clock fault: its stamps are
+        re-based to continue its own sequence (and the fault reported) instead.
         """
         if not (stamp > 0.0 and stamp < math.inf):
             reason = 'zero stamp' if stamp == 0.0 else f'invalid stamp {stamp!r}'
             self._reject(ts, topic, reason, self._now if math.isfinite(self._now) else 0.0)
             return None
         cfg = self.config
+        jumped = ts.count > 0 and stamp + (self._airspeed_offset if airspeed else 0.0) < \
+            ts.last_stamp - cfg.time_jump_threshold
         if airspeed:
-            loads_live = self._t_total is not None and self._now - self._t_total < cfg.stale_timeout
-            shifted = stamp + self._airspeed_offset
-            if loads_live and abs(self._now - shifted) > cfg.time_jump_threshold:
-                offset = self._now - stamp
-                jump = self._airspeed_offset - offset
-                self.monitor.fault(topic, f'sensor clock jumped by {jump:+.3f} s: stamps re-based '
-                                   'on the riser loads\' clock', WARN, self._now)
+            if jumped and self._loads_since_airspeed > 0:
+                offset = ts.last_stamp + self._airspeed_period - stamp
+                self.monitor.fault(topic, f'sensor clock jumped by '
+                                   f'{self._airspeed_offset - offset:+.3f} s: stamps re-based',
+                                   WARN, ts.last_stamp)
                 self._airspeed_offset = offset
-                shifted = self._now
-            stamp = shifted
-        if self._now - stamp > cfg.time_jump_threshold:
-            self.reset(f'time jumped backwards from {self._now:.3f} s to {stamp:.3f} s on {topic}')
+                jumped = False
+            stamp += self._airspeed_offset
+        if jumped:
+            self.reset(f'time jumped backwards from {ts.last_stamp:.3f} s to {stamp:.3f} s on '
+                       f'{topic}')
         elif stamp <= ts.last_stamp:
             self._reject(ts, topic, 'duplicate stamp' if stamp == ts.last_stamp
                          else 'out-of-order stamp', stamp)
@@ -441,6 +445,7 @@ class DropEstimator:
             return
         ts.count += 1
         ts.last_stamp = stamp
+        self._loads_since_airspeed += 1
         if stamp > self._now:
             self._now = stamp
             if self._t_start is None:
@@ -483,6 +488,10 @@ class DropEstimator:
                              stamp)
                 return
         self._airspeed_rejects = 0
+        if ts.count:
+            self._airspeed_period += 0.1 * (min(stamp - ts.last_stamp, 1.0)
+                                            - self._airspeed_period)
+        self._loads_since_airspeed = 0
         ts.count += 1
         ts.last_stamp = stamp
         self._airspeed_topics.add(s.topic)
@@ -517,6 +526,8 @@ class DropEstimator:
                 self._withheld = f'riser-load gap of {gap * 1e3:.0f} ms during inflation'
         self._t_total = t
         fusion.load(t, f)
+        if t >= self._next_forecast:
+            self._periodic(t)
         if self.observer is not None:
             self.observer(t, f, fusion.speed if fusion.ready else math.nan)
         phase = self._phase
@@ -672,9 +683,9 @@ class DropEstimator:
 
     # ------------------------------------------------------------------ outputs
 
-    def _periodic(self) -> None:
-        """Work due at the forecast period: anchoring, forecast, diagnostics."""
-        now = self._now
+    def _periodic(self, now: float) -> None:
+        """Work due at the forecast period of the loads' clock (``now``, s): anchoring, the
+        drag-law refinement, the forecast."""
         cfg = self.config
         self._next_forecast = now + cfg.forecast_period
         fusion = self._fusion
@@ -703,14 +714,11 @@ class DropEstimator:
                         self._estimate.estimate_stamp = now
             if self._model is not None:
                 self._forecast(now)           # (the fused speed is anchored online meanwhile)
-        if self._next_diag is not None and now >= self._next_diag:
-            self._emit_diagnostics(now)
 
     def _forecast(self, now: float) -> None:
         """Forecast Eqs. 19-20 from the fused state at ``now`` until 1 % of V_T."""
         fusion = self._fusion
-        if self._model is None or not fusion.ready or self._t_total is None or \
-                now - self._t_total > self.config.max_gap:
+        if self._model is None or not fusion.ready or self._t_total is None:
             return
         c_init, v_i, beta = self._model
         v0 = fusion.speed
@@ -738,15 +746,15 @@ class DropEstimator:
         if h > 1e-6:
             self._heading = (s.vx / h, s.vy / h)
         if self._phase == 'waiting' or self._t_total is None or \
-                stamp - self._t_total > self.config.max_gap:
-            return
+                abs(stamp - self._t_total) > self.config.stale_timeout:
+            return          # (no loads near this time: no fused state to nowcast from)
         if self._model is None:
             if self._phase != 'inflation':
                 return
             magnitude = self._riser.total
         else:
             c_init, v_i, beta = self._model
-            v = self._fusion.speed_at(stamp)
+            v = self._fusion.speed_at(min(stamp, self._t_total + self.config.max_gap))
             if not v > 0.0:
                 return
             magnitude = model.model_drag_force(v, self.drop.air_density, self.drop.canopy_area,

@@ -1,6 +1,7 @@
 """Issue 6 item 1, core side: bad telemetry never raises, never yields non-finite output, is named
 in the diagnostics (topic and reason), degrades or withholds the estimate, and recovery follows."""
 import math
+import re
 
 import numpy as np
 import pytest
@@ -109,8 +110,8 @@ def test_riser_gap_is_reported_and_estimation_recovers(sim, gap):
     events = [e for e in _until(sim, 0.3) if not (isinstance(e, RiserLoadSample)
                                                     and t_a <= e.stamp < t_a + gap)]
     est, outputs = _run(sim.drop, events)
-    diag = [o for o in outputs if isinstance(o, DiagnosticsOutput)]
-    assert any('gap of' in d.statuses[1].message for d in diag)
+    found = re.findall(r'gap of (\d+) ms', _inputs_message(est, outputs).message)
+    assert found and abs(int(found[0]) - gap * 1e3) <= 5
     assert est.estimate.phase != 'waiting'
 
 
@@ -243,3 +244,18 @@ def test_memory_stays_bounded_over_a_long_descent(sim):
     fusion = est._fusion
     assert len(fusion.t) == fusion.t.maxlen and len(fusion.at) == fusion.at.maxlen
     assert grown < 2_000_000          # bytes: nothing accumulates per message
+
+
+@pytest.mark.parametrize('skew', [-0.6, 0.6])
+def test_topics_delivered_with_different_latencies(sim, skew):
+    """Airspeed delivered 0.6 s late (or early) against the loads: no reset, no clock fault."""
+    events = _until(sim, 0.3)
+    air = [e for e in events if isinstance(e, AirspeedSample)]
+    loads = [e for e in events if not isinstance(e, AirspeedSample)]
+    key = [(e.stamp + (skew if isinstance(e, AirspeedSample) else 0.0), i)
+           for i, e in enumerate(air + loads)]
+    stream = [(air + loads)[i] for _, i in sorted(key)]
+    est, outputs = _run(sim.drop, stream)
+    message = _inputs_message(est, outputs).message
+    assert est.resets == 0 and 'clock' not in message
+    assert est.estimate.t_inflation_end == pytest.approx(sim.truth['t_inflation_end'], abs=0.02)
