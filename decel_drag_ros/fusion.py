@@ -6,10 +6,11 @@
 worked (equal shares by default), is restored by scaling the live cells.
 
 :class:`SpeedFusion` gives a speed that does not inherit the airspeed sensor's lag: the
-load-derived tangential acceleration a = g cos(theta) - F_r / m (Eq. 17 with the measured riser
-load) is integrated at the load cells' rate, V(t) = V_off + I(t), I = int a dt, with theta from
-Eq. 19; the constant V_off and the sensor's first-order lag tau are fitted to the airspeed samples
-by least squares (the sensor model is the lag filter applied to V). All quantities SI.
+load-derived tangential acceleration a = g cos(theta) - s F_r / m (Eq. 17 with the measured riser
+load) is integrated at the load cells' rate, with theta from Eq. 19; the offset, the load scale s
+and the sensor's first-order lag tau are fitted to the airspeed samples by least squares (the
+sensor model is the lag filter applied to the fused speed), in batch before and at the estimate
+and online (an exponential follower of the same sensor model) afterwards. All quantities SI.
 """
 import math
 from collections import deque
@@ -232,8 +233,10 @@ class SpeedFusion:
     drag of payload and pack before line stretch (t_knee), which no load cell sees.
     theta(t) = theta_int(t) + theta_off with d(theta_int)/dt = -g sin(theta)/V (Eq. 19).
     :meth:`anchor` fits V_off, s, c, theta_off and the airspeed sensor's first-order lag tau by
-    least squares: the sensor is modelled as y' = (V - y)/tau, so the fused speed leads the sensor
-    instead of inheriting its lag.
+    least squares (s clamped to :attr:`SCALE_RANGE`: m/m_payload >= 1; one robust pass drops
+    outlying airspeed samples): the sensor is modelled as y' = (V - y)/tau, so the fused speed
+    leads the sensor instead of inheriting its lag. With ``track`` > 0, V_off and theta_off then
+    follow each airspeed sample against the same lagged model (time constant ``track`` s).
 
     Parameters
     ----------
