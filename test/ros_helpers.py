@@ -7,8 +7,6 @@ import threading
 import time
 from pathlib import Path
 
-from conftest import REPO
-
 BIN = Path(sys.prefix) / 'bin'
 
 
@@ -22,10 +20,10 @@ def script(name):
 
 
 def env():
-    """The tests' environment for child processes: loopback DDS, this run's domain, this tree."""
+    """The tests' environment for child processes: loopback DDS and this run's domain (set by
+    conftest), the same ``decel_drag_ros`` as this process (installed, or ``PYTHONPATH``)."""
     result = dict(os.environ)
     result['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    result['PYTHONPATH'] = os.pathsep.join([str(REPO), result.get('PYTHONPATH', '')]).rstrip(os.pathsep)
     result['PYTHONUNBUFFERED'] = '1'
     return result
 
