@@ -115,9 +115,18 @@ def test_riser_gap_is_reported_and_estimation_recovers(sim, gap):
     assert est.estimate.phase != 'waiting'
 
 
-def test_dead_cell_is_named_and_compensated(sim):
-    events = [e._replace(tension=0.0) if isinstance(e, RiserLoadSample) and e.cell == 'r2' else e
-              for e in _until(sim, 0.2)]
+@pytest.mark.parametrize('stuck_from', [None, 0.3])
+def test_dead_cell_is_named_and_compensated(sim, stuck_from):
+    """r2 dead from the start (reads 0) or stuck at its reading 0.3 s after t_f."""
+    t_stuck = None if stuck_from is None else sim.truth['t_inflation_end'] + stuck_from
+    events, value = [], 0.0
+    for e in _until(sim, 0.6):
+        if isinstance(e, RiserLoadSample) and e.cell == 'r2':
+            if t_stuck is None or e.stamp >= t_stuck:
+                e = e._replace(tension=value)
+            else:
+                value = e.tension
+        events.append(e)
     est, outputs = _run(sim.drop, events)
     status = _inputs_message(est, outputs)
     assert status.level == ERROR and 'r2' in status.message and 'dead cell' in status.message
