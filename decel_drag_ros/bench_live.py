@@ -22,6 +22,7 @@ than R by more than GRACE / duration builds up a backlog that fails this.
 import os
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from statistics import median
@@ -253,21 +254,24 @@ class LiveBench:
             self.bag, '--rate', repr(rate), '--duration', repr(duration)]
         if record_airspeed:
             command.append('--record-airspeed')
-        process = subprocess.Popen(command, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                   text=True)
-        limit = START_TIMEOUT + duration + 15.0
-        deadline = time.monotonic() + limit
-        while process.poll() is None:
-            if time.monotonic() > deadline:
-                stop_process(process)
-                raise RuntimeError(f'the publisher did not finish within {limit:g} s')
-            if while_running is not None:
-                while_running()
-            time.sleep(0.5)
-        out, err = process.communicate()
-        if process.returncode != 0:
-            raise RuntimeError(f'the publisher failed (status {process.returncode}): {err.strip()[-500:]}')
-        return json.loads(out.strip().splitlines()[-1])
+        # files, not pipes: the report (every airspeed publication time) outgrows a pipe buffer
+        with tempfile.TemporaryFile('w+') as out, tempfile.TemporaryFile('w+') as err:
+            process = subprocess.Popen(command, env=self.env, stdout=out, stderr=err, text=True)
+            limit = START_TIMEOUT + duration + 15.0
+            deadline = time.monotonic() + limit
+            while process.poll() is None:
+                if time.monotonic() > deadline:
+                    stop_process(process)
+                    raise RuntimeError(f'the publisher did not finish within {limit:g} s')
+                if while_running is not None:
+                    while_running()
+                time.sleep(0.5)
+            out.seek(0)
+            err.seek(0)
+            if process.returncode != 0:
+                raise RuntimeError(f'the publisher failed (status {process.returncode}): '
+                                   f'{err.read().strip()[-500:]}')
+            return json.loads(out.read().strip().splitlines()[-1])
 
     def _start_node(self) -> subprocess.Popen:
         riser_topics = '[' + ','.join(f"'{t}'" for t in self.topics[1:]) + ']'
@@ -319,19 +323,27 @@ class LiveBench:
         node = self._start_node()
         try:
             report = self._publish(rate, duration, record_airspeed=True)
-            deadline = time.monotonic() + COUNTS_TIMEOUT
-            while True:
-                received = self.probe.received(self.topics)
-                complete = received is not None and all(
-                    received[t] >= report['counts'][t] for t in self.topics)
-                if complete or time.monotonic() > deadline:
-                    break
-                time.sleep(0.05)
+            received = self._final_counts(report)
         finally:
             stop_process(node)
         lost = sum(report['counts'][t] - (received or {}).get(t, 0) for t in self.topics)
         lags = [lag for _, lag in sorted(self._output_lags(report))[-TAIL_OUTPUTS:]]
         return self._verdict(rate, report, max(lost, 0), median(lags) if lags else None)
+
+    def _final_counts(self, report: dict) -> Optional[Dict[str, int]]:
+        """The node's input counts once they equal what was published, or once two
+        ``/diagnostics`` after the end of the run agree (nothing more is coming), or after
+        :data:`COUNTS_TIMEOUT` s."""
+        deadline = time.monotonic() + COUNTS_TIMEOUT
+        while True:
+            received = self.probe.received(self.topics)
+            if received is not None and all(received[t] >= report['counts'][t] for t in self.topics):
+                return received
+            after = [totals for arrived, _, totals in self.probe.diagnostics_arrivals
+                     if arrived > report['end_ns']]
+            if (len(after) >= 2 and after[-1] == after[-2]) or time.monotonic() > deadline:
+                return received
+            time.sleep(0.05)
 
     @staticmethod
     def _verdict(rate: float, report: dict, lost: int, backlog: Optional[float]) -> Trial:

@@ -8,8 +8,9 @@
 - :func:`forecast_seconds`: one forecast with the project's integrator (Eqs. 19-20) and with
   scipy's ``solve_ivp`` at rtol 1e-9 from the same state, and their largest relative difference.
 
-Times are best-of-``repeat`` wall times (``time.perf_counter``), s: the minimum is the run
-least disturbed by the other processes of a shared machine.
+Times are the best of ``repeat`` runs of this process's CPU time (``time.process_time``), s:
+the work timed here is single-threaded and CPU-bound (the files sit in the page cache), so this
+equals the wall time on an idle machine, while the other processes of a shared one do not count.
 """
 import math
 import time
@@ -23,12 +24,12 @@ from .cdr import encode_stamped6
 
 
 def best_seconds(fn: Callable[[], object], repeat: int) -> float:
-    """Best wall time of ``fn()`` over ``repeat`` calls (at least one), s."""
+    """Best CPU time of ``fn()`` in this process over ``repeat`` calls (at least one), s."""
     best = math.inf
     for _ in range(max(int(repeat), 1)):
-        start = time.perf_counter()
+        start = time.process_time()
         fn()
-        best = min(best, time.perf_counter() - start)
+        best = min(best, time.process_time() - start)
     return best
 
 
