@@ -23,10 +23,11 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterUninitializedException)
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
 from rclpy.task import Future
 
 from geometry_msgs.msg import TwistStamped, WrenchStamped
@@ -92,8 +93,12 @@ class DecelDragNode(Node):
         self.fatal = Future()
         self._started = time.monotonic()
         self.pipeline = TelemetryPipeline(self.settings)
+        # no QoS event handlers on the outputs: every handler is one more entity the executor
+        # rebuilds its wait set with for every input message
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
         self._publishers_by_topic = {
-            topic: self.create_publisher(_output_class(msgtype), topic, OUTPUT_DEPTH)
+            topic: self.create_publisher(_output_class(msgtype), topic, OUTPUT_DEPTH,
+                                         event_callbacks=quiet)
             for topic, msgtype in OUTPUT_TYPES.items()}
         self._inputs: Dict[str, object] = {}
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -182,8 +187,19 @@ class DecelDragNode(Node):
                     publishers[out_topic].publish(msg)
             except Exception as exc:  # a callback never raises
                 self._callback_error(topic, exc)
+        events = SubscriptionEventCallbacks(
+            incompatible_qos=lambda event, topic=topic: self._incompatible_qos(topic, event),
+            use_default_callbacks=False)
         self._inputs[topic] = self.create_subscription(
-            _MESSAGE_CLASSES[msgtype], topic, callback, self._qos(), raw=True)
+            _MESSAGE_CLASSES[msgtype], topic, callback, self._qos(), raw=True,
+            event_callbacks=events)
+
+    def _incompatible_qos(self, topic: str, event) -> None:
+        policy = qos_policy_name_from_kind(event.last_policy_kind)
+        reason = (f'a publisher offers incompatible QoS ({policy}); the node requests '
+                  f'{self.settings.input_reliability} (parameter input_reliability)')
+        self.pipeline.flag(topic, ERROR, reason)
+        self.get_logger().error(f'{topic}: {reason}', throttle_duration_sec=5.0)
 
     def _callback_error(self, topic: str, exc: Exception) -> None:
         self.pipeline.flag(topic, ERROR, f'internal error ({type(exc).__name__}: {exc})')

@@ -5,8 +5,9 @@ subscriber receives exactly what was recorded. With ``--clock``, ``rosgraph_msgs
 message's log time is published on ``/clock`` before every message, as
 ``ros2 bag play --clock-topics-all`` does, so a node under ``use_sim_time`` follows the
 recording's time. Before the first message the player waits (up to :data:`WAIT_FOR_SUBSCRIBERS`
-s) until every publisher is matched, and at the end until every reliable subscriber has
-acknowledged everything, so that nothing is lost at either end.
+s) until every publisher of a contract input topic (``/drop/...``) is matched, and at the end
+until every reliable subscriber has acknowledged everything, so that nothing is lost at either
+end.
 """
 import importlib
 import sys
@@ -23,6 +24,9 @@ WAIT_FOR_ACKS = 10.0
 #: a message is published when its due time is no more than this far ahead, s
 PACING_SLACK = 0.0005
 CLOCK_TOPIC = '/clock'
+#: the recording contract's input topics: the player waits for their subscribers (not for
+#: subscribers of /truth/... or other topics nobody may listen to)
+CONTRACT_PREFIX = '/drop/'
 QUEUE_DEPTH = 1000
 
 
@@ -82,7 +86,8 @@ def play(recording: Recording, node, topics: List[str], rate: float = 1.0, clock
         topic: node.create_publisher(message_class(recording.channels[topic]), topic, qos)
         for topic in topics}
     clock_publisher = node.create_publisher(Clock, CLOCK_TOPIC, qos) if clock else None
-    _wait_for_subscribers(node, list(publishers.values()), wait)
+    contract = [p for t, p in publishers.items() if t.startswith(CONTRACT_PREFIX)]
+    _wait_for_subscribers(node, contract or list(publishers.values()), wait)
     sent = 0
     while True:
         sent += _play_once(recording, publishers, clock_publisher, rate, start_offset)

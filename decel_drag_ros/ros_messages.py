@@ -261,6 +261,11 @@ class TelemetryPipeline:
         """Report a problem with ``topic`` in the inputs diagnostics until :meth:`clear_flag`."""
         self._problems[topic] = (level, reason)
 
+    @property
+    def problems(self) -> Dict[str, Tuple[int, str]]:
+        """Flagged problems: topic -> (level, reason)."""
+        return dict(self._problems)
+
     def clear_flag(self, topic: str) -> None:
         """Forget the problem reported for ``topic``."""
         self._problems.pop(topic, None)

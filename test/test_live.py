@@ -14,6 +14,9 @@ from synthetic_drop import (FAULTS, bundled_or_synthetic, write_faulty_recording
 
 #: play at most this long (s of wall time): long recordings are played faster
 MAX_PLAY_SECONDS = 20.0
+#: the node's input queues for these runs: 40 s at 500 Hz, so that a test machine starved of
+#: CPU (the node then lags behind the player) still loses nothing
+QUEUE_DEPTH = 20000
 
 
 def live_session(bag, params):
@@ -29,7 +32,7 @@ def live_session(bag, params):
 
     listener = ros_helpers.Listener()
     node = ros_helpers.start('decel-drag-node', '--ros-args', '-p', 'use_sim_time:=true',
-                             '--params-file', params)
+                             '--params-file', params, '-p', f'input_queue_depth:={QUEUE_DEPTH}')
     try:
         # the node is up once its watchdog publishes /diagnostics
         assert listener.wait_for(lambda: listener.status('decel_drag: inputs'), 20.0), \
@@ -41,7 +44,7 @@ def live_session(bag, params):
             status = listener.status('decel_drag: inputs')
             values = status[0] if status else {}
             return all(values.get(f'{t} received') == str(n) for t, n in counts.items())
-        listener.wait_for(all_received, 15.0)
+        listener.wait_for(all_received, 30.0)
         inputs = listener.status('decel_drag: inputs')
         estimate = listener.status('decel_drag: estimate')
         with listener.lock:

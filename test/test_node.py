@@ -180,3 +180,28 @@ def test_wrong_type_on_a_contract_topic_stops_the_node_at_start_up():
     assert result.stderr.strip().splitlines()[-1] == (
         'decel-drag-node: error: topic /drop/airspeed has type std_msgs/msg/String, '
         'expected geometry_msgs/msg/TwistStamped')
+
+
+def test_incompatible_qos_publisher_is_reported(node):
+    import time
+    import rclpy
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    sensor = rclpy.create_node('best_effort_sensor', context=context)
+    sensor.create_publisher(TwistStamped, '/drop/airspeed',
+                            QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and '/drop/airspeed' not in node.pipeline.problems:
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
+        sensor.destroy_node()
+        rclpy.try_shutdown(context=context)
+    level, reason = node.pipeline.problems['/drop/airspeed']
+    assert level == 2 and 'RELIABILITY' in reason and 'input_reliability' in reason
