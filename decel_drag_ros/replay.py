@@ -197,7 +197,7 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
         notes.append(f'no messages on {", ".join(missing)}: the estimate is degraded')
 
     series = _Series()
-    pipeline = TelemetryPipeline(settings, observer=series)
+    pipeline = TelemetryPipeline(settings, observer=series, build_messages=output is not None)
     for topic in risers:
         pipeline.add_riser_topic(topic)
     writer = None

@@ -186,8 +186,11 @@ class StampOrder:
         heap = self._heap
         self._seq += 1
         heapq.heappush(heap, (stamp, sample.topic, self._seq, sample))
+        latest = self._latest
+        watermark = min(latest.values()) if latest else stamp
         floor = self._newest - self.hold
-        watermark = min((t for t in self._latest.values() if t >= floor), default=self._newest)
+        if watermark < floor:   # a silent riser topic holds nothing back for longer than hold
+            watermark = min((t for t in latest.values() if t >= floor), default=self._newest)
         while heap and (heap[0][0] <= watermark or len(heap) > self.MAX_PENDING):
             released.append(heapq.heappop(heap)[3])
         return released
@@ -210,6 +213,9 @@ class TelemetryPipeline:
         Drop, estimator configuration and input topics.
     observer : callable, optional
         Passed to :class:`estimator.DropEstimator` (``observer(stamp, total_riser_load, fused_speed)``).
+    build_messages : bool, optional
+        False: return the core output events in place of the ROS messages they would become
+        (same topics, same count), for a replay that records nothing.
 
     Attributes
     ----------
@@ -219,8 +225,10 @@ class TelemetryPipeline:
         Output messages produced.
     """
 
-    def __init__(self, settings: Settings, observer: Optional[Callable] = None):
+    def __init__(self, settings: Settings, observer: Optional[Callable] = None,
+                 build_messages: bool = True):
         self._observer = observer
+        self.build_messages = build_messages
         self.counts: Dict[str, int] = {}
         self.messages_out = 0
         self._kinds: Dict[str, Optional[str]] = {}
@@ -290,7 +298,7 @@ class TelemetryPipeline:
         elif cell is False:
             return []
         else:
-            tension = math.sqrt(x * x + y * y + z * z)
+            tension = math.sqrt(x * x + y * y + z * z)   # |force|, signed like force.z (cell noise)
             sample = RiserLoadSample(topic, stamp, cell, -tension if z < 0.0 else tension)
         self.last_stamp = stamp
         return self._feed(self._order.push(sample, cell is not None))
@@ -316,18 +324,20 @@ class TelemetryPipeline:
 
     def _convert(self, outputs) -> Outgoing:
         messages = []
+        build = self.build_messages
         for output in outputs:
             if not _finite_output(output):
                 self._dropped += 1
                 continue
             if isinstance(output, DragOutput):
-                messages.append((DRAG_TOPIC, drag_message(output)))
+                messages.append((DRAG_TOPIC, drag_message(output) if build else output))
             elif isinstance(output, ForecastOutput):
-                messages.append((FORECAST_TOPIC, forecast_message(output)))
-                messages.append((TRAJECTORY_TOPIC, trajectory_message(output)))
+                messages.append((FORECAST_TOPIC, forecast_message(output) if build else output))
+                messages.append((TRAJECTORY_TOPIC, trajectory_message(output) if build else output))
             elif isinstance(output, DiagnosticsOutput):
                 self.last_diagnostics = self._with_inputs(output)
-                messages.append((DIAGNOSTICS_TOPIC, diagnostics_message(self.last_diagnostics)))
+                messages.append((DIAGNOSTICS_TOPIC, diagnostics_message(self.last_diagnostics)
+                                 if build else self.last_diagnostics))
         self.messages_out += len(messages)
         return messages
 
