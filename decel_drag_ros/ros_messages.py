@@ -1,8 +1,10 @@
 """Raw input messages -> estimator -> ROS output messages: the one code path of node and replay.
 
-:class:`TelemetryPipeline` decodes each raw CDR input (``cdr.decode_stamped6``), resets the
-estimator when the stamps jump backwards, feeds ``estimator.DropEstimator`` and turns its outputs
-into the ROS messages of the node's contract (issue 4 item 2):
+:class:`TelemetryPipeline` decodes each raw CDR input (``cdr.decode_stamped6``; a load cell's
+tension is |force| with the sign of ``force.z``, so the small negative readings of an unloaded
+cell stay negative), re-sequences the samples into stamp order (:class:`StampOrder`), feeds
+``estimator.DropEstimator`` (which resets itself when the stamps jump backwards) and turns its
+outputs into the ROS messages of the node's contract (issue 4 item 2):
 
 - ``/decel_drag/drag`` ``geometry_msgs/msg/WrenchStamped``: the model drag vector, N;
 - ``/decel_drag/forecast`` ``std_msgs/msg/Float64MultiArray``: row-major N x 6, columns
@@ -298,7 +300,7 @@ class TelemetryPipeline:
         elif cell is False:
             return []
         else:
-            tension = math.sqrt(x * x + y * y + z * z)   # |force|, signed like force.z (cell noise)
+            tension = math.sqrt(x * x + y * y + z * z)
             sample = RiserLoadSample(topic, stamp, cell, -tension if z < 0.0 else tension)
         self.last_stamp = stamp
         return self._feed(self._order.push(sample, cell is not None))
