@@ -15,6 +15,7 @@ SUBCOMMANDS = {
     'simulate': ('decel_drag_ros.simulate', 'simulate a drop and record it as MCAP'),
     'replay': ('decel_drag_ros.replay', 'run the estimator offline over an MCAP recording'),
     'play': ('decel_drag_ros.play', 'publish an MCAP recording over DDS'),
+    'record': ('decel_drag_ros.record', 'record live topics into an MCAP recording'),
     'report': ('decel_drag_ros.report', "render the paper's figures and Table 3 from recordings"),
     'bench': ('decel_drag_ros.bench', 'measure the node and the replay against rclpy and mcap'),
 }

@@ -131,7 +131,7 @@ def test_beta_refuses_non_physical_input(argument, bad):
     rejects(lambda: model.beta_exponent(**values), argument)
 
 
-# --------------------------------------------------------------------------- F_D ~ V^beta, Eqs. 1, 9
+# ------------------------------------------------------------------------- F_D ~ V^beta, Eqs. 1, 9
 
 @FAST
 @given(v=SPEED, k=between(0.01, 10.0), rho=DENSITY, area=AREA, c_init=CD, v_i=SPEED, beta=BETA)
