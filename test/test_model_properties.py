@@ -14,7 +14,7 @@ from hypothesis import assume, given, settings, strategies as st
 
 from decel_drag_ros import model
 from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
-from decel_drag_ros.forecast import forecast
+from decel_drag_ros.forecast import forecast, forecast_reference
 
 FAST = settings(max_examples=60, deadline=None)
 SLOW = settings(max_examples=20, deadline=None)
@@ -434,6 +434,17 @@ def test_vertical_forecast_from_below_v_t_rises_monotonically(case, rate):
     assert np.isfinite(f.points()).all()
     assert (np.diff(f.speed) >= -1e-6 * v_t).all()
     assert (f.speed <= v_t * (1.0 + 1e-5)).all()
+
+
+@settings(max_examples=8, deadline=None)
+@given(case=decelerations(theta0=between(0.0, 1.5)))
+def test_fast_forecast_agrees_with_solve_ivp_on_random_drops(case):
+    drop, c_init, v_i, beta, v0, theta0 = case
+    fast = forecast(drop, c_init, v_i, beta, 0.0, v0, theta0, horizon=10.0)
+    ref = forecast_reference(drop, c_init, v_i, beta, 0.0, v0, theta0, horizon=10.0)
+    assert len(fast.t) == len(ref.t) and fast.reached_terminal == ref.reached_terminal
+    np.testing.assert_allclose(fast.speed, ref.speed, rtol=1e-4)
+    np.testing.assert_allclose(fast.theta, ref.theta, rtol=1e-4, atol=1e-6)
 
 
 @SLOW
