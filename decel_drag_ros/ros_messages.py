@@ -47,6 +47,9 @@ OUTPUT_TYPES = {
     TRAJECTORY_TOPIC: 'nav_msgs/msg/Path',
     DIAGNOSTICS_TOPIC: 'diagnostic_msgs/msg/DiagnosticArray',
 }
+#: cross-topic delivery disorder up to this (s of input time) is undone exactly by StampOrder;
+#: a topic silent (or lagging) for longer holds the others back no more
+ORDER_HOLD = 0.25
 #: name of the diagnostics status the pipeline adds its per-topic counts and problems to
 INPUTS_STATUS = 'decel_drag: inputs'
 _FORECAST_LABEL = ','.join(FORECAST_COLUMNS)
@@ -151,18 +154,21 @@ class StampOrder:
     DDS keeps each topic in order, but an executor serving several subscriptions does not keep
     the order between topics (after a stall it takes one message per topic per round, so the
     50 Hz airspeed runs ahead of the 500 Hz cells by up to the stall). A sample is released once
-    every riser topic heard from within ``hold`` s of input time has reached its stamp; ties are
-    broken by topic name. The node and the replay therefore feed the estimator the same sequence
-    (the recording's stamp order), and the live estimate equals the replay's. Cost: an airspeed
-    sample waits for the cells' next samples (<= one cell period, 2 ms at 500 Hz).
+    every input topic heard from within ``hold`` s of input time has reached its stamp; ties are
+    broken by topic name. Since each topic arrives in order, the release order is exactly the
+    stamp order, so the node and the replay feed the estimator the same sequence and the live
+    estimate equals the replay's. Cost: a sample waits for the other topics' next samples (an
+    airspeed sample <= one cell period, 2 ms at 500 Hz; a cell sample <= one airspeed period);
+    a topic silent for longer than ``hold``, or whose clock lags by more, holds nothing back.
 
     Parameters
     ----------
     hold : float
-        A riser topic silent for longer than this (s of input time) stops holding the others.
+        s of input time (see above).
     jump : float
-        A stamp this far behind the newest one is a time jump: everything pending is released
-        first (the estimator then resets itself).
+        A topic's stamp this far behind its previous one is a time jump (a looped replay): all
+        pending samples are released first, and the order starts over (the estimator resets
+        itself).
     """
 
     #: bound on the samples held (memory stays bounded whatever the stamps)
@@ -175,24 +181,26 @@ class StampOrder:
         self._newest = -math.inf
         self._seq = 0
 
-    def push(self, sample, is_riser: bool) -> list:
+    def push(self, sample) -> list:
         """Add one sample; returns the samples now due, in stamp order."""
         stamp = sample.stamp
         if not 0.0 < stamp < math.inf:   # invalid stamps go straight on: the estimator rejects them
             return [sample]
-        released = self.flush() if stamp < self._newest - self.jump else []
+        topic = sample.topic
+        latest = self._latest
+        previous = latest.get(topic, -math.inf)
+        released = self.flush() if stamp < previous - self.jump else []
+        if stamp > latest.get(topic, -math.inf):
+            latest[topic] = stamp
         if stamp > self._newest:
             self._newest = stamp
-        if is_riser and stamp > self._latest.get(sample.topic, -math.inf):
-            self._latest[sample.topic] = stamp
         heap = self._heap
         self._seq += 1
-        heapq.heappush(heap, (stamp, sample.topic, self._seq, sample))
-        latest = self._latest
-        watermark = min(latest.values()) if latest else stamp
+        heapq.heappush(heap, (stamp, topic, self._seq, sample))
+        watermark = min(latest.values())
         floor = self._newest - self.hold
-        if watermark < floor:   # a silent riser topic holds nothing back for longer than hold
-            watermark = min((t for t in latest.values() if t >= floor), default=self._newest)
+        if watermark < floor:
+            watermark = min(t for t in latest.values() if t >= floor)
         while heap and (heap[0][0] <= watermark or len(heap) > self.MAX_PENDING):
             released.append(heapq.heappop(heap)[3])
         return released
@@ -256,7 +264,7 @@ class TelemetryPipeline:
             config = replace(config, riser_cells=cells)
         self.estimator = DropEstimator(settings.drop, config, observer=self._observer)
         self.settings = settings
-        self._order = StampOrder(hold=config.max_gap, jump=config.time_jump_threshold)
+        self._order = StampOrder(hold=ORDER_HOLD, jump=config.time_jump_threshold)
         self._kinds = {settings.airspeed_topic: None}
         self.counts.setdefault(settings.airspeed_topic, 0)
         for topic in settings.riser_load_topics:
@@ -303,7 +311,7 @@ class TelemetryPipeline:
             tension = math.sqrt(x * x + y * y + z * z)
             sample = RiserLoadSample(topic, stamp, cell, -tension if z < 0.0 else tension)
         self.last_stamp = stamp
-        return self._feed(self._order.push(sample, cell is not None))
+        return self._feed(self._order.push(sample))
 
     def flush(self) -> Outgoing:
         """Feed the estimator every sample still held for ordering (input ended or paused)."""

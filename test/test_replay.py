@@ -190,3 +190,47 @@ def test_truncated_file_is_replayed_up_to_the_damage(synthetic, tmp_path):
     assert warnings and 'Traceback' not in result.stderr
     summary = json.loads(result.stdout)
     assert 0 < summary['messages_in'] < sum(synthetic[1].values())
+
+
+def _round_robin(messages, seed):
+    """Interleave the topics as an executor does after stalls: per-topic order kept, topics
+    taken one message each per round from a backlog of bursty arrivals (so the 50 Hz airspeed
+    overtakes the cells)."""
+    import random
+    rng = random.Random(seed)
+    queues, out, i = {}, [], 0
+    while i < len(messages) or any(queues.values()):
+        for _ in range(rng.choice((1, 1, 2, 3, 12))):   # arrivals during one round
+            if i < len(messages):
+                queues.setdefault(messages[i].topic, []).append(messages[i])
+                i += 1
+        for topic in sorted(queues):
+            if queues[topic]:
+                out.append(queues[topic].pop(0))
+    return out
+
+
+def test_stamp_order_makes_delivery_order_irrelevant(synthetic):
+    """The pipeline re-sequences cross-topic disorder: same outputs and estimate as the replay."""
+    from decel_drag_ros.parameters import resolve
+    from decel_drag_ros.ros_messages import TelemetryPipeline
+    path, _ = synthetic
+    recording = Recording(path)
+    settings = resolve(recording.metadata['drop'])
+    messages = list(recording.messages())
+
+    def run(sequence):
+        pipeline = TelemetryPipeline(settings, build_messages=False)
+        for topic in recording.riser_topics():
+            pipeline.add_riser_topic(topic)
+        outputs = [out for m in sequence for out in pipeline.handle(m.topic, m.data)]
+        outputs += pipeline.flush()
+        return pipeline.estimator.estimate, [(t, o.stamp) for t, o in outputs]
+
+    reference, reference_outputs = run(messages)
+    shuffled = _round_robin(messages, seed=3)
+    assert [m.log_time_ns for m in shuffled] != [m.log_time_ns for m in messages]
+    estimate, outputs = run(shuffled)
+    assert outputs == reference_outputs
+    assert (estimate.c_init, estimate.beta, estimate.v_i, estimate.t_inflation_end) == (
+        reference.c_init, reference.beta, reference.v_i, reference.t_inflation_end)
