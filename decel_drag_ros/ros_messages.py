@@ -178,8 +178,15 @@ class StampOrder:
         self.hold, self.jump = hold, jump
         self._heap: list = []
         self._latest: Dict[str, float] = {}
+        self._waiting: set = set()
+        self._start = None
         self._newest = -math.inf
         self._seq = 0
+
+    def expect(self, topic: str) -> None:
+        """At the start, hold samples back until ``topic`` too is heard from (for <= ``hold``)."""
+        if topic not in self._latest:
+            self._waiting.add(topic)
 
     def push(self, sample) -> list:
         """Add one sample; returns the samples now due, in stamp order."""
@@ -188,15 +195,21 @@ class StampOrder:
             return [sample]
         topic = sample.topic
         latest = self._latest
-        previous = latest.get(topic, -math.inf)
-        released = self.flush() if stamp < previous - self.jump else []
+        released = self.flush() if stamp < latest.get(topic, -math.inf) - self.jump else []
         if stamp > latest.get(topic, -math.inf):
             latest[topic] = stamp
         if stamp > self._newest:
             self._newest = stamp
+        if self._start is None:
+            self._start = stamp
         heap = self._heap
         self._seq += 1
         heapq.heappush(heap, (stamp, topic, self._seq, sample))
+        if self._waiting:
+            self._waiting.discard(topic)
+            if self._waiting and self._newest - self._start < self.hold:
+                return released   # the first samples of every expected topic are not all in
+            self._waiting.clear()
         watermark = min(latest.values())
         floor = self._newest - self.hold
         if watermark < floor:
@@ -206,10 +219,12 @@ class StampOrder:
         return released
 
     def flush(self) -> list:
-        """Release every pending sample (end of input, or a time jump); forget the topics."""
+        """Release every pending sample (end of input, or a time jump); start the order over."""
         released = [item[3] for item in sorted(self._heap)]
         self._heap.clear()
+        self._waiting |= set(self._latest)
         self._latest.clear()
+        self._start = None
         self._newest = -math.inf
         return released
 
@@ -265,6 +280,7 @@ class TelemetryPipeline:
         self.estimator = DropEstimator(settings.drop, config, observer=self._observer)
         self.settings = settings
         self._order = StampOrder(hold=ORDER_HOLD, jump=config.time_jump_threshold)
+        self._order.expect(settings.airspeed_topic)
         self._kinds = {settings.airspeed_topic: None}
         self.counts.setdefault(settings.airspeed_topic, 0)
         for topic in settings.riser_load_topics:
@@ -273,6 +289,7 @@ class TelemetryPipeline:
     def add_riser_topic(self, topic: str) -> None:
         """Accept ``topic`` as a load cell named by its last component."""
         self._kinds[topic] = topic.rsplit('/', 1)[-1]
+        self._order.expect(topic)
         self.counts.setdefault(topic, 0)
 
     def flag(self, topic: str, level: int, reason: str) -> None:

@@ -103,6 +103,7 @@ def test_runtime_good_value_rebuilds_the_estimator(node):
     # the discovered cell still feeds the new estimator
     _feed(node, '/drop/riser_load/r0', encode_stamped6(100_000_000_000, 'p', (0, 0, 5.0, 0, 0, 0)))
     _feed(node, '/drop/riser_load/r0', encode_stamped6(100_002_000_000, 'p', (0, 0, 5.0, 0, 0, 0)))
+    node.pipeline.flush()   # (held for ordering until the airspeed is heard from)
     assert '/drop/riser_load/r0' in node.pipeline.estimator.monitor.topics
 
 

@@ -234,3 +234,33 @@ def test_stamp_order_makes_delivery_order_irrelevant(synthetic):
     assert outputs == reference_outputs
     assert (estimate.c_init, estimate.beta, estimate.v_i, estimate.t_inflation_end) == (
         reference.c_init, reference.beta, reference.v_i, reference.t_inflation_end)
+
+
+def test_stamp_order_start_silent_topic_and_time_jump():
+    from decel_drag_ros.events import AirspeedSample, RiserLoadSample
+    from decel_drag_ros.ros_messages import StampOrder
+    order = StampOrder(hold=0.25, jump=0.5)
+    for topic in ('/a', '/r0', '/r1'):
+        order.expect(topic)
+
+    def push(topic, stamp):
+        sample = AirspeedSample(topic, stamp, 1.0, 0.0, 0.0) if topic == '/a' else \
+            RiserLoadSample(topic, stamp, topic[1:], 1.0)
+        return [(s.topic, s.stamp) for s in order.push(sample)]
+
+    # nothing leaves before every expected topic has been heard from, then stamp order
+    assert push('/r1', 10.0005) == [] and push('/r0', 10.0) == []
+    assert push('/a', 10.0) == [('/a', 10.0), ('/r0', 10.0)]
+    assert push('/r0', 10.002) == []   # /a (at 10.0) may still send something older
+    # /a silent: it holds the cells back for 0.25 s of input time, no longer
+    released = []
+    for k in range(1, 200):
+        released += push('/r1', 10.0005 + 0.002 * k) + push('/r0', 10.002 + 0.002 * k)
+        if k == 120:
+            assert released == []
+    assert released[:2] == [('/r1', 10.0005), ('/r0', 10.002)]
+    assert released == sorted(released, key=lambda x: (x[1], x[0])) and released[-1][1] > 10.3
+    # a stamp jumping back releases everything pending first; the order starts over
+    pending = push('/r0', 5.0)
+    assert pending[-1][1] > 10.3 and ('/r0', 5.0) not in pending
+    assert push('/r1', 5.0005) == [] and push('/a', 5.01) == [('/r0', 5.0)]
