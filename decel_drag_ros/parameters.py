@@ -12,15 +12,14 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Dict, List, Mapping, NamedTuple, Optional, Tuple
 
+from .bag import AIRSPEED_TOPIC
+from .bag import RISER_TOPIC_PREFIX as RISER_LOAD_PREFIX
+from .bag import TWIST_STAMPED as AIRSPEED_TYPE
+from .bag import WRENCH_STAMPED as RISER_LOAD_TYPE
 from .drop import PARAMETER_RANGES, DropParameters, check_parameter, describe_range
 from .estimator import EstimatorConfig
 from .model import ISA_ALTITUDE_RANGE, isa_density
 
-#: the recording contract's input topics
-AIRSPEED_TOPIC = '/drop/airspeed'
-RISER_LOAD_PREFIX = '/drop/riser_load/'
-AIRSPEED_TYPE = 'geometry_msgs/msg/TwistStamped'
-RISER_LOAD_TYPE = 'geometry_msgs/msg/WrenchStamped'
 RELIABILITIES = ('reliable', 'best_effort')
 
 
@@ -67,9 +66,8 @@ PARAMETERS: Dict[str, Spec] = {
 }
 
 
-
 def _knob_descriptions() -> Dict[str, str]:
-    """EstimatorConfig's documented attributes: name -> first sentence of its description."""
+    """EstimatorConfig's documented attributes: name -> its description (one line)."""
     text = EstimatorConfig.__doc__ or ''
     found = {}
     for match in re.finditer(r'^ {4}([a-z_, ]+) : [^\n]+\n((?: {8}[^\n]*\n)+)', text, re.M):
