@@ -59,6 +59,9 @@ PARAMETERS: Dict[str, Spec] = {
                               'QoS reliability of the input subscriptions: reliable or best_effort'),
     'input_queue_depth': Spec('int', 1000, '', (1, 100000),
                               'KEEP_LAST depth of each input subscription'),
+    'input_order_window': Spec('double', 0.25, 's', (0.0, 5.0),
+                               'inputs are re-sequenced into stamp order across topics over '
+                               'this much input time (0 = arrival order, lowest latency)'),
     'forecast_rate': Spec('double', 20.0, 'Hz', (20.0, 1000.0),
                           'forecasts per second of input time (forecast_period = 1 / rate)'),
     'topic_poll_period': Spec('double', 0.5, 's', (0.05, 60.0),
@@ -118,6 +121,8 @@ class Settings:
         Subscription queue depth.
     topic_poll_period : float
         Graph poll period, s (wall clock).
+    input_order_window : float
+        Hold of the cross-topic stamp ordering, s (``ros_messages.StampOrder``; 0 = none).
     """
 
     drop: DropParameters
@@ -127,6 +132,7 @@ class Settings:
     input_reliability: str = 'reliable'
     input_queue_depth: int = 1000
     topic_poll_period: float = 0.5
+    input_order_window: float = 0.25
 
 
 def input_type(airspeed_topic: str, topic: str) -> str:
@@ -234,7 +240,8 @@ def resolve(values: Mapping[str, object]) -> Settings:
     except ValueError as exc:
         raise ValueError(f'estimator configuration: {exc}') from None
     extra = {name: checked[name] for name in ('airspeed_topic', 'riser_load_topics', 'input_reliability',
-                                             'input_queue_depth', 'topic_poll_period')
+                                             'input_queue_depth', 'topic_poll_period',
+                                             'input_order_window')
              if name in checked}
     return Settings(drop=drop, config=config, **extra)
 

@@ -47,9 +47,6 @@ OUTPUT_TYPES = {
     TRAJECTORY_TOPIC: 'nav_msgs/msg/Path',
     DIAGNOSTICS_TOPIC: 'diagnostic_msgs/msg/DiagnosticArray',
 }
-#: cross-topic delivery disorder up to this (s of input time) is undone exactly by StampOrder;
-#: a topic silent (or lagging) for longer holds the others back no more
-ORDER_HOLD = 0.25
 #: name of the diagnostics status the pipeline adds its per-topic counts and problems to
 INPUTS_STATUS = 'decel_drag: inputs'
 _FORECAST_LABEL = ','.join(FORECAST_COLUMNS)
@@ -279,7 +276,7 @@ class TelemetryPipeline:
             config = replace(config, riser_cells=cells)
         self.estimator = DropEstimator(settings.drop, config, observer=self._observer)
         self.settings = settings
-        self._order = StampOrder(hold=ORDER_HOLD, jump=config.time_jump_threshold)
+        self._order = StampOrder(hold=settings.input_order_window, jump=config.time_jump_threshold)
         self._order.expect(settings.airspeed_topic)
         self._kinds = {settings.airspeed_topic: None}
         self.counts.setdefault(settings.airspeed_topic, 0)

@@ -219,7 +219,7 @@ def test_stamp_order_makes_delivery_order_irrelevant(synthetic):
     settings = resolve(recording.metadata['drop'])
     messages = list(recording.messages())
 
-    def run(sequence):
+    def run(sequence, settings=settings):
         pipeline = TelemetryPipeline(settings, build_messages=False)
         for topic in recording.riser_topics():
             pipeline.add_riser_topic(topic)
@@ -234,6 +234,9 @@ def test_stamp_order_makes_delivery_order_irrelevant(synthetic):
     assert outputs == reference_outputs
     assert (estimate.c_init, estimate.beta, estimate.v_i, estimate.t_inflation_end) == (
         reference.c_init, reference.beta, reference.v_i, reference.t_inflation_end)
+    # input_order_window = 0: arrival order, and the disorder shows
+    from dataclasses import replace
+    assert run(shuffled, replace(settings, input_order_window=0.0))[1] != reference_outputs
 
 
 def test_stamp_order_start_silent_topic_and_time_jump():
