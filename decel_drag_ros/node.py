@@ -101,6 +101,7 @@ class DecelDragNode(Node):
                                          event_callbacks=quiet)
             for topic, msgtype in OUTPUT_TYPES.items()}
         self._inputs: Dict[str, object] = {}
+        self._wrong_types = set()   # topics flagged by the graph poll
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._subscribe_all()
         self._timers = []
@@ -231,7 +232,9 @@ class DecelDragNode(Node):
                 if types != [expected]:
                     self._wrong_type(topic, [t for t in types if t != expected], expected)
                     continue
-                self.pipeline.clear_flag(topic)
+                if topic in self._wrong_types:
+                    self._wrong_types.discard(topic)
+                    self.pipeline.clear_flag(topic)
                 if topic not in self._inputs:
                     self._subscribe(topic)
             if auto and not any(t.startswith(RISER_LOAD_PREFIX) for t in self._inputs):
@@ -244,6 +247,7 @@ class DecelDragNode(Node):
 
     def _wrong_type(self, topic: str, types, expected: str) -> None:
         reason = f'has type {", ".join(types)}, expected {expected}'
+        self._wrong_types.add(topic)
         if time.monotonic() - self._started < STARTUP_CHECK and not self.fatal.done():
             self.fatal.set_result(f'topic {topic} {reason}')
         self.pipeline.flag(topic, ERROR, reason)

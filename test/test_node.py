@@ -200,6 +200,7 @@ def test_incompatible_qos_publisher_is_reported(node):
         deadline = time.monotonic() + 10
         while time.monotonic() < deadline and '/drop/airspeed' not in node.pipeline.problems:
             executor.spin_once(timeout_sec=0.1)
+        node._poll_graph()   # the type check passes: it must not clear the QoS problem
     finally:
         executor.shutdown()
         sensor.destroy_node()
