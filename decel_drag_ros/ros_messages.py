@@ -259,6 +259,8 @@ class TelemetryPipeline:
         #: stamp of the last decoded input message, s (None before any)
         self.last_stamp: Optional[float] = None
         self.last_diagnostics: Optional[DiagnosticsOutput] = None
+        #: topic -> [undecodable messages, of which since the last diagnostics, last reason]
+        self._undecodable: Dict[str, list] = {}
         self.configure(settings)
 
     # -- configuration -------------------------------------------------------------------
@@ -307,14 +309,17 @@ class TelemetryPipeline:
         """Feed one raw CDR input message; returns the output messages it produced.
 
         Samples reach the estimator in stamp order (:class:`StampOrder`), so an output may
-        come from an earlier message. Never raises: an undecodable message is counted and
-        flagged. (The estimator resets itself when the stamps jump backwards.)
+        come from an earlier message. Never raises: an undecodable message is counted, and the
+        next diagnostics report it as an ERROR (OK again once only good messages come).
         """
         self.counts[topic] = self.counts.get(topic, 0) + 1
         try:
             stamp, frame_id, x, y, z, _, _, _ = decode_stamped6(raw)
         except CdrError as exc:
-            self.flag(topic, ERROR, f'undecodable message: {exc}')
+            entry = self._undecodable.setdefault(topic, [0, 0, ''])
+            entry[0] += 1
+            entry[1] += 1
+            entry[2] = str(exc)
             return []
         cell = self._kinds.get(topic, False)
         if cell is None:
@@ -381,6 +386,11 @@ class TelemetryPipeline:
         if any(self.counts.values()):
             problems.update({topic: (WARN, 'no message received') for topic, count
                              in self.counts.items() if count == 0 and topic not in problems})
+        for topic, entry in sorted(self._undecodable.items()):
+            values[f'{topic} undecodable'] = str(entry[0])
+            if entry[1] and topic not in problems:
+                problems[topic] = (ERROR, f'{entry[1]} undecodable message(s): {entry[2]}')
+            entry[1] = 0
         for topic, (problem_level, reason) in sorted(problems.items()):
             values[f'{topic} problem'] = reason
             level = max(level, problem_level)

@@ -154,6 +154,12 @@ def test_callbacks_never_raise_and_never_publish_non_finite(node):
     values = {kv.key: kv.value for kv in inputs.values}
     assert inputs.level[0] == 2 and 'undecodable' in values['/drop/airspeed problem']
     assert values['/drop/riser_load/r0 received'] == '1000'
+    assert values['/drop/airspeed undecodable'] == '1'
+    # recovery: the next diagnostics no longer report it as a current problem
+    again = node.pipeline.diagnostics(201.0)[-1][1]
+    inputs = next(s for s in again.status if s.name == 'decel_drag: inputs')
+    values = {kv.key: kv.value for kv in inputs.values}
+    assert '/drop/airspeed problem' not in values and values['/drop/airspeed undecodable'] == '1'
 
 
 IMPOSTOR = """
