@@ -100,6 +100,7 @@ class DecelDragNode(Node):
             topic: self.create_publisher(_output_class(msgtype), topic, OUTPUT_DEPTH,
                                          event_callbacks=quiet)
             for topic, msgtype in OUTPUT_TYPES.items()}
+        self.pipeline.sink = self._publish
         self._inputs: Dict[str, object] = {}
         self._wrong_types = set()   # topics flagged by the graph poll
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -180,12 +181,11 @@ class DecelDragNode(Node):
         if msgtype == RISER_LOAD_TYPE:
             self.pipeline.add_riser_topic(topic)
         handle = self.pipeline.handle
-        publishers = self._publishers_by_topic
+        monotonic = time.monotonic
 
         def callback(raw, topic=topic):
             try:
-                for out_topic, msg in handle(topic, raw):
-                    publishers[out_topic].publish(msg)
+                handle(topic, raw, monotonic())   # outputs go out through the sink, _publish
             except Exception as exc:  # a callback never raises
                 self._callback_error(topic, exc)
         events = SubscriptionEventCallbacks(
@@ -194,6 +194,9 @@ class DecelDragNode(Node):
         self._inputs[topic] = self.create_subscription(
             _MESSAGE_CLASSES[msgtype], topic, callback, self._qos(), raw=True,
             event_callbacks=events)
+
+    def _publish(self, topic: str, msg) -> None:
+        self._publishers_by_topic[topic].publish(msg)
 
     def _incompatible_qos(self, topic: str, event) -> None:
         policy = qos_policy_name_from_kind(event.last_policy_kind)
@@ -258,13 +261,11 @@ class DecelDragNode(Node):
         try:
             seen = self.pipeline.counts_total()
             if seen == self._seen_at_last_tick:
-                for out_topic, msg in self.pipeline.flush():
-                    self._publishers_by_topic[out_topic].publish(msg)
+                self.pipeline.flush()
                 now = self.get_clock().now().nanoseconds * 1e-9
                 last = self.pipeline.last_stamp
                 stamp = now if now > 0 else (last if last and math.isfinite(last) else 0.0)
-                for out_topic, msg in self.pipeline.diagnostics(stamp):
-                    self._publishers_by_topic[out_topic].publish(msg)
+                self.pipeline.diagnostics(stamp)
             self._seen_at_last_tick = seen
         except Exception as exc:
             self._callback_error('diagnostics', exc)

@@ -214,7 +214,7 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
     try:
         for message in recording.messages(topics=inputs):
             log_ns = message.log_time_ns
-            outgoing = pipeline.handle(message.topic, message.data)
+            outgoing = pipeline.handle(message.topic, message.data, log_ns * 1e-9)
             if message.topic == airspeed_topic:
                 _record_airspeed(message.data, airspeed_t, airspeed)
             if writer is not None:

@@ -149,32 +149,37 @@ class StampOrder:
     """Re-sequences input samples into stamp order before the estimator (a watermark merge).
 
     DDS keeps each topic in order, but an executor serving several subscriptions does not keep
-    the order between topics (after a stall it takes one message per topic per round, so the
-    50 Hz airspeed runs ahead of the 500 Hz cells by up to the stall). A sample is released once
-    every input topic heard from within ``hold`` s of input time has reached its stamp; ties are
-    broken by topic name. Since each topic arrives in order, the release order is exactly the
-    stamp order, so the node and the replay feed the estimator the same sequence and the live
-    estimate equals the replay's. Cost: a sample waits for the other topics' next samples (an
-    airspeed sample <= one cell period, 2 ms at 500 Hz; a cell sample <= one airspeed period);
-    a topic silent for longer than ``hold``, or whose clock lags by more, holds nothing back.
+    the order between topics: with a backlog it takes one message per topic per round, so the
+    50 Hz airspeed runs ahead of the 500 Hz cells by up to the backlog. A sample is released once
+    every input topic has reached its stamp; ties are broken by topic name. Since each topic
+    arrives in order, the release order is exactly the stamp order, so the node and the replay
+    feed the estimator the same sequence and the live estimate equals the replay's. A topic
+    holds nothing back once nothing arrived on it for ``hold`` s (a silent or dead sensor;
+    arrival time is wall time live, log time in a replay), or once its stamps lag the newest
+    by more than ``max_lag`` s (a sensor on another clock). Cost: a sample waits for the other
+    topics' next samples (an airspeed sample <= one cell period, 2 ms at 500 Hz; a cell sample
+    <= one airspeed period).
 
     Parameters
     ----------
     hold : float
-        s of input time (see above).
+        s of arrival time; 0 releases everything on arrival (no ordering).
     jump : float
         A topic's stamp this far behind its previous one is a time jump (a looped replay): all
         pending samples are released first, and the order starts over (the estimator resets
         itself).
+    max_lag : float
+        s of input time (see above).
     """
 
     #: bound on the samples held (memory stays bounded whatever the stamps)
     MAX_PENDING = 10000
 
-    def __init__(self, hold: float, jump: float):
-        self.hold, self.jump = hold, jump
+    def __init__(self, hold: float, jump: float, max_lag: float = 2.0):
+        self.hold, self.jump, self.max_lag = hold, jump, max_lag
         self._heap: list = []
         self._latest: Dict[str, float] = {}
+        self._arrived: Dict[str, float] = {}
         self._waiting: set = set()
         self._start = None
         self._newest = -math.inf
@@ -185,32 +190,35 @@ class StampOrder:
         if topic not in self._latest:
             self._waiting.add(topic)
 
-    def push(self, sample) -> list:
-        """Add one sample; returns the samples now due, in stamp order."""
+    def push(self, sample, arrival: float) -> list:
+        """Add one sample that arrived at ``arrival`` (s); returns the samples now due, in order."""
         stamp = sample.stamp
-        if not 0.0 < stamp < math.inf:   # invalid stamps go straight on: the estimator rejects them
-            return [sample]
+        if not 0.0 < stamp < math.inf or self.hold <= 0.0:
+            return [sample]   # (invalid stamps go straight on: the estimator rejects them)
         topic = sample.topic
         latest = self._latest
         released = self.flush() if stamp < latest.get(topic, -math.inf) - self.jump else []
         if stamp > latest.get(topic, -math.inf):
             latest[topic] = stamp
+        self._arrived[topic] = arrival
         if stamp > self._newest:
             self._newest = stamp
         if self._start is None:
-            self._start = stamp
+            self._start = arrival
         heap = self._heap
         self._seq += 1
         heapq.heappush(heap, (stamp, topic, self._seq, sample))
         if self._waiting:
             self._waiting.discard(topic)
-            if self._waiting and self._newest - self._start < self.hold:
+            if self._waiting and arrival - self._start < self.hold:
                 return released   # the first samples of every expected topic are not all in
             self._waiting.clear()
-        watermark = min(latest.values())
-        floor = self._newest - self.hold
-        if watermark < floor:
-            watermark = min(t for t in latest.values() if t >= floor)
+        watermark = self._newest
+        quiet, behind = arrival - self.hold, self._newest - self.max_lag
+        arrived = self._arrived
+        for name, last in latest.items():
+            if last < watermark and last >= behind and arrived[name] >= quiet:
+                watermark = last
         while heap and (heap[0][0] <= watermark or len(heap) > self.MAX_PENDING):
             released.append(heapq.heappop(heap)[3])
         return released
@@ -251,6 +259,9 @@ class TelemetryPipeline:
                  build_messages: bool = True):
         self._observer = observer
         self.build_messages = build_messages
+        #: ``sink(topic, message)``, when set, gets each output message as soon as it is made
+        #: (the node publishes from it) and the methods return empty lists
+        self.sink: Optional[Callable] = None
         self.counts: Dict[str, int] = {}
         self.messages_out = 0
         self._kinds: Dict[str, Optional[str]] = {}
@@ -305,8 +316,11 @@ class TelemetryPipeline:
         self._problems.pop(topic, None)
 
     # -- data ----------------------------------------------------------------------------
-    def handle(self, topic: str, raw) -> Outgoing:
+    def handle(self, topic: str, raw, arrival: Optional[float] = None) -> Outgoing:
         """Feed one raw CDR input message; returns the output messages it produced.
+
+        ``arrival`` is when it arrived, s (monotonic wall time live, log time in a replay;
+        default: its stamp), for :class:`StampOrder`.
 
         Samples reach the estimator in stamp order (:class:`StampOrder`), so an output may
         come from an earlier message. Never raises: an undecodable message is counted, and the
@@ -330,7 +344,7 @@ class TelemetryPipeline:
             tension = math.sqrt(x * x + y * y + z * z)
             sample = RiserLoadSample(topic, stamp, cell, -tension if z < 0.0 else tension)
         self.last_stamp = stamp
-        return self._feed(self._order.push(sample))
+        return self._feed(self._order.push(sample, stamp if arrival is None else arrival))
 
     def flush(self) -> Outgoing:
         """Feed the estimator every sample still held for ordering (input ended or paused)."""
@@ -353,21 +367,22 @@ class TelemetryPipeline:
 
     def _convert(self, outputs) -> Outgoing:
         messages = []
+        emit = self.sink or (lambda topic, msg: messages.append((topic, msg)))
         build = self.build_messages
-        for output in outputs:
+        for output in outputs:   # (a nowcast comes before the forecast made at the same sample)
             if not _finite_output(output):
                 self._dropped += 1
                 continue
+            self.messages_out += 2 if isinstance(output, ForecastOutput) else 1
             if isinstance(output, DragOutput):
-                messages.append((DRAG_TOPIC, drag_message(output) if build else output))
+                emit(DRAG_TOPIC, drag_message(output) if build else output)
             elif isinstance(output, ForecastOutput):
-                messages.append((FORECAST_TOPIC, forecast_message(output) if build else output))
-                messages.append((TRAJECTORY_TOPIC, trajectory_message(output) if build else output))
+                emit(FORECAST_TOPIC, forecast_message(output) if build else output)
+                emit(TRAJECTORY_TOPIC, trajectory_message(output) if build else output)
             elif isinstance(output, DiagnosticsOutput):
                 self.last_diagnostics = self._with_inputs(output)
-                messages.append((DIAGNOSTICS_TOPIC, diagnostics_message(self.last_diagnostics)
-                                 if build else self.last_diagnostics))
-        self.messages_out += len(messages)
+                emit(DIAGNOSTICS_TOPIC, diagnostics_message(self.last_diagnostics)
+                     if build else self.last_diagnostics)
         return messages
 
     def _with_inputs(self, output: DiagnosticsOutput) -> DiagnosticsOutput:

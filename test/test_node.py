@@ -103,7 +103,7 @@ def test_runtime_good_value_rebuilds_the_estimator(node):
     # the discovered cell still feeds the new estimator
     _feed(node, '/drop/riser_load/r0', encode_stamped6(100_000_000_000, 'p', (0, 0, 5.0, 0, 0, 0)))
     _feed(node, '/drop/riser_load/r0', encode_stamped6(100_002_000_000, 'p', (0, 0, 5.0, 0, 0, 0)))
-    node.pipeline.flush()   # (held for ordering until the airspeed is heard from)
+    _published(node, node.pipeline.flush)   # (held for ordering until the airspeed is heard from)
     assert '/drop/riser_load/r0' in node.pipeline.estimator.monitor.topics
 
 
@@ -114,18 +114,23 @@ def test_descriptors_carry_ranges_and_descriptions(node):
     assert node.describe_parameter('input_queue_depth').integer_range[0].from_value == 1
 
 
-def _feed(node, topic, raw):
-    """Call the subscription callback of ``topic`` as the executor would; returns what it published."""
+def _published(node, action):
+    """Run ``action()``; returns the (topic, message) pairs the node published meanwhile."""
     published = []
     original = {t: p.publish for t, p in node._publishers_by_topic.items()}
     for topic_name, publisher in node._publishers_by_topic.items():
         publisher.publish = lambda msg, t=topic_name: published.append((t, msg))
     try:
-        node._inputs[topic].callback(raw)
+        action()
     finally:
         for topic_name, publisher in node._publishers_by_topic.items():
             publisher.publish = original[topic_name]
     return published
+
+
+def _feed(node, topic, raw):
+    """Call the subscription callback of ``topic`` as the executor would; returns what it published."""
+    return _published(node, lambda: node._inputs[topic].callback(raw))
 
 
 def test_callbacks_never_raise_and_never_publish_non_finite(node):
@@ -141,7 +146,7 @@ def test_callbacks_never_raise_and_never_publish_non_finite(node):
             vx = math.inf if i == 800 else v * math.sin(theta)
             outputs += _feed(node, '/drop/airspeed', encode_stamped6(ns, 'l', (vx, 0, -v * math.cos(theta), 0, 0, 0)))
     outputs += _feed(node, '/drop/airspeed', b'\x00\x01\x00\x00garbage')
-    outputs += node.pipeline.diagnostics(200.0)
+    outputs += _published(node, lambda: node.pipeline.diagnostics(200.0))
     drags = [m for t, m in outputs if t == '/decel_drag/drag']
     assert drags
     for msg in drags:
@@ -156,7 +161,7 @@ def test_callbacks_never_raise_and_never_publish_non_finite(node):
     assert values['/drop/riser_load/r0 received'] == '1000'
     assert values['/drop/airspeed undecodable'] == '1'
     # recovery: the next diagnostics no longer report it as a current problem
-    again = node.pipeline.diagnostics(201.0)[-1][1]
+    again = _published(node, lambda: node.pipeline.diagnostics(201.0))[-1][1]
     inputs = next(s for s in again.status if s.name == 'decel_drag: inputs')
     values = {kv.key: kv.value for kv in inputs.values}
     assert '/drop/airspeed problem' not in values and values['/drop/airspeed undecodable'] == '1'

@@ -192,7 +192,7 @@ def test_truncated_file_is_replayed_up_to_the_damage(synthetic, tmp_path):
     assert 0 < summary['messages_in'] < sum(synthetic[1].values())
 
 
-def _round_robin(messages, seed):
+def _round_robin(messages, seed, stall_at=None):
     """Interleave the topics as an executor does after stalls: per-topic order kept, topics
     taken one message each per round from a backlog of bursty arrivals (so the 50 Hz airspeed
     overtakes the cells)."""
@@ -200,7 +200,8 @@ def _round_robin(messages, seed):
     rng = random.Random(seed)
     queues, out, i = {}, [], 0
     while i < len(messages) or any(queues.values()):
-        for _ in range(rng.choice((1, 1, 2, 3, 12))):   # arrivals during one round
+        burst = 2000 if i == stall_at else rng.choice((1, 1, 2, 3, 12))
+        for _ in range(burst):   # arrivals during one round (a stall: 1 s of them)
             if i < len(messages):
                 queues.setdefault(messages[i].topic, []).append(messages[i])
                 i += 1
@@ -223,7 +224,8 @@ def test_stamp_order_makes_delivery_order_irrelevant(synthetic):
         pipeline = TelemetryPipeline(settings, build_messages=False)
         for topic in recording.riser_topics():
             pipeline.add_riser_topic(topic)
-        outputs = [out for m in sequence for out in pipeline.handle(m.topic, m.data)]
+        outputs = [out for i, m in enumerate(sequence)
+                   for out in pipeline.handle(m.topic, m.data, i * 5e-4)]
         outputs += pipeline.flush()
         return pipeline.estimator.estimate, [(t, o.stamp) for t, o in outputs]
 
@@ -234,6 +236,9 @@ def test_stamp_order_makes_delivery_order_irrelevant(synthetic):
     assert outputs == reference_outputs
     assert (estimate.c_init, estimate.beta, estimate.v_i, estimate.t_inflation_end) == (
         reference.c_init, reference.beta, reference.v_i, reference.t_inflation_end)
+    # a 1 s stall of the executor: the airspeed backlog drains 10 times faster than the cells'
+    stalled = _round_robin(messages, seed=4, stall_at=3000)
+    assert run(stalled)[1] == reference_outputs
     # input_order_window = 0: arrival order, and the disorder shows
     from dataclasses import replace
     assert run(shuffled, replace(settings, input_order_window=0.0))[1] != reference_outputs
@@ -249,7 +254,7 @@ def test_stamp_order_start_silent_topic_and_time_jump():
     def push(topic, stamp):
         sample = AirspeedSample(topic, stamp, 1.0, 0.0, 0.0) if topic == '/a' else \
             RiserLoadSample(topic, stamp, topic[1:], 1.0)
-        return [(s.topic, s.stamp) for s in order.push(sample)]
+        return [(s.topic, s.stamp) for s in order.push(sample, arrival=stamp)]
 
     # nothing leaves before every expected topic has been heard from, then stamp order
     assert push('/r1', 10.0005) == [] and push('/r0', 10.0) == []
