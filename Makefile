@@ -37,7 +37,7 @@ bags: $(VENV)/.installed
 	$(VENV)/bin/decel-drag simulate --all-presets --bags-dir bags --config-dir config
 
 bench: $(VENV)/.installed
-	$(VENV)/bin/decel-drag bench
+	$(VENV)/bin/decel-drag bench $(BENCH_ARGS)
 
 report: $(VENV)/.installed
 	$(VENV)/bin/decel-drag report bags/*.mcap -o out/report --jobs 0

@@ -48,7 +48,7 @@ FORECAST_HORIZON = 3.0
 #: (option, full value, --quick value)
 SIZES = (
     ('trial_seconds', 5.0, 1.0),
-    ('rate_start', 2000.0, 1000.0),
+    ('rate_start', 4000.0, 1000.0),
     ('rate_cap', 64000.0, 1000.0),
     ('bisections', 3, 0),
     ('steady_seconds', 120.0, 4.0),

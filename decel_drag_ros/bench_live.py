@@ -312,6 +312,7 @@ class LiveBench:
             counter.stdin.write('\n')
             counter.stdin.flush()
             result = json.loads(counter.stdout.readline())
+            counter.wait(5.0)   # it exits by itself once it has reported
         finally:
             stop_process(counter)
         lost = sum(max(report['counts'][t] - result['counts'].get(t, 0), 0) for t in self.topics)
