@@ -166,8 +166,10 @@ class StampOrder:
         s of arrival time; 0 releases everything on arrival (no ordering).
     jump : float
         A topic's stamp this far behind its previous one is a time jump (a looped replay): all
-        pending samples are released first, and the order starts over (the estimator resets
-        itself).
+        pending samples are released first and the order starts over (the estimator resets
+        itself); the other topics then join the new epoch as they jump too, and their samples
+        still from the old one (stragglers, stamps more than ``jump`` ahead of the new epoch)
+        go straight on, ahead of the new epoch's held samples, as in the recording.
     max_lag : float
         s of input time (see above).
     """
@@ -181,6 +183,8 @@ class StampOrder:
         self._latest: Dict[str, float] = {}
         self._arrived: Dict[str, float] = {}
         self._waiting: set = set()
+        self._previous: Dict[str, float] = {}   # each topic's last stamp, across epochs
+        self._epoch: Optional[set] = None       # topics that jumped into the current epoch
         self._start = None
         self._newest = -math.inf
         self._seq = 0
@@ -197,7 +201,17 @@ class StampOrder:
             return [sample]   # (invalid stamps go straight on: the estimator rejects them)
         topic = sample.topic
         latest = self._latest
-        released = self.flush() if stamp < latest.get(topic, -math.inf) - self.jump else []
+        released = []
+        previous = self._previous.get(topic, -math.inf)
+        self._previous[topic] = stamp
+        if stamp < previous - self.jump:
+            if self._epoch is None or topic in self._epoch:   # a new time jump
+                released = self.flush()
+                self._epoch = set()
+            self._epoch.add(topic)
+        elif self._epoch is not None and topic not in self._epoch \
+                and stamp > self._newest + self.jump:
+            return [sample]   # a straggler of the previous epoch
         if stamp > latest.get(topic, -math.inf):
             latest[topic] = stamp
         self._arrived[topic] = arrival

@@ -272,3 +272,27 @@ def test_stamp_order_start_silent_topic_and_time_jump():
     pending = push('/r0', 5.0)
     assert pending[-1][1] > 10.3 and ('/r0', 5.0) not in pending
     assert push('/r1', 5.0005) == [] and push('/a', 5.01) == [('/r0', 5.0)]
+
+
+def test_stamp_order_time_jump_with_stragglers():
+    """A looped replay delivered live: cells restart before the airspeed's last old sample."""
+    from decel_drag_ros.events import AirspeedSample, RiserLoadSample
+    from decel_drag_ros.ros_messages import StampOrder
+    order = StampOrder(hold=0.25, jump=0.5)
+    clock = iter(range(1000))
+
+    def push(topic, stamp):
+        sample = AirspeedSample(topic, stamp, 1.0, 0.0, 0.0) if topic == '/a' else \
+            RiserLoadSample(topic, stamp, topic[1:], 1.0)
+        return [(s.topic, s.stamp) for s in order.push(sample, arrival=next(clock) * 1e-3)]
+
+    released = push('/a', 13.98) + push('/r0', 13.99) + push('/a', 14.0)
+    released += push('/r0', 10.0)           # the cells' new lap: the old samples go out first
+    assert released == [('/a', 13.98), ('/r0', 13.99), ('/a', 14.0)]
+    assert push('/a', 14.02) == [('/a', 14.02)]   # the airspeed's last old sample: a straggler
+    assert push('/a', 10.01) == [('/r0', 10.0)]   # the airspeed joins the new lap
+    assert push('/r0', 10.002) == [('/r0', 10.002)]
+    assert push('/r0', 10.012) == [('/a', 10.01)]
+    # the next lap is a new jump again
+    assert push('/r0', 11.0) == []
+    assert push('/r0', 10.0) == [('/r0', 10.012), ('/r0', 11.0)]
