@@ -210,7 +210,7 @@ class StampOrder:
                 self._epoch = set()
             self._epoch.add(topic)
         elif self._epoch is not None and topic not in self._epoch \
-                and stamp > self._newest + self.jump:
+                and -math.inf < self._newest < stamp - self.jump:
             return [sample]   # a straggler of the previous epoch
         if stamp > latest.get(topic, -math.inf):
             latest[topic] = stamp
