@@ -45,47 +45,42 @@ KEYS = ('replay_msgs_per_s', 'mcap_raw_msgs_per_s', 'replay_vs_raw',
 DEFAULT_BAG = 'bags/half_scale_cross.mcap'
 #: forecast length of item 4, s
 FORECAST_HORIZON = 3.0
-#: (option, full value, --quick value)
+#: (option, type, full value, --quick value, help)
 SIZES = (
-    ('trial_seconds', 5.0, 1.0),
-    ('rate_start', 4000.0, 1000.0),
-    ('rate_cap', 64000.0, 1000.0),
-    ('bisections', 3, 0),
-    ('steady_seconds', 120.0, 4.0),
-    ('rss_warmup', 10.0, 1.0),
-    ('scaling', '1,10,100', '1,2,4'),
-    ('repeat', 3, 1),
+    ('trial_seconds', float, 5.0, 1.0, 'length of each fixed-rate trial, s'),
+    ('rate_start', float, 4000.0, 1000.0, 'first rate of the lossless search, msg/s'),
+    ('rate_cap', float, 64000.0, 1000.0, 'highest rate tried, msg/s'),
+    ('bisections', int, 3, 0, 'bisection steps after the doubling'),
+    ('steady_seconds', float, 120.0, 4.0, 'latency / memory run at the recording rate, s'),
+    ('rss_warmup', float, 10.0, 1.0, 'the RSS baseline is taken this long into that run, s'),
+    ('scaling', str, '1,10,100', '1,2,4', 'comma-separated replay length factors'),
+    ('repeat', int, 3, 1, 'best-of-N repeats of the offline timings'),
 )
 
 
 def add_arguments(parser) -> None:
     """Options of ``decel-drag bench``."""
     parser.add_argument('--json', action='store_true', help='print only the JSON object on stdout')
-    parser.add_argument('--bag', default=DEFAULT_BAG, help=f'drop recording to benchmark (default {DEFAULT_BAG})')
+    parser.add_argument('--bag', default=DEFAULT_BAG,
+                        help=f'drop recording to benchmark (default {DEFAULT_BAG})')
     parser.add_argument('--quick', action='store_true',
                         help='tiny sizes and durations (smoke test); explicit options still win')
-    full = {name: value for name, value, _ in SIZES}
-    parser.add_argument('--trial-seconds', type=float, help=f'length of each fixed-rate trial, s (default {full["trial_seconds"]:g})')
-    parser.add_argument('--rate-start', type=float, help=f'first rate of the lossless search, msg/s (default {full["rate_start"]:g})')
-    parser.add_argument('--rate-cap', type=float, help=f'highest rate tried, msg/s (default {full["rate_cap"]:g})')
-    parser.add_argument('--bisections', type=int, help=f'bisection steps after the doubling (default {full["bisections"]})')
-    parser.add_argument('--steady-seconds', type=float,
-                        help=f'latency / memory run at the recording rate, s (default {full["steady_seconds"]:g})')
-    parser.add_argument('--rss-warmup', type=float, help=f'RSS baseline taken this long into that run, s (default {full["rss_warmup"]:g})')
-    parser.add_argument('--scaling', help=f'comma-separated replay length factors (default {full["scaling"]})')
-    parser.add_argument('--repeat', type=int, help=f'best-of-N repeats of the offline timings (default {full["repeat"]})')
+    for name, kind, full, quick, text in SIZES:
+        parser.add_argument('--' + name.replace('_', '-'), type=kind,
+                            help=f'{text} (default {full}, --quick {quick})')
 
 
 def _sizes(args) -> dict:
     """The effective sizes: explicit options, else the --quick or the full defaults."""
     sizes = {}
-    for name, full, quick in SIZES:
+    for name, _, full, quick, _ in SIZES:
         value = getattr(args, name)
         sizes[name] = value if value is not None else (quick if args.quick else full)
     try:
         sizes['scaling'] = sorted({int(f) for f in str(sizes['scaling']).split(',') if f.strip()})
     except ValueError:
-        raise CliError(f'--scaling {sizes["scaling"]!r}: expected comma-separated integers such as 1,10,100') from None
+        raise CliError(f'--scaling {sizes["scaling"]!r}: expected comma-separated integers '
+                       f'such as 1,10,100') from None
     if len(sizes['scaling']) < 2 or sizes['scaling'][0] < 1:
         raise CliError(f'--scaling needs at least two distinct factors >= 1, got {sizes["scaling"]}')
     for name in ('trial_seconds', 'rate_start', 'rate_cap', 'steady_seconds'):
@@ -145,8 +140,8 @@ def offline(bag: Path, sizes: dict, progress) -> dict:
         raise CliError(f'{bag}: the replay produced no post-inflation forecast to time '
                        f'(phase {estimate.phase}); benchmark a drop recording')
     t0, v0, theta0 = (float(first.points[0, i]) for i in (0, 1, 4))
-    progress(f'forecast {FORECAST_HORIZON:g} s from t={t0:.3f} s (V={v0:.2f} m/s, C_init={estimate.c_init:.3f}, '
-             f'beta={estimate.beta:.2f}) vs solve_ivp')
+    progress(f'forecast {FORECAST_HORIZON:g} s from t={t0:.3f} s (V={v0:.2f} m/s, '
+             f'C_init={estimate.c_init:.3f}, beta={estimate.beta:.2f}) vs solve_ivp')
     fast_s, reference_s, error = forecast_seconds(
         replayed.drop, estimate.c_init, estimate.v_i, estimate.beta, t0, v0, theta0,
         FORECAST_HORIZON, repeat_fast=100 * repeat, repeat_reference=3 * repeat)
@@ -178,19 +173,22 @@ def live(bag: Path, sizes: dict, domain_id: int, progress) -> dict:
     bench = LiveBench(bag, domain_id, PARAMETERS['input_queue_depth'].default, progress)
     result = {}
     try:
-        search = dict(duration=sizes['trial_seconds'], start=sizes['rate_start'], cap=sizes['rate_cap'],
-                      bisections=sizes['bisections'])
-        progress(f'lossless input rate, {sizes["trial_seconds"]:g} s trials (ROS_DOMAIN_ID {domain_id})')
-        result['rclpy_raw_max_hz'] = bench.max_lossless_rate(bench.raw_trial, label='rclpy raw', **search)
-        result['node_max_lossless_hz'] = bench.max_lossless_rate(bench.node_trial, label='node', **search)
+        search = dict(duration=sizes['trial_seconds'], start=sizes['rate_start'],
+                      cap=sizes['rate_cap'], bisections=sizes['bisections'])
+        progress(f'lossless input rate, {sizes["trial_seconds"]:g} s trials '
+                 f'(ROS_DOMAIN_ID {domain_id})')
+        result['rclpy_raw_max_hz'] = bench.max_lossless_rate(bench.raw_trial, label='rclpy raw',
+                                                             **search)
+        result['node_max_lossless_hz'] = bench.max_lossless_rate(bench.node_trial, label='node',
+                                                                 **search)
         progress(f'latency and memory: node at the recording rate '
                  f'({bench.stream.natural_rate:.0f} msg/s) for {sizes["steady_seconds"]:g} s')
         steady = bench.steady_run(sizes['steady_seconds'], sizes['rss_warmup'])
     finally:
         bench.close()
     latencies = steady['latencies_ms']
-    progress(f'  {len(latencies)} of {steady["airspeed_published"]} airspeed messages got a drag output; '
-             f'RSS {steady["rss_start_mb"]:.1f} -> {steady["rss_end_mb"]:.1f} MiB')
+    progress(f'  {len(latencies)} of {steady["airspeed_published"]} airspeed messages got a drag '
+             f'output; RSS {steady["rss_start_mb"]:.1f} -> {steady["rss_end_mb"]:.1f} MiB')
     result['latency_p50_ms'] = _percentile(latencies, 50)
     result['latency_p99_ms'] = _percentile(latencies, 99)
     result['rss_growth_mb'] = steady['rss_end_mb'] - steady['rss_start_mb']
@@ -232,19 +230,22 @@ def format_table(result: dict, steady: dict, bag, sizes: dict) -> str:
     node_ok = None if r['node_vs_rclpy'] is None else (
         r['node_vs_rclpy'] >= 0.8 and r['node_max_lossless_hz'] >= 4000.0)
     rows = [
-        ('replay vs bare mcap, msg/s', f'{r["replay_msgs_per_s"]:,.0f}', f'{r["mcap_raw_msgs_per_s"]:,.0f}',
-         f'{r["replay_vs_raw"]:.2f}', '>= 0.5', _verdict(r['replay_vs_raw'] >= 0.5)),
-        ('node vs rclpy raw, lossless msg/s', f'{r["node_max_lossless_hz"]:,.0f}', f'{r["rclpy_raw_max_hz"]:,.0f}',
-         _fmt(r['node_vs_rclpy'], '.2f'), '>= 0.8, >= 4,000', _verdict(node_ok)),
-        ('drag latency p50 / p99, ms', f'{_fmt(r["latency_p50_ms"])} / {_fmt(r["latency_p99_ms"])}', '', '',
-         'p99 <= 5', _verdict(None if r['latency_p99_ms'] is None else r['latency_p99_ms'] <= 5.0)),
-        (f'forecast {FORECAST_HORIZON:g} s vs solve_ivp, us', f'{r["forecast_us"]:,.0f}', f'{r["solve_ivp_us"]:,.0f}',
-         f'{speedup:.0f}x (err {r["forecast_max_rel_error"]:.1e})', '>= 20x, <= 1e-4',
-         _verdict(speedup >= 20.0 and r['forecast_max_rel_error'] <= 1e-4)),
-        (f'replay time {factors}, s', scaling, '', f'p = {r["replay_scaling_exponent"]:.2f}', 'p <= 1.1',
-         _verdict(r['replay_scaling_exponent'] <= 1.1)),
-        (f'node RSS growth over {sizes["steady_seconds"]:g} s, MiB', f'{r["rss_growth_mb"]:.2f}', '', '', '<= 5',
-         _verdict(r['rss_growth_mb'] <= 5.0)),
+        ('replay vs bare mcap, msg/s', f'{r["replay_msgs_per_s"]:,.0f}',
+         f'{r["mcap_raw_msgs_per_s"]:,.0f}', f'{r["replay_vs_raw"]:.2f}', '>= 0.5',
+         _verdict(r['replay_vs_raw'] >= 0.5)),
+        ('node vs rclpy raw, lossless msg/s', f'{r["node_max_lossless_hz"]:,.0f}',
+         f'{r["rclpy_raw_max_hz"]:,.0f}', _fmt(r['node_vs_rclpy'], '.2f'), '>= 0.8, >= 4,000',
+         _verdict(node_ok)),
+        ('drag latency p50 / p99, ms', f'{_fmt(r["latency_p50_ms"])} / {_fmt(r["latency_p99_ms"])}',
+         '', '', 'p99 <= 5',
+         _verdict(None if r['latency_p99_ms'] is None else r['latency_p99_ms'] <= 5.0)),
+        (f'forecast {FORECAST_HORIZON:g} s vs solve_ivp, us', f'{r["forecast_us"]:,.0f}',
+         f'{r["solve_ivp_us"]:,.0f}', f'{speedup:.0f}x (err {r["forecast_max_rel_error"]:.1e})',
+         '>= 20x, <= 1e-4', _verdict(speedup >= 20.0 and r['forecast_max_rel_error'] <= 1e-4)),
+        (f'replay time {factors}, s', scaling, '', f'p = {r["replay_scaling_exponent"]:.2f}',
+         'p <= 1.1', _verdict(r['replay_scaling_exponent'] <= 1.1)),
+        (f'node RSS growth over {sizes["steady_seconds"]:g} s, MiB', f'{r["rss_growth_mb"]:.2f}',
+         '', '', '<= 5', _verdict(r['rss_growth_mb'] <= 5.0)),
     ]
     header = ('measurement', 'project', 'limit', 'ratio', 'target', '')
     widths = [max(len(str(row[i])) for row in rows + [header]) for i in range(len(header))]
@@ -252,8 +253,9 @@ def format_table(result: dict, steady: dict, bag, sizes: dict) -> str:
     for row in [header] + rows:
         lines.append('  '.join(str(cell).ljust(w) for cell, w in zip(row, widths)).rstrip())
     lines.append('')
-    lines.append(f'latency from {len(steady["latencies_ms"])} of {steady["airspeed_published"]} airspeed '
-                 f'messages (those the node answered with a drag output) at {steady["rate"]:,.0f} msg/s')
+    lines.append(f'latency from {len(steady["latencies_ms"])} of {steady["airspeed_published"]} '
+                 f'airspeed messages (those the node answered with a drag output) at '
+                 f'{steady["rate"]:,.0f} msg/s')
     return '\n'.join(lines)
 
 
@@ -276,7 +278,8 @@ def run(args) -> int:
     sizes = _sizes(args)
     bag = Path(args.bag)
     if not bag.is_file():
-        raise CliError(f'no recording {bag} (run from the repository root, or give --bag; make bags regenerates bags/)')
+        raise CliError(f'no recording {bag} (run from the repository root, or give --bag; '
+                       f'make bags regenerates bags/)')
     domain_id = _domain_id()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'   # before rclpy is imported
     os.environ['ROS_DOMAIN_ID'] = str(domain_id)

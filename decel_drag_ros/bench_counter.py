@@ -19,8 +19,10 @@ from .parameters import PARAMETERS
 
 def main(argv=None) -> int:
     """Entry point of the counting process (see the module docstring)."""
-    parser = argparse.ArgumentParser(prog='python -m decel_drag_ros.bench_counter', description=__doc__.splitlines()[0])
-    parser.add_argument('topics', nargs='+', metavar='TOPIC:TYPE', help='e.g. /drop/airspeed:geometry_msgs/msg/TwistStamped')
+    parser = argparse.ArgumentParser(prog='python -m decel_drag_ros.bench_counter',
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument('topics', nargs='+', metavar='TOPIC:TYPE',
+                        help='e.g. /drop/airspeed:geometry_msgs/msg/TwistStamped')
     parser.add_argument('--depth', type=int, default=PARAMETERS['input_queue_depth'].default,
                         help="keep-last history depth (reliable); default: the node's input_queue_depth")
     args = parser.parse_args(argv)
@@ -31,7 +33,8 @@ def main(argv=None) -> int:
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     rclpy.init(args=[])
     node = rclpy.create_node('decel_drag_bench_counter')
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=args.depth, reliability=ReliabilityPolicy.RELIABLE)
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=args.depth,
+                     reliability=ReliabilityPolicy.RELIABLE)
     counts = {}
     last = [0]
     monotonic_ns = time.monotonic_ns

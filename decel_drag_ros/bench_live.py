@@ -355,7 +355,8 @@ class LiveBench:
         """(stamp s, lag s) of each output made during the run: the drag outputs (latency) and
         each in-run ``/diagnostics`` (arrival minus the publication time of its stamp,
         interpolated between the airspeed messages' stamps and publication times)."""
-        lags = [(stamp_ns * 1e-9, latency * 1e-3) for stamp_ns, latency in self._latencies(report, stamps=True)]
+        lags = [(stamp_ns * 1e-9, latency * 1e-3)
+                for stamp_ns, latency in self._latencies(report, stamps=True)]
         times = np.asarray(report['airspeed_times'], dtype=float).reshape(-1, 2) * 1e-9
         if len(times) >= 2:
             lags += [(stamp, arrived * 1e-9 - float(np.interp(stamp, times[:, 0], times[:, 1])))

@@ -105,7 +105,8 @@ def publish_stream(node, stream: InputStream, rate: float, duration: float, subs
     deadline = time.monotonic() + match_timeout
     while any(p.get_subscription_count() < subscribers for p in publishers):
         if time.monotonic() > deadline:
-            missing = [t for (t, _), p in zip(stream.topics, publishers) if p.get_subscription_count() < subscribers]
+            missing = [t for (t, _), p in zip(stream.topics, publishers)
+                       if p.get_subscription_count() < subscribers]
             raise TimeoutError(f'no {subscribers} matched subscriber(s) on {", ".join(missing)} '
                                f'after {match_timeout:g} s')
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -155,12 +156,15 @@ def publish_stream(node, stream: InputStream, rate: float, duration: float, subs
 
 def main(argv=None) -> int:
     """Entry point of the publisher process (see the module docstring)."""
-    parser = argparse.ArgumentParser(prog='python -m decel_drag_ros.bench_publisher', description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog='python -m decel_drag_ros.bench_publisher',
+                                     description=__doc__.splitlines()[0])
     parser.add_argument('bag', help='drop recording whose inputs are published')
     parser.add_argument('--rate', type=float, required=True, help='total input rate, messages/s')
     parser.add_argument('--duration', type=float, required=True, help='publishing time, s')
-    parser.add_argument('--subscribers', type=int, default=1, help='matched subscriptions to wait for on every topic')
-    parser.add_argument('--record-airspeed', action='store_true', help='report each airspeed publication time')
+    parser.add_argument('--subscribers', type=int, default=1,
+                        help='matched subscriptions to wait for on every topic')
+    parser.add_argument('--record-airspeed', action='store_true',
+                        help='report each airspeed publication time')
     args = parser.parse_args(argv)
     if not (args.rate > 0 and args.duration > 0):
         parser.error('--rate and --duration must be positive')
@@ -169,7 +173,8 @@ def main(argv=None) -> int:
     rclpy.init(args=[])
     node = rclpy.create_node('decel_drag_bench_publisher')
     try:
-        report = publish_stream(node, stream, args.rate, args.duration, args.subscribers, args.record_airspeed)
+        report = publish_stream(node, stream, args.rate, args.duration, args.subscribers,
+                                args.record_airspeed)
     except TimeoutError as exc:
         print(f'bench_publisher: {exc}', file=sys.stderr)
         return 3

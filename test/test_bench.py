@@ -84,12 +84,13 @@ def test_quick_bench_prints_every_key_finite():
             assert isinstance(result[key], float) and math.isfinite(result[key]), key
     assert result['node_max_lossless_hz'] > 0 and result['rclpy_raw_max_hz'] > 0
     assert result['forecast_max_rel_error'] < 1e-3
-    assert result['replay_vs_raw'] == pytest.approx(result['replay_msgs_per_s'] / result['mcap_raw_msgs_per_s'])
+    assert result['replay_vs_raw'] == pytest.approx(
+        result['replay_msgs_per_s'] / result['mcap_raw_msgs_per_s'])
 
 
 def test_bad_options_are_one_line_errors(tmp_path):
-    out = subprocess.run([sys.executable, '-m', 'decel_drag_ros.cli', 'bench', '--bag', str(tmp_path / 'none.mcap')],
-                         capture_output=True, text=True)
+    out = subprocess.run([sys.executable, '-m', 'decel_drag_ros.cli', 'bench',
+                          '--bag', str(tmp_path / 'none.mcap')], capture_output=True, text=True)
     assert out.returncode == 2
     assert 'no recording' in out.stderr and 'Traceback' not in out.stderr
     out = subprocess.run([sys.executable, '-m', 'decel_drag_ros.cli', 'bench', '--scaling', '10'],
