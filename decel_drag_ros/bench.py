@@ -130,8 +130,8 @@ def offline(bag: Path, sizes: dict, progress) -> dict:
     messages = raw_mcap_messages(bag)      # both also warm up (imports, caches) before timing
     replayed = replay_recording(bag)
     progress(f'replay vs bare mcap over {bag} ({messages} messages), best of {repeat}')
-    raw_s = best_seconds(lambda: raw_mcap_messages(bag), repeat)
-    replay_s = best_seconds(lambda: replay_messages(bag), repeat)
+    raw_s, replay_s = best_seconds([lambda: raw_mcap_messages(bag), lambda: replay_messages(bag)],
+                                   repeat)
     result['replay_msgs_per_s'] = messages / replay_s
     result['mcap_raw_msgs_per_s'] = messages / raw_s
 
@@ -144,7 +144,7 @@ def offline(bag: Path, sizes: dict, progress) -> dict:
              f'C_init={estimate.c_init:.3f}, beta={estimate.beta:.2f}) vs solve_ivp')
     fast_s, reference_s, error = forecast_seconds(
         replayed.drop, estimate.c_init, estimate.v_i, estimate.beta, t0, v0, theta0,
-        FORECAST_HORIZON, repeat_fast=100 * repeat, repeat_reference=3 * repeat)
+        FORECAST_HORIZON, repeat=100 * repeat)
     result['forecast_us'] = fast_s * 1e6
     result['solve_ivp_us'] = reference_s * 1e6
     result['forecast_max_rel_error'] = error
@@ -156,7 +156,7 @@ def offline(bag: Path, sizes: dict, progress) -> dict:
         for factor in sizes['scaling']:
             path = Path(tmp) / f'looped_{factor}x.mcap'
             count = looped_recording(stream, factor, path, drop)
-            seconds = best_seconds(lambda: replay_messages(path), max(1, round(repeat / factor)))
+            seconds, = best_seconds([lambda: replay_messages(path)], max(1, round(repeat / factor)))
             progress(f'replay of {factor}x the drop ({count} messages): {seconds:.3f} s')
             scaling.append({'factor': factor, 'seconds': seconds})
             path.unlink()

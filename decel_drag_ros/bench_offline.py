@@ -14,7 +14,7 @@ equals the wall time on an idle machine, while the other processes of a shared o
 """
 import math
 import time
-from typing import Callable, Sequence, Tuple
+from typing import Callable, List, Sequence, Tuple
 
 import numpy as np
 
@@ -23,13 +23,18 @@ from .bench_publisher import InputStream
 from .cdr import encode_stamped6
 
 
-def best_seconds(fn: Callable[[], object], repeat: int) -> float:
-    """Best CPU time of ``fn()`` in this process over ``repeat`` calls (at least one), s."""
-    best = math.inf
+def best_seconds(fns: Sequence[Callable[[], object]], repeat: int) -> List[float]:
+    """Best CPU time (s) of each of ``fns`` in this process over ``repeat`` rounds (at least one).
+
+    Each round calls every function once, in turn, so that a measured function and its limit
+    are sampled over the same stretch of time and so see the same conditions.
+    """
+    best = [math.inf] * len(fns)
     for _ in range(max(int(repeat), 1)):
-        start = time.process_time()
-        fn()
-        best = min(best, time.process_time() - start)
+        for i, fn in enumerate(fns):
+            start = time.process_time()
+            fn()
+            best[i] = min(best[i], time.process_time() - start)
     return best
 
 
@@ -83,12 +88,12 @@ def scaling_exponent(lengths: Sequence[float], seconds: Sequence[float]) -> floa
 
 
 def forecast_seconds(drop, c_init: float, v_i: float, beta: float, t0: float, v0: float,
-                     theta0: float, horizon: float, repeat_fast: int,
-                     repeat_reference: int) -> Tuple[float, float, float]:
+                     theta0: float, horizon: float, repeat: int) -> Tuple[float, float, float]:
     """Time one ``horizon``-s forecast (Eqs. 19-20) with ``forecast.forecast`` and with
     ``forecast.forecast_reference`` (scipy solve_ivp, rtol 1e-9) from the same state.
 
-    Both run to the horizon (``stop_fraction=None``) on the same output grid.
+    Both run to the horizon (``stop_fraction=None``) on the same output grid; ``repeat``
+    rounds of :func:`best_seconds`.
 
     Returns
     -------
@@ -104,6 +109,6 @@ def forecast_seconds(drop, c_init: float, v_i: float, beta: float, t0: float, v0
         raise ValueError('the forecast produced no points')
     error = max(float(np.max(np.abs(fast.speed[:n] / reference.speed[:n] - 1.0))),
                 float(np.max(np.abs(fast.riser_load[:n] / reference.riser_load[:n] - 1.0))))
-    return (best_seconds(lambda: forecast(*args, **options), repeat_fast),
-            best_seconds(lambda: forecast_reference(*args, **options), repeat_reference),
-            error)
+    fast_s, reference_s = best_seconds([lambda: forecast(*args, **options),
+                                        lambda: forecast_reference(*args, **options)], repeat)
+    return fast_s, reference_s, error
