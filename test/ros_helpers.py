@@ -19,24 +19,52 @@ def script(name):
     return [sys.executable, '-m', module]
 
 
-def env():
-    """The tests' environment for child processes: loopback DDS and this run's domain (set by
-    conftest), the same ``decel_drag_ros`` as this process (installed, or ``PYTHONPATH``)."""
+def env(domain=None):
+    """The tests' environment for child processes: loopback DDS, this run's domain (set by
+    conftest) or ``domain``, the same ``decel_drag_ros`` as this process (installed, or
+    ``PYTHONPATH``)."""
     result = dict(os.environ)
     result['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     result['PYTHONUNBUFFERED'] = '1'
+    if domain is not None:
+        result['ROS_DOMAIN_ID'] = str(domain)
     return result
 
 
-def run(name, *args, timeout=120, **kwargs):
+def quiet_domain(settle=1.5, tries=4):
+    """A ROS domain with no other node on it (this run's own first), for tests that count the
+    messages on the contract topics: another run on the same machine sharing the domain would
+    add its own. Each candidate is watched for ``settle`` s."""
+    import random
+    import rclpy
+    candidates = [int(os.environ.get('ROS_DOMAIN_ID', '0'))]
+    candidates += random.Random(os.getpid()).sample([d for d in range(1, 102) if d != candidates[0]],
+                                                    tries - 1)
+    for domain in candidates:
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=domain)
+        node = rclpy.create_node('decel_drag_test_domain_probe', context=context)
+        try:
+            time.sleep(settle)
+            others = [n for n, _ in node.get_node_names_and_namespaces()
+                      if n != 'decel_drag_test_domain_probe']
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown(context=context)
+        if not others:
+            return domain
+    return candidates[0]
+
+
+def run(name, *args, timeout=120, domain=None, **kwargs):
     """Run a console script to completion; returns the CompletedProcess (text)."""
-    return subprocess.run(script(name) + [str(a) for a in args], env=env(), capture_output=True,
-                          text=True, timeout=timeout, **kwargs)
+    return subprocess.run(script(name) + [str(a) for a in args], env=env(domain),
+                          capture_output=True, text=True, timeout=timeout, **kwargs)
 
 
-def start(name, *args):
+def start(name, *args, domain=None):
     """Start a console script in the background (stdout/stderr captured)."""
-    return subprocess.Popen(script(name) + [str(a) for a in args], env=env(),
+    return subprocess.Popen(script(name) + [str(a) for a in args], env=env(domain),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -55,7 +83,7 @@ def stop(process, timeout=10.0):
 class Listener:
     """Subscribes (own rclpy context, background executor) to the node's four outputs."""
 
-    def __init__(self):
+    def __init__(self, domain=None):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from diagnostic_msgs.msg import DiagnosticArray
@@ -63,7 +91,7 @@ class Listener:
         from nav_msgs.msg import Path as PathMsg
         from std_msgs.msg import Float64MultiArray
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node('decel_drag_test_listener', context=self.context)
         self.lock = threading.Lock()
         self.messages = {'drag': [], 'forecast': [], 'trajectory': [], 'diagnostics': []}

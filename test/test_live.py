@@ -19,7 +19,7 @@ MAX_PLAY_SECONDS = 20.0
 QUEUE_DEPTH = 20000
 
 
-def live_session(bag, params):
+def live_session(bag, params, domain=None):
     """Replay JSON, bag counts and the listener's messages of one live run of ``bag``."""
     replay = ros_helpers.run('decel-drag', 'replay', bag, '--params-file', params, '--json')
     assert replay.returncode == 0, replay.stderr
@@ -30,14 +30,16 @@ def live_session(bag, params):
     duration = (stamps[-1] - stamps[0]) * 1e-9
     rate = max(1.0, duration / MAX_PLAY_SECONDS)
 
-    listener = ros_helpers.Listener()
+    listener = ros_helpers.Listener(domain)
     node = ros_helpers.start('decel-drag-node', '--ros-args', '-p', 'use_sim_time:=true',
-                             '--params-file', params, '-p', f'input_queue_depth:={QUEUE_DEPTH}')
+                             '--params-file', params, '-p', f'input_queue_depth:={QUEUE_DEPTH}',
+                             domain=domain)
     try:
         # the node is up once its watchdog publishes /diagnostics
         assert listener.wait_for(lambda: listener.status('decel_drag: inputs'), 20.0), \
             'the node published no /diagnostics'
-        play = ros_helpers.run('decel-drag', 'play', bag, '--clock', '--rate', rate, timeout=90)
+        play = ros_helpers.run('decel-drag', 'play', bag, '--clock', '--rate', rate, timeout=90,
+                               domain=domain)
         assert play.returncode == 0, play.stderr
 
         def all_received():
@@ -57,18 +59,24 @@ def live_session(bag, params):
 
 
 @pytest.fixture(scope='module')
-def live_run(tmp_path_factory):
-    """A bundled drop (or the synthetic one) played into the node."""
-    return live_session(*bundled_or_synthetic(tmp_path_factory.mktemp('live')))
+def domain():
+    """A domain no other run is using (the counts of the contract topics must be ours alone)."""
+    return ros_helpers.quiet_domain()
 
 
 @pytest.fixture(scope='module')
-def faulty_run(tmp_path_factory):
+def live_run(tmp_path_factory, domain):
+    """A bundled drop (or the synthetic one) played into the node."""
+    return live_session(*bundled_or_synthetic(tmp_path_factory.mktemp('live')), domain=domain)
+
+
+@pytest.fixture(scope='module')
+def faulty_run(tmp_path_factory, domain):
     """The synthetic drop with every fault of issue 6 item 1, then clean after a clock jump."""
     tmp_path = tmp_path_factory.mktemp('faulty')
     bag = tmp_path / 'faulty.mcap'
     write_faulty_recording(bag)
-    return live_session(bag, write_params_file(tmp_path / 'faulty.yaml'))
+    return live_session(bag, write_params_file(tmp_path / 'faulty.yaml'), domain=domain)
 
 
 def test_no_input_lost(live_run):

@@ -13,14 +13,14 @@ from synthetic_drop import write_recording
 class RawCounter:
     """Raw subscriptions (own context) to /clock and the recording's topics."""
 
-    def __init__(self, recording):
+    def __init__(self, recording, domain):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
         from decel_drag_ros.play import message_class
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node('decel_drag_test_counter', context=self.context)
         qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
         self.received = {}
@@ -52,18 +52,24 @@ def clock_ns(raw):
 
 
 @pytest.fixture(scope='module')
+def domain():
+    """A domain no other run is using (the counts must be ours alone)."""
+    return ros_helpers.quiet_domain()
+
+
+@pytest.fixture(scope='module')
 def short_bag(tmp_path_factory):
     path = tmp_path_factory.mktemp('play') / 'short.mcap'
     write_recording(path, duration=1.0)
     return path
 
 
-def play_and_count(bag, *args, settle=3.0):
+def play_and_count(bag, domain, *args, settle=3.0):
     recording = Recording(bag)
-    counter = RawCounter(recording)
+    counter = RawCounter(recording, domain)
     try:
         started = time.monotonic()
-        result = ros_helpers.run('decel-drag', 'play', bag, *args, timeout=60)
+        result = ros_helpers.run('decel-drag', 'play', bag, *args, timeout=60, domain=domain)
         elapsed = time.monotonic() - started
         deadline = time.monotonic() + settle
         expected = sum(1 for _ in recording.messages())
@@ -77,8 +83,8 @@ def play_and_count(bag, *args, settle=3.0):
     return result, received, elapsed
 
 
-def test_play_publishes_every_message_raw_with_the_clock(short_bag):
-    result, received, _ = play_and_count(short_bag, '--clock')
+def test_play_publishes_every_message_raw_with_the_clock(short_bag, domain):
+    result, received, _ = play_and_count(short_bag, domain, '--clock')
     assert result.returncode == 0, result.stderr
     recording = Recording(short_bag)
     expected = {}
@@ -92,9 +98,9 @@ def test_play_publishes_every_message_raw_with_the_clock(short_bag):
     assert sorted(clocks) == sorted(log_times)
 
 
-def test_topics_start_offset_and_rate(short_bag):
+def test_topics_start_offset_and_rate(short_bag, domain):
     result, received, elapsed = play_and_count(
-        short_bag, '--topics', '/drop/airspeed', '--start-offset', '0.5', '--rate', '2')
+        short_bag, domain, '--topics', '/drop/airspeed', '--start-offset', '0.5', '--rate', '2')
     assert result.returncode == 0, result.stderr
     recording = Recording(short_bag)
     times = [m.log_time_ns for m in recording.messages(['/drop/airspeed'])]
@@ -105,12 +111,12 @@ def test_topics_start_offset_and_rate(short_bag):
     assert elapsed >= (kept[-1] - kept[0]) * 1e-9 / 2
 
 
-def test_loop_replays_with_the_clock_jumping_back(short_bag):
+def test_loop_replays_with_the_clock_jumping_back(short_bag, domain):
     recording = Recording(short_bag)
-    counter = RawCounter(recording)
+    counter = RawCounter(recording, domain)
     try:
         process = ros_helpers.start('decel-drag', 'play', short_bag, '--clock', '--loop',
-                                    '--topics', '/drop/airspeed', '--rate', '4')
+                                    '--topics', '/drop/airspeed', '--rate', '4', domain=domain)
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and len(counter.received['/drop/airspeed']) < 150:
             time.sleep(0.1)
