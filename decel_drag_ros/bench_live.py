@@ -52,19 +52,28 @@ def ros_environment(domain_id: int) -> Dict[str, str]:
 
 
 def search_max_rate(trial: Callable[[float], 'Trial'], start: float, cap: float, bisections: int,
-                    on_trial: Callable[['Trial'], None] = lambda t: None) -> float:
+                    on_trial: Callable[['Trial'], None] = lambda t: None, attempts: int = 2) -> float:
     """Highest lossless rate (the achieved msg/s of the best lossless trial).
 
     Doubles from ``start`` while ``trial(rate)`` is lossless and ``rate <= cap``, then bisects
     ``bisections`` times between the last lossless and the first lossy rate (from 0 when
-    ``start`` already loses). Returns 0 when no trial was lossless.
+    ``start`` already loses). A rate counts as lossy only when ``attempts`` trials in a row at
+    it lose: one stall of a shared machine must not end the search. Returns 0 when no trial
+    was lossless.
     """
+    def lossless(rate):
+        for _ in range(max(attempts, 1)):
+            result = trial(rate)
+            on_trial(result)
+            if result.lossless:
+                return result
+        return None
+
     good, bad, best = 0.0, None, 0.0
     rate = start
     while rate <= cap:
-        result = trial(rate)
-        on_trial(result)
-        if not result.lossless:
+        result = lossless(rate)
+        if result is None:
             bad = rate
             break
         good, best = rate, max(best, result.achieved)
@@ -73,9 +82,8 @@ def search_max_rate(trial: Callable[[float], 'Trial'], start: float, cap: float,
         return best
     for _ in range(bisections):
         rate = 0.5 * (good + bad)
-        result = trial(rate)
-        on_trial(result)
-        if result.lossless:
+        result = lossless(rate)
+        if result is not None:
             good, best = rate, max(best, result.achieved)
         else:
             bad = rate

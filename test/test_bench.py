@@ -39,13 +39,30 @@ def test_search_doubles_then_bisects_to_the_limit():
         tried.append(rate)
         return SimpleNamespace(lossless=rate <= 5000.0, achieved=rate)
 
-    assert search_max_rate(trial, start=2000.0, cap=64000.0, bisections=3) == 5000.0
+    assert search_max_rate(trial, start=2000.0, cap=64000.0, bisections=3, attempts=1) == 5000.0
     assert tried == [2000.0, 4000.0, 8000.0, 6000.0, 5000.0, 5500.0]
     tried.clear()
     assert search_max_rate(trial, start=1000.0, cap=3000.0, bisections=3) == 2000.0  # capped
     assert tried == [1000.0, 2000.0]
+    tried.clear()
     assert search_max_rate(trial, start=8000.0, cap=8000.0, bisections=1) == 4000.0  # from 0 up
-    assert search_max_rate(lambda r: SimpleNamespace(lossless=False, achieved=r), 1000.0, 8000.0, 2) == 0.0
+    assert tried == [8000.0, 8000.0, 4000.0]        # a lossy rate is tried twice before it counts
+    never = SimpleNamespace(lossless=False, achieved=1.0)
+    assert search_max_rate(lambda r: never, 1000.0, 8000.0, 2) == 0.0
+
+
+def test_search_is_not_ended_by_one_stall():
+    def stalling_once():
+        stalls = iter([True])                         # the first trial at 8000 hits a stall
+
+        def trial(rate):
+            stalled = rate == 8000.0 and next(stalls, False)
+            return SimpleNamespace(lossless=rate <= 10000.0 and not stalled, achieved=rate)
+        return trial
+
+    assert search_max_rate(stalling_once(), start=4000.0, cap=16000.0, bisections=1) == 8000.0
+    assert search_max_rate(stalling_once(), start=4000.0, cap=16000.0, bisections=1,
+                           attempts=1) == 6000.0
 
 
 def test_looped_recording_shifts_every_pass_forward(tmp_path):
