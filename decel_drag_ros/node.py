@@ -24,7 +24,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterUninitializedException)
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
@@ -35,15 +35,19 @@ from geometry_msgs.msg import TwistStamped, WrenchStamped
 from .events import ERROR, WARN
 from .parameters import (AIRSPEED_TYPE, PARAMETERS, RISER_LOAD_PREFIX, RISER_LOAD_TYPE, Settings,
                          check_value, input_type, resolve, split_known)
-from .ros_messages import OUTPUT_TYPES, TelemetryPipeline
+from .ros_messages import FORECAST_TOPIC, OUTPUT_TYPES, TRAJECTORY_TOPIC, TelemetryPipeline
 
 NODE_NAME = 'decel_drag'
 #: a contract topic of the wrong type seen within this many wall-clock seconds of start-up
 #: stops the node (DDS discovery may take one 3 s announcement period); later it is a
 #: diagnostics ERROR
 STARTUP_CHECK = 5.0
-#: output queue depth
+#: output queue depth of the small outputs (drag, diagnostics)
 OUTPUT_DEPTH = 100
+#: output queue depth of the large ones (forecast, trajectory: up to thousands of points each;
+#: every sample kept in the DDS writer history holds its payload, so a deep queue grows the RSS)
+LARGE_OUTPUT_DEPTH = 5
+LARGE_OUTPUTS = (FORECAST_TOPIC, TRAJECTORY_TOPIC)
 _MESSAGE_CLASSES = {AIRSPEED_TYPE: TwistStamped, RISER_LOAD_TYPE: WrenchStamped}
 _SUBSCRIPTION_KEYS = ('airspeed_topic', 'riser_load_topics', 'input_reliability',
                       'input_queue_depth')
@@ -97,8 +101,10 @@ class DecelDragNode(Node):
         # rebuilds its wait set with for every input message
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
         self._publishers_by_topic = {
-            topic: self.create_publisher(_output_class(msgtype), topic, OUTPUT_DEPTH,
-                                         event_callbacks=quiet)
+            topic: self.create_publisher(
+                _output_class(msgtype), topic,
+                LARGE_OUTPUT_DEPTH if topic in LARGE_OUTPUTS else OUTPUT_DEPTH,
+                event_callbacks=quiet)
             for topic, msgtype in OUTPUT_TYPES.items()}
         self.pipeline.sink = self._publish
         self._inputs: Dict[str, object] = {}
@@ -280,8 +286,13 @@ def main(args=None) -> int:
     status = 0
     try:
         node = DecelDragNode()
-        # SingleThreadedExecutor: rclpy 7.1.6's EventsExecutor does not return on SIGINT
-        rclpy.spin_until_future_complete(node, node.fatal)
+        # SingleThreadedExecutor: rclpy 7.1.6's EventsExecutor does not return on SIGINT.
+        # Not spin_until_future_complete: it adds a done-callback to the (normally never
+        # completed) fatal future on every iteration, a steady memory leak.
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not node.fatal.done():
+            executor.spin_once()
         if node.fatal.done():
             print(f'decel-drag-node: error: {node.fatal.result()}', file=sys.stderr)
             status = 2
