@@ -3,11 +3,16 @@
 ``geometry_msgs/msg/TwistStamped`` and ``geometry_msgs/msg/WrenchStamped`` share one layout:
 a 4-byte encapsulation header, ``std_msgs/Header`` (int32 sec, uint32 nanosec, string frame_id),
 padding to 8 bytes, six float64. ``rosgraph_msgs/msg/Clock`` is one ``builtin_interfaces/Time``.
+The node's large outputs, ``std_msgs/msg/Float64MultiArray`` and ``nav_msgs/msg/Path``, are
+encoded here too (:func:`encode_float64_array`, :func:`encode_path`), with NumPy for their
+arrays: building thousands of message objects per forecast would stall the input callback.
 Decoding one message with :func:`decode_stamped6` costs about a microsecond, an order of
 magnitude less than a generic deserializer; both node (``raw=True`` subscriptions) and replay
 use it, so they see identical numbers.
 """
 import struct
+
+import numpy as np
 
 _LE_HDR = struct.Struct('<iII')
 _BE_HDR = struct.Struct('>iII')
@@ -75,3 +80,80 @@ def encode_clock(stamp_ns: int) -> bytes:
     """Encode a ``rosgraph_msgs/msg/Clock`` at ``stamp_ns`` (integer ns)."""
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
     return CDR_LE_HEADER + _LE_CLOCK.pack(sec, nsec)
+
+
+_LE_U32 = struct.Struct('<I')
+_LE_2U32 = struct.Struct('<II')
+
+
+def _string(text: str, offset: int) -> bytes:
+    """A CDR string (uint32 length incl. NUL, bytes, NUL) at ``offset``, padded before to 4."""
+    name = text.encode('utf-8') + b'\x00'
+    return b'\x00' * (-offset % 4) + _LE_U32.pack(len(name)) + name
+
+
+def _stamp_parts(stamp_ns: int):
+    return divmod(int(stamp_ns), 1_000_000_000)
+
+
+def encode_float64_array(dims, data, data_offset: int = 0) -> bytes:
+    """Encode a ``std_msgs/msg/Float64MultiArray`` (little-endian CDR).
+
+    Parameters
+    ----------
+    dims : sequence of (str, int, int)
+        ``layout.dim`` as ``(label, size, stride)``.
+    data : array_like of float
+        ``data``, flattened in C order.
+    data_offset : int
+        ``layout.data_offset``.
+    """
+    values = np.ascontiguousarray(data, dtype='<f8').ravel()
+    out = bytearray(_LE_U32.pack(len(dims)))
+    for label, size, stride in dims:
+        out += _string(label, len(out))
+        out += b'\x00' * (-len(out) % 4) + _LE_2U32.pack(int(size), int(stride))
+    out += _LE_2U32.pack(int(data_offset), values.size)
+    out += b'\x00' * (-len(out) % 8)
+    return CDR_LE_HEADER + bytes(out) + values.tobytes()
+
+
+def encode_path(stamp_ns: int, frame_id: str, pose_stamps_ns, poses) -> bytes:
+    """Encode a ``nav_msgs/msg/Path`` whose poses share the path's frame (little-endian CDR).
+
+    Parameters
+    ----------
+    stamp_ns : int
+        The path's ``header.stamp``, integer ns.
+    frame_id : str
+        ``header.frame_id`` of the path and of every pose.
+    pose_stamps_ns : array_like of int, shape (N,)
+        Each pose's ``header.stamp``, integer ns.
+    poses : array_like of float, shape (N, 7)
+        Each pose's ``position.xyz`` (m) and ``orientation.xyzw``.
+    """
+    stamps = np.asarray(pose_stamps_ns, dtype=np.int64)
+    values = np.asarray(poses, dtype='<f8').reshape(len(stamps), 7)
+    sec, nsec = _stamp_parts(stamp_ns)
+    out = bytearray(_LE_CLOCK.pack(sec, nsec))
+    out += _string(frame_id, len(out))
+    out += b'\x00' * (-len(out) % 4) + _LE_U32.pack(len(stamps))
+    if not len(stamps):
+        return CDR_LE_HEADER + bytes(out)
+    name = frame_id.encode('utf-8') + b'\x00'
+    if len(out) % 8:   # the first pose starts 4 bytes off the 8-byte grid the others are on
+        first_sec, first_nsec = _stamp_parts(stamps[0])
+        out += _LE_HDR.pack(first_sec, first_nsec, len(name)) + name
+        out += b'\x00' * (-len(out) % 8) + values[0].tobytes()
+        stamps, values = stamps[1:], values[1:]
+    head = 12 + len(name)
+    body = head + (-head % 8)
+    layout = np.dtype({'names': ['sec', 'nsec', 'size', 'name', 'pose'],
+                       'formats': ['<i4', '<u4', '<u4', f'S{len(name)}', ('<f8', 7)],
+                       'offsets': [0, 4, 8, 12, body], 'itemsize': body + 56})
+    items = np.zeros(len(stamps), dtype=layout)
+    items['sec'], items['nsec'] = np.divmod(stamps, 1_000_000_000)
+    items['size'] = len(name)
+    items['name'] = name[:-1]
+    items['pose'] = values
+    return CDR_LE_HEADER + bytes(out) + items.tobytes()

@@ -12,11 +12,12 @@ outputs into the ROS messages of the node's contract (issue 4 item 2):
 - ``/decel_drag/trajectory`` ``nav_msgs/msg/Path``: the forecast as poses at their future stamps;
 - ``/diagnostics`` ``diagnostic_msgs/msg/DiagnosticArray``.
 
-The node publishes these message objects, the replay serializes them (:func:`serialize`) into
-MCAP, so both produce byte-identical content. Nothing non-finite is ever converted: an output
+Drag, forecast and trajectory are encoded straight to CDR bytes (:mod:`cdr`, fixed layouts and
+NumPy: no message object per trajectory point); diagnostics are message objects. The node
+publishes either as it comes (rclpy publishes ``bytes`` as serialized), the replay writes
+:func:`serialize` of the same value into MCAP, so both produce byte-identical content. Nothing non-finite is ever converted: an output
 holding NaN or Inf is dropped and counted in the inputs diagnostics.
 """
-import array
 import heapq
 import math
 from dataclasses import replace
@@ -26,11 +27,9 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from diagnostic_msgs.msg import DiagnosticStatus as DiagnosticStatusMsg
-from geometry_msgs.msg import PoseStamped, WrenchStamped
-from nav_msgs.msg import Path
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from .cdr import CdrError, decode_stamped6
+from .cdr import (CdrError, decode_stamped6, encode_float64_array, encode_path,
+                  encode_stamped6)
 from .estimator import DropEstimator
 from .events import (ERROR, FORECAST_COLUMNS, OK, WARN, AirspeedSample, DiagnosticsOutput,
                      DiagnosticStatus, DragOutput, ForecastOutput, RiserLoadSample)
@@ -57,34 +56,32 @@ Outgoing = List[Tuple[str, Message]]
 
 def time_message(stamp: float) -> Time:
     """``builtin_interfaces/Time`` of a stamp in s (rounded to the nanosecond)."""
-    sec, nanosec = divmod(int(round(stamp * 1e9)), 1_000_000_000)
+    sec, nanosec = divmod(_ns(stamp), 1_000_000_000)
     return Time(sec=sec, nanosec=nanosec)
 
 
-def drag_message(output: DragOutput) -> WrenchStamped:
-    """``/decel_drag/drag``: the model drag vector (N) at the airspeed sample's stamp."""
-    msg = WrenchStamped()
-    msg.header.stamp = time_message(output.stamp)
-    msg.header.frame_id = output.frame_id
-    force = msg.wrench.force
-    force.x, force.y, force.z = float(output.fx), float(output.fy), float(output.fz)
-    return msg
+def _ns(stamp: float) -> int:
+    """Integer ns of a stamp in s (rounded to the nanosecond)."""
+    return int(round(stamp * 1e9))
 
 
-def forecast_message(output: ForecastOutput) -> Float64MultiArray:
-    """``/decel_drag/forecast``: ``layout.dim`` = [points (N, stride 6N), columns (6, stride 6)]."""
-    points = np.ascontiguousarray(output.points, dtype=np.float64)
-    n = points.shape[0]
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label='points', size=n, stride=6 * n),
-                      MultiArrayDimension(label=_FORECAST_LABEL, size=6, stride=6)]
-    msg.layout.data_offset = 0
-    msg.data = array.array('d', points.tobytes())
-    return msg
+def drag_message(output: DragOutput) -> bytes:
+    """``/decel_drag/drag`` (``WrenchStamped`` CDR): the model drag vector (N) at the airspeed
+    sample's stamp."""
+    return encode_stamped6(_ns(output.stamp), output.frame_id,
+                           (float(output.fx), float(output.fy), float(output.fz), 0.0, 0.0, 0.0))
 
 
-def trajectory_message(output: ForecastOutput) -> Path:
-    """``/decel_drag/trajectory``: the forecast as poses stamped at their future times.
+def forecast_message(output: ForecastOutput) -> bytes:
+    """``/decel_drag/forecast`` (``Float64MultiArray`` CDR): row-major N x 6 points,
+    ``layout.dim`` = [points (N, stride 6N), columns (6, stride 6)], ``data_offset`` 0."""
+    n = output.points.shape[0]
+    return encode_float64_array((('points', n, 6 * n), (_FORECAST_LABEL, 6, 6)), output.points)
+
+
+def trajectory_message(output: ForecastOutput) -> bytes:
+    """``/decel_drag/trajectory`` (``nav_msgs/Path`` CDR): the forecast as poses stamped at
+    their future times.
 
     Frame of the airspeed input, origin at the payload at the forecast start: x, y = downrange
     times the horizontal heading, z = altitude (m). Each orientation turns the x axis onto the
@@ -96,22 +93,10 @@ def trajectory_message(output: ForecastOutput) -> Path:
     pitch = 0.5 * math.pi - points[:, 4]
     cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
     cp, sp = np.cos(0.5 * pitch), np.sin(0.5 * pitch)
-    rows = np.column_stack((output.downrange * hx, output.downrange * hy, points[:, 5],
-                            -sy * sp, cy * sp, sy * cp, cy * cp, points[:, 0])).tolist()
-    msg = Path()
-    msg.header.stamp = time_message(output.stamp)
-    msg.header.frame_id = output.frame_id
-    poses = []
-    for x, y, z, qx, qy, qz, qw, t in rows:
-        pose = PoseStamped()
-        pose.header.stamp = time_message(t)
-        pose.header.frame_id = output.frame_id
-        position, orientation = pose.pose.position, pose.pose.orientation
-        position.x, position.y, position.z = x, y, z
-        orientation.x, orientation.y, orientation.z, orientation.w = qx, qy, qz, qw
-        poses.append(pose)
-    msg.poses = poses
-    return msg
+    poses = np.column_stack((output.downrange * hx, output.downrange * hy, points[:, 5],
+                             -sy * sp, cy * sp, sy * cp, cy * cp))
+    stamps = np.rint(points[:, 0] * 1e9).astype(np.int64)
+    return encode_path(_ns(output.stamp), output.frame_id, stamps, poses)
 
 
 def diagnostics_message(output: DiagnosticsOutput) -> DiagnosticArray:
@@ -130,7 +115,9 @@ def diagnostics_message(output: DiagnosticsOutput) -> DiagnosticArray:
 
 
 def serialize(msg: Message) -> bytes:
-    """CDR bytes of an output message, exactly as rclpy publishes it."""
+    """CDR bytes of an output message, exactly as rclpy publishes it (bytes pass through)."""
+    if isinstance(msg, bytes):
+        return msg
     from rclpy.serialization import serialize_message
     return serialize_message(msg)
 

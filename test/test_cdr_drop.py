@@ -1,12 +1,16 @@
 """The fixed-layout CDR codecs against rclpy's own serializer, and drop-parameter validation."""
 import math
 
+import numpy as np
 import pytest
 from geometry_msgs.msg import TwistStamped, WrenchStamped
+from nav_msgs.msg import Path
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
 
-from decel_drag_ros.cdr import CdrError, decode_stamped6, encode_clock, encode_stamped6
+from decel_drag_ros.cdr import (CdrError, decode_stamped6, encode_clock, encode_float64_array,
+                                encode_path, encode_stamped6)
 from decel_drag_ros.drop import DropParameters
 
 
@@ -31,6 +35,37 @@ def test_encode_is_read_back_by_rclpy(frame_id):
     assert (msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z) == (10.0, -2.0, 0.5)
     clock = deserialize_message(encode_clock(5_000_000_001), Clock)
     assert (clock.clock.sec, clock.clock.nanosec) == (5, 1)
+
+
+@pytest.mark.parametrize('label', ['p', 'points', 'abc'])
+@pytest.mark.parametrize('rows', [0, 1, 3, 7])
+def test_float64_array_is_read_back_by_rclpy(label, rows):
+    data = np.random.default_rng(rows).normal(size=(rows, 6))
+    raw = encode_float64_array([(label, rows, 6 * rows), ('t,V,F_r', 6, 6)], data, data_offset=2)
+    msg = deserialize_message(raw, Float64MultiArray)
+    assert [(d.label, d.size, d.stride) for d in msg.layout.dim] == \
+        [(label, rows, 6 * rows), ('t,V,F_r', 6, 6)]
+    assert msg.layout.data_offset == 2
+    assert np.array_equal(np.asarray(msg.data), data.ravel())
+    assert len(raw) == len(serialize_message(msg))   # same layout, padding included
+
+
+@pytest.mark.parametrize('frame_id', ['', 'a', 'abc', 'abcd', 'map', 'local_level_frame'])
+@pytest.mark.parametrize('count', [0, 1, 2, 5])
+def test_path_is_read_back_by_rclpy(frame_id, count):
+    stamps = 1_750_000_000_123_456_789 + 20_000_000 * np.arange(count)
+    poses = np.random.default_rng(count).normal(size=(count, 7))
+    raw = encode_path(5_000_000_007, frame_id, stamps, poses)
+    msg = deserialize_message(raw, Path)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == \
+        (5, 7, frame_id)
+    assert len(msg.poses) == count
+    for pose, stamp, values in zip(msg.poses, stamps, poses):
+        assert pose.header.frame_id == frame_id
+        assert pose.header.stamp.sec * 1_000_000_000 + pose.header.stamp.nanosec == stamp
+        p, q = pose.pose.position, pose.pose.orientation
+        assert [p.x, p.y, p.z, q.x, q.y, q.z, q.w] == values.tolist()
+    assert len(raw) == len(serialize_message(msg))
 
 
 def test_truncated_buffer_is_a_cdr_error():

@@ -6,6 +6,7 @@ Start-up errors run ``decel-drag-node`` as a process (exit status, one line on s
 import math
 
 import pytest
+from rclpy.serialization import deserialize_message
 
 import ros_helpers
 from decel_drag_ros import parameters
@@ -115,11 +116,15 @@ def test_descriptors_carry_ranges_and_descriptions(node):
 
 
 def _published(node, action):
-    """Run ``action()``; returns the (topic, message) pairs the node published meanwhile."""
+    """Run ``action()``; returns the (topic, message) pairs the node published meanwhile
+    (serialized ones read back as a subscriber would)."""
     published = []
     original = {t: p.publish for t, p in node._publishers_by_topic.items()}
+
+    def record(msg, topic, msg_type):
+        published.append((topic, deserialize_message(msg, msg_type) if isinstance(msg, bytes) else msg))
     for topic_name, publisher in node._publishers_by_topic.items():
-        publisher.publish = lambda msg, t=topic_name: published.append((t, msg))
+        publisher.publish = lambda msg, t=topic_name, c=publisher.msg_type: record(msg, t, c)
     try:
         action()
     finally:
