@@ -284,8 +284,11 @@ def _record_airspeed(raw, stamps: array.array, speeds: array.array) -> None:
 
 
 def _format(value, unit='') -> str:
+    """``value`` with 4 significant digits and its unit; stamps (unit 'stamp') to the ms."""
     if value is None:
         return '-'
+    if unit == 'stamp':
+        return f'{value:.3f} s'
     return f'{value:.4g}{(" " + unit) if unit else ""}'
 
 
@@ -294,14 +297,15 @@ def format_summary(result: ReplayResult) -> str:
     s, truth = result.summary, result.truth or {}
     rows = [('C_init', 'c_init', ''), ('C_D_steady', 'cd_steady', ''), ('beta', 'beta', ''),
             ('V_i', 'v_i', 'm/s'), ('V_T', 'v_terminal', 'm/s'), ('delta(t_i)', 'delta_i', ''),
-            ('t_line_stretch', 't_line_stretch', 's'), ('t_inflation_end', 't_inflation_end', 's'),
-            ('estimate published', 'estimate_stamp', 's'), ('peak riser load', 'peak_riser_load', 'N')]
+            ('t_line_stretch', 't_line_stretch', 'stamp'),
+            ('t_inflation_end', 't_inflation_end', 'stamp'),
+            ('estimate published', 'estimate_stamp', 'stamp'), ('peak riser load', 'peak_riser_load', 'N')]
     lines = [f'{result.path.name}: {s["messages_in"]} messages in, {s["messages_out"]} out',
-             f'  {"":20s} {"estimate":>14s} {"truth":>14s}' if truth else '']
+             f'  {"":20s} {"estimate":>16s} {"truth":>16s}' if truth else '']
     for label, key, unit in rows:
-        line = f'  {label:20s} {_format(s[key], unit):>14s}'
+        line = f'  {label:20s} {_format(s[key], unit):>16s}'
         if key in truth:
-            line += f' {_format(truth[key], unit):>14s}'
+            line += f' {_format(truth[key], unit):>16s}'
         lines.append(line)
     lines.append(f'  forecast RMS error over {SCORE_WINDOW:g} s: {_format(s["forecast_rms_error"], "N")} '
                  f'(constant C_D_steady {_format(s["baseline_steady_rms_error"], "N")}, '
