@@ -9,18 +9,7 @@ from pathlib import Path
 from .bag import RecordingError
 from .presets import PRESETS
 from .replay import format_summary, replay_recording
-
-#: Table 3 columns: label, (estimate/truth) -> value
-TABLE3_COLUMNS = (
-    ('C_init/C_D_steady', 'c_init_ratio', lambda s: _ratio(s.get('c_init'), s.get('cd_steady'))),
-    ('V_i/V_f', 'speed_ratio', lambda s: _ratio(s.get('v_i'), s.get('v_terminal'))),
-    ('beta', 'beta', lambda s: s.get('beta')),
-    ('delta(t_i)', 'delta_i', lambda s: s.get('delta_i')),
-)
-
-
-def _ratio(a, b):
-    return None if a is None or b is None or not b else a / b
+from .report import TABLE3_COLUMNS, write_report
 
 
 def _cell(value) -> str:
@@ -59,10 +48,6 @@ def run(args) -> int:
         print('\n'.join(table3_lines(path.stem, result.summary, result.truth)))
         print()
     if args.report:
-        try:
-            from .report import write_report
-        except ImportError:  # reports not installed in this build
-            return 0
         index = write_report(bags, args.report, jobs=0)
         print(f'report: {index}')
     sys.stdout.flush()

@@ -26,10 +26,22 @@ from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
 from .bag import RecordingError
-from .demo import TABLE3_COLUMNS
 from .figures import PARACHUTE_NAMES, render_figures
 from .presets import PRESETS
 from .replay import SCORE_WINDOW, ReplayResult, replay_recording
+
+#: Table 3 columns: label, (estimate/truth) -> value
+TABLE3_COLUMNS = (
+    ('C_init/C_D_steady', 'c_init_ratio', lambda s: _ratio(s.get('c_init'), s.get('cd_steady'))),
+    ('V_i/V_f', 'speed_ratio', lambda s: _ratio(s.get('v_i'), s.get('v_terminal'))),
+    ('beta', 'beta', lambda s: s.get('beta')),
+    ('delta(t_i)', 'delta_i', lambda s: s.get('delta_i')),
+)
+
+
+def _ratio(a, b):
+    return None if a is None or b is None or not b else a / b
+
 
 #: recording statuses
 OK, NO_ESTIMATE, FAILED = 'ok', 'no estimate', 'failed'
