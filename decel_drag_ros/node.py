@@ -48,6 +48,9 @@ OUTPUT_DEPTH = 100
 #: every sample kept in the DDS writer history holds its payload, so a deep queue grows the RSS)
 LARGE_OUTPUT_DEPTH = 5
 LARGE_OUTPUTS = (FORECAST_TOPIC, TRAJECTORY_TOPIC)
+#: further messages an input callback takes straight from its subscription's queue (bounded,
+#: so the other inputs and the timers still get their turn)
+DRAIN = 64
 _MESSAGE_CLASSES = {AIRSPEED_TYPE: TwistStamped, RISER_LOAD_TYPE: WrenchStamped}
 _SUBSCRIPTION_KEYS = ('airspeed_topic', 'riser_load_topics', 'input_reliability',
                       'input_queue_depth')
@@ -188,10 +191,23 @@ class DecelDragNode(Node):
             self.pipeline.add_riser_topic(topic)
         handle = self.pipeline.handle
         monotonic = time.monotonic
+        inputs = self._inputs
 
         def callback(raw, topic=topic):
             try:
                 handle(topic, raw, monotonic())   # outputs go out through the sink, _publish
+                # drain the queue: each executor round (wait set rebuilt, task made) costs
+                # several times what handling one message does
+                subscription = inputs.get(topic)
+                if subscription is None:
+                    return
+                source, msg_type = subscription.handle, subscription.msg_type
+                with source:
+                    for _ in range(DRAIN):
+                        taken = source.take_message(msg_type, True)
+                        if taken is None:
+                            break
+                        handle(topic, taken[0], monotonic())
             except Exception as exc:  # a callback never raises
                 self._callback_error(topic, exc)
         events = SubscriptionEventCallbacks(
