@@ -1,6 +1,6 @@
 """Drop recordings: MCAP files in the recording contract of issue 3, read fast and written exactly.
 
-The contract (see ``docs/recordings.md``): MCAP profile ``ros2``, schemas ``ros2msg`` with the
+The contract (see the README, "Recordings"): MCAP profile ``ros2``, schemas ``ros2msg`` with the
 full definition and its dependencies as rosbag2 writes them, messages ``cdr``, channel
 metadata ``offered_qos_profiles`` (rosbag2 Jazzy YAML) and ``topic_type_hash``;
 

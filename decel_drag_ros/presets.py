@@ -21,7 +21,7 @@ row gives two values of V_i/V_f and beta; the presets reproduce the second (1.41
 Calibration: C_init is Table 3's ratio times C_D^steady; the fill time is set so the simulated
 V_i / V_T matches Table 3 and v_chute so delta(t_i) does (:func:`calibrate`), where physical:
 v_chute is bounded by the inflated canopy's enclosed volume, taken as a hemisphere of
-0.67 D (:func:`enclosed_volume`). Two rows are out of reach (see ``docs/recordings.md``).
+0.67 D (:func:`enclosed_volume`). Two rows are out of reach (see the README, "Recordings").
 """
 import math
 from dataclasses import replace

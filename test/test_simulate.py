@@ -15,7 +15,7 @@ from decel_drag_ros.presets import (ALL_PRESETS, PRESETS, calibrate, cross_area,
                                     load_scenario, write_params_file)
 from decel_drag_ros.simulate import simulate_drop
 
-#: rows whose delta(t_i) no physical v_chute reaches (docs/recordings.md): the value the
+#: rows whose delta(t_i) no physical v_chute reaches (README, "Recordings"): the value the
 #: presets produce instead
 DELTA_OUT_OF_REACH = {'half_scale_cross': 0.98, 'full_scale_navy': 2.00}
 
