@@ -37,7 +37,8 @@ Pipeline (all times are input times, i.e. message stamps in s; all quantities SI
    (and at the first estimate).
 
 :meth:`DropEstimator.push` never raises (an internal failure becomes an ERROR diagnostic) and
-never emits a non-finite number; all buffers are bounded.
+never emits a non-finite number (a forecast whose integration fails has no points); all
+buffers are bounded.
 """
 import math
 from dataclasses import dataclass, fields
@@ -289,6 +290,9 @@ class DropEstimator:
         if not isinstance(self.config, EstimatorConfig):
             raise ValueError(f'config={config!r} must be an EstimatorConfig')
         self.observer = observer
+        #: True: :meth:`push` nowcasts each accepted airspeed sample (False: the caller calls
+        #: :meth:`nowcast` itself, e.g. on arrival)
+        self.nowcast_on_push = True
         self.v_terminal = model.terminal_speed(drop.payload_mass, drop.air_density,
                                                drop.canopy_area, drop.cd_steady)
         self.weight = drop.weight
@@ -346,6 +350,11 @@ class DropEstimator:
         self.monitor.clear()
         self.monitor.fault('estimator', f'reset: {reason}', WARN, stamp)
         self._init_state()
+
+    @property
+    def loads_time(self) -> float:
+        """Stamp of the last total riser load, s (-inf before any)."""
+        return -math.inf if self._t_total is None else self._t_total
 
     @property
     def estimate(self) -> Estimate:
@@ -460,22 +469,12 @@ class DropEstimator:
         if stamp is None:
             return
         ts = self.monitor.stats(s.topic)
-        vx, vy, vz = s.vx, s.vy, s.vz
-        speed = math.sqrt(vx * vx + vy * vy + vz * vz) if all(
-            -math.inf < c < math.inf for c in (vx, vy, vz)) else math.nan
-        cfg = self.config
-        if not (cfg.min_airspeed <= speed <= cfg.max_airspeed):
-            if speed != speed:
-                reason = 'non-finite airspeed'
-            elif speed < cfg.min_airspeed:
-                reason = f'zero airspeed (< {cfg.min_airspeed:g} m/s)'
-            else:
-                reason = f'airspeed above {cfg.max_airspeed:g} m/s'
+        speed, reason = self._airspeed_value(s)
+        if reason:
             self._reject(ts, s.topic, reason, stamp)
             return
-        if vz > max(1.0, 0.2 * speed):
-            self._reject(ts, s.topic, 'negative airspeed (velocity points upwards)', stamp)
-            return
+        vx, vy, vz = s.vx, s.vy, s.vz
+        cfg = self.config
         fusion = self._fusion
         if fusion.ready and self._t_total is not None and stamp - self._t_total < cfg.max_gap \
                 and abs(fusion.accel) * max(fusion.lag, 0.2) < 0.1 * fusion.speed:
@@ -503,7 +502,28 @@ class DropEstimator:
         if self._phase != 'waiting' and self._phase != 'inflation':
             self._airspeed_after_tf += 1
         fusion.airspeed(stamp, speed, theta)
-        self._nowcast(s, stamp, speed)
+        self._frame_id = s.frame_id
+        h = math.hypot(vx, vy)
+        if h > 1e-6:
+            self._heading = (vx / h, vy / h)
+        if self.nowcast_on_push:
+            self._out += self.nowcast(s)
+
+    def _airspeed_value(self, s: AirspeedSample) -> Tuple[float, str]:
+        """(speed in m/s, '') of an airspeed sample, or (nan, why it is rejected)."""
+        vx, vy, vz = s.vx, s.vy, s.vz
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz) if all(
+            -math.inf < c < math.inf for c in (vx, vy, vz)) else math.nan
+        cfg = self.config
+        if not (cfg.min_airspeed <= speed <= cfg.max_airspeed):
+            if speed != speed:
+                return math.nan, 'non-finite airspeed'
+            if speed < cfg.min_airspeed:
+                return math.nan, f'zero airspeed (< {cfg.min_airspeed:g} m/s)'
+            return math.nan, f'airspeed above {cfg.max_airspeed:g} m/s'
+        if vz > max(1.0, 0.2 * speed):
+            return math.nan, 'negative airspeed (velocity points upwards)'
+        return speed, ''
 
     def _start(self, stamp: float) -> None:
         self._t_start = stamp
@@ -716,7 +736,8 @@ class DropEstimator:
                 self._forecast(now)           # (the fused speed is anchored online meanwhile)
 
     def _forecast(self, now: float) -> None:
-        """Forecast Eqs. 19-20 from the fused state at ``now`` until 1 % of V_T."""
+        """Forecast Eqs. 19-20 from the fused state at ``now`` until 1 % of V_T (computed when
+        the output is first read: see :class:`~decel_drag_ros.events.ForecastOutput`)."""
         fusion = self._fusion
         if self._model is None or not fusion.ready or self._t_total is None:
             return
@@ -725,44 +746,57 @@ class DropEstimator:
         theta0 = min(max(fusion.theta, 0.0), math.pi)
         if not (v0 > 0.0 and math.isfinite(v0)):
             return
-        cfg = self.config
-        fc = forecast_module.forecast(self.drop, c_init, v_i, beta, fusion.t_last, v0, theta0,
-                                      horizon=cfg.forecast_horizon,
-                                      output_dt=cfg.forecast_output_dt, stop_fraction=0.01)
-        points = fc.points()
-        if not np.isfinite(points).all() or not np.isfinite(fc.downrange).all():
-            self.monitor.fault('estimator', 'forecast produced non-finite values', ERROR, now)
-            return
-        out = ForecastOutput(stamp=float(points[0, 0]), points=points, downrange=fc.downrange,
-                             heading=self._heading, frame_id=self._frame_id)
+        drop, cfg, t0 = self.drop, self.config, fusion.t_last
+
+        def compute():   # (run when the output is first read; everything it uses is captured)
+            fc = forecast_module.forecast(drop, c_init, v_i, beta, t0, v0, theta0,
+                                          horizon=cfg.forecast_horizon,
+                                          output_dt=cfg.forecast_output_dt, stop_fraction=0.01)
+            return fc.points(), fc.downrange
+
+        out = ForecastOutput(stamp=t0, heading=self._heading, frame_id=self._frame_id,
+                             compute=compute)
         if self.first_forecast is None:
             self.first_forecast = out
         self._out.append(out)
 
-    def _nowcast(self, s: AirspeedSample, stamp: float, speed: float) -> None:
-        """Drag vector at an airspeed sample (see the module docstring for each phase)."""
-        self._frame_id = s.frame_id
-        h = math.hypot(s.vx, s.vy)
-        if h > 1e-6:
-            self._heading = (s.vx / h, s.vy / h)
-        if self._phase == 'waiting' or self._t_total is None or \
-                abs(stamp - self._t_total) > self.config.stale_timeout:
-            return          # (no loads near this time: no fused state to nowcast from)
-        if self._model is None:
-            if self._phase != 'inflation':
-                return
-            magnitude = self._riser.total
-        else:
-            c_init, v_i, beta = self._model
-            v = self._fusion.speed_at(min(stamp, self._t_total + self.config.max_gap))
-            if not v > 0.0:
-                return
-            magnitude = model.model_drag_force(v, self.drop.air_density, self.drop.canopy_area,
-                                               c_init, v_i, beta)
-        if not (magnitude >= 0.0 and magnitude < math.inf):
-            return
-        k = -magnitude / speed
-        self._out.append(DragOutput(stamp, k * s.vx, k * s.vy, k * s.vz, s.frame_id))
+    def nowcast(self, s: AirspeedSample) -> list:
+        """The drag vector at an airspeed sample, from the state now (see the module docstring
+        for each phase); reads the state, changes nothing.
+
+        :meth:`push` calls it for every accepted airspeed sample when :attr:`nowcast_on_push`;
+        a pipeline that merges the airspeed into the stamp order behind the loads calls it
+        instead on the sample's arrival, so the drag output waits for nothing. Returns a list
+        with one :class:`DragOutput`, or an empty one (no fused state near the sample's
+        stamp, or an unusable sample).
+        """
+        try:
+            speed, reason = self._airspeed_value(s)
+            if reason or not (s.stamp > 0.0 and s.stamp < math.inf):
+                return []
+            stamp = s.stamp + self._airspeed_offset
+            if self._phase == 'waiting' or self._t_total is None or \
+                    abs(stamp - self._t_total) > self.config.stale_timeout:
+                return []   # (no loads near this time: no fused state to nowcast from)
+            if self._model is None:
+                if self._phase != 'inflation':
+                    return []
+                magnitude = self._fusion.load_at(stamp)   # (Eq. 17: the riser carries the drag)
+            else:
+                c_init, v_i, beta = self._model
+                v = self._fusion.speed_at(min(stamp, self._t_total + self.config.max_gap))
+                if not v > 0.0:
+                    return []
+                magnitude = model.model_drag_force(v, self.drop.air_density,
+                                                   self.drop.canopy_area, c_init, v_i, beta)
+            if not (magnitude >= 0.0 and magnitude < math.inf):
+                return []
+            k = -magnitude / speed
+            return [DragOutput(stamp, k * s.vx, k * s.vy, k * s.vz, s.frame_id)]
+        except Exception as exc:  # noqa: BLE001 - never raises, as push
+            self.monitor.fault('estimator', f'internal error: {type(exc).__name__}: {exc}',
+                               ERROR, self._now if math.isfinite(self._now) else 0.0)
+            return []
 
     def _emit_diagnostics(self, now: float) -> None:
         self._next_diag = now + self.config.diagnostics_period

@@ -7,7 +7,7 @@ All quantities are SI; stamps are seconds on the inputs' clock (``header.stamp``
 Inputs are ``NamedTuple`` so that building one per message costs as little as possible.
 """
 from dataclasses import dataclass, field
-from typing import Dict, NamedTuple, Optional, Tuple
+from typing import Callable, Dict, NamedTuple, Optional, Tuple
 
 import numpy as np
 
@@ -75,31 +75,68 @@ class DragOutput(NamedTuple):
     frame_id: str = ''
 
 
-@dataclass
 class ForecastOutput:
     """A forecast from the current state to terminal speed (``/decel_drag/forecast``, ``/trajectory``).
 
-    Attributes
-    ----------
+    Either given its arrays, or lazily by ``compute``: the estimator snapshots the state a
+    forecast starts from and the integration runs when ``points`` is first read, so that a
+    consumer can publish the drag outputs of the same input first (the forecast does not delay
+    them) and the result is the same whenever it is read.
+
+    Parameters / attributes
+    -----------------------
     stamp : float
         Input time (s) at which the forecast was made; ``points[0, 0]``.
     points : numpy.ndarray
         Shape (N, 6), columns :data:`FORECAST_COLUMNS`: absolute time (s), speed (m/s),
         predicted total riser load W cos(theta) - m a (N), drag (N), theta from the vertical
-        (rad), altitude relative to the first point (m).
+        (rad), altitude relative to the first point (m). Empty (0, 6) if the integration
+        failed or gave a non-finite value (consumers withhold such a forecast).
     downrange : numpy.ndarray
         Shape (N,), horizontal distance travelled from the first point along ``heading`` (m).
     heading : tuple of float
         Unit horizontal direction (x, y) of the airspeed at the forecast start.
     frame_id : str
         Frame of the airspeed input.
+    compute : callable, optional
+        ``compute() -> (points, downrange)``, called once, in place of the two arrays.
     """
 
-    stamp: float
-    points: np.ndarray
-    downrange: np.ndarray
-    heading: Tuple[float, float] = (1.0, 0.0)
-    frame_id: str = ''
+    __slots__ = ('stamp', 'heading', 'frame_id', '_compute', '_points', '_downrange')
+
+    def __init__(self, stamp: float, points: Optional[np.ndarray] = None,
+                 downrange: Optional[np.ndarray] = None, heading: Tuple[float, float] = (1.0, 0.0),
+                 frame_id: str = '', compute: Optional[Callable[[], tuple]] = None):
+        if compute is None and (points is None or downrange is None):
+            raise ValueError('ForecastOutput needs points and downrange, or compute')
+        self.stamp, self.heading, self.frame_id = stamp, heading, frame_id
+        self._compute, self._points, self._downrange = compute, points, downrange
+
+    def _resolve(self) -> None:
+        compute, self._compute = self._compute, None
+        try:
+            points, downrange = compute()
+        except (ValueError, ArithmeticError):
+            points, downrange = None, None
+        if points is None or not (np.isfinite(points).all() and np.isfinite(downrange).all()):
+            points, downrange = np.empty((0, len(FORECAST_COLUMNS))), np.empty(0)
+        self._points, self._downrange = points, downrange
+
+    @property
+    def points(self) -> np.ndarray:
+        if self._compute is not None:
+            self._resolve()
+        return self._points
+
+    @property
+    def downrange(self) -> np.ndarray:
+        if self._compute is not None:
+            self._resolve()
+        return self._downrange
+
+    def __repr__(self) -> str:
+        state = 'pending' if self._compute is not None else f'{len(self._points)} points'
+        return f'ForecastOutput(stamp={self.stamp!r}, {state}, frame_id={self.frame_id!r})'
 
 
 @dataclass

@@ -18,12 +18,22 @@ from itertools import islice, takewhile
 from typing import Callable, List, Optional, Sequence
 
 import numpy as np
+from scipy.signal import lfilter
 
 from .drop import STANDARD_GRAVITY
 
 
 #: most load cells summed (further cells are reported and ignored; memory stays bounded)
 MAX_CELLS = 32
+#: load samples of the sensor model kept for an airspeed sample older than the last load
+#: (the node merges the airspeed behind the loads: ``airspeed_merge_delay``), and the most
+#: an interpolation walks back
+RECENT = 128
+#: load samples whose mean slope extrapolates the load to a later time (10 ms at 500 Hz)
+SLOPE_SAMPLES = 5
+#: the sensor-lag search first tries every this-many-th candidate lag, then the neighbours of
+#: the best of those
+COARSE_STEP = 4
 
 
 class Cell:
@@ -261,6 +271,8 @@ class SpeedFusion:
         self.if_ = deque(maxlen=history)     # I_F(t), m/s
         self.f = deque(maxlen=history)       # total riser load, N
         self.th = deque(maxlen=history)      # theta_int(t), rad
+        self.yl = deque(maxlen=RECENT)       # y_lag at the last load sample times, m/s
+        self.yt = deque(maxlen=RECENT)       # y_th at the same times, rad
         self.at = deque(maxlen=history // 8)  # airspeed sample times, s
         self.av = deque(maxlen=history // 8)  # measured speed, m/s
         self.ath = deque(maxlen=history // 8)  # measured theta, rad
@@ -268,7 +280,8 @@ class SpeedFusion:
 
     def reset(self) -> None:
         """Forget everything (a new drop or a reset)."""
-        for d in (self.t, self.ig, self.if_, self.f, self.th, self.at, self.av, self.ath):
+        for d in (self.t, self.ig, self.if_, self.f, self.th, self.yl, self.yt, self.at, self.av,
+                  self.ath):
             d.clear()
         self.v_off = None     # None until the first airspeed sample
         self.scale = 1.0
@@ -339,6 +352,9 @@ class SpeedFusion:
         self.if_.append(self.if_last)
         self.f.append(f)
         self.th.append(self.th_last)
+        if self.y_lag is not None:
+            self.yl.append(self.y_lag)
+            self.yt.append(self.y_th)
 
     def airspeed(self, t: float, speed: float, theta: float) -> None:
         """Record an accepted airspeed sample at ``t`` s: speed m/s, theta rad from the vertical."""
@@ -350,18 +366,49 @@ class SpeedFusion:
             self.th_off = theta - self.th_last
         elif self.track > 0.0 and self.y_lag is not None and self.t_air is not None:
             # online anchoring: V_off and theta_off follow the sensor against the lagged model
+            # at the sample's own time (the loads may already be ahead of it)
             k = min(1.0, (t - self.t_air) / self.track)
-            self.v_off += k * (speed - self.v_off - self.y_lag)
-            self.th_off += k * (theta - self.th_off - self.y_th)
+            self.v_off += k * (speed - self.v_off - self._recent(t, self.yl, self.y_lag))
+            self.th_off += k * (theta - self.th_off - self._recent(t, self.yt, self.y_th))
         self.t_air = t
 
     def speed_at(self, t: float) -> float:
-        """Fused speed extrapolated from the last load sample to ``t`` s, m/s."""
+        """Fused speed at ``t`` s, m/s: interpolated in the recent load samples, extrapolated
+        from the last one after it."""
         if self.v_off is None:
             return 0.0
         if self.t_last is None:
             return self.v_off
-        return self.speed + self.accel * (t - self.t_last)
+        if t >= self.t_last or len(self.t) < 2:
+            return self.speed + self.accel * (t - self.t_last)
+        return self.v_off + self._recent(t, self.ig, self.ig_last) - \
+            self.scale * self._recent(t, self.if_, self.if_last)
+
+    def load_at(self, t: float) -> float:
+        """Total riser load at ``t`` s, N: interpolated in the recent load samples, after the
+        last one extrapolated with the mean slope of the last :data:`SLOPE_SAMPLES`."""
+        if self.t_last is None or t <= self.t_last or len(self.t) <= SLOPE_SAMPLES:
+            return self._recent(t, self.f, self.f_last)
+        t0 = self.t[-1 - SLOPE_SAMPLES]
+        slope = (self.f_last - self.f[-1 - SLOPE_SAMPLES]) / (self.t_last - t0) \
+            if self.t_last > t0 else 0.0
+        return self.f_last + slope * (t - self.t_last)
+
+    def _recent(self, t: float, values: deque, current: float) -> float:
+        """``values`` (aligned with the last load sample times) at ``t`` s, linearly interpolated,
+        walking back at most :data:`RECENT` samples (the oldest kept before that; ``current``
+        at or after the last sample)."""
+        times = self.t
+        n = min(len(values), len(times))
+        if t >= self.t_last or n == 0:
+            return current
+        t1, v1 = times[-1], values[-1]
+        for i in range(2, n + 1):
+            t0, v0 = times[-i], values[-i]
+            if t0 <= t:
+                return v0 + (v1 - v0) * (t - t0) / (t1 - t0) if t1 > t0 else v1
+            t1, v1 = t0, v0
+        return v1
 
     def _model(self, t, ig, i_f):
         v = self.v_off + ig - self.scale * i_f
@@ -443,47 +490,78 @@ class SpeedFusion:
         yth = _lag_filter(lth, self.lag, dt)
         self.th_off = float(np.mean(ath - np.interp(at, lt, yth)))
         x = ig - self.scale * i_f + (self.slope * knee if knee is not None else 0.0)
-        self.y_lag = float(_lag_filter(x, self.lag, dt)[-1])
+        y = _lag_filter(x, self.lag, dt)
+        self.y_lag = float(y[-1])
         self.y_th = float(yth[-1])
+        self.yl.clear()
+        self.yl.extend(y[-RECENT:].tolist())
+        self.yt.clear()
+        self.yt.extend(yth[-RECENT:].tolist())
         return math.sqrt(sse / len(at))
 
 
 
     def _fit_lags(self, lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep):
-        """Least squares of the lagged speed model for each candidate lag: the best
+        """The best fit over the candidate lags (see :meth:`_fit_lag_grid`), searched coarse to
+        fine: every :data:`COARSE_STEP`-th candidate, then the candidates around the best of
+        those (the fit error is smooth in tau)."""
+        step = COARSE_STEP
+        if len(lags) <= 2 * step:
+            return self._fit_lag_grid(lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep)
+        coarse = np.unique(np.append(lags[::step], lags[-1]))
+        best = self._fit_lag_grid(coarse, at, av, lt, ig, i_f, knee, dt, fit_scale, keep)
+        i = int(np.searchsorted(lags, best[1]))
+        fine = np.setdiff1d(lags[max(i - step + 1, 0):i + step], coarse)
+        if len(fine):
+            near = self._fit_lag_grid(fine, at, av, lt, ig, i_f, knee, dt, fit_scale, keep)
+            if near[0] < best[0] or (near[0] == best[0] and near[1] < best[1]):
+                best = near
+        return best
+
+    def _fit_lag_grid(self, lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep):
+        """Least squares of the lagged speed model for every candidate lag at once: the best
         ``(sse, tau, (V_off, s, c), residuals)``; ``keep`` selects the airspeed samples (None =
-        all). A fitted s outside :attr:`SCALE_RANGE` is clamped and the rest refitted."""
+        all). A fitted s outside :attr:`SCALE_RANGE` is clamped and the rest refitted.
+
+        For each tau the sensor model av = V_off + L(I_g) - s L(I_F) + c L(knee) (L: the lag
+        filter, linear and exact on constants) is linear in (V_off, c, s); the normal equations
+        of all the lags are solved together (a few columns, well conditioned in float64).
+        """
         if keep is not None:
             at, av = at[keep], av[keep]
+        signals = np.vstack([ig, i_f] if knee is None else [ig, i_f, knee])
+        # linear interpolation at the airspeed times, the same for every lag
+        j = np.clip(np.searchsorted(lt, at, side='right') - 1, 0, len(lt) - 2)
+        w = np.clip((at - lt[j]) / (lt[j + 1] - lt[j]), 0.0, 1.0)
+        sampled = np.empty((len(lags), len(signals), len(at)))
+        for k, tau in enumerate(lags):
+            y = _lag_filter(signals, tau, dt)
+            sampled[k] = y[:, j] * (1.0 - w) + y[:, j + 1] * w
+        base = av - sampled[:, 0]                         # (lags, samples)
+        lf = sampled[:, 1]
+        cols = [np.ones_like(base)] + ([] if knee is None else [sampled[:, 2]])
         lo, hi = self.SCALE_RANGE
-        best = None
-        for tau in lags:
-            base = av - np.interp(at, lt, _lag_filter(ig, tau, dt))
-            lf = np.interp(at, lt, _lag_filter(i_f, tau, dt))
-            cols = [np.ones(len(at))]
-            if knee is not None:
-                cols.append(np.interp(at, lt, _lag_filter(knee, tau, dt)))
-            scale = self.scale
-            if fit_scale:
-                x = np.column_stack(cols + [-lf])
-                coef, *_ = np.linalg.lstsq(x, base, rcond=None)
-                scale = float(coef[-1])
-            if not fit_scale or not lo <= scale <= hi:
-                scale = min(max(scale, lo), hi) if fit_scale else scale
-                x = np.column_stack(cols)
-                y = base + scale * lf
-                coef, *_ = np.linalg.lstsq(x, y, rcond=None)
-            else:
-                y = base
-                coef = coef[:-1]
-                x = x[:, :-1]
-                y = base + scale * lf
-            resid = y - x @ coef
-            sse = float(resid @ resid)
-            if best is None or sse < best[0]:
-                best = (sse, tau, (float(coef[0]), scale,
-                                   float(coef[1]) if knee is not None else 0.0), resid)
-        return best
+        scale = np.full(len(lags), float(self.scale))
+        if fit_scale:
+            coef, _ = _solve(cols + [-lf], base)
+            scale = np.clip(coef[:, -1], lo, hi)
+        coef, resid = _solve(cols, base + scale[:, None] * lf)
+        sse = np.einsum('ij,ij->i', resid, resid)
+        k = int(np.argmin(sse))
+        return (float(sse[k]), float(lags[k]),
+                (float(coef[k, 0]), float(scale[k]),
+                 float(coef[k, 1]) if knee is not None else 0.0), resid[k])
+
+
+def _solve(columns, y):
+    """Least squares y ~ sum_c coef_c columns_c, per row (one problem per candidate lag), by the
+    normal equations: (coef of shape (rows, columns), residuals of the shape of ``y``)."""
+    x = np.stack(columns, axis=-1)                        # (rows, samples, columns)
+    gram = np.einsum('rsi,rsj->rij', x, x)
+    rhs = np.einsum('rsi,rs->ri', x, y)
+    coef = np.linalg.solve(gram, rhs[..., None])[..., 0]
+    return coef, y - np.einsum('rsi,ri->rs', x, coef)
+
 
 def _tail(d: deque, n: Optional[int]) -> np.ndarray:
     """The last ``n`` items of deque ``d`` (all if None) as a float array."""
@@ -494,23 +572,13 @@ def _tail(d: deque, n: Optional[int]) -> np.ndarray:
 
 
 def _lag_filter(x: np.ndarray, tau: float, dt: float) -> np.ndarray:
-    """First-order lag y' = (x - y)/tau on a uniform grid of step ``dt``, at rest at x[0].
+    """First-order lag y' = (x - y)/tau on a uniform grid of step ``dt``, at rest at x[0]
+    (along the last axis of ``x``: one signal per row).
 
-    The exact recursion y[n] = r y[n-1] + (1 - r) x[n], r = exp(-dt/tau), evaluated in
-    vectorised blocks (y[n] = r^n (y[-1] + (1 - r) sum_k x[k] r^-k) within a block, blocks
-    short enough that r^-k stays below e^18), so the core needs no scipy.signal.
+    The exact recursion y[n] = r y[n-1] + (1 - r) x[n], r = exp(-dt/tau).
     """
-    if tau <= 0.0 or len(x) == 0:
+    if tau <= 0.0 or x.shape[-1] == 0:
         return x
-    log_r = -dt / tau
-    alpha = -math.expm1(log_r)
-    block = max(1, int(18.0 / -log_r))
-    y = np.empty(len(x))
-    prev = float(x[0])
-    for start in range(0, len(x), block):
-        seg = x[start:start + block]
-        w = np.exp(-log_r * np.arange(1, len(seg) + 1))      # r^-(k+1)
-        out = (prev + alpha * np.cumsum(seg * w)) / w
-        y[start:start + len(seg)] = out
-        prev = float(out[-1])
-    return y
+    r = math.exp(-dt / tau)
+    zi = r * x[..., :1]
+    return lfilter([1.0 - r], [1.0, -r], x, axis=-1, zi=zi)[0]

@@ -62,6 +62,10 @@ PARAMETERS: Dict[str, Spec] = {
     'input_order_window': Spec('double', 0.25, 's', (0.0, 5.0),
                                'inputs are re-sequenced into stamp order across topics over '
                                'this much input time (0 = arrival order, lowest latency)'),
+    'airspeed_merge_delay': Spec('double', 0.03, 's', (0.0, 0.1),
+                                 'the airspeed joins that order this much behind its stamp, so '
+                                 'the riser loads never wait for it (at least one airspeed '
+                                 'period; its drag output is made on arrival, waiting for nothing)'),
     'forecast_rate': Spec('double', 20.0, 'Hz', (20.0, 1000.0),
                           'forecasts per second of input time (forecast_period = 1 / rate)'),
     'topic_poll_period': Spec('double', 0.5, 's', (0.05, 60.0),
@@ -123,6 +127,8 @@ class Settings:
         Graph poll period, s (wall clock).
     input_order_window : float
         Hold of the cross-topic stamp ordering, s (``ros_messages.StampOrder``; 0 = none).
+    airspeed_merge_delay : float
+        How far behind its stamp an airspeed sample is placed in that order, s.
     """
 
     drop: DropParameters
@@ -133,6 +139,7 @@ class Settings:
     input_queue_depth: int = 1000
     topic_poll_period: float = 0.5
     input_order_window: float = 0.25
+    airspeed_merge_delay: float = 0.03
 
 
 def input_type(airspeed_topic: str, topic: str) -> str:
@@ -241,7 +248,7 @@ def resolve(values: Mapping[str, object]) -> Settings:
         raise ValueError(f'estimator configuration: {exc}') from None
     extra = {name: checked[name] for name in ('airspeed_topic', 'riser_load_topics', 'input_reliability',
                                              'input_queue_depth', 'topic_poll_period',
-                                             'input_order_window')
+                                             'input_order_window', 'airspeed_merge_delay')
              if name in checked}
     return Settings(drop=drop, config=config, **extra)
 

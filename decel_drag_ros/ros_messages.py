@@ -20,6 +20,7 @@ holding NaN or Inf is dropped and counted in the inputs diagnostics.
 """
 import heapq
 import math
+from collections import deque
 from dataclasses import replace
 from typing import Callable, Dict, List, Optional, Tuple
 
@@ -46,6 +47,12 @@ OUTPUT_TYPES = {
     TRAJECTORY_TOPIC: 'nav_msgs/msg/Path',
     DIAGNOSTICS_TOPIC: 'diagnostic_msgs/msg/DiagnosticArray',
 }
+#: a drag output is made once the riser loads have reached its airspeed sample's stamp within
+#: this many s (extrapolated over the rest; a total of the staggered 500 Hz cells is complete
+#: 2-4 ms after its mean stamp, so the drag waits for no load sample in a steady stream)
+NOWCAST_SLACK = 0.005
+#: most airspeed samples waiting for their drag output (bounded whatever the loads do)
+MAX_NOWCASTS = 1000
 #: name of the diagnostics status the pipeline adds its per-topic counts and problems to
 INPUTS_STATUS = 'decel_drag: inputs'
 _FORECAST_LABEL = ','.join(FORECAST_COLUMNS)
@@ -144,8 +151,16 @@ class StampOrder:
     holds nothing back once nothing arrived on it for ``hold`` s (a silent or dead sensor;
     arrival time is wall time live, log time in a replay), or once its stamps lag the newest
     by more than ``max_lag`` s (a sensor on another clock). Cost: a sample waits for the other
-    topics' next samples (an airspeed sample <= one cell period, 2 ms at 500 Hz; a cell sample
-    <= one airspeed period).
+    topics' next samples: a cell sample <= one airspeed period, an airspeed sample <= one cell
+    period, 2 ms at 500 Hz, unless the topics have ``delays``.
+
+    The order is that of the *keys*: a sample's stamp plus its topic's delay. The node merges
+    the airspeed (50 Hz) ``airspeed_merge_delay`` behind its stamps: the 500 Hz loads then
+    never wait for the next airspeed sample (they go on as soon as every cell has reached
+    them), and the estimator uses each airspeed sample that much later, for the slow
+    anchoring of the fused speed, at its own stamp (:class:`fusion.SpeedFusion`). The keys
+    are still a total order fixed by the stamps alone, so the release order does not depend
+    on the arrival interleaving: live and replay feed the estimator the same sequence.
 
     Parameters
     ----------
@@ -159,13 +174,17 @@ class StampOrder:
         go straight on, ahead of the new epoch's held samples, as in the recording.
     max_lag : float
         s of input time (see above).
+    delays : dict, optional
+        Topic -> delay of its keys, s (>= 0; topics not named: 0).
     """
 
     #: bound on the samples held (memory stays bounded whatever the stamps)
     MAX_PENDING = 10000
 
-    def __init__(self, hold: float, jump: float, max_lag: float = 2.0):
+    def __init__(self, hold: float, jump: float, max_lag: float = 2.0,
+                 delays: Optional[Dict[str, float]] = None):
         self.hold, self.jump, self.max_lag = hold, jump, max_lag
+        self._delays = {topic: delay for topic, delay in (delays or {}).items() if delay}
         self._heap: list = []
         self._latest: Dict[str, float] = {}
         self._arrived: Dict[str, float] = {}
@@ -187,6 +206,8 @@ class StampOrder:
         if not 0.0 < stamp < math.inf or self.hold <= 0.0:
             return [sample]   # (invalid stamps go straight on: the estimator rejects them)
         topic = sample.topic
+        if self._delays:
+            stamp += self._delays.get(topic, 0.0)   # the key (see the class docstring)
         latest = self._latest
         released = []
         previous = self._previous.get(topic, -math.inf)
@@ -290,7 +311,11 @@ class TelemetryPipeline:
             config = replace(config, riser_cells=cells)
         self.estimator = DropEstimator(settings.drop, config, observer=self._observer)
         self.settings = settings
-        self._order = StampOrder(hold=settings.input_order_window, jump=config.time_jump_threshold)
+        self._order = StampOrder(hold=settings.input_order_window, jump=config.time_jump_threshold,
+                                 delays={settings.airspeed_topic: settings.airspeed_merge_delay})
+        self.estimator.nowcast_on_push = False   # handle() nowcasts (see the class docstring)
+        self._nowcasts: deque = deque()          # airspeed samples not yet nowcast
+        self._load_arrival = -math.inf           # arrival of the last riser-load message
         self._order.expect(settings.airspeed_topic)
         self._kinds = {settings.airspeed_topic: None}
         self.counts.setdefault(settings.airspeed_topic, 0)
@@ -345,11 +370,38 @@ class TelemetryPipeline:
             tension = math.sqrt(x * x + y * y + z * z)
             sample = RiserLoadSample(topic, stamp, cell, -tension if z < 0.0 else tension)
         self.last_stamp = stamp
-        return self._feed(self._order.push(sample, stamp if arrival is None else arrival))
+        arrival = stamp if arrival is None else arrival
+        outputs = self._feed(self._order.push(sample, arrival))
+        if cell is None:
+            self._nowcasts.append(sample)
+        else:
+            self._load_arrival = arrival
+        if self._nowcasts:
+            outputs += self._due_nowcasts(arrival)
+        return outputs
+
+    def _due_nowcasts(self, arrival: float, every: bool = False) -> Outgoing:
+        """The drag outputs of the airspeed samples whose stamps the loads have now reached
+        (within :data:`NOWCAST_SLACK`), of all of them once no load arrived for
+        ``input_order_window`` (silent loads), or of all of them (``every``)."""
+        reached = self.estimator.loads_time + NOWCAST_SLACK
+        every = every or arrival - self._load_arrival >= self.settings.input_order_window
+        pending = self._nowcasts
+        nowcast = self.estimator.nowcast
+        outputs = []
+        while pending:
+            sample = pending[0]
+            if not (every or sample.stamp <= reached or len(pending) > MAX_NOWCASTS):
+                break
+            pending.popleft()
+            outputs += nowcast(sample)
+        return self._convert(outputs) if outputs else []
 
     def flush(self) -> Outgoing:
-        """Feed the estimator every sample still held for ordering (input ended or paused)."""
-        return self._feed(self._order.flush())
+        """Feed the estimator every sample still held for ordering (input ended or paused) and
+        make the drag outputs still waiting."""
+        outputs = self._feed(self._order.flush())
+        return outputs + self._due_nowcasts(math.inf, every=True)
 
     def _feed(self, samples) -> Outgoing:
         push = self.estimator.push
@@ -370,7 +422,12 @@ class TelemetryPipeline:
         messages = []
         emit = self.sink or (lambda topic, msg: messages.append((topic, msg)))
         build = self.build_messages
-        for output in outputs:   # (a nowcast comes before the forecast made at the same sample)
+        # the drag outputs first: the forecasts made by the same samples are integrated only
+        # when read (ForecastOutput), so they do not delay the drag
+        drags = [output for output in outputs if type(output) is DragOutput]
+        if drags and len(drags) < len(outputs):
+            outputs = drags + [output for output in outputs if type(output) is not DragOutput]
+        for output in outputs:
             if not _finite_output(output):
                 self._dropped += 1
                 continue

@@ -212,9 +212,11 @@ def _round_robin(messages, seed, stall_at=None):
 
 
 def test_stamp_order_makes_delivery_order_irrelevant(synthetic):
-    """The pipeline re-sequences cross-topic disorder: same outputs and estimate as the replay."""
+    """The pipeline re-sequences cross-topic disorder: the estimator sees the same sequence, so
+    estimate, forecasts and diagnostics equal the replay's; the drag outputs, made on each
+    airspeed sample's arrival from the state then, agree closely."""
     from decel_drag_ros.parameters import resolve
-    from decel_drag_ros.ros_messages import TelemetryPipeline
+    from decel_drag_ros.ros_messages import DRAG_TOPIC, TelemetryPipeline
     path, _ = synthetic
     recording = Recording(path)
     settings = resolve(recording.metadata['drop'])
@@ -227,18 +229,38 @@ def test_stamp_order_makes_delivery_order_irrelevant(synthetic):
         outputs = [out for i, m in enumerate(sequence)
                    for out in pipeline.handle(m.topic, m.data, i * 5e-4)]
         outputs += pipeline.flush()
-        return pipeline.estimator.estimate, [(t, o.stamp) for t, o in outputs]
+        others = [(t, o.stamp) for t, o in outputs if t != DRAG_TOPIC]
+        others.sort(key=lambda x: x[0])   # per topic, in order
+        drags = {o.stamp: np.array([o.fx, o.fy, o.fz]) for t, o in outputs if t == DRAG_TOPIC}
+        return pipeline.estimator.estimate, others, drags
 
-    reference, reference_outputs = run(messages)
+    def assert_drags_agree(drags, reference):
+        common = sorted(set(drags) & set(reference))
+        assert len(common) >= len(reference) - 2   # (one may fall either side of line stretch)
+        error = {s: np.linalg.norm(drags[s] - reference[s]) / np.linalg.norm(reference[s])
+                 for s in common}
+        # during inflation the drag is the measured load of the last few ms before the
+        # stamp (NOWCAST_SLACK), and the model from the sample on which t_f is found
+        assert max(error.values()) < 0.1
+        t_f = reference_estimate.t_inflation_end
+        after = [e for s, e in error.items() if s > t_f + 0.05]
+        assert len(after) > 100 and max(after) < 2e-3, max(after)
+
+    reference, reference_outputs, reference_drags = run(messages)
+    reference_estimate = reference
+    assert len(reference_drags) > 100 and len(reference_outputs) > 50
     shuffled = _round_robin(messages, seed=3)
     assert [m.log_time_ns for m in shuffled] != [m.log_time_ns for m in messages]
-    estimate, outputs = run(shuffled)
+    estimate, outputs, drags = run(shuffled)
     assert outputs == reference_outputs
     assert (estimate.c_init, estimate.beta, estimate.v_i, estimate.t_inflation_end) == (
         reference.c_init, reference.beta, reference.v_i, reference.t_inflation_end)
+    assert_drags_agree(drags, reference_drags)
     # a 1 s stall of the executor: the airspeed backlog drains 10 times faster than the cells'
     stalled = _round_robin(messages, seed=4, stall_at=3000)
-    assert run(stalled)[1] == reference_outputs
+    estimate, outputs, drags = run(stalled)
+    assert outputs == reference_outputs and estimate.c_init == reference.c_init
+    assert_drags_agree(drags, reference_drags)
     # input_order_window = 0: arrival order, and the disorder shows
     from dataclasses import replace
     assert run(shuffled, replace(settings, input_order_window=0.0))[1] != reference_outputs
