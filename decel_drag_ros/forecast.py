@@ -260,6 +260,8 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
     settling = p.stops and not p.settled(v, f1[0])
     if p.stops and not settling:
         end = 0.0
+    v_eq = p.v_eq
+    v_tol, a_tol = (p.stop_fraction * v_eq, p.stop_fraction * p.gravity) if p.stops else (0.0, 0.0)
     while t < end and steps < MAX_STEPS:
         steps += 1
         if t + dt > end:
@@ -300,7 +302,7 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
         x += dt * (_B1 * k1x + _B3 * k3x + _B4 * k4x + _B5 * k5x + _B6 * k6x)
         t += dt
         v, th, f1 = v_new, th_new, f7
-        if settling and p.settled(v, f7[0]):
+        if settling and abs(v - v_eq) <= v_tol and abs(f7[0]) <= a_tol:   # (p.settled)
             # settled inside this step: finish at the next output point (finish() then cuts
             # the output at the first settled grid point)
             settling = False
