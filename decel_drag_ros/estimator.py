@@ -476,16 +476,11 @@ class DropEstimator:
         vx, vy, vz = s.vx, s.vy, s.vz
         cfg = self.config
         fusion = self._fusion
-        if fusion.ready and self._t_total is not None and stamp - self._t_total < cfg.max_gap \
-                and abs(fusion.accel) * max(fusion.lag, 0.2) < 0.1 * fusion.speed:
-            # (only while the lagged sensor can agree with the leading fused speed)
-            predicted = fusion.speed_at(stamp)
-            if abs(speed - predicted) > cfg.airspeed_spike * max(predicted, self.v_terminal) and \
-                    self._airspeed_rejects < cfg.airspeed_spike_samples:
-                self._airspeed_rejects += 1
-                self._reject(ts, s.topic, 'airspeed spike (disagrees with the load-derived speed)',
-                             stamp)
-                return
+        if self._is_spike(stamp, speed):
+            self._airspeed_rejects += 1
+            self._reject(ts, s.topic, 'airspeed spike (disagrees with the load-derived speed)',
+                         stamp)
+            return
         self._airspeed_rejects = 0
         if ts.count:
             self._airspeed_period += 0.1 * (min(stamp - ts.last_stamp, 1.0)
@@ -508,6 +503,19 @@ class DropEstimator:
             self._heading = (vx / h, vy / h)
         if self.nowcast_on_push:
             self._out += self.nowcast(s)
+
+    def _is_spike(self, stamp: float, speed: float) -> bool:
+        """True if an airspeed of ``speed`` m/s at ``stamp`` s is a spike: far off the fused
+        speed while the lagged sensor can agree with it, and fewer than
+        ``airspeed_spike_samples`` rejected in a row (then the sensor is believed again)."""
+        cfg = self.config
+        fusion = self._fusion
+        if not (fusion.ready and self._t_total is not None and stamp - self._t_total < cfg.max_gap
+                and abs(fusion.accel) * max(fusion.lag, 0.2) < 0.1 * fusion.speed
+                and self._airspeed_rejects < cfg.airspeed_spike_samples):
+            return False
+        predicted = fusion.speed_at(stamp)
+        return abs(speed - predicted) > cfg.airspeed_spike * max(predicted, self.v_terminal)
 
     def _airspeed_value(self, s: AirspeedSample) -> Tuple[float, str]:
         """(speed in m/s, '') of an airspeed sample, or (nan, why it is rejected)."""
@@ -775,6 +783,8 @@ class DropEstimator:
             if reason or not (s.stamp > 0.0 and s.stamp < math.inf):
                 return []
             stamp = s.stamp + self._airspeed_offset
+            if self._is_spike(stamp, speed):
+                return []   # (push rejects it too, unless the loads have moved on by then)
             if self._phase == 'waiting' or self._t_total is None or \
                     abs(stamp - self._t_total) > self.config.stale_timeout:
                 return []   # (no loads near this time: no fused state to nowcast from)

@@ -371,16 +371,16 @@ class TelemetryPipeline:
             sample = RiserLoadSample(topic, stamp, cell, -tension if z < 0.0 else tension)
         self.last_stamp = stamp
         arrival = stamp if arrival is None else arrival
-        outputs = self._feed(self._order.push(sample, arrival))
+        events = self._feed(self._order.push(sample, arrival))
         if cell is None:
             self._nowcasts.append(sample)
         else:
             self._load_arrival = arrival
         if self._nowcasts:
-            outputs += self._due_nowcasts(arrival)
-        return outputs
+            events += self._due_nowcasts(arrival)
+        return self._convert(events) if events else []
 
-    def _due_nowcasts(self, arrival: float, every: bool = False) -> Outgoing:
+    def _due_nowcasts(self, arrival: float, every: bool = False) -> list:
         """The drag outputs of the airspeed samples whose stamps the loads have now reached
         (within :data:`NOWCAST_SLACK`), of all of them once no load arrived for
         ``input_order_window`` (silent loads), or of all of them (``every``)."""
@@ -395,20 +395,21 @@ class TelemetryPipeline:
                 break
             pending.popleft()
             outputs += nowcast(sample)
-        return self._convert(outputs) if outputs else []
+        return outputs
 
     def flush(self) -> Outgoing:
         """Feed the estimator every sample still held for ordering (input ended or paused) and
         make the drag outputs still waiting."""
-        outputs = self._feed(self._order.flush())
-        return outputs + self._due_nowcasts(math.inf, every=True)
+        events = self._feed(self._order.flush()) + self._due_nowcasts(math.inf, every=True)
+        return self._convert(events)
 
-    def _feed(self, samples) -> Outgoing:
+    def _feed(self, samples) -> list:
+        """The estimator's output events for ``samples`` (in order)."""
         push = self.estimator.push
-        outputs = []
+        events = []
         for sample in samples:
-            outputs += push(sample)
-        return self._convert(outputs) if outputs else []
+            events += push(sample)
+        return events
 
     def counts_total(self) -> int:
         """Input messages received so far, all topics."""

@@ -100,12 +100,60 @@ def test_riser_sum_restores_a_dead_cell_from_its_share():
 
 
 @pytest.mark.parametrize('tau', [0.001, 0.02, 0.15, 0.4])
-def test_lag_filter_equals_scipy_lfilter(tau):
-    from scipy.signal import lfilter
+def test_lag_filter_is_the_first_order_recursion(tau):
     x = np.cumsum(np.random.default_rng(3).normal(size=3000))
-    alpha = 1.0 - math.exp(-0.002 / tau)
-    ref, _ = lfilter([alpha], [1.0, alpha - 1.0], x, zi=[x[0] * (1.0 - alpha)])
+    r = math.exp(-0.002 / tau)
+    ref = np.empty_like(x)
+    y = x[0]
+    for k, xk in enumerate(x):   # y[n] = r y[n-1] + (1 - r) x[n], at rest at x[0]
+        y = r * y + (1.0 - r) * xk
+        ref[k] = y
     np.testing.assert_allclose(_lag_filter(x, tau, 0.002), ref, rtol=0, atol=1e-9)
+    # one signal per row: each row filtered on its own
+    both = _lag_filter(np.vstack([x, 2.0 * x]), tau, 0.002)
+    np.testing.assert_allclose(both, np.vstack([ref, 2.0 * ref]), rtol=0, atol=1e-9)
+
+
+def _lagged_drop(lag=0.12, m=50.0, dt=0.002):
+    """A synthetic deceleration a = -F/m and a sensor with a first-order lag (10 x slower)."""
+    t = np.arange(0.0, 1.4, dt)
+    load = np.where(t > 0.8, 2000.0 * np.sin(np.clip((t - 0.8) / 0.8, 0, 1) * math.pi), 0.0)
+    a = -load / m
+    v = 50.0 + np.concatenate([[0.0], np.cumsum(0.5 * (a[1:] + a[:-1]) * dt)])
+    fusion = SpeedFusion(m)
+    sensor = _lag_filter(v, lag, dt)
+    for k, tk in enumerate(t):
+        if k % 10 == 0:
+            fusion.airspeed(tk, sensor[k], 0.0)
+        fusion.load(tk, load[k] + m * STANDARD_GRAVITY)   # theta = 0: g cos(theta) = g
+    return t, v, load, fusion
+
+
+def test_coarse_to_fine_lag_search_finds_the_full_grid_optimum():
+    t, v, load, fusion = _lagged_drop(lag=0.137)
+    # every candidate lag on its own, as a brute force, on the arrays anchor(0) fits
+    lt = np.asarray(fusion.t)
+    args = (np.asarray(fusion.at), np.asarray(fusion.av), lt, np.asarray(fusion.ig),
+            np.asarray(fusion.if_), None, (lt[-1] - lt[0]) / (len(lt) - 1), True, None)
+    brute = min((fusion._fit_lag_grid(np.array([tau]), *args) for tau in fusion.lags),
+                key=lambda fit: fit[0])
+    rms = fusion.anchor(0.0, fit_lag=True, fit_scale=True)
+    assert fusion.lag == pytest.approx(brute[1]) and abs(fusion.lag - 0.137) <= 0.005
+    assert rms == pytest.approx(math.sqrt(brute[0] / len(fusion.at)), rel=1e-6)
+
+
+def test_speed_and_load_at_a_past_time_are_interpolated():
+    t, v, load, fusion = _lagged_drop()
+    fusion.anchor(0.0, fit_lag=True, fit_scale=True)
+    for back in (0.0031, 0.0107, 0.0302):   # an airspeed sample merged behind the loads
+        when = t[-1] - back
+        assert fusion.speed_at(when) == pytest.approx(np.interp(when, t, v), abs=0.02)
+        assert fusion.load_at(when) == pytest.approx(
+            np.interp(when, t, load) + 50.0 * STANDARD_GRAVITY, rel=1e-9)
+    # after the last sample the load is extrapolated with its recent slope
+    slope = (load[-1] - load[-6]) / (t[-1] - t[-6])
+    assert fusion.load_at(t[-1] + 0.004) == pytest.approx(
+        load[-1] + 50.0 * STANDARD_GRAVITY + 0.004 * slope, rel=1e-9)
 
 
 def test_speed_fusion_fits_the_sensor_lag_and_leads_the_sensor():

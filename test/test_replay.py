@@ -8,6 +8,7 @@ import pytest
 import ros_helpers
 from decel_drag_ros import cli
 from decel_drag_ros.bag import Recording
+from decel_drag_ros.cdr import decode_stamped6
 from decel_drag_ros.replay import replay_recording, rms_error
 from synthetic_drop import (DROP, bundled_or_synthetic, chunk_spans, write_params_file,
                             write_recording)
@@ -318,3 +319,91 @@ def test_stamp_order_time_jump_with_stragglers():
     # the next lap is a new jump again
     assert push('/r0', 11.0) == []
     assert push('/r0', 10.0) == [('/r0', 10.012), ('/r0', 11.0)]
+
+
+def test_stamp_order_delay_lets_the_loads_pass_a_slow_topic():
+    """With the airspeed merged 30 ms behind its stamps, the 500 Hz cells go on as they arrive
+    instead of waiting for the next 50 Hz airspeed sample; the airspeed follows in key order."""
+    from decel_drag_ros.events import AirspeedSample, RiserLoadSample
+    from decel_drag_ros.ros_messages import StampOrder
+    order = StampOrder(hold=0.25, jump=0.5, delays={'/a': 0.03})
+
+    def push(topic, stamp):
+        sample = AirspeedSample(topic, stamp, 1.0, 0.0, 0.0) if topic == '/a' else \
+            RiserLoadSample(topic, stamp, topic[1:], 1.0)
+        return [(s.topic, round(s.stamp, 6)) for s in order.push(sample, arrival=stamp)]
+
+    order.expect('/r0')
+    order.expect('/a')
+    assert push('/a', 10.0) == [] and push('/r0', 10.0) == [('/r0', 10.0)]
+    released = []
+    for k in range(1, 20):   # 38 ms of cell samples, no new airspeed sample
+        released += push('/r0', 10.0 + 0.002 * k)
+    # (the airspeed's key 10.03 ties with the cell at 10.03: topic name order)
+    assert released[:14] == [('/r0', round(10.0 + 0.002 * k, 6)) for k in range(1, 15)]
+    assert released[14:16] == [('/a', 10.0), ('/r0', 10.03)]
+    # without the delay the same cells wait for the next airspeed sample
+    order = StampOrder(hold=0.25, jump=0.5)
+    order.expect('/r0')
+    order.expect('/a')
+    push('/a', 10.0)
+    push('/r0', 10.0)
+    assert [push('/r0', 10.0 + 0.002 * k) for k in range(1, 5)] == [[], [], [], []]
+
+
+def test_the_drag_output_waits_for_no_later_input_and_precedes_the_forecasts(synthetic):
+    """In a steady stream an airspeed sample's drag output leaves with the sample itself; the
+    forecasts made by the same call come after it and are integrated only when read."""
+    from decel_drag_ros.parameters import resolve
+    from decel_drag_ros.ros_messages import DRAG_TOPIC, FORECAST_TOPIC, TelemetryPipeline
+    path, _ = synthetic
+    recording = Recording(path)
+    pipeline = TelemetryPipeline(resolve(recording.metadata['drop']), build_messages=False)
+    for topic in recording.riser_topics():
+        pipeline.add_riser_topic(topic)
+    own = later = 0
+    messages = list(recording.messages())
+    for m in messages:
+        for t, out in pipeline.handle(m.topic, m.data, m.log_time_ns * 1e-9):
+            if t == DRAG_TOPIC:
+                mine = m.topic == '/drop/airspeed' and \
+                    abs(out.stamp - decode_stamped6(m.data)[0]) < 1e-9
+                own, later = own + mine, later + (not mine)
+    assert own > 150 and later <= 0.05 * own, (own, later)
+    # a batch of events (a backlog released at once): the drag goes out before the forecast
+    # made by an earlier sample is even integrated
+    from decel_drag_ros.events import DragOutput, ForecastOutput
+    sent = []
+
+    def compute():
+        sent.append('integrated')
+        return pipeline.estimator.first_forecast.points, pipeline.estimator.first_forecast.downrange
+
+    pipeline.sink = lambda topic, msg: sent.append(topic)
+    pipeline.build_messages = True
+    pipeline._convert([ForecastOutput(stamp=1.0, compute=compute),
+                       DragOutput(1.001, -1.0, 0.0, 0.0, 'drop')])
+    assert sent == [DRAG_TOPIC, 'integrated', FORECAST_TOPIC, '/decel_drag/trajectory']
+
+
+def test_a_forecast_is_integrated_once_when_read_and_a_failed_one_is_withheld():
+    from decel_drag_ros.events import FORECAST_COLUMNS, ForecastOutput
+    from decel_drag_ros.ros_messages import _finite_output
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return np.ones((3, len(FORECAST_COLUMNS))), np.zeros(3)
+
+    out = ForecastOutput(stamp=1.0, compute=compute)
+    assert calls == [] and 'pending' in repr(out)
+    assert out.points.shape == (3, 6) and out.downrange.shape == (3,) and calls == [1]
+    out.points
+    assert calls == [1]
+    for failure in (lambda: (np.full((2, 6), np.nan), np.zeros(2)),
+                    lambda: (_ for _ in ()).throw(ValueError('overflow'))):
+        bad = ForecastOutput(stamp=1.0, compute=failure)
+        assert bad.points.shape == (0, 6) and bad.downrange.shape == (0,)
+        assert not _finite_output(bad)   # the pipeline withholds it (and counts it)
+    with pytest.raises(ValueError, match='compute'):
+        ForecastOutput(stamp=1.0)
