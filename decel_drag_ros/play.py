@@ -179,8 +179,12 @@ def run(args) -> int:
                     start_offset=args.start_offset)
     except RecordingError as exc:
         raise CliError(str(exc)) from None
-    except ExternalShutdownException:
+    except (ExternalShutdownException, KeyboardInterrupt):
         return 130
+    except Exception:
+        if not rclpy.ok():   # Ctrl-C shut the context down under a publish ("context is invalid")
+            return 130
+        raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
