@@ -49,6 +49,9 @@ _A61, _A62, _A63, _A64, _A65 = 9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -
 _B1, _B3, _B4, _B5, _B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
 _E1, _E3, _E4, _E5, _E6, _E7 = (71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525,
                                 -1 / 40)
+#: the tableau in the order :func:`forecast` binds it to locals
+_TABLEAU = (_A21, _A31, _A32, _A41, _A42, _A43, _A51, _A52, _A53, _A54, _A61, _A62, _A63, _A64,
+            _A65, _B1, _B3, _B4, _B5, _B6, _E1, _E3, _E4, _E5, _E6, _E7)
 #: its 4th-order continuous extension (Shampine 1986; as in scipy's RK45): rows are the 7
 #: stages, columns the powers u, u^2, u^3, u^4 of the fraction u of the step
 _DENSE_P = np.array([
@@ -233,6 +236,9 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
                  gravity)
     f_i, inv_v_i, b, w, g, inv_m = p.f_i, p.inv_v_i, p.beta, p.weight, p.gravity, p.inv_total_mass
     sin, cos = math.sin, math.cos
+    # the tableau as locals (a local is read faster than a module global in the step loop)
+    (A21, A31, A32, A41, A42, A43, A51, A52, A53, A54, A61, A62, A63, A64, A65,
+     B1, B3, B4, B5, B6, E1, E3, E4, E5, E6, E7) = _TABLEAU
 
     def rhs(v, th):
         if v <= 0.0:
@@ -268,25 +274,25 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
             dt = end - t
         try:
             k1v, k1t, k1h, k1x = f1
-            k2v, k2t, k2h, k2x = rhs(v + dt * _A21 * k1v, th + dt * _A21 * k1t)
-            k3v, k3t, k3h, k3x = rhs(v + dt * (_A31 * k1v + _A32 * k2v),
-                                     th + dt * (_A31 * k1t + _A32 * k2t))
-            k4v, k4t, k4h, k4x = rhs(v + dt * (_A41 * k1v + _A42 * k2v + _A43 * k3v),
-                                     th + dt * (_A41 * k1t + _A42 * k2t + _A43 * k3t))
-            k5v, k5t, k5h, k5x = rhs(v + dt * (_A51 * k1v + _A52 * k2v + _A53 * k3v + _A54 * k4v),
-                                     th + dt * (_A51 * k1t + _A52 * k2t + _A53 * k3t + _A54 * k4t))
+            k2v, k2t, k2h, k2x = rhs(v + dt * A21 * k1v, th + dt * A21 * k1t)
+            k3v, k3t, k3h, k3x = rhs(v + dt * (A31 * k1v + A32 * k2v),
+                                     th + dt * (A31 * k1t + A32 * k2t))
+            k4v, k4t, k4h, k4x = rhs(v + dt * (A41 * k1v + A42 * k2v + A43 * k3v),
+                                     th + dt * (A41 * k1t + A42 * k2t + A43 * k3t))
+            k5v, k5t, k5h, k5x = rhs(v + dt * (A51 * k1v + A52 * k2v + A53 * k3v + A54 * k4v),
+                                     th + dt * (A51 * k1t + A52 * k2t + A53 * k3t + A54 * k4t))
             k6v, k6t, k6h, k6x = rhs(
-                v + dt * (_A61 * k1v + _A62 * k2v + _A63 * k3v + _A64 * k4v + _A65 * k5v),
-                th + dt * (_A61 * k1t + _A62 * k2t + _A63 * k3t + _A64 * k4t + _A65 * k5t))
-            v_new = v + dt * (_B1 * k1v + _B3 * k3v + _B4 * k4v + _B5 * k5v + _B6 * k6v)
-            th_new = th + dt * (_B1 * k1t + _B3 * k3t + _B4 * k4t + _B5 * k5t + _B6 * k6t)
+                v + dt * (A61 * k1v + A62 * k2v + A63 * k3v + A64 * k4v + A65 * k5v),
+                th + dt * (A61 * k1t + A62 * k2t + A63 * k3t + A64 * k4t + A65 * k5t))
+            v_new = v + dt * (B1 * k1v + B3 * k3v + B4 * k4v + B5 * k5v + B6 * k6v)
+            th_new = th + dt * (B1 * k1t + B3 * k3t + B4 * k4t + B5 * k5t + B6 * k6t)
             f7 = rhs(v_new, th_new)
         except (_StepFailed, OverflowError):  # a trial stage left the domain: smaller step
             dt *= 0.25
             continue
         k7v, k7t = f7[0], f7[1]
-        err_v = dt * (_E1 * k1v + _E3 * k3v + _E4 * k4v + _E5 * k5v + _E6 * k6v + _E7 * k7v)
-        err_t = dt * (_E1 * k1t + _E3 * k3t + _E4 * k4t + _E5 * k5t + _E6 * k6t + _E7 * k7t)
+        err_v = dt * (E1 * k1v + E3 * k3v + E4 * k4v + E5 * k5v + E6 * k6v + E7 * k7v)
+        err_t = dt * (E1 * k1t + E3 * k3t + E4 * k4t + E5 * k5t + E6 * k6t + E7 * k7t)
         err = max(abs(err_v) / (v_scale + RTOL * abs(v_new)),
                   abs(err_t) / (th_scale + RTOL * abs(th_new)))
         if err > 1.0:
@@ -298,8 +304,8 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
         stages.extend((k1v, k1t, k1h, k1x, k2v, k2t, k2h, k2x, k3v, k3t, k3h, k3x,
                        k4v, k4t, k4h, k4x, k5v, k5t, k5h, k5x, k6v, k6t, k6h, k6x))
         stages.extend(f7)
-        h += dt * (_B1 * k1h + _B3 * k3h + _B4 * k4h + _B5 * k5h + _B6 * k6h)
-        x += dt * (_B1 * k1x + _B3 * k3x + _B4 * k4x + _B5 * k5x + _B6 * k6x)
+        h += dt * (B1 * k1h + B3 * k3h + B4 * k4h + B5 * k5h + B6 * k6h)
+        x += dt * (B1 * k1x + B3 * k3x + B4 * k4x + B5 * k5x + B6 * k6x)
         t += dt
         v, th, f1 = v_new, th_new, f7
         if settling and abs(v - v_eq) <= v_tol and abs(f7[0]) <= a_tol:   # (p.settled)
