@@ -131,6 +131,10 @@ class EstimatorConfig:
         Input time after the first estimate when the drag law is refined once, s: by then the
         lagged airspeed has seen the whole inflation deceleration, so the sensor lag and the
         load scale are observable (t_f and F(t_f) stay as first published).
+    airspeed_lag : float or None
+        First-order time constant of the airspeed sensor, s, when it is known (not set: fitted
+        to the data, at the first estimate and at the refinement). Known, it makes the first
+        published estimate about as accurate as the refined one.
     """
 
     forecast_period: float = 0.05
@@ -158,6 +162,7 @@ class EstimatorConfig:
     anchor_window: float = 2.0
     min_slope_change: float = 0.5
     refine_delay: float = 1.5
+    airspeed_lag: Optional[float] = None
 
     #: name -> (lower bound exclusive, upper bound inclusive)
     RANGES = {
@@ -172,7 +177,7 @@ class EstimatorConfig:
         'fault_hold': (0.0, 3600.0), 'inflation_check_period': (0.0, 0.05),
         'min_post_inflation': (0.0, 0.05), 'max_inflation_time': (0.0, 60.0),
         'anchor_window': (0.0, 60.0), 'min_slope_change': (0.0, 1000.0),
-        'refine_delay': (0.0, 10.0),
+        'refine_delay': (0.0, 10.0), 'airspeed_lag': (0.0, 5.0),
     }
 
     def __post_init__(self):
@@ -183,6 +188,8 @@ class EstimatorConfig:
                     raise ValueError(f'riser_cells={value!r} must be a sequence of non-empty '
                                      'cell names')
                 self.riser_cells = tuple(value)
+                continue
+            if value is None and f.name == 'airspeed_lag':
                 continue
             low, high = self.RANGES[f.name]
             ok = isinstance(value, (int, float)) and not isinstance(value, bool) and \
@@ -305,7 +312,8 @@ class DropEstimator:
 
     def _init_state(self) -> None:
         cfg = self.config
-        self._fusion = SpeedFusion(self.drop.payload_mass)
+        self._fusion = SpeedFusion(self.drop.payload_mass) if cfg.airspeed_lag is None else \
+            SpeedFusion(self.drop.payload_mass, lags=(cfg.airspeed_lag,))
         self._riser = RiserSum(cfg.riser_cells, cfg.riser_group_tolerance, self.weight,
                                cfg.spike_jump, cfg.dead_cell_samples, 0.05, self._on_total,
                                self._on_cell_fault)

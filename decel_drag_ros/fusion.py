@@ -255,7 +255,7 @@ class SpeedFusion:
     history : int
         Load samples kept (ring buffer), enough for the anchor window and the inflation.
     lags : sequence of float
-        Candidate sensor lags tau, s (0 = no lag).
+        Candidate sensor lags tau, s (0 = no lag); a single one is the known lag (not fitted).
     """
 
     #: allowed range of the load scale s
@@ -288,7 +288,7 @@ class SpeedFusion:
         self.slope = 0.0
         self.t_knee = None
         self.th_off = 0.0
-        self.lag = 0.0
+        self.lag = float(self.lags[0]) if len(self.lags) == 1 else 0.0
         self.t_last = None
         self.ig_last = 0.0
         self.if_last = 0.0

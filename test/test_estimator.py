@@ -269,6 +269,30 @@ def test_unseen_seeds_first_and_refined_estimates(name, seed):
     assert e.beta == pytest.approx(truth['beta'], rel=0.11)
 
 
+@pytest.mark.parametrize('name', ['half_scale_c9', 'full_scale_navy', 'half_scale_cross'])
+def test_a_known_airspeed_lag_makes_the_first_estimate_accurate(name):
+    """With the sensor's time constant given (the simulator's 0.15 s), the first published
+    estimate needs no refinement: C_init and beta within 6 % (fitted: up to 10 % and 14 % low on
+    these drops), V_i within 3 %, and closer than with the lag fitted."""
+    sim = simulate_drop(name, seed=0)
+    truth = sim.truth
+
+    def first_estimate(config):
+        est = DropEstimator(sim.drop, config)
+        for sample in sim.events():
+            est.push(sample)
+            if est.estimate.estimate_stamp is not None:
+                return est.estimate.c_init, est.estimate.beta, est.estimate.v_i
+
+    known = first_estimate(EstimatorConfig(airspeed_lag=0.15))
+    fitted = first_estimate(EstimatorConfig())
+    error = [abs(x / truth[k] - 1.0) for x, k in zip(known, ('c_init', 'beta', 'v_i'))]
+    assert error[0] <= 0.06 and error[1] <= 0.06 and error[2] <= 0.03, error
+    assert error[0] < abs(fitted[0] / truth['c_init'] - 1.0)
+    with pytest.raises(ValueError, match='airspeed_lag'):
+        EstimatorConfig(airspeed_lag=-0.1)
+
+
 def test_observer_sees_every_total_with_the_fused_speed():
     sim = simulate_drop('half_scale_cross', seed=0)
     seen = []
