@@ -259,6 +259,13 @@ class StampOrder:
 class TelemetryPipeline:
     """Raw input messages in, ROS output messages out; owns the estimator.
 
+    Every sample goes through :class:`StampOrder` (the airspeed ``airspeed_merge_delay``
+    behind its stamps) into ``DropEstimator.push``. The drag output of an airspeed sample is
+    made apart from that order, by ``DropEstimator.nowcast``, as soon as the riser loads have
+    reached its stamp within :data:`NOWCAST_SLACK` (in a steady stream, on its arrival), so it
+    waits neither for the merge nor behind the estimator's periodic work; the events of one
+    call are converted drag outputs first (forecasts are integrated when converted).
+
     Parameters
     ----------
     settings : parameters.Settings
@@ -313,9 +320,10 @@ class TelemetryPipeline:
         self.settings = settings
         self._order = StampOrder(hold=settings.input_order_window, jump=config.time_jump_threshold,
                                  delays={settings.airspeed_topic: settings.airspeed_merge_delay})
-        self.estimator.nowcast_on_push = False   # handle() nowcasts (see the class docstring)
+        self.estimator.nowcast_on_push = False   # handle() nowcasts (see above)
         self._nowcasts: deque = deque()          # airspeed samples not yet nowcast
         self._load_arrival = -math.inf           # arrival of the last riser-load message
+        self._resets = 0                         # estimator resets seen by _due_nowcasts
         self._order.expect(settings.airspeed_topic)
         self._kinds = {settings.airspeed_topic: None}
         self.counts.setdefault(settings.airspeed_topic, 0)
@@ -381,11 +389,15 @@ class TelemetryPipeline:
         return self._convert(events) if events else []
 
     def _due_nowcasts(self, arrival: float, every: bool = False) -> list:
-        """The drag outputs of the airspeed samples whose stamps the loads have now reached
-        (within :data:`NOWCAST_SLACK`), of all of them once no load arrived for
-        ``input_order_window`` (silent loads), or of all of them (``every``)."""
+        """The drag outputs of the waiting airspeed samples whose stamps the loads have now
+        reached (within :data:`NOWCAST_SLACK`); of every waiting one when ``every``, when no
+        load arrived for ``input_order_window`` (silent loads), or when the estimator has
+        reset (a looped replay: the samples waiting are from the previous lap)."""
         reached = self.estimator.loads_time + NOWCAST_SLACK
-        every = every or arrival - self._load_arrival >= self.settings.input_order_window
+        resets = self.estimator.resets
+        every = every or arrival - self._load_arrival >= self.settings.input_order_window \
+            or resets != self._resets
+        self._resets = resets
         pending = self._nowcasts
         nowcast = self.estimator.nowcast
         outputs = []

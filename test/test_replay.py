@@ -407,3 +407,29 @@ def test_a_forecast_is_integrated_once_when_read_and_a_failed_one_is_withheld():
         assert not _finite_output(bad)   # the pipeline withholds it (and counts it)
     with pytest.raises(ValueError, match='compute'):
         ForecastOutput(stamp=1.0)
+
+
+def test_drag_outputs_resume_at_once_after_a_looped_replay_resets_the_estimator(synthetic):
+    from decel_drag_ros.parameters import resolve
+    from decel_drag_ros.ros_messages import DRAG_TOPIC, TelemetryPipeline
+    path, _ = synthetic
+    recording = Recording(path)
+    pipeline = TelemetryPipeline(resolve(recording.metadata['drop']), build_messages=False)
+    for topic in recording.riser_topics():
+        pipeline.add_riser_topic(topic)
+    messages = list(recording.messages())
+    # each lap ends on an airspeed sample 10 ms after the last loads: its drag output is still
+    # waiting for them when the next lap starts
+    end = max(i for i, m in enumerate(messages) if m.topic == '/drop/airspeed')
+    last = messages[end].log_time_ns
+    messages = [m for m in messages[:end + 1]
+                if m.topic == '/drop/airspeed' or m.log_time_ns < last - 10_000_000]
+    lap_ns = messages[-1].log_time_ns - messages[0].log_time_ns + 2_000_000
+    laps = []
+    for lap in range(2):   # the same stamps again, arriving on (time jumps back: a reset)
+        drags = [out.stamp for m in messages
+                 for t, out in pipeline.handle(m.topic, m.data, (m.log_time_ns + lap * lap_ns) * 1e-9)
+                 if t == DRAG_TOPIC]
+        laps.append(drags)
+    assert pipeline.estimator.resets == 1
+    assert len(laps[0]) > 100 and abs(len(laps[1]) - len(laps[0])) <= 2
