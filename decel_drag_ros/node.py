@@ -12,6 +12,7 @@ inputs stop. Parameters (:mod:`parameters`) are validated at start-up (a bad one
 with one line naming it and its allowed range, exit status 2) and on every ``set_parameters``
 (a bad value is refused with the reason and nothing changes; a good one rebuilds the estimator).
 """
+import gc
 import math
 import sys
 import time
@@ -307,6 +308,11 @@ def main(args=None) -> int:
         # completed) fatal future on every iteration, a steady memory leak.
         executor = SingleThreadedExecutor()
         executor.add_node(node)
+        # everything alive now (modules, rclpy, the node) lives to the end: out of the cyclic
+        # collector's way, so that a full collection does not pause an input callback for tens
+        # of ms (measured: 30 ms in a replay process) - the steady state allocates only
+        # short-lived objects
+        gc.freeze()
         while rclpy.ok() and not node.fatal.done():
             executor.spin_once()
         if node.fatal.done():
