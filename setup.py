@@ -1,7 +1,7 @@
 """ament_python build of decel_drag_ros (also installable with plain pip)."""
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 PACKAGE = 'decel_drag_ros'
 
@@ -14,8 +14,12 @@ setup(
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', sorted(glob('config/*.yaml'))),
     ],
+    # the forecast's step loop in C; optional: without a compiler the package installs and
+    # forecast.py runs the same steps in Python (no FMA contraction: the same bits as Python)
+    ext_modules=[Extension(f'{PACKAGE}._dopri', [f'{PACKAGE}/_dopri.c'], optional=True,
+                           extra_compile_args=['-O2', '-ffp-contract=off'])],
     install_requires=['setuptools'],
-    zip_safe=True,
+    zip_safe=False,
     maintainer='decel_drag_ros maintainers',
     maintainer_email='decel-drag@example.com',
     description='Real-time decelerating-parachute drag and riser-load prediction for ROS 2',

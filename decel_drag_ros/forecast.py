@@ -11,8 +11,10 @@ altitude h and downrange x, with
 and predicted total riser load F_r = W cos(theta) - m dV/dt (m = payload_mass, the suspended mass).
 
 :func:`forecast` is the fast integrator the node calls many times a second: an adaptive
-Dormand-Prince 5(4) in scalar Python (numpy per step is slower than float arithmetic at this
-size) with its 4th-order continuous extension evaluated on the ``output_dt`` grid.
+Dormand-Prince 5(4) with its 4th-order continuous extension evaluated on the ``output_dt``
+grid. The step loop runs in the package's C extension ``_dopri`` (built with the package when a
+C compiler is there) and otherwise in scalar Python (:func:`_steps_python`, the reference: the
+same operations, so the same bits; numpy per step would be slower than either at this size).
 :func:`forecast_reference` solves the same problem with scipy's ``solve_ivp`` (rtol 1e-9),
 for tests and benchmarks.
 
@@ -27,6 +29,7 @@ import math
 import numbers
 from array import array
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -235,40 +238,65 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
     p = _Problem(drop, c_init, v_i, beta, t0, v0, theta0, horizon, output_dt, stop_fraction,
                  gravity)
     f_i, inv_v_i, b, w, g, inv_m = p.f_i, p.inv_v_i, p.beta, p.weight, p.gravity, p.inv_total_mass
-    sin, cos = math.sin, math.cos
+    try:
+        f1 = _rhs(f_i, inv_v_i, b, w, g, inv_m, p.v0, p.theta0)
+    except (_StepFailed, OverflowError):
+        raise ValueError(f'drag overflows at v0={v0!r} with beta={beta!r}, v_i={v_i!r} '
+                         f'(F_D ~ (V/V_i)^beta)') from None
+    # initial step: a small fraction of the local time scales V/|a| and 1/|dtheta/dt|
+    rate = abs(f1[0]) / p.v0 + abs(f1[1]) + 1e-12
+    end = p.horizon
+    dt = min(0.05 / rate, p.output_dt, end)
+    settling = p.stops and not p.settled(p.v0, f1[0])
+    if p.stops and not settling:
+        end = 0.0
+    v_tol, a_tol = (p.stop_fraction * p.v_eq, p.stop_fraction * p.gravity) if p.stops else \
+        (0.0, 0.0)
+    t, t_olds, dts, y_olds, stages = _STEPS(
+        f_i, inv_v_i, b, w, g, inv_m, p.v0, p.theta0, f1, end, dt, p.output_dt,
+        max(p.v_eq, p.v0) * RTOL, RTOL, RTOL, settling, p.v_eq, v_tol, a_tol, MAX_STEPS)
+    rel = p.grid()
+    rel = rel[rel <= t + 1e-9 * p.output_dt]
+    if not dts:
+        y = np.repeat(np.array([[p.v0], [p.theta0], [0.0], [0.0]]), len(rel), axis=1)
+    else:
+        y = _dense_output(np.frombuffer(t_olds), np.frombuffer(dts),
+                          np.frombuffer(y_olds).reshape(-1, 4), np.frombuffer(stages), rel)
+    return p.finish(rel, y[0], y[1], y[2], y[3])
+
+
+def _rhs(f_i, inv_v_i, b, w, g, inv_m, v, th):
+    """Eqs. 19-20 and the altitude / downrange rates at (V, theta): (dV/dt, dtheta/dt, dh/dt,
+    dx/dt); raises _StepFailed when V <= 0 (OverflowError when the drag overflows)."""
+    if v <= 0.0:
+        raise _StepFailed
+    s = math.sin(th)
+    c = math.cos(th)
+    return (w * c - f_i * (v * inv_v_i) ** b) * inv_m, -g * s / v, -v * c, v * s
+
+
+def _steps_python(f_i, inv_v_i, b, w, g, inv_m, v, th, f1, end, dt, output_dt, v_scale,
+                  th_scale, rtol, settling, v_eq, v_tol, a_tol, max_steps):
+    """The adaptive Dormand-Prince 5(4) steps of :func:`forecast` from (V, theta) = (v, th)
+    with derivatives ``f1``, first step ``dt``, until ``end`` s (or the first output time
+    after the motion settles, when ``settling``); the reference of the compiled
+    ``_dopri.steps``, which does the same operations in C.
+
+    Returns
+    -------
+    tuple
+        ``(t_end, t_olds, dts, y_olds, stages)``: the time reached and, per accepted step, its
+        start, length, state (V, theta, h, x) and seven stage derivatives, flat float64 buffers.
+    """
     # the tableau as locals (a local is read faster than a module global in the step loop)
     (A21, A31, A32, A41, A42, A43, A51, A52, A53, A54, A61, A62, A63, A64, A65,
      B1, B3, B4, B5, B6, E1, E3, E4, E5, E6, E7) = _TABLEAU
-
-    def rhs(v, th):
-        if v <= 0.0:
-            raise _StepFailed
-        s = sin(th)
-        c = cos(th)
-        return (w * c - f_i * (v * inv_v_i) ** b) * inv_m, -g * s / v, -v * c, v * s
-
-    end = p.horizon
-    v_scale = max(p.v_eq, p.v0) * RTOL
-    th_scale = RTOL
-    v, th, h, x = p.v0, p.theta0, 0.0, 0.0
-    try:
-        f1 = rhs(v, th)
-    except OverflowError:
-        raise ValueError(f'drag overflows at v0={v0!r} with beta={beta!r}, v_i={v_i!r} '
-                         f'(F_D ~ (V/V_i)^beta)') from None
+    rhs = partial(_rhs, f_i, inv_v_i, b, w, g, inv_m)
+    h = x = t = 0.0
+    steps = 0
     # accepted steps, flat (array('d') converts to numpy far faster than lists of tuples)
     t_olds, dts, y_olds, stages = array('d'), array('d'), array('d'), array('d')
-    # initial step: a small fraction of the local time scales V/|a| and 1/|dtheta/dt|
-    rate = abs(f1[0]) / v + abs(f1[1]) + 1e-12
-    dt = min(0.05 / rate, p.output_dt, end)
-    t = 0.0
-    steps = 0
-    settling = p.stops and not p.settled(v, f1[0])
-    if p.stops and not settling:
-        end = 0.0
-    v_eq = p.v_eq
-    v_tol, a_tol = (p.stop_fraction * v_eq, p.stop_fraction * p.gravity) if p.stops else (0.0, 0.0)
-    while t < end and steps < MAX_STEPS:
+    while t < end and steps < max_steps:
         steps += 1
         if t + dt > end:
             dt = end - t
@@ -293,8 +321,8 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
         k7v, k7t = f7[0], f7[1]
         err_v = dt * (E1 * k1v + E3 * k3v + E4 * k4v + E5 * k5v + E6 * k6v + E7 * k7v)
         err_t = dt * (E1 * k1t + E3 * k3t + E4 * k4t + E5 * k5t + E6 * k6t + E7 * k7t)
-        err = max(abs(err_v) / (v_scale + RTOL * abs(v_new)),
-                  abs(err_t) / (th_scale + RTOL * abs(th_new)))
+        err = max(abs(err_v) / (v_scale + rtol * abs(v_new)),
+                  abs(err_t) / (th_scale + rtol * abs(th_new)))
         if err > 1.0:
             dt *= max(0.2, 0.9 * err ** -0.2)
             continue
@@ -312,17 +340,16 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
             # settled inside this step: finish at the next output point (finish() then cuts
             # the output at the first settled grid point)
             settling = False
-            end = min(end, _next_grid_time(t, p.output_dt))
+            end = min(end, _next_grid_time(t, output_dt))
         dt *= min(5.0, 0.9 * err ** -0.2) if err > 0.0 else 5.0
 
-    rel = p.grid()
-    rel = rel[rel <= t + 1e-9 * p.output_dt]
-    if not dts:
-        y = np.repeat(np.array([[p.v0], [p.theta0], [0.0], [0.0]]), len(rel), axis=1)
-    else:
-        y = _dense_output(np.frombuffer(t_olds), np.frombuffer(dts),
-                          np.frombuffer(y_olds).reshape(-1, 4), np.frombuffer(stages), rel)
-    return p.finish(rel, y[0], y[1], y[2], y[3])
+    return t, t_olds, dts, y_olds, stages
+
+
+try:
+    from ._dopri import steps as _STEPS
+except ImportError:   # the C extension was not built (no compiler): the same steps in Python
+    _STEPS = _steps_python
 
 
 def _dense_output(t_old, dt, y_old, stages, rel):

@@ -160,3 +160,26 @@ def test_bad_input_raises_value_error(kwargs, text):
     args.update(kwargs)
     with pytest.raises(ValueError, match=text):
         forecast(**args)
+
+
+STEP_CASES = list(CASES.values()) + [
+    (50.0, 10.0, 8.0, 0.0, 40.0, 0.0), (3.0, 10.0, 0.2, 0.0, 10.0, 1.5),
+    (3.0, 10.0, 6.0, 0.0, 10.0, math.pi - 0.01), (3.0, 10.0, 2.0, 0.0, 1e-3, 0.3),
+    (C_INIT, 1.002 * V_T, model.beta_exponent(C_INIT, C9.cd_steady, 1.002 * V_T, V_T), 0.0,
+     1.002 * V_T, 0.2)]
+
+
+@pytest.mark.parametrize('stop_fraction', [0.01, None])
+def test_compiled_steps_equal_the_python_steps(monkeypatch, stop_fraction):
+    """The C step loop (built with the package) does the Python loop's operations: the same
+    forecasts, to the last bit, including rejected steps and overflowing trial stages."""
+    pytest.importorskip('decel_drag_ros._dopri')   # (built by make test's install)
+    from decel_drag_ros import forecast as module
+    assert module._STEPS is not module._steps_python
+    for args in STEP_CASES:
+        compiled = module.forecast(C9, *args, horizon=30.0, stop_fraction=stop_fraction)
+        monkeypatch.setattr(module, '_STEPS', module._steps_python)
+        python = module.forecast(C9, *args, horizon=30.0, stop_fraction=stop_fraction)
+        monkeypatch.undo()
+        np.testing.assert_array_equal(compiled.points(), python.points())
+        np.testing.assert_array_equal(compiled.downrange, python.downrange)
