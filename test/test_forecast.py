@@ -1,8 +1,11 @@
 """The fast Eq. 19-20 forecast against solve_ivp, closed forms and its own physics."""
 import math
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import REPO
 
 from decel_drag_ros import model
 from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
@@ -169,12 +172,25 @@ STEP_CASES = list(CASES.values()) + [
      1.002 * V_T, 0.2)]
 
 
+def _require_compiled(module):
+    """Skip without a C compiler or in the working tree (not built in place); otherwise the
+    installed package must have its extension (setuptools' optional build fails silently)."""
+    try:
+        import decel_drag_ros._dopri  # noqa: F401
+    except ImportError:
+        if Path(module.__file__).parent == REPO / 'decel_drag_ros':
+            pytest.skip('working tree: the extension is built by the install (make test)')
+        if not (shutil.which('cc') or shutil.which('gcc')):
+            pytest.skip('no C compiler: the Python step loop only')
+        pytest.fail('a C compiler is here but decel_drag_ros._dopri was not built')
+
+
 @pytest.mark.parametrize('stop_fraction', [0.01, None])
 def test_compiled_steps_equal_the_python_steps(monkeypatch, stop_fraction):
     """The C step loop (built with the package) does the Python loop's operations: the same
     forecasts, to the last bit, including rejected steps and overflowing trial stages."""
-    pytest.importorskip('decel_drag_ros._dopri')   # (built by make test's install)
     from decel_drag_ros import forecast as module
+    _require_compiled(module)
     assert module._STEPS is not module._steps_python
     for args in STEP_CASES:
         compiled = module.forecast(C9, *args, horizon=30.0, stop_fraction=stop_fraction)
