@@ -297,8 +297,8 @@ class DropEstimator:
         if not isinstance(self.config, EstimatorConfig):
             raise ValueError(f'config={config!r} must be an EstimatorConfig')
         self.observer = observer
-        #: True: :meth:`push` nowcasts each accepted airspeed sample (False: the caller calls
-        #: :meth:`nowcast` itself, e.g. on arrival)
+        #: True: :meth:`push` emits the drag output of each accepted airspeed sample (False:
+        #: the caller calls :meth:`nowcast` itself, e.g. on arrival)
         self.nowcast_on_push = True
         self.v_terminal = model.terminal_speed(drop.payload_mass, drop.air_density,
                                                drop.canopy_area, drop.cd_steady)
@@ -510,7 +510,7 @@ class DropEstimator:
         if h > 1e-6:
             self._heading = (vx / h, vy / h)
         if self.nowcast_on_push:
-            self._out += self.nowcast(s)
+            self._out += self._drag_at(s, stamp, speed)
 
     def _is_spike(self, stamp: float, speed: float) -> bool:
         """True if an airspeed of ``speed`` m/s at ``stamp`` s is a spike: far off the fused
@@ -780,10 +780,10 @@ class DropEstimator:
         """The drag vector at an airspeed sample, from the state now (see the module docstring
         for each phase); reads the state, changes nothing.
 
-        :meth:`push` calls it for every accepted airspeed sample when :attr:`nowcast_on_push`;
-        a pipeline that merges the airspeed into the stamp order behind the loads calls it
-        instead on the sample's arrival, so the drag output waits for nothing. Returns a list
-        with one :class:`DragOutput`, or an empty one (no fused state near the sample's
+        A pipeline that merges the airspeed into the stamp order behind the loads calls it on
+        the sample's arrival (with :attr:`nowcast_on_push` False), so the drag output waits
+        for nothing; the sample is checked as :meth:`push` checks it (values, spike). Returns
+        a list with one :class:`DragOutput`, or an empty one (no fused state near the sample's
         stamp, or an unusable sample).
         """
         try:
@@ -793,28 +793,33 @@ class DropEstimator:
             stamp = s.stamp + self._airspeed_offset
             if self._is_spike(stamp, speed):
                 return []   # (push rejects it too, unless the loads have moved on by then)
-            if self._phase == 'waiting' or self._t_total is None or \
-                    abs(stamp - self._t_total) > self.config.stale_timeout:
-                return []   # (no loads near this time: no fused state to nowcast from)
-            if self._model is None:
-                if self._phase != 'inflation':
-                    return []
-                magnitude = self._fusion.load_at(stamp)   # (Eq. 17: the riser carries the drag)
-            else:
-                c_init, v_i, beta = self._model
-                v = self._fusion.speed_at(min(stamp, self._t_total + self.config.max_gap))
-                if not v > 0.0:
-                    return []
-                magnitude = model.model_drag_force(v, self.drop.air_density,
-                                                   self.drop.canopy_area, c_init, v_i, beta)
-            if not (magnitude >= 0.0 and magnitude < math.inf):
-                return []
-            k = -magnitude / speed
-            return [DragOutput(stamp, k * s.vx, k * s.vy, k * s.vz, s.frame_id)]
+            return self._drag_at(s, stamp, speed)
         except Exception as exc:  # noqa: BLE001 - never raises, as push
             self.monitor.fault('estimator', f'internal error: {type(exc).__name__}: {exc}',
                                ERROR, self._now if math.isfinite(self._now) else 0.0)
             return []
+
+    def _drag_at(self, s: AirspeedSample, stamp: float, speed: float) -> list:
+        """[DragOutput] at an accepted airspeed sample (``stamp`` s corrected, ``speed`` m/s),
+        or [] when there is no fused state near it."""
+        if self._phase == 'waiting' or self._t_total is None or \
+                abs(stamp - self._t_total) > self.config.stale_timeout:
+            return []   # (no loads near this time: no fused state to nowcast from)
+        if self._model is None:
+            if self._phase != 'inflation':
+                return []
+            magnitude = self._fusion.load_at(stamp)   # (Eq. 17: the riser carries the drag)
+        else:
+            c_init, v_i, beta = self._model
+            v = self._fusion.speed_at(min(stamp, self._t_total + self.config.max_gap))
+            if not v > 0.0:
+                return []
+            magnitude = model.model_drag_force(v, self.drop.air_density, self.drop.canopy_area,
+                                               c_init, v_i, beta)
+        if not (magnitude >= 0.0 and magnitude < math.inf):
+            return []
+        k = -magnitude / speed
+        return [DragOutput(stamp, k * s.vx, k * s.vy, k * s.vz, s.frame_id)]
 
     def _emit_diagnostics(self, now: float) -> None:
         self._next_diag = now + self.config.diagnostics_period
