@@ -268,3 +268,21 @@ def test_topics_delivered_with_different_latencies(sim, skew):
     message = _inputs_message(est, outputs).message
     assert est.resets == 0 and 'clock' not in message
     assert est.estimate.t_inflation_end == pytest.approx(sim.truth['t_inflation_end'], abs=0.02)
+
+
+def test_an_airspeed_believed_again_after_its_spike_limit_gets_a_drag_output(sim):
+    """A sensor that steps to +40 % for good (after the deceleration): the first
+    ``airspeed_spike_samples`` samples are rejected as spikes without a drag output, the next
+    one is believed again and gets one (at its stamp)."""
+    t_step = sim.truth['t_inflation_end'] + 3.0
+    events = []
+    for e in sim.events():
+        if isinstance(e, AirspeedSample) and e.stamp >= t_step:
+            e = e._replace(vx=1.4 * e.vx, vy=1.4 * e.vy, vz=1.4 * e.vz)
+        events.append(e)
+    est, outputs = _run(sim.drop, events)
+    stepped = sorted(e.stamp for e in events if isinstance(e, AirspeedSample) and e.stamp >= t_step)
+    drags = {out.stamp for out in outputs if isinstance(out, DragOutput)}
+    limit = EstimatorConfig().airspeed_spike_samples
+    assert not drags & set(stepped[:limit])
+    assert stepped[limit] in drags
