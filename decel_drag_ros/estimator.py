@@ -482,7 +482,6 @@ class DropEstimator:
             self._reject(ts, s.topic, reason, stamp)
             return
         vx, vy, vz = s.vx, s.vy, s.vz
-        cfg = self.config
         fusion = self._fusion
         if self._is_spike(stamp, speed):
             self._airspeed_rejects += 1
