@@ -40,6 +40,7 @@ Pipeline (all times are input times, i.e. message stamps in s; all quantities SI
 never emits a non-finite number (a forecast whose integration fails has no points); all
 buffers are bounded.
 """
+import copy
 import math
 from dataclasses import dataclass, fields
 from typing import Callable, Optional, Tuple
@@ -286,6 +287,9 @@ class DropEstimator:
     ----------
     first_forecast : ForecastOutput or None
         The first post-inflation forecast (made when the estimate is first published).
+    first_estimate : Estimate or None
+        A copy of the estimate as the first diagnostics that carried numbers published it (the
+        value a range engineer acts on; later refinements do not change it).
     """
 
     def __init__(self, drop: DropParameters, config: Optional[EstimatorConfig] = None,
@@ -319,6 +323,7 @@ class DropEstimator:
                                self._on_cell_fault)
         self._estimate = Estimate(cd_steady=self.drop.cd_steady, v_terminal=self.v_terminal)
         self.first_forecast: Optional[ForecastOutput] = None
+        self.first_estimate: Optional[Estimate] = None
         self._out: list = []
         self._now = -math.inf           # latest accepted input time, s
         self._t_start = None            # first accepted input time, s
@@ -823,6 +828,8 @@ class DropEstimator:
     def _emit_diagnostics(self, now: float) -> None:
         self._next_diag = now + self.config.diagnostics_period
         self._out.append(self.diagnostics(now))
+        if self.first_estimate is None and self._estimate.c_init is not None:
+            self.first_estimate = copy.deepcopy(self.estimate)
 
     def diagnostics(self, stamp: float) -> DiagnosticsOutput:
         """The ``decel_drag: estimate`` and ``decel_drag: inputs`` statuses at ``stamp`` (s)."""

@@ -53,6 +53,8 @@ class ReplayResult:
         Exactly :data:`SUMMARY_KEYS`; numbers or None, never NaN.
     estimate : events.Estimate
         The final estimate.
+    first_estimate : events.Estimate or None
+        The estimate as first published (the first diagnostics that carried numbers).
     measured_t, measured_load, fused_speed : numpy.ndarray
         Per completed riser-load sum: stamp (s), measured total riser load (N) and the
         estimator's fused speed (m/s, NaN where not yet known).
@@ -84,6 +86,7 @@ class ReplayResult:
     diagnostics: Optional[DiagnosticsOutput] = None
     warnings: List[str] = field(default_factory=list)
     truth: Optional[Dict[str, float]] = None
+    first_estimate: Optional[Estimate] = None
 
 
 class _Series:
@@ -269,7 +272,8 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
         measured_t=measured_t, measured_load=measured_load, fused_speed=np.frombuffer(series.speed),
         airspeed_t=np.frombuffer(airspeed_t), airspeed=np.frombuffer(airspeed),
         first_forecast=first, baselines=baselines, diagnostics=pipeline.last_diagnostics,
-        warnings=list(recording.warnings) + notes, truth=recording.truth())
+        warnings=list(recording.warnings) + notes, truth=recording.truth(),
+        first_estimate=estimator.first_estimate)
 
 
 def _record_airspeed(raw, stamps: array.array, speeds: array.array) -> None:
