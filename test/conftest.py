@@ -10,6 +10,15 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
 
 import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
+
+# Property-based tests are reproducible: the same examples on every run (derandomized, no
+# example database), a fixed number of them where a test does not set its own, no deadline
+# (timings vary between machines). HYPOTHESIS_PROFILE=explore draws new random examples.
+settings.register_profile('ci', derandomize=True, database=None, max_examples=50,
+                          deadline=None, print_blob=True)
+settings.register_profile('explore', max_examples=500, deadline=None)
+settings.load_profile(os.environ.get('HYPOTHESIS_PROFILE', 'ci'))
 
 REPO = Path(__file__).resolve().parent.parent
 BAGS = REPO / 'bags'

@@ -1,4 +1,4 @@
-"""Property-based tests (hypothesis) of the closed-form model and the forecast (issue 6 item 4).
+"""Property-based tests (hypothesis) of the closed-form model and the forecast.
 
 Valid input never gives NaN or Inf; invalid input raises ValueError naming the quantity; the
 speed of a free deceleration (Eq. 15) and of a forecast started above V_T (Eqs. 19-20) never
@@ -436,15 +436,54 @@ def test_vertical_forecast_from_below_v_t_rises_monotonically(case, rate):
     assert (f.speed <= v_t * (1.0 + 1e-5)).all()
 
 
-@settings(max_examples=8, deadline=None)
+def assert_same_motion(fast, ref, horizon, rtol=1e-4):
+    """Two integrations of one motion agree on their common time span.
+
+    Both stop at the first output point where the motion has settled, so where the speed
+    crosses the stop band between two output points one may stop a point before the other:
+    their point counts may differ by one, and the end of one need not be an output time of the
+    other. The speed and theta are compared on the shorter span, each interpolated onto the
+    output times of the fast forecast within it.
+    """
+    end = min(fast.t[-1], ref.t[-1])
+    assert max(fast.t[-1], ref.t[-1]) - end <= 1.01 * (fast.t[1] - fast.t[0])
+    if fast.reached_terminal != ref.reached_terminal:
+        # only when the motion settles within one output step of the horizon
+        assert end >= fast.t[0] + horizon - 1.01 * (fast.t[1] - fast.t[0])
+    grid = fast.t[fast.t <= end]
+    assert len(grid) >= 2
+    for name in ('speed', 'theta'):
+        a = np.interp(grid, fast.t, getattr(fast, name))
+        b = np.interp(grid, ref.t, getattr(ref, name))
+        np.testing.assert_allclose(a, b, rtol=rtol, atol=1e-6 if name == 'theta' else 0.0,
+                                   err_msg=name)
+
+
+@settings(max_examples=30, deadline=None)
 @given(case=decelerations(theta0=between(0.0, 1.5)))
 def test_fast_forecast_agrees_with_solve_ivp_on_random_drops(case):
     drop, c_init, v_i, beta, v0, theta0 = case
     fast = forecast(drop, c_init, v_i, beta, 0.0, v0, theta0, horizon=10.0)
     ref = forecast_reference(drop, c_init, v_i, beta, 0.0, v0, theta0, horizon=10.0)
-    assert len(fast.t) == len(ref.t) and fast.reached_terminal == ref.reached_terminal
-    np.testing.assert_allclose(fast.speed, ref.speed, rtol=1e-4)
-    np.testing.assert_allclose(fast.theta, ref.theta, rtol=1e-4, atol=1e-6)
+    assert_same_motion(fast, ref, horizon=10.0)
+
+
+@pytest.mark.parametrize('theta0', [0.0, 1.0])
+def test_random_drop_comparison_catches_a_one_percent_drag_error(monkeypatch, theta0):
+    """The comparison above can fail: a fast forecast whose drag is 1 % high is refused."""
+    import decel_drag_ros.forecast as forecast_module
+    steps = forecast_module._STEPS
+    monkeypatch.setattr(forecast_module, '_STEPS', lambda f_i, *rest: steps(1.01 * f_i, *rest))
+    drop = DropParameters(payload_mass=45.36, canopy_area=16.4, canopy_diameter=4.57,
+                          chute_air_volume=7.5, cd_steady=1.02, air_density=1.186)
+    v_t = model.terminal_speed(drop.payload_mass, drop.air_density, drop.canopy_area,
+                               drop.cd_steady)
+    c_init, v_i = 3.12 * drop.cd_steady, 1.33 * v_t
+    beta = model.beta_exponent(c_init, drop.cd_steady, v_i, v_t)
+    fast = forecast(drop, c_init, v_i, beta, 0.0, v_i, theta0, horizon=10.0)
+    ref = forecast_reference(drop, c_init, v_i, beta, 0.0, v_i, theta0, horizon=10.0)
+    with pytest.raises(AssertionError):
+        assert_same_motion(fast, ref, horizon=10.0)
 
 
 @SLOW
