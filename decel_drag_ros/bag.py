@@ -1,4 +1,4 @@
-"""Drop recordings: MCAP files in the recording contract of issue 3, read fast and written exactly.
+"""Drop recordings: MCAP files in the project's recording contract, read fast and written exactly.
 
 The contract (see the README, "Recordings"): MCAP profile ``ros2``, schemas ``ros2msg`` with the
 full definition and its dependencies as rosbag2 writes them, messages ``cdr``, channel

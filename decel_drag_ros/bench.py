@@ -1,7 +1,7 @@
 """``decel-drag bench``: the node and the replay measured against rclpy and mcap in the same run.
 
 Absolute times on a shared machine are noisy, so every figure is a ratio against the limit
-measured on the same machine in the same run (issue 5):
+measured on the same machine in the same run:
 
 1. ``replay_msgs_per_s`` / ``mcap_raw_msgs_per_s`` = ``replay_vs_raw``: offline replay of a drop
    recording (read, decode, estimate, forecast; outputs discarded) versus a bare
@@ -35,7 +35,7 @@ from pathlib import Path
 
 from .cli import CliError
 
-#: the JSON keys, in order (issue 5)
+#: the JSON keys, in order
 KEYS = ('replay_msgs_per_s', 'mcap_raw_msgs_per_s', 'replay_vs_raw',
         'node_max_lossless_hz', 'rclpy_raw_max_hz', 'node_vs_rclpy',
         'latency_p50_ms', 'latency_p99_ms',
@@ -43,7 +43,7 @@ KEYS = ('replay_msgs_per_s', 'mcap_raw_msgs_per_s', 'replay_vs_raw',
         'replay_scaling', 'replay_scaling_exponent', 'rss_growth_mb')
 #: the recording benchmarked unless --bag says otherwise
 DEFAULT_BAG = 'bags/half_scale_cross.mcap'
-#: forecast length of item 4, s
+#: length of the benchmarked forecast (measurement 4 above), s
 FORECAST_HORIZON = 3.0
 #: (option, type, full value, --quick value, help)
 SIZES = (
@@ -202,7 +202,7 @@ def measure(bag: Path, sizes: dict, domain_id: int, progress):
     Returns
     -------
     (dict, dict)
-        The issue-5 object (exactly :data:`KEYS`, in order; numbers, the scaling list, or None
+        The ``--json`` object (exactly :data:`KEYS`, in order; numbers, the scaling list, or None
         where nothing could be measured) and the steady run's details the table prints.
     """
     values = offline(bag, sizes, progress)

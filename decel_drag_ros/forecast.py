@@ -373,8 +373,8 @@ def forecast_reference(drop: DropParameters, c_init: float, v_i: float, beta: fl
                        rtol: float = 1e-9, method: str = 'RK45') -> Forecast:
     """:func:`forecast` computed by scipy's ``solve_ivp`` (``method``, ``rtol``) on its grid.
 
-    The default is solve_ivp's own default method (RK45) at rtol 1e-9, the reference of issues
-    2 and 5; ``method='DOP853'`` is the stronger 8th-order alternative.
+    The default is solve_ivp's own default method (RK45) at rtol 1e-9, the reference the tests and
+    benchmarks compare with; ``method='DOP853'`` is the stronger 8th-order alternative.
 
     Same parameters, criterion and output as :func:`forecast`; slow, for tests and benchmarks.
     """

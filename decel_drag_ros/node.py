@@ -1,4 +1,4 @@
-"""The ``decel_drag`` ROS 2 node (console script ``decel-drag-node``), issue 4 item 2.
+"""The ``decel_drag`` ROS 2 node (console script ``decel-drag-node``).
 
 A thin rclpy shell around :class:`ros_messages.TelemetryPipeline`, the code path the offline
 replay runs too: raw CDR subscriptions (``raw=True``, decoded by ``cdr.decode_stamped6``) on the

@@ -1,4 +1,4 @@
-"""``decel-drag play``: publish an MCAP recording over DDS, paced by its log times (issue 4 item 4).
+"""``decel-drag play``: publish an MCAP recording over DDS, paced by its log times.
 
 Messages go out raw (their stored CDR bytes, on publishers of their recorded types), so a
 subscriber receives exactly what was recorded. With ``--clock``, ``rosgraph_msgs/Clock`` at the

@@ -1,4 +1,4 @@
-"""``decel-drag record``: live topics into an MCAP recording in the contract (issue 3 item 4).
+"""``decel-drag record``: live topics into an MCAP recording in the recording contract.
 
 A small rclpy node subscribes with ``raw=True`` to the recording contract's topics as they
 appear on the ROS graph (polled every :data:`POLL_PERIOD` s): ``/drop/airspeed``, every

@@ -3,7 +3,7 @@
 Each contract input message goes, in log-time order, through the same
 :class:`ros_messages.TelemetryPipeline` the live node uses (raw CDR decode, estimator, ROS
 output messages), so the replay publishes what the node would have. The drop parameters come
-from the recording's ``drop`` metadata, overridden by ``--params-file`` (issue 4 item 3). With
+from the recording's ``drop`` metadata, overridden by ``--params-file``. With
 ``-o OUT.mcap`` every output message is recorded in the recording contract's conventions, its log
 time being the log time of the input message that produced it.
 
@@ -32,7 +32,7 @@ from .ros_messages import OUTPUT_TYPES, TelemetryPipeline, serialize
 
 #: length of the forecast scoring window after the first post-inflation forecast, s
 SCORE_WINDOW = 2.0
-#: keys of ``replay --json``, in order (issue 4 item 3)
+#: keys of ``replay --json``, in order
 SUMMARY_KEYS = ('c_init', 'cd_steady', 'beta', 'v_i', 'v_terminal', 'delta_i', 't_line_stretch',
                 't_inflation_end', 'estimate_stamp', 'peak_riser_load', 'forecast_rms_error',
                 'baseline_steady_rms_error', 'baseline_cinit_rms_error', 'checks',
@@ -324,7 +324,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('bag', help='MCAP drop recording')
     parser.add_argument('--params-file', help='ROS 2 parameters YAML (wins over the drop metadata)')
     parser.add_argument('-o', '--output', help='record every output message into this MCAP file')
-    parser.add_argument('--json', action='store_true', help='print one JSON object (issue 4 keys)')
+    parser.add_argument('--json', action='store_true',
+                        help='print the summary as one JSON object with exactly the keys '
+                        + ', '.join(SUMMARY_KEYS) + ' (numbers or null)')
 
 
 def run(args) -> int:

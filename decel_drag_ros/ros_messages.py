@@ -4,7 +4,7 @@
 tension is |force| with the sign of ``force.z``, so the small negative readings of an unloaded
 cell stay negative), re-sequences the samples into stamp order (:class:`StampOrder`), feeds
 ``estimator.DropEstimator`` (which resets itself when the stamps jump backwards) and turns its
-outputs into the ROS messages of the node's contract (issue 4 item 2):
+outputs into the ROS messages of the node's contract:
 
 - ``/decel_drag/drag`` ``geometry_msgs/msg/WrenchStamped``: the model drag vector, N;
 - ``/decel_drag/forecast`` ``std_msgs/msg/Float64MultiArray``: row-major N x 6, columns

@@ -1,14 +1,42 @@
 """Packaging: the ament_python package builds with colcon and the core stays free of rclpy."""
 import os
+import re
 import shutil
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
+import pytest
 from conftest import REPO
 
 PURE_CORE = ['drop', 'events', 'cdr', 'model', 'inflation', 'forecast', 'trajectory', 'estimator',
              'simulate', 'presets', 'bag']
+
+
+#: a reference to the project's issue tracker ("issue 4", "issue #4", "issue-5")
+ISSUE_REFERENCE = re.compile(r'issues?[\s#-]*[0-9]+', re.IGNORECASE)
+#: modules still citing issues, expected to fail until they say what they do instead
+ISSUE_REFERENCES_PENDING = {'presets.py'}
+SOURCES = sorted(p.name for p in (REPO / 'decel_drag_ros').glob('*.py'))
+
+
+@pytest.mark.parametrize('name', [
+    pytest.param(n, marks=pytest.mark.xfail(reason='issue references being removed elsewhere'))
+    if n in ISSUE_REFERENCES_PENDING else n for n in SOURCES])
+def test_code_says_what_it_does_not_its_history(name):
+    text = (REPO / 'decel_drag_ros' / name).read_text()
+    found = [f'{name}:{text.count(chr(10), 0, m.start()) + 1}: {m.group(0)}'
+             for m in ISSUE_REFERENCE.finditer(text)]
+    assert found == []
+
+
+def test_help_texts_cite_no_issues():
+    commands = [[], ['demo'], ['replay'], ['play'], ['record'], ['simulate'], ['report'], ['bench']]
+    for args in commands:
+        out = subprocess.run([sys.executable, '-m', 'decel_drag_ros.cli', *args, '--help'],
+                             capture_output=True, text=True, timeout=60)
+        assert out.returncode == 0, out.stderr
+        assert ISSUE_REFERENCE.findall(out.stdout) == [], args
 
 
 def test_package_xml_declares_format3_and_dependencies():
