@@ -12,11 +12,13 @@ predictor cannot pass by re-running them:
 * after inflation the paper's law C = C_init (V/V_i)^(beta-2) (Eq. 9, beta from Eq. 10 with
   V_T from C_D^steady) and the added air mass rho v_chute carried by the canopy (Eq. 20);
 * fabric flutter (a few seeded sinusoids modulating the drag by about 1.5 %);
-* load cells on four risers with unequal, slowly varying shares; sensors with noise, gain and
-  offset bias, quantisation, a first-order lag (airspeed) and stamp jitter.
+* load cells (1-8, any rate) on the risers with unequal, slowly varying shares; sensors with
+  noise, gain and offset bias, quantisation, a first-order lag (airspeed) and stamp jitter.
 
-The dynamics are integrated with semi-implicit Euler at 0.5 ms; the truth values are computed
-from the simulated state, so integration error never appears as a truth error.
+The dynamics are integrated with semi-implicit Euler at 0.5 ms, sub-stepped where a stiff riser
+or a light canopy with a large drag area needs it (:func:`_substeps`); the series hold the state
+at each 0.5 ms grid time. The truth values are the drag law's own variables, taken from the
+simulated state, so integration error never appears as a truth error.
 """
 import math
 from dataclasses import dataclass, field
@@ -36,8 +38,13 @@ from .events import AirspeedSample, RiserLoadSample
 T0_NS = 1_750_000_000 * 1_000_000_000
 #: integration step, s
 DT = 0.0005
-#: load cell and airspeed sample periods (integration steps)
-CELL_PERIOD_STEPS, AIRSPEED_PERIOD_STEPS, TRUTH_PERIOD_STEPS = 4, 40, 20
+#: truth topics' sample period (integration steps: 100 Hz)
+TRUTH_PERIOD_STEPS = 20
+#: sub-stepping limits: riser natural frequency x step and (riser damping + drag slope) / canopy
+#: mass x step stay below these (semi-implicit Euler is stable below 2)
+SUBSTEP_OMEGA_LIMIT, SUBSTEP_RATE_LIMIT = 0.35, 1.0
+#: at most this many sub-steps per 0.5 ms step
+MAX_SUBSTEPS = 64
 #: knots to m/s
 KNOT = 1852.0 / 3600.0
 #: sea-level ISA density (indicated -> true airspeed), kg/m^3
@@ -58,9 +65,14 @@ class SensorModel:
     Attributes
     ----------
     cells : tuple of str
-        Load cell names (topics ``/drop/riser_load/<name>``).
+        Load cell names (topics ``/drop/riser_load/<name>``), 1 to 8.
     cell_shares : tuple of float
-        Mean share of the total riser tension carried by each cell (normalised).
+        Mean share of the total riser tension carried by each cell (normalised), one per cell.
+    cell_rate : float
+        Sample rate of every cell, Hz (20-2000 is the tested range). Cell j samples at
+        j x 0.5 ms (modulo its period) after release, then every 1 / cell_rate s; where the
+        period is not a whole number of 0.5 ms integration steps the true tension is
+        interpolated linearly at the sample times.
     share_variation : float
         Relative amplitude of each share's slow (0.2-0.6 Hz) variation.
     cell_noise_fraction, cell_noise_floor : float
@@ -71,8 +83,11 @@ class SensorModel:
         Cell reading resolution, N.
     cell_jitter : float
         Cell stamp jitter standard deviation, s.
+    airspeed_rate : float
+        Airspeed sample rate, Hz (5-100 is the tested range); samples from release on, the
+        lagged true velocity interpolated where the period is not a whole number of steps.
     airspeed_lag : float
-        First-order time constant of the airspeed sensor, s.
+        First-order time constant of the airspeed sensor, s (0: no lag, no filter).
     airspeed_noise : float
         Per-component noise standard deviation, m/s.
     airspeed_gain, airspeed_offset : float
@@ -85,6 +100,7 @@ class SensorModel:
 
     cells: tuple = ('r0', 'r1', 'r2', 'r3')
     cell_shares: tuple = (0.28, 0.22, 0.26, 0.24)
+    cell_rate: float = 500.0
     share_variation: float = 0.04
     cell_noise_fraction: float = 0.006
     cell_noise_floor: float = 0.3
@@ -92,12 +108,41 @@ class SensorModel:
     cell_offset_sigma: float = 0.4
     cell_quantum: float = 0.05
     cell_jitter: float = 20e-6
+    airspeed_rate: float = 50.0
     airspeed_lag: float = 0.15
     airspeed_noise: float = 0.15
     airspeed_gain: float = 0.005
     airspeed_offset: float = 0.05
     airspeed_quantum: float = 0.01
     airspeed_jitter: float = 1e-3
+
+    def __post_init__(self):
+        if not 1 <= len(self.cells) <= 8 or len(set(self.cells)) != len(self.cells):
+            raise ValueError(f'cells={self.cells!r}: give 1 to 8 distinct cell names')
+        if len(self.cell_shares) != len(self.cells) or min(self.cell_shares) <= 0:
+            raise ValueError(f'cell_shares={self.cell_shares!r}: one positive share per cell '
+                             f'({len(self.cells)})')
+        for name in ('cell_rate', 'airspeed_rate'):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise ValueError(f'{name}={value!r} must be a positive rate in Hz')
+            if value > 1.0 / DT:
+                raise ValueError(f'{name}={value!r} Hz is above the integration rate {1.0 / DT:g} Hz')
+        for name in ('airspeed_lag', 'airspeed_noise', 'share_variation', 'cell_gain_sigma'):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ValueError(f'{name}={value!r} must be a non-negative number')
+        if self.share_variation >= 1.0:
+            raise ValueError(f'share_variation={self.share_variation!r} must be below 1')
+
+
+#: scenario fields recorded in the ``simulation`` metadata
+SETTINGS_FIELDS = ('c_init', 'fill_time', 'b0', 'canopy_mass', 'release_kias', 'deployment_time',
+                   'riser_length', 'riser_frequency', 'riser_damping', 'flutter_amplitude',
+                   'added_mass_ramp')
+#: sensor fields recorded in the ``simulation`` metadata (besides the number of cells)
+SENSOR_SETTINGS_FIELDS = ('cell_rate', 'cell_gain_sigma', 'share_variation', 'airspeed_rate',
+                          'airspeed_lag', 'airspeed_noise')
 
 
 @dataclass(frozen=True)
@@ -165,9 +210,16 @@ class DropScenario:
     riser_frequency : float
         Riser axial natural frequency with the bare canopy mass, Hz (sets the stiffness).
     riser_damping : float
-        Riser damping ratio with the bare canopy mass.
+        Riser damping ratio with the bare canopy mass (0.05-0.7 is the tested range).
     flutter_amplitude : float
         Relative drag modulation by fabric flutter.
+    added_mass_ramp : float
+        Time over which the added air mass rho v_chute joins the canopy after t_f, s (linear
+        ramp; 0: all at once at t_f).
+    settle_time : float
+        The recording ends once the payload speed has stayed within 0.5 % of V_T this long, s.
+    min_after_inflation : float
+        ... but lasts at least this long after t_f, s.
     sensors : SensorModel
     faults : FaultModel
         Injected telemetry faults (none by default).
@@ -187,6 +239,9 @@ class DropScenario:
     riser_frequency: float = 60.0
     riser_damping: float = 0.5
     flutter_amplitude: float = 0.015
+    added_mass_ramp: float = 0.0
+    settle_time: float = 1.5
+    min_after_inflation: float = 0.0
     sensors: SensorModel = field(default_factory=SensorModel)
     faults: FaultModel = field(default_factory=FaultModel)
     paper: dict = field(default_factory=dict)
@@ -205,6 +260,10 @@ class DropScenario:
                              f'c_init*canopy_area={self.c_init * self.drop.canopy_area!r} m^2')
         if not 0 <= self.flutter_amplitude < 0.2:
             raise ValueError(f'flutter_amplitude={self.flutter_amplitude!r} must be in [0, 0.2)')
+        for name in ('added_mass_ramp', 'settle_time', 'min_after_inflation'):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ValueError(f'{name}={value!r} must be a non-negative number of seconds')
 
     @property
     def release_speed(self) -> float:
@@ -229,9 +288,9 @@ class SimulatedDrop:
     truth : dict
         The recording's ``truth`` metadata as floats (see :func:`simulate_drop`).
     series : dict of numpy.ndarray
-        True state at every integration step: ``t`` (absolute s), ``vx``, ``vz`` (payload air
+        True state at every 0.5 ms grid time: ``t`` (absolute s), ``vx``, ``vz`` (payload air
         velocity, m/s), ``tension`` (total riser tension, N), ``drag_x``, ``drag_z`` (canopy
-        drag, N), ``altitude`` (payload, m MSL), ``canopy_speed`` (m/s).
+        drag, N), ``altitude`` (payload, m MSL), ``canopy_speed`` (canopy airspeed, m/s).
     """
 
     scenario: DropScenario
@@ -282,10 +341,13 @@ class SimulatedDrop:
         """The ``simulation`` metadata: scenario name, seed and the simulator's own inputs."""
         s = self.scenario
         values = {'scenario': s.name, 'seed': str(self.seed), 'simulator': 'decel_drag_ros.simulate'}
-        for name in ('c_init', 'fill_time', 'b0', 'canopy_mass', 'release_kias', 'deployment_time',
-                     'riser_length', 'riser_frequency', 'riser_damping', 'flutter_amplitude'):
+        for name in SETTINGS_FIELDS:
             values[name] = repr(float(getattr(s, name)))
         values['b1'] = repr(s.b1)
+        sen = s.sensors
+        values['cells'] = str(len(sen.cells))
+        for name in SENSOR_SETTINGS_FIELDS:
+            values[name] = repr(float(getattr(sen, name)))
         return values
 
 
@@ -297,7 +359,7 @@ def _flutter(rng, amplitude: float):
     return tuple(zip((2.0 * math.pi * freqs).tolist(), phases.tolist(), weights.tolist()))
 
 
-def _integrate(s: DropScenario, flutter, until: Optional[float] = None) -> Dict[str, np.ndarray]:
+def _integrate(s: DropScenario, flutter, until: Optional[float] = None):
     """Integrate the two-body drop from release (time in s from release).
 
     Both bodies fly along one flight path of angle theta from the vertical (the canopy trails
@@ -305,23 +367,35 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None) -> Dict[
     tangentially and only gravity's normal component turns the path, Eq. 19). Along the path:
 
     * payload: m_p dV_p/dt = m_p g cos(theta) - T;
-    * canopy: (m_c + m_add) dV_c/dt = m_c g cos(theta) + T - D(V_c) (1 + eps(t)), with
-      m_add = rho v_chute after inflation (Eq. 20's added mass), eps the flutter;
+    * canopy: (m_c + m_add(t)) dV_c/dt = m_c g cos(theta) + T - D(V_c) (1 + eps(t)), with
+      m_add = rho v_chute after inflation (Eq. 20's added mass; ramped in linearly over
+      ``added_mass_ramp`` s from t_f, at once when 0), eps the flutter;
     * riser: T = max(0, k s + c ds/dt), s its stretch (tension only), k and c from the riser's
       natural frequency and damping ratio with the bare canopy mass;
     * D = 1/2 rho (b0 + b1 tau^6) V_c^2 during inflation (Eq. 18) and
-      1/2 rho S C_init (V_c/V_ic)^(beta-2) V_c^2 after it (Eq. 9), V_ic the canopy speed at t_f.
+      1/2 rho S C_init (V_c/V_ic)^(beta-2) V_c^2 after it (Eq. 9), V_ic the canopy speed at the
+      first (sub-)step at or after t_f, where the law takes over.
 
     Before line stretch payload and packed canopy fall as one body of drag area b0 with the
-    riser slack. Runs until the payload speed has stayed within 0.5 % of V_T for 1.5 s (or until
-    ``until``); returns the true series.
+    riser slack. Each 0.5 ms step after line stretch is split into :func:`_substeps` equal
+    sub-steps (one for a preset). Runs until the payload speed has stayed within 0.5 % of V_T
+    for ``settle_time`` s and ``min_after_inflation`` s have passed since t_f (or until
+    ``until``).
+
+    Returns
+    -------
+    (dict, dict)
+        The true series (state at each grid time t, before that step's update) and the drag
+        law's variables ``v_i`` (V_ic, m/s), ``beta`` and ``t_switch`` (s from release), or an
+        empty dict when the integration stopped before t_f.
     """
     d = s.drop
     g, rho = STANDARD_GRAVITY, d.air_density
     m_total, m_c = d.payload_mass, s.canopy_mass
     m_p = m_total - m_c
     mu = m_p * m_c / m_total
-    k = mu * (2.0 * math.pi * s.riser_frequency) ** 2
+    omega = 2.0 * math.pi * s.riser_frequency
+    k = mu * omega ** 2
     c = 2.0 * s.riser_damping * math.sqrt(k * mu)
     b0, b1 = s.b0, s.b1
     n_ls = int(round(_line_stretch_time(s) / DT))
@@ -330,74 +404,124 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None) -> Dict[
     area, cd = d.canopy_area, d.cd_steady
     v_t = model.terminal_speed(m_total, rho, area, cd)
     added = rho * d.chute_air_volume
+    ramp = s.added_mass_ramp
     half_rho = 0.5 * rho
+    riser_substeps = max(1, math.ceil(DT * omega / SUBSTEP_OMEGA_LIMIT))
+    settle, min_end = s.settle_time, t_f + s.min_after_inflation
 
     x, z, theta = 0.0, DROP_ALTITUDE, 0.5 * math.pi
     v_p = v_c = s.release_speed
     stretch = 0.0
     ts, vxs, vzs, tens, dxs, dzs, alts, vcs = [], [], [], [], [], [], [], []
+    law = {}
     v_ic = beta_exp = settled_at = None
-    dt = DT
-    for n in range(int(60.0 / dt)):
-        t = n * dt
+
+    def forces(t, v_p, v_c, stretch):
+        """(tension, drag, canopy mass) at time t (after line stretch)."""
+        tension = k * stretch + c * (v_p - v_c)
+        if stretch <= 0.0 or tension < 0.0:
+            tension = 0.0
+        eps = 0.0
+        for w, phase, amp in flutter:
+            eps += amp * math.sin(w * t + phase)
+        if t < t_f:
+            tau = t - t_ls
+            drag_area = b0 + b1 * tau ** 6
+            eps *= tau / t_fill
+            m_canopy = m_c
+        else:
+            drag_area = area * s.c_init * (v_c / v_ic) ** (beta_exp - 2.0)
+            if ramp > 0.0 and t - t_f < ramp:
+                m_canopy = m_c + added * (t - t_f) / ramp
+            else:
+                m_canopy = m_c + added
+        return tension, half_rho * drag_area * v_c * v_c * (1.0 + eps), m_canopy
+
+    def law_from(t, v_ic):
+        """The post-inflation drag law's variables, the canopy at speed v_ic taking it over at t."""
+        if v_ic <= v_t:
+            raise ValueError(f'the canopy reached terminal speed ({v_t:.2f} m/s) during '
+                             f'inflation; shorten fill_time={t_fill!r} s')
+        return {'v_i': v_ic, 'beta': model.beta_exponent(s.c_init, cd, v_ic, v_t), 't_switch': t}
+
+    def stopped(t):
+        return ValueError(f'{s.name}: the canopy stopped in the air at t={t:.4f} s (a riser of '
+                          f'{s.riser_frequency:g} Hz is too soft for this drop)')
+
+    for n in range(int(60.0 / DT)):
+        t = n * DT
         sin_t, cos_t = math.sin(theta), math.cos(theta)
         if n < n_ls:   # deployment: payload and pack as one body, drag area b0, riser slack
-            drag = half_rho * b0 * v_p * v_p
-            v_p += (g * cos_t - drag / m_total) * dt
-            v_c = v_p
             tension = drag = 0.0
+            v_c = v_p
         else:
-            tension = k * stretch + c * (v_p - v_c)
-            if stretch <= 0.0 or tension < 0.0:
-                tension = 0.0
-            eps = 0.0
-            for w, phase, amp in flutter:
-                eps += amp * math.sin(w * t + phase)
-            if t < t_f:
-                tau = t - t_ls
-                drag_area = b0 + b1 * tau ** 6
-                eps *= tau / t_fill
-                m_canopy = m_c
-            else:
-                if v_ic is None:
-                    v_ic = v_c
-                    if v_ic <= v_t:
-                        raise ValueError(f'the canopy reached terminal speed ({v_t:.2f} m/s) during '
-                                         f'inflation; shorten fill_time={t_fill!r} s')
-                    beta_exp = model.beta_exponent(s.c_init, cd, v_ic, v_t)
-                drag_area = area * s.c_init * (v_c / v_ic) ** (beta_exp - 2.0)
-                m_canopy = m_c + added
-            drag = half_rho * drag_area * v_c * v_c * (1.0 + eps)
-            v_p += (g * cos_t - tension / m_p) * dt
-            v_c += ((m_c * g * cos_t + tension - drag) / m_canopy) * dt
-            stretch += (v_p - v_c) * dt
-        theta -= g * sin_t / v_p * dt
-        x += v_p * sin_t * dt
-        z -= v_p * cos_t * dt
-        vx, vz = v_p * sin_t, -v_p * cos_t
+            if v_ic is None and t >= t_f:
+                law = law_from(t, v_c)
+                v_ic, beta_exp = law['v_i'], law['beta']
+            tension, drag, m_canopy = forces(t, v_p, v_c, stretch)
         ts.append(t)
-        vxs.append(vx)
-        vzs.append(vz)
+        vxs.append(v_p * sin_t)
+        vzs.append(-v_p * cos_t)
         tens.append(tension)
         dxs.append(-drag * sin_t)
         dzs.append(drag * cos_t)
         alts.append(z)
         vcs.append(v_c)
-        if until is not None:
-            if t >= until:
-                break
-        elif v_ic is not None:
+        if until is not None and t >= until:
+            break
+        if n < n_ls:
+            drag_pack = half_rho * b0 * v_p * v_p
+            v_p += (g * cos_t - drag_pack / m_total) * DT
+            v_c = v_p
+            dt, steps = DT, 1
+        else:
+            steps = _substeps(riser_substeps, c, drag, v_c, m_canopy)
+            dt = DT / steps
+        for j in range(steps):
+            if j:
+                tj = t + j * dt
+                sin_t, cos_t = math.sin(theta), math.cos(theta)
+                if v_ic is None and tj >= t_f:
+                    law = law_from(tj, v_c)
+                    v_ic, beta_exp = law['v_i'], law['beta']
+                tension, drag, m_canopy = forces(tj, v_p, v_c, stretch)
+            if n >= n_ls:
+                v_p += (g * cos_t - tension / m_p) * dt
+                v_c += ((m_c * g * cos_t + tension - drag) / m_canopy) * dt
+                stretch += (v_p - v_c) * dt
+            theta -= g * sin_t / v_p * dt
+            x += v_p * sin_t * dt
+            z -= v_p * cos_t * dt
+            if v_c <= 0.0:
+                raise stopped(t)
+        if not math.isfinite(v_p + v_c):
+            raise ValueError(f'{s.name}: the integration diverged at t={t:.4f} s')
+        if until is None and v_ic is not None:
             if abs(v_p - v_t) > 0.005 * v_t:
                 settled_at = None
             elif settled_at is None:
                 settled_at = t
-            elif t > settled_at + 1.5:
+            elif t > settled_at + settle and t >= min_end:
                 break
     else:
         raise ValueError(f'{s.name}: no steady descent within 60 s')
-    return {'t': np.array(ts), 'vx': np.array(vxs), 'vz': np.array(vzs), 'tension': np.array(tens),
-            'drag_x': np.array(dxs), 'drag_z': np.array(dzs), 'altitude': np.array(alts),
-            'canopy_speed': np.array(vcs)}
+    series = {'t': np.array(ts), 'vx': np.array(vxs), 'vz': np.array(vzs),
+              'tension': np.array(tens), 'drag_x': np.array(dxs), 'drag_z': np.array(dzs),
+              'altitude': np.array(alts), 'canopy_speed': np.array(vcs)}
+    return series, law
+
+
+def _substeps(riser_substeps: int, damping: float, drag: float, v_c: float, m_canopy: float) -> int:
+    """Sub-steps for the next 0.5 ms step after line stretch.
+
+    Semi-implicit Euler is stable while the riser's natural frequency times the step and the
+    rate (c + dD/dV_c) / m_canopy times the step (the canopy's velocity relaxation: riser damping
+    c plus the drag's slope 2 D / V_c) stay below 2; the step is split so that they stay below
+    :data:`SUBSTEP_OMEGA_LIMIT` and :data:`SUBSTEP_RATE_LIMIT` (at most :data:`MAX_SUBSTEPS`).
+    """
+    rate = (damping + 2.0 * drag / v_c) / m_canopy if v_c > 0.0 else damping / m_canopy
+    steps = max(riser_substeps, math.ceil(DT * rate / SUBSTEP_RATE_LIMIT))
+    return min(steps, MAX_SUBSTEPS)
 
 
 def _line_stretch_time(s: DropScenario) -> float:
@@ -406,7 +530,7 @@ def _line_stretch_time(s: DropScenario) -> float:
 
 
 def _at_inflation_end(s: DropScenario, series) -> Tuple[float, float]:
-    """(payload speed V_i in m/s, cos theta) at t_f from the true series."""
+    """(payload speed in m/s, cos theta) at t_f from the true series."""
     t_f = _line_stretch_time(s) + s.fill_time
     vx = float(np.interp(t_f, series['t'], series['vx']))
     vz = float(np.interp(t_f, series['t'], series['vz']))
@@ -415,9 +539,11 @@ def _at_inflation_end(s: DropScenario, series) -> Tuple[float, float]:
 
 
 def inflation_end_state(scenario: DropScenario, seed: int = 0) -> Tuple[float, float]:
-    """Simulate only up to the end of inflation: (V_i in m/s, cos theta(t_f)).
+    """Simulate only up to the end of inflation: (payload V_i in m/s, cos theta(t_f)).
 
-    The fast path for calibrating presets (``presets.calibrate``); the flutter is the one of
+    V_i is the payload's airspeed at t_f (the truth ``v_i_payload``: what the paper's
+    instrumentation measured, so the presets are calibrated on it). The fast path for
+    calibrating presets (``presets.calibrate``); the flutter is the one of
     ``simulate_drop(scenario, seed)``, so V_i is the same.
 
     Raises
@@ -427,23 +553,36 @@ def inflation_end_state(scenario: DropScenario, seed: int = 0) -> Tuple[float, f
     """
     flutter = _flutter(np.random.default_rng([int(seed), 0x5eed]), scenario.flutter_amplitude)
     until = _line_stretch_time(scenario) + scenario.fill_time + 0.005
-    return _at_inflation_end(scenario, _integrate(scenario, flutter, until=until))
+    series, _ = _integrate(scenario, flutter, until=until)
+    return _at_inflation_end(scenario, series)
 
 
-def _truth(s: DropScenario, series) -> Dict[str, float]:
+def line_stretch_speed(scenario: DropScenario) -> float:
+    """True airspeed at line stretch, m/s (for a fill time n D / V given the fill constant n).
+
+    Only the deployment phase is integrated (flutter plays no part in it).
+    """
+    t_ls = _line_stretch_time(scenario)
+    series, _ = _integrate(scenario, (), until=t_ls)
+    return float(math.hypot(series['vx'][-1], series['vz'][-1]))
+
+
+def _truth(s: DropScenario, series, law) -> Dict[str, float]:
     """The truth record from the simulated series (definitions in :func:`simulate_drop`)."""
     d = s.drop
     t0 = T0_NS * 1e-9
     t_ls = _line_stretch_time(s)
     t_f = t_ls + s.fill_time
-    v_i, cos_theta = _at_inflation_end(s, series)
+    v_i_payload, cos_theta = _at_inflation_end(s, series)
+    v_i = law['v_i']
     v_t = model.terminal_speed(d.payload_mass, d.air_density, d.canopy_area, d.cd_steady)
     drag_i = 0.5 * d.air_density * d.canopy_area * s.c_init * v_i ** 2
     a_i = (d.weight * cos_theta - drag_i) / (d.payload_mass + d.air_density * d.chute_air_volume)
     return {
         'c_init': s.c_init,
-        'beta': model.beta_exponent(s.c_init, d.cd_steady, v_i, v_t),
+        'beta': law['beta'],
         'v_i': v_i,
+        'v_i_payload': v_i_payload,
         'v_terminal': v_t,
         'cd_steady': d.cd_steady,
         'delta_i': model.acceleration_modulus(d.canopy_diameter, a_i, v_i),
@@ -457,6 +596,28 @@ def _quantise(x, quantum):
     return np.round(x / quantum) * quantum
 
 
+def _sample_times(t, rate: float, offset: float):
+    """Sample times (s, relative) of a sensor at ``rate`` Hz starting ``offset`` s after t[0].
+
+    Returns (times, indices): the grid indices where the period is a whole number of
+    integration steps (the samples are then exact), else None (interpolate).
+    """
+    steps = 1.0 / (rate * DT)
+    whole = int(round(steps))
+    if whole >= 1 and abs(steps - whole) < 1e-6:
+        idx = np.arange(int(round(offset / DT)) % whole, len(t), whole)
+        return t[idx], idx
+    period = 1.0 / rate
+    count = int(math.floor((t[-1] - t[0] - offset % period) / period)) + 1
+    times = t[0] + offset % period + period * np.arange(max(count, 0))
+    return times[times <= t[-1]], None
+
+
+def _sample(values, t, times, idx):
+    """``values`` (on the grid ``t``) at the sample times: exact on the grid, else linear."""
+    return values[idx] if idx is not None else np.interp(times, t, values)
+
+
 def _sensors(s: DropScenario, series, rng) -> Dict[str, list]:
     """Sample the sensors and truth topics: topic -> [log_ns, stamp_ns, values (N, 6), frame_id]."""
     sen = s.sensors
@@ -464,52 +625,61 @@ def _sensors(s: DropScenario, series, rng) -> Dict[str, list]:
     n = len(t)
     streams = {}
 
-    def stream(topic, idx, stamps, columns, frame):
-        values = np.zeros((len(idx), 6))
+    def stream(topic, times, stamps, columns, frame):
+        values = np.zeros((len(times), 6))
         for k, column in columns.items():
             values[:, k] = column
-        log = T0_NS + np.round(t[idx] * 1e9).astype(np.int64) if stamps is None else stamps
+        log = T0_NS + np.round(times * 1e9).astype(np.int64) if stamps is None else stamps
         streams[topic] = [log, log.copy(), values, frame]
 
     shares = np.array(sen.cell_shares, float)
     shares = shares / shares.sum()
     share_freq = rng.uniform(0.2, 0.6, len(shares))
     share_phase = rng.uniform(0.0, 2.0 * math.pi, len(shares))
-    phase = 2.0 * math.pi * share_freq[:, None] * t + share_phase[:, None]
-    share_t = shares[:, None] * (1.0 + sen.share_variation * np.sin(phase))
-    share_t /= share_t.sum(axis=0)
+
+    def share_at(j, times):
+        """Cell j's normalised share of the total tension at ``times``."""
+        phase = 2.0 * math.pi * share_freq[:, None] * times + share_phase[:, None]
+        share = shares[:, None] * (1.0 + sen.share_variation * np.sin(phase))
+        return share[j] / share.sum(axis=0)
+
     gains = 1.0 + rng.normal(0.0, sen.cell_gain_sigma, len(shares))
     offsets = rng.normal(0.0, sen.cell_offset_sigma, len(shares))
     for j, cell in enumerate(sen.cells):
-        idx = np.arange(j % CELL_PERIOD_STEPS, n, CELL_PERIOD_STEPS)
-        true = share_t[j, idx] * tension[idx]
+        times, idx = _sample_times(t, sen.cell_rate, j * DT)
+        true = share_at(j, times) * _sample(tension, t, times, idx)
         sigma = sen.cell_noise_fraction * true + sen.cell_noise_floor
-        noise = sigma * rng.standard_normal(len(idx))
+        noise = sigma * rng.standard_normal(len(times))
         reading = _quantise(gains[j] * true + offsets[j] + noise, sen.cell_quantum)
         limit = 2.5 * sen.cell_jitter
-        jitter = np.clip(rng.normal(0.0, sen.cell_jitter, len(idx)), -limit, limit)
-        stamps = T0_NS + np.round((t[idx] + jitter) * 1e9).astype(np.int64)
-        stream(RISER_TOPIC_PREFIX + cell, idx, stamps, {2: reading}, f'riser_{cell}')
-    # airspeed: first-order lag (exact discretisation), scale and offset bias, noise, quantum
-    alpha = 1.0 - math.exp(-DT / sen.airspeed_lag)
-    lagged = [lfilter([alpha], [1.0, alpha - 1.0], series[key], zi=[(1.0 - alpha) * series[key][0]])[0]
-              for key in ('vx', 'vz')]
-    idx = np.arange(0, n, AIRSPEED_PERIOD_STEPS)
+        jitter = np.clip(rng.normal(0.0, sen.cell_jitter, len(times)), -limit, limit)
+        stamps = T0_NS + np.round((times + jitter) * 1e9).astype(np.int64)
+        stream(RISER_TOPIC_PREFIX + cell, times, stamps, {2: reading}, f'riser_{cell}')
+    # airspeed: first-order lag (exact discretisation; none when 0), scale and offset bias,
+    # noise, quantum
+    if sen.airspeed_lag > 0.0:
+        alpha = 1.0 - math.exp(-DT / sen.airspeed_lag)
+        lagged = [lfilter([alpha], [1.0, alpha - 1.0], series[key],
+                          zi=[(1.0 - alpha) * series[key][0]])[0] for key in ('vx', 'vz')]
+    else:
+        lagged = [series['vx'], series['vz']]
+    times, idx = _sample_times(t, sen.airspeed_rate, 0.0)
     signs = rng.choice((-1.0, 1.0), 2)
     gain = 1.0 + sen.airspeed_gain
-    meas = [_quantise(gain * lagged[i][idx] + signs[i] * sen.airspeed_offset
-                      + sen.airspeed_noise * rng.standard_normal(len(idx)), sen.airspeed_quantum)
+    meas = [_quantise(gain * _sample(lagged[i], t, times, idx) + signs[i] * sen.airspeed_offset
+                      + sen.airspeed_noise * rng.standard_normal(len(times)), sen.airspeed_quantum)
             for i in range(2)]
-    jitter = np.clip(rng.normal(0.0, sen.airspeed_jitter, len(idx)), -2.5 * sen.airspeed_jitter,
+    jitter = np.clip(rng.normal(0.0, sen.airspeed_jitter, len(times)), -2.5 * sen.airspeed_jitter,
                      2.5 * sen.airspeed_jitter)
-    stamps = T0_NS + np.round((t[idx] + jitter) * 1e9).astype(np.int64)
-    stream(AIRSPEED_TOPIC, idx, stamps, {0: meas[0], 2: meas[1]}, LEVEL_FRAME)
+    stamps = T0_NS + np.round((times + jitter) * 1e9).astype(np.int64)
+    stream(AIRSPEED_TOPIC, times, stamps, {0: meas[0], 2: meas[1]}, LEVEL_FRAME)
     # truth topics, exact stamps
     idx = np.arange(0, n, TRUTH_PERIOD_STEPS)
-    stream(TRUTH_DRAG_TOPIC, idx, None, {0: series['drag_x'][idx], 2: series['drag_z'][idx]},
+    stream(TRUTH_DRAG_TOPIC, t[idx], None, {0: series['drag_x'][idx], 2: series['drag_z'][idx]},
            LEVEL_FRAME)
-    stream(TRUTH_RISER_TOPIC, idx, None, {2: tension[idx]}, LEVEL_FRAME)
-    stream(TRUTH_AIRSPEED_TOPIC, idx, None, {0: series['vx'][idx], 2: series['vz'][idx]}, LEVEL_FRAME)
+    stream(TRUTH_RISER_TOPIC, t[idx], None, {2: tension[idx]}, LEVEL_FRAME)
+    stream(TRUTH_AIRSPEED_TOPIC, t[idx], None, {0: series['vx'][idx], 2: series['vz'][idx]},
+           LEVEL_FRAME)
     return streams
 
 
@@ -593,15 +763,23 @@ def simulate_drop(scenario, seed: int = 0) -> SimulatedDrop:
     Returns
     -------
     SimulatedDrop
-        With ``truth`` defined as (absolute stamps in s, SI units):
+        With ``truth`` defined as (absolute stamps in s, SI units). ``c_init``, ``v_i``,
+        ``beta`` and ``t_inflation_end`` are the drag law's own variables, the ones the
+        simulated canopy's drag follows (with elastic risers the canopy's and the payload's
+        speeds differ by the riser's stretch rate):
 
-        * ``c_init`` = S C(t_f) / S, the drag area at the end of inflation over S (Eq. 18);
-        * ``v_i`` = true payload airspeed at t_f;
+        * ``c_init`` = S C(t_f) / S, the canopy's drag area at the end of inflation over S
+          (Eq. 18 at tau = fill time);
+        * ``v_i`` = the true *canopy* airspeed at t_f: V_i of the law C = C_init (V/V_i)^(beta-2)
+          (taken at the first integration step at or after t_f, where the law takes over; the
+          same instant as t_f when the fill time is a whole number of 0.5 ms steps);
+        * ``v_i_payload`` = the true payload airspeed at t_f (what an airspeed sensor on the
+          payload sees, without its lag);
         * ``v_terminal`` = :func:`model.terminal_speed` (m, rho, S, C_D^steady), m total mass;
-        * ``beta`` by Eq. 10 from these c_init, cd_steady, v_i, v_terminal;
-        * ``delta_i`` = D |a(t_f)| / V_i^2 (Eq. 6) with a the tangential deceleration just after
-          inflation by Eq. 20: (m + rho v_chute) a = W cos(theta) - 1/2 rho S C_init V_i^2, theta
-          the payload's flight-path angle from the vertical at t_f;
+        * ``beta`` by Eq. 10 from these c_init, cd_steady, v_i (the canopy's), v_terminal;
+        * ``delta_i`` = D |a(t_f)| / V_i^2 (Eq. 6, canopy V_i) with a the tangential
+          deceleration just after inflation by Eq. 20: (m + rho v_chute) a = W cos(theta) -
+          1/2 rho S C_init V_i^2, theta the flight-path angle from the vertical at t_f;
         * ``t_line_stretch`` (riser taut, inflation starts), ``t_inflation_end`` = t_line_stretch
           + fill time;
         * ``peak_riser_load``: maximum true total riser tension, N.
@@ -614,8 +792,8 @@ def simulate_drop(scenario, seed: int = 0) -> SimulatedDrop:
     seed = int(seed)
     rng = np.random.default_rng([seed, 0x5eed])
     flutter = _flutter(rng, scenario.flutter_amplitude)
-    series = _integrate(scenario, flutter)
-    truth = _truth(scenario, series)
+    series, law = _integrate(scenario, flutter)
+    truth = _truth(scenario, series, law)
     streams = _sensors(scenario, series, rng)
     faults = _inject_faults(scenario, streams, truth, np.random.default_rng([seed, 0xfa17]))
     messages = _messages(streams)
