@@ -53,6 +53,7 @@ from .drop import STANDARD_GRAVITY, DropParameters
 from .events import (ERROR, OK, WARN, AirspeedSample, DiagnosticsOutput, DiagnosticStatus,
                      DragOutput, Estimate, ForecastOutput, RiserLoadSample)
 from .fusion import RiserSum, SpeedFusion
+from .identification import InflationEnd, identify_inflation_end
 from .input_monitor import InputMonitor
 
 #: name of the estimate status in ``/diagnostics``
@@ -65,8 +66,19 @@ NO_AIRSPEED = 'no airspeed sample: speed unknown'
 PRE_LINE_STRETCH_ANCHOR = 0.5
 #: input time between batch anchorings of the fused speed before the first estimate, s
 BATCH_ANCHOR_PERIOD = 0.2
-#: data window of the t_f hinge fit and how far back the hinge is searched, s
-HINGE_WINDOW, HINGE_SEARCH = 0.2, 0.06
+#: identifications in a row that must place t_f within :data:`T_F_AGREEMENT` load sample
+#: periods (and at least 6 ms) of each other before the estimate is published
+T_F_REPEATS, T_F_AGREEMENT = 3, 2.0
+#: load samples after t_f that the identification needs (and ``min_post_inflation`` s)
+MIN_POST_SAMPLES = 3
+#: share of the t^6 growth rate 6 / t_fill the drag area must show before t_f and lose at it
+GROWTH_SHARE = 0.3
+#: share of the fill time before t_f over which the drag area's growth rate is measured
+GROWTH_WINDOW = 0.15
+#: load history after t_f a refinement fits (the linearised drag law holds near t_f), s
+REFINE_POST = 0.1
+#: riser-load sample period above which the diagnostics say how far it limits t_f, s
+COARSE_LOAD_PERIOD = 0.005
 
 
 @dataclass
@@ -118,7 +130,8 @@ class EstimatorConfig:
     fault_hold : float
         A fault stays in the diagnostics this long after its last occurrence, s.
     inflation_check_period : float
-        Input time between searches for the end of inflation, s.
+        Input time between identifications of the end of inflation, s (each fits the whole
+        inflation history so far: a few ms of CPU).
     min_post_inflation : float
         Data after a candidate t_f needed to accept it, s.
     max_inflation_time : float
@@ -127,7 +140,8 @@ class EstimatorConfig:
         Before line stretch, the fused speed is fitted to this long a window of airspeed
         samples; after the estimate, it follows the airspeed with this time constant, s.
     min_slope_change : float
-        Smallest drop of d ln F_r/dt accepted as the end of inflation, 1/s.
+        Smallest drop of d ln F_r/dt across the identified end of inflation, 1/s (the load
+        falls faster after t_f: the drag area stops growing and the added air mass joins).
     refine_delay : float
         Input time after the first estimate when the drag law is refined once, s: by then the
         lagged airspeed has seen the whole inflation deceleration, so the sensor lag and the
@@ -157,7 +171,7 @@ class EstimatorConfig:
     max_airspeed: float = 400.0
     time_jump_threshold: float = 0.5
     fault_hold: float = 1.0
-    inflation_check_period: float = 0.004
+    inflation_check_period: float = 0.008
     min_post_inflation: float = 0.012
     max_inflation_time: float = 5.0
     anchor_window: float = 2.0
@@ -203,71 +217,6 @@ class EstimatorConfig:
         if self.max_airspeed <= self.min_airspeed:
             raise ValueError(f'max_airspeed={self.max_airspeed!r} must exceed '
                              f'min_airspeed={self.min_airspeed!r}')
-
-
-def locate_inflation_end(u: np.ndarray, log_load: np.ndarray, candidates: np.ndarray):
-    """Least-squares hinge fit of the log riser load around the end of inflation.
-
-    At t_f the drag area stops growing as b0 + b1 tau^6 (Eq. 18) and starts to follow
-    C_init (V/V_i)^(beta-2) S (Eq. 9), and the added air mass rho v_chute joins the canopy
-    (Eq. 20): d ln F_r/dt drops. For each candidate hinge u_c the model
-    ln F = p0 + p1 (u - u_c) + p2 (u - u_c)^2 + d max(u - u_c, 0) (continuous) is fitted by
-    linear least squares; the candidate with the smallest residual wins.
-
-    Parameters
-    ----------
-    u : numpy.ndarray
-        Sample times relative to any origin, s (increasing).
-    log_load : numpy.ndarray
-        ln of the total riser load (N).
-    candidates : numpy.ndarray
-        Candidate hinge times on the same origin, s.
-
-    Returns
-    -------
-    tuple
-        ``(u_f, d, sse, sse_no_hinge, p0, p1)``: the best hinge, its change of slope d ln F/dt
-        (1/s; negative at the end of inflation), the residual sums of squares with and without
-        the hinge, the fitted ln F at the hinge and d ln F/dt just before it (1/s).
-    """
-    du = u[None, :] - candidates[:, None]                       # (C, n)
-    x = np.stack([np.ones(du.shape), du, du * du, np.maximum(du, 0.0)], axis=2)
-    xt = x.transpose(0, 2, 1)
-    gram = xt @ x                                                # (C, 4, 4)
-    rhs = xt @ log_load                                          # (C, 4)
-    scale = np.sqrt(np.maximum(np.diagonal(gram, axis1=1, axis2=2), 1e-300))
-    g = gram / (scale[:, :, None] * scale[:, None, :])
-    coef = np.linalg.solve(g + 1e-12 * np.eye(4), (rhs / scale)[..., None])[..., 0] / scale
-    yy = float(log_load @ log_load)
-    sse = np.maximum(yy - np.sum(coef * rhs, axis=1), 0.0)      # normal equations
-    j = int(np.argmin(sse))
-    c0 = np.linalg.solve(gram[0, :3, :3] + 1e-12 * np.eye(3), rhs[0, :3])
-    sse0 = max(yy - float(c0 @ rhs[0, :3]), 0.0)
-    return (float(candidates[j]), float(coef[j, 3]), float(sse[j]), sse0, float(coef[j, 0]),
-            float(coef[j, 1]))
-
-
-def fit_inflation_law(tau: np.ndarray, area: np.ndarray, fill_time: float):
-    """Least-squares Eq. 18 on the measured drag area: S C = b0 + b1 tau^6 for 0 <= tau <= t_fill.
-
-    Parameters
-    ----------
-    tau : numpy.ndarray
-        Time since line stretch, s.
-    area : numpy.ndarray
-        Measured drag area 2 F_r / (rho V^2), m^2.
-    fill_time : float
-        t_fill = t_f - t_line_stretch, s.
-
-    Returns
-    -------
-    tuple
-        ``(b0, b1)`` in m^2 and m^2/s^6.
-    """
-    sel = (tau >= 0.0) & (tau <= fill_time)
-    x = np.column_stack([np.ones(int(sel.sum())), tau[sel] ** 6])
-    (b0, b1), *_ = np.linalg.lstsq(x, area[sel], rcond=None)
-    return float(b0), float(b1)
 
 
 class DropEstimator:
@@ -337,10 +286,11 @@ class DropEstimator:
         self._base_var = 0.0
         self._t_quiet = None            # last stamp the total was at the pre-deployment level
         self._above = 0
-        self._prev_hinge = None
+        self._prev_t_f = []             # t_f of the last identifications in a row that agree, s
         self._refine_at = None          # input time of the drag-law refinement, s
         self._refined_stamp = None
-        self._load_f = None
+        self._inflation_end: Optional[InflationEnd] = None
+        self._load_period = 0.002       # running mean riser-load sample period, s
         self._peak_load = 0.0
         self._t_peak = -math.inf
         self._early_load = [0, 0.0]
@@ -558,12 +508,17 @@ class DropEstimator:
     def _on_total(self, t: float, f: float) -> None:
         cfg = self.config
         fusion = self._fusion
-        if self._t_total is not None and t - self._t_total > cfg.max_gap:
+        if self._t_total is not None:
             gap = t - self._t_total
-            self.monitor.fault(RISER_TOTAL, f'gap of {gap * 1e3:.0f} ms in the riser loads',
-                               WARN, t)
-            if self._phase == 'inflation' and gap > 4 * cfg.min_post_inflation:
-                self._withheld = f'riser-load gap of {gap * 1e3:.0f} ms during inflation'
+            # a gap is judged against the cells' own period (a 20 Hz field log is no gap)
+            if gap > max(cfg.max_gap, 3.0 * self._load_period):
+                self.monitor.fault(RISER_TOTAL, f'gap of {gap * 1e3:.0f} ms in the riser loads',
+                                   WARN, t)
+                if self._phase == 'inflation' and gap > max(4 * cfg.min_post_inflation,
+                                                            6.0 * self._load_period):
+                    self._withheld = f'riser-load gap of {gap * 1e3:.0f} ms during inflation'
+            elif gap > 0.0:
+                self._load_period += 0.05 * (gap - self._load_period)
         self._t_total = t
         fusion.load(t, f)
         if t >= self._next_forecast:
@@ -610,10 +565,14 @@ class DropEstimator:
                 self._next_anchor = -math.inf
 
     def _check_inflation_end(self, now: float) -> None:
-        """Search for t_f (see :func:`locate_inflation_end`) and publish the estimate once found.
+        """Identify t_f from the inflation history so far and publish the estimate once found.
 
-        The search starts once the load has passed its peak (the opening-force maximum comes
-        before full inflation) at well above the load just after line stretch.
+        The identification (:func:`~decel_drag_ros.identification.identify_inflation_end`)
+        starts once the load has passed its peak (the opening-force maximum comes before full
+        inflation) at well above the load just after line stretch. The estimate is published
+        when two identifications in a row agree on t_f, with at least ``min_post_inflation`` s
+        and :data:`MIN_POST_SAMPLES` load samples after it, and the measured drag area stops
+        growing there (:meth:`_area_stops_growing`).
         """
         cfg = self.config
         t_ls = self._estimate.t_line_stretch
@@ -628,79 +587,99 @@ class DropEstimator:
                                f'{cfg.max_inflation_time:g} s of line stretch', ERROR, now)
             return
         early = self._early_load[1] / self._early_load[0] if self._early_load[0] else math.inf
-        loads = fusion.f
+        post = max(cfg.min_post_inflation, MIN_POST_SAMPLES * self._load_period)
         if not (self._peak_load > 1.3 * early and self._riser.total < 0.98 * self._peak_load
-                and now - self._t_peak > cfg.min_post_inflation
-                and len(loads) > 8 and loads[-1] < loads[-8]):    # and falling now
+                and now - self._t_peak >= post):
             return
-        t_from = max(now - HINGE_WINDOW, self._t_peak - 0.05)
-        t, v, f, th = fusion.arrays(t_from)
-        if len(t) < 20:
+        found = self._identify(fit_lag=False)
+        if found is None or now - found.t_inflation_end < post or \
+                found.post_samples < MIN_POST_SAMPLES:
+            self._prev_t_f = []
             return
-        step = (t[-1] - t[0]) / (len(t) - 1)
-        lo = max(now - HINGE_SEARCH, self._t_peak)
-        hi = now - cfg.min_post_inflation
-        if hi <= lo + step:
+        agree = max(0.006, T_F_AGREEMENT * self._load_period)
+        if self._prev_t_f and abs(self._prev_t_f[-1] - found.t_inflation_end) <= agree:
+            self._prev_t_f.append(found.t_inflation_end)
+        else:
+            self._prev_t_f = [found.t_inflation_end]
+        if len(self._prev_t_f) < T_F_REPEATS or not self._area_stops_growing(found.t_inflation_end):
             return
-        candidates = np.arange(lo, hi + 0.5 * step, step) - t[0]
-        u = t - t[0]
-        log_f = np.log(np.maximum(f, 1e-3 * self._peak_load))
-        u_f, d, sse, sse0, p0, p1 = locate_inflation_end(u, log_f, candidates)
-        n = len(u)
-        improvement = (sse0 - sse) / max(sse / (n - 4), 1e-300)
-        # the hinge must end the drag area's growth: d ln(S C)/dt = d ln F/dt - 2 a/V is well
-        # positive before it (Eq. 18: about 6/tau) and mostly gone after it
-        j = min(int(np.searchsorted(u, u_f)), n - 1)
-        a_over_v = (STANDARD_GRAVITY * math.cos(th[j]) - fusion.scale * f[j] /
-                    self.drop.payload_mass) / max(v[j], 1.0)
-        growth = p1 - 2.0 * a_over_v
-        tau_f = t[0] + u_f - t_ls
-        ok = (d < -cfg.min_slope_change and improvement > 20.0 and u_f < candidates[-1] - step
-              and growth > 1.0 / max(tau_f, 1e-3) and growth + d < 0.5 * growth
-              and p0 > math.log(0.4 * self._peak_load) and sse < 0.05 ** 2 * n)
-        prev = self._prev_hinge
-        t_f = t[0] + u_f
-        self._prev_hinge = t_f if ok else None
-        if ok and prev is not None and abs(prev - t_f) <= 0.006:
-            self._finish_inflation(now, t_f, math.exp(p0))
+        if self.config.airspeed_lag is None:
+            # the sensor lag is observable now (it has seen most of the inflation deceleration)
+            found = self._identify(fit_lag=True) or found
+        self._finish_inflation(now, found)
 
-    def _finish_inflation(self, now: float, t_f: float, load_f: float) -> None:
-        """Publish the first estimate at t_f (riser load ``load_f`` N, the drag during inflation,
-        Eq. 17) and make the first forecast."""
+    def _identify(self, fit_lag: bool, fixed_t_f: Optional[float] = None,
+                  fit_scale: bool = False) -> Optional[InflationEnd]:
+        """One identification of the inflation history (after refitting the speed model to the
+        airspeed when ``fit_lag`` or ``fit_scale``)."""
+        t_ls = self._estimate.t_line_stretch
+        fusion = self._fusion
+        if fit_lag or fit_scale:
+            fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=fit_lag, fit_scale=fit_scale,
+                          t_knee=t_ls)
+        t, v, f, _ = fusion.arrays(t_ls - 0.05)
+        if fixed_t_f is not None:
+            n = int(np.searchsorted(t, fixed_t_f + REFINE_POST))
+            t, v, f = t[:n], v[:n], f[:n]
+        drop = self.drop
+        return identify_inflation_end(
+            t=t, load=f, payload_speed=v, t_line_stretch=t_ls, air_density=drop.air_density,
+            canopy_area=drop.canopy_area, mass=drop.payload_mass,
+            chute_air_volume=drop.chute_air_volume, cd_steady=drop.cd_steady,
+            v_terminal=self.v_terminal, min_post=self.config.min_post_inflation,
+            fixed_t_f=fixed_t_f)
+
+    def _area_stops_growing(self, t_f: float) -> bool:
+        """True if the measured drag area stops growing at ``t_f`` (Eq. 18 ends there).
+
+        d ln(F_r / V^2)/dt over :data:`GROWTH_WINDOW` of the fill time (at least 30 ms) before
+        ``t_f`` and over the data after it: before it, at least
+        :data:`GROWTH_SHARE` of the t^6 growth rate 6 / t_fill; across it, a drop of at least
+        that much and of ``min_slope_change`` (after the load peak but before t_f the load falls
+        while the drag area still grows: that is no end of inflation).
+        """
+        fill = max(t_f - self._estimate.t_line_stretch, 1e-3)
+        t, v, f, _ = self._fusion.arrays(t_f - max(0.03, GROWTH_WINDOW * fill))
+        if len(t) < 4 or not np.all(v > 0.0):
+            return False
+        log_area = np.log(np.maximum(f, 1e-3 * max(self._peak_load, 1.0))) - 2.0 * np.log(v)
+        before, after = t <= t_f, t >= t_f
+        if before.sum() < 2 or after.sum() < 2:
+            return False
+        slope_before = np.polyfit(t[before], log_area[before], 1)[0]
+        slope_after = np.polyfit(t[after], log_area[after], 1)[0]
+        growth = GROWTH_SHARE * 6.0 / fill
+        return slope_before > growth and \
+            slope_before - slope_after > max(self.config.min_slope_change, growth)
+
+    def _finish_inflation(self, now: float, found: InflationEnd) -> None:
+        """Publish the first estimate from the identified end of inflation and make the first
+        forecast."""
         est = self._estimate
-        est.t_inflation_end = t_f
-        est.fill_time = t_f - est.t_line_stretch
-        self._load_f = load_f
+        est.t_inflation_end = found.t_inflation_end
+        est.fill_time = found.t_inflation_end - est.t_line_stretch
         self._phase = 'deceleration'
         self._refine_at = now + self.config.refine_delay
         self._fusion.track = self.config.anchor_window
-        if not self._drag_law(now):
+        if not self._drag_law(now, found):
             return
         est.estimate_stamp = now
         self._forecast(now)
         self._emit_diagnostics(now)
 
-    def _drag_law(self, now: float) -> bool:
-        """(Re)compute V_i, C_init, beta, delta_i and the checks from t_f and the fused speed.
+    def _drag_law(self, now: float, found: InflationEnd) -> bool:
+        """Set V_i, C_init, b0, b1, beta, delta_i and the checks from an identification.
 
-        The speed model (sensor lag, load scale) is refitted to every airspeed sample since
-        before line stretch; returns False (estimate withheld, ERROR) if Eq. 10 has no solution.
+        Returns False (estimate withheld, ERROR) if Eq. 10 has no solution.
         """
         drop = self.drop
         est = self._estimate
-        fusion = self._fusion
-        t_ls, t_f, load_f = est.t_line_stretch, est.t_inflation_end, self._load_f
-        fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=True, fit_scale=True, t_knee=t_ls)
-        t, v, f, th = fusion.arrays(t_ls)
-        v_i = float(np.interp(t_f, t, v))
-        theta_f = float(np.interp(t_f, t, th))
-        area_f = 2.0 * load_f / (drop.air_density * v_i * v_i)
-        c_init = area_f / drop.canopy_area
-        est.v_i = v_i
-        est.c_init = c_init
-        est.b0, est.b1 = fit_inflation_law(t - t_ls, 2.0 * f / (drop.air_density *
-                                                                np.maximum(v, 1.0) ** 2),
-                                           est.fill_time)
+        self._inflation_end = found
+        t, _, _, th = self._fusion.arrays(found.t_inflation_end - 0.05)
+        theta_f = float(np.interp(found.t_inflation_end, t, th)) if len(t) else self._fusion.theta
+        v_i, c_init = found.v_i, found.c_init
+        est.v_i, est.c_init, est.b0, est.b1 = v_i, c_init, found.b0, found.b1
+        load_f = 0.5 * drop.air_density * drop.canopy_area * c_init * v_i * v_i
         # Eq. 20 at t_i: (m + rho v_chute) a = W cos(theta) - 1/2 rho S C_init V_i^2
         a_i = (self.weight * math.cos(theta_f) - load_f) / \
             (drop.payload_mass + drop.air_density * drop.chute_air_volume)
@@ -710,6 +689,11 @@ class DropEstimator:
         self._check_messages = {c.name: c.message for c in checks}
         if self._withheld.startswith('riser-load gap'):
             est.checks['inputs'] = 'warn'
+        if self._load_period > COARSE_LOAD_PERIOD:
+            est.checks['load_rate'] = 'warn'
+            self._check_messages['load_rate'] = (
+                f'riser-load rate {1.0 / self._load_period:.0f} Hz: t_f cannot be placed closer '
+                f'than +/-{0.5e3 * self._load_period:.0f} ms')
         try:
             est.beta = model.beta_exponent(c_init, drop.cd_steady, v_i, self.v_terminal)
         except ValueError as exc:
@@ -737,7 +721,8 @@ class DropEstimator:
             if now >= self._next_anchor:
                 self._next_anchor = now + BATCH_ANCHOR_PERIOD
                 t_ls = self._estimate.t_line_stretch
-                fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=False, fit_scale=False,
+                fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=cfg.airspeed_lag is None,
+                              fit_scale=False,
                               t_knee=t_ls)
         else:
             if self._refine_at is not None and now >= self._refine_at:
@@ -750,7 +735,10 @@ class DropEstimator:
                     # load scale are observable, so the drag law is refined once (same t_f, F)
                     self._refine_at = None
                     self._refined_stamp = now
-                    if self._drag_law(now) and self._estimate.estimate_stamp is None:
+                    found = self._identify(fit_lag=cfg.airspeed_lag is None,
+                                           fixed_t_f=self._estimate.t_inflation_end)
+                    if found is not None and self._drag_law(now, found) and \
+                            self._estimate.estimate_stamp is None:
                         self._estimate.estimate_stamp = now
             if self._model is not None:
                 self._forecast(now)           # (the fused speed is anchored online meanwhile)

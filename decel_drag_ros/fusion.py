@@ -260,6 +260,9 @@ class SpeedFusion:
 
     #: allowed range of the load scale s
     SCALE_RANGE = (1.0, 1.5)
+    #: the load scale until it is fitted: m / m_payload for a canopy of 2 % of m (0.5-4 % in
+    #: practice); the sensor lag is fitted with it, which would otherwise trade off against it
+    PRIOR_SCALE = 1.02
 
     def __init__(self, mass: float, history: int = 4096,
                  lags: Sequence[float] = tuple(0.005 * k for k in range(81))):
@@ -284,7 +287,7 @@ class SpeedFusion:
                   self.ath):
             d.clear()
         self.v_off = None     # None until the first airspeed sample
-        self.scale = 1.0
+        self.scale = self.PRIOR_SCALE
         self.slope = 0.0
         self.t_knee = None
         self.th_off = 0.0

@@ -1,13 +1,12 @@
-"""The online estimator and its pieces: config validation, cell sums, speed fusion, t_f hinge,
-and the issue-4 targets on every preset drop of the rich simulator (truth from the simulator)."""
+"""The online estimator and its pieces: config validation, cell sums, speed fusion, and the
+accuracy targets on every preset drop of the rich simulator (truth from the simulator)."""
 import math
 
 import numpy as np
 import pytest
 
 from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
-from decel_drag_ros.estimator import (DropEstimator, EstimatorConfig, fit_inflation_law,
-                                      locate_inflation_end)
+from decel_drag_ros.estimator import DropEstimator, EstimatorConfig
 from decel_drag_ros.events import DiagnosticsOutput, DragOutput, ForecastOutput
 from decel_drag_ros.fusion import RiserSum, SpeedFusion, _lag_filter
 from decel_drag_ros.presets import ALL_PRESETS
@@ -34,27 +33,6 @@ def test_config_defaults_forecast_at_least_20_hz():
 
 
 # ----------------------------------------------------------------------------- pieces
-
-def test_hinge_fit_finds_a_known_kink():
-    u = np.arange(0.0, 0.2, 0.002)
-    kink = 0.143
-    y = 8.0 - 0.5 * (u - kink) + 3.0 * (u - kink) ** 2 - 12.0 * np.maximum(u - kink, 0.0)
-    y = y + np.random.default_rng(1).normal(0.0, 1e-3, len(u))
-    u_f, d, sse, sse0, p0, p1 = locate_inflation_end(u, y, np.arange(0.1, 0.18, 0.002))
-    assert u_f == pytest.approx(kink, abs=0.0021)
-    assert d == pytest.approx(-12.0, rel=0.1)
-    assert p1 == pytest.approx(-0.5, abs=0.3)
-    assert math.exp(p0) == pytest.approx(math.exp(8.0), rel=0.01)
-    assert sse0 > 100 * sse
-
-
-def test_inflation_law_fit_recovers_b0_b1():
-    tau = np.arange(0.0, 0.6, 0.002)
-    area = 0.4 + 150.0 * tau ** 6
-    b0, b1 = fit_inflation_law(tau, area, 0.5)
-    assert b0 == pytest.approx(0.4, rel=1e-6)
-    assert b1 == pytest.approx(150.0, rel=1e-6)
-
 
 def _collector():
     totals, faults = [], []

@@ -1,0 +1,77 @@
+"""The end-of-inflation identification on elastic and stiff risers, against the two-body
+simulator's true series (its riser tension and payload speed; the truth is the canopy's)."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from decel_drag_ros.identification import identify_inflation_end, smoothed_load
+from decel_drag_ros.presets import ALL_PRESETS
+from decel_drag_ros.simulate import simulate_drop
+
+
+def _drop(riser_frequency, canopy_share):
+    base = ALL_PRESETS['half_scale_cross']
+    scenario = dataclasses.replace(base, riser_frequency=riser_frequency,
+                                   canopy_mass=canopy_share * base.drop.payload_mass)
+    return simulate_drop(scenario, seed=3)
+
+
+def _identify(sim, post):
+    series, truth, drop = sim.series, sim.truth, sim.drop
+    t = series['t'][::4]                                   # the cells' 500 Hz
+    load = series['tension'][::4]
+    speed = np.hypot(series['vx'], series['vz'])[::4]      # the payload's speed
+    keep = t <= truth['t_inflation_end'] + post
+    return identify_inflation_end(
+        t=t[keep], load=load[keep], payload_speed=speed[keep],
+        t_line_stretch=truth['t_line_stretch'], air_density=drop.air_density,
+        canopy_area=drop.canopy_area, mass=drop.payload_mass,
+        chute_air_volume=drop.chute_air_volume, cd_steady=drop.cd_steady,
+        v_terminal=truth['v_terminal'], min_post=0.01)
+
+
+def _canopy_speed_at_t_f(sim):
+    return float(np.interp(sim.truth['t_inflation_end'], sim.series['t'],
+                           sim.series['canopy_speed']))
+
+
+@pytest.mark.parametrize('riser_frequency, canopy_share', [(12.0, 0.02), (25.0, 0.01),
+                                                           (60.0, 0.02)])
+def test_identification_recovers_the_canopys_drag_law_on_elastic_risers(riser_frequency,
+                                                                         canopy_share):
+    sim = _drop(riser_frequency, canopy_share)
+    found = _identify(sim, post=0.03)
+    assert found is not None
+    truth = sim.truth
+    assert found.t_inflation_end == pytest.approx(truth['t_inflation_end'], abs=0.020)
+    assert found.c_init == pytest.approx(truth['c_init'], rel=0.05)
+    assert found.v_i == pytest.approx(_canopy_speed_at_t_f(sim), rel=0.03)
+
+
+def test_identification_measures_the_riser_compliance():
+    sim = _drop(12.0, 0.02)
+    found = _identify(sim, post=0.03)
+    m = sim.drop.payload_mass
+    m_c = sim.scenario.canopy_mass
+    k = m_c * (m - m_c) / m * (2.0 * math.pi * 12.0) ** 2
+    assert found.riser_compliance == pytest.approx(1.0 / k, rel=0.4)
+    # the payload is much slower than the canopy there: the correction matters
+    assert abs(found.v_i_payload / _canopy_speed_at_t_f(sim) - 1.0) > 0.03
+
+
+def test_no_end_of_inflation_in_the_line_stretch_snatch():
+    sim = _drop(12.0, 0.02)
+    truth = sim.truth
+    fill = truth['t_inflation_end'] - truth['t_line_stretch']
+    found = _identify(sim, post=-0.7 * fill)
+    assert found is None or found.t_inflation_end > truth['t_line_stretch'] + 0.5 * fill
+
+
+def test_smoothed_load_derivative_of_a_quadratic_is_exact():
+    t = np.arange(0.0, 0.2, 0.002)
+    load = 100.0 + 50.0 * t + 400.0 * t * t
+    smooth, slope = smoothed_load(t, load)
+    np.testing.assert_allclose(smooth, load, rtol=1e-9)
+    np.testing.assert_allclose(slope, 50.0 + 800.0 * t, rtol=1e-7, atol=1e-6)
