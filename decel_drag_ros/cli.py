@@ -14,6 +14,8 @@ SUBCOMMANDS = {
     'demo': ('decel_drag_ros.demo', 'replay a bundled drop and print its estimate beside the truth'),
     'simulate': ('decel_drag_ros.simulate', 'simulate a drop and record it as MCAP'),
     'replay': ('decel_drag_ros.replay', 'run the estimator offline over an MCAP recording'),
+    'campaign': ('decel_drag_ros.campaign',
+                 'replay a campaign of simulated drops and print the accuracy distribution'),
     'play': ('decel_drag_ros.play', 'publish an MCAP recording over DDS'),
     'record': ('decel_drag_ros.record', 'record live topics into an MCAP recording'),
     'report': ('decel_drag_ros.report', "render the paper's figures and Table 3 from recordings"),

@@ -32,7 +32,8 @@ import yaml
 
 from . import model
 from .drop import STANDARD_GRAVITY, DropParameters
-from .simulate import DROP_ALTITUDE, KNOT, RHO_SEA_LEVEL, DropScenario, FaultModel, inflation_end_state
+from .simulate import (DROP_ALTITUDE, KNOT, RHO_SEA_LEVEL, DropScenario, FaultModel, SensorModel,
+                       inflation_end_state)
 
 FOOT = 0.3048
 POUND = 0.45359237
@@ -41,7 +42,13 @@ AIR_DENSITY = float(model.isa_density(DROP_ALTITUDE))
 
 #: scenario fields a YAML file may set besides the drop parameters
 SCENARIO_FIELDS = ('c_init', 'fill_time', 'b0', 'canopy_mass', 'release_kias', 'deployment_time',
-                   'riser_length', 'riser_frequency', 'riser_damping', 'flutter_amplitude')
+                   'riser_length', 'riser_frequency', 'riser_damping', 'flutter_amplitude',
+                   'added_mass_ramp', 'settle_time', 'min_after_inflation')
+#: sensor fields (``simulate.SensorModel``) a YAML file may set; ``cells`` is a count (cells
+#: r0, r1, ... with equal shares) or a list of names
+SENSOR_FIELDS = ('cell_rate', 'share_variation', 'cell_noise_fraction', 'cell_noise_floor',
+                 'cell_gain_sigma', 'cell_offset_sigma', 'airspeed_rate', 'airspeed_lag',
+                 'airspeed_noise')
 
 
 def cross_area(width: float, length: float) -> float:
@@ -119,14 +126,46 @@ FAULT_PRESETS = {'fault_injection': replace(PRESETS['full_scale_cross'], name='f
 ALL_PRESETS = {**PRESETS, **FAULT_PRESETS}
 
 
+def _field_log_presets():
+    """Low-rate field-log-class drops (not in ``bags/``): accelerometer-class telemetry.
+
+    ``field_log_20hz``: a reserve-parachute drop test of the EN 12491 kind logged as one riser
+    load channel at 20 Hz (a payload accelerometer converted to load) and a GNSS speed at 5 Hz
+    lagging 0.2 s: a 100 kg dummy released at 40 m/s under a 6.5 m round canopy
+    (V_T 5.5 m/s), a 25 Hz riser.
+    """
+    mass, diameter, v_t = 100.0, 6.5, 5.5
+    area = disk_area(diameter)
+    drop = DropParameters(payload_mass=mass, canopy_area=area, canopy_diameter=diameter,
+                          chute_air_volume=0.5 * enclosed_volume(diameter),
+                          cd_steady=cd_for_terminal_speed(mass, area, v_t), air_density=AIR_DENSITY)
+    release_kias = 40.0 / KNOT / math.sqrt(RHO_SEA_LEVEL / AIR_DENSITY)
+    sensors = SensorModel(cells=('r0',), cell_shares=(1.0,), cell_rate=20.0, share_variation=0.0,
+                          cell_noise_fraction=0.01, cell_noise_floor=5.0, cell_offset_sigma=5.0,
+                          cell_quantum=1.0, airspeed_rate=5.0, airspeed_lag=0.2,
+                          airspeed_noise=0.2, airspeed_quantum=0.01, airspeed_jitter=5e-3)
+    scenario = DropScenario(name='field_log_20hz', drop=drop, c_init=1.6 * drop.cd_steady,
+                            fill_time=8.0 * diameter / 38.0, b0=0.03 * area, canopy_mass=3.0,
+                            release_kias=release_kias, deployment_time=0.6, riser_length=5.0,
+                            riser_frequency=25.0, riser_damping=0.3, added_mass_ramp=0.02,
+                            sensors=sensors)
+    return {scenario.name: scenario}
+
+
+#: presets kept out of ``bags/`` (``decel-drag simulate NAME -o FILE.mcap`` writes them)
+EXTRA_PRESETS = _field_log_presets()
+
+
 def load_scenario(spec):
     """A :class:`~decel_drag_ros.simulate.DropScenario` from a preset, a YAML file or drop parameters.
 
     The YAML file is either a ROS 2 params file (``decel_drag: {ros__parameters: {...}}``, as in
     ``config/``) or a flat mapping, holding the six drop parameters and optionally any of
-    :data:`SCENARIO_FIELDS` and ``name``. Missing scenario fields get defaults: C_init = 2
-    C_D^steady, fill time t_fill = 8 D / V_release (a solid canopy's fill constant), b0 = 3 % of
-    S, canopy mass 3 % of m.
+    :data:`SCENARIO_FIELDS`, :data:`SENSOR_FIELDS`, ``cells`` and ``name``. Missing scenario
+    fields get defaults: C_init = 2 C_D^steady, fill time t_fill = 8 D / V_release (a solid
+    canopy's fill constant), b0 = 3 % of S, canopy mass 3 % of m; missing sensor fields those of
+    :class:`~decel_drag_ros.simulate.SensorModel`. Presets are :data:`ALL_PRESETS` and
+    :data:`EXTRA_PRESETS`.
 
     Raises
     ------
@@ -137,9 +176,12 @@ def load_scenario(spec):
         return _with_defaults('custom', spec, {})
     if isinstance(spec, str) and spec in ALL_PRESETS:
         return ALL_PRESETS[spec]
+    if isinstance(spec, str) and spec in EXTRA_PRESETS:
+        return EXTRA_PRESETS[spec]
     path = Path(spec)
     if not path.is_file():
-        raise ValueError(f'{spec!r} is neither a preset ({", ".join(ALL_PRESETS)}) nor a YAML file')
+        names = ', '.join([*ALL_PRESETS, *EXTRA_PRESETS])
+        raise ValueError(f'{spec!r} is neither a preset ({names}) nor a YAML file')
     try:
         data = yaml.safe_load(path.read_text(encoding='utf-8'))
     except (OSError, yaml.YAMLError) as exc:
@@ -151,22 +193,41 @@ def load_scenario(spec):
     if not isinstance(data, dict):
         raise ValueError(f'{path}: expected a mapping of drop parameters')
     drop = DropParameters.from_mapping(data)
-    extra = {}
-    for key in SCENARIO_FIELDS:
-        if key in data:
-            try:
-                extra[key] = float(data[key])
-            except (TypeError, ValueError):
-                raise ValueError(f'{path}: {key}={data[key]!r} is not a number') from None
-    return _with_defaults(str(data.get('name', path.stem)), drop, extra)
+
+    def numbers(fields):
+        out = {}
+        for key in fields:
+            if key in data:
+                try:
+                    out[key] = float(data[key])
+                except (TypeError, ValueError):
+                    raise ValueError(f'{path}: {key}={data[key]!r} is not a number') from None
+        return out
+
+    extra, sensors = numbers(SCENARIO_FIELDS), numbers(SENSOR_FIELDS)
+    if 'cells' in data:
+        cells = data['cells']
+        if isinstance(cells, int) and not isinstance(cells, bool):
+            cells = [f'r{j}' for j in range(cells)]
+        if not isinstance(cells, (list, tuple)) or not all(isinstance(c, str) for c in cells):
+            raise ValueError(f'{path}: cells={data["cells"]!r} must be a count or a list of names')
+        sensors['cells'] = tuple(cells)
+        sensors['cell_shares'] = (1.0,) * len(cells)
+    try:
+        return _with_defaults(str(data.get('name', path.stem)), drop, extra,
+                              SensorModel(**sensors) if sensors else None)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f'{path}: {exc}') from None
 
 
-def _with_defaults(name: str, drop: DropParameters, extra: Dict[str, float]):
+def _with_defaults(name: str, drop: DropParameters, extra: Dict[str, float], sensors=None):
     kias = extra.get('release_kias', 100.0)
     v_release = kias * KNOT * math.sqrt(RHO_SEA_LEVEL / drop.air_density)
     values = {'c_init': 2.0 * drop.cd_steady, 'fill_time': 8.0 * drop.canopy_diameter / v_release,
               'b0': 0.03 * drop.canopy_area, 'canopy_mass': 0.03 * drop.payload_mass}
     values.update(extra)
+    if sensors is not None:
+        values['sensors'] = sensors
     return DropScenario(name=name, drop=drop, **values)
 
 

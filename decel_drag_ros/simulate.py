@@ -21,6 +21,7 @@ at each 0.5 ms grid time. The truth values are the drag law's own variables, tak
 simulated state, so integration error never appears as a truth error.
 """
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, List, Optional, Tuple, Union
@@ -444,8 +445,8 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None):
                              f'inflation; shorten fill_time={t_fill!r} s')
         return {'v_i': v_ic, 'beta': model.beta_exponent(s.c_init, cd, v_ic, v_t), 't_switch': t}
 
-    def stopped(t):
-        return ValueError(f'{s.name}: the canopy stopped in the air at t={t:.4f} s (a riser of '
+    def stopped(t, body):
+        return ValueError(f'{s.name}: the {body} stopped in the air at t={t:.4f} s (a riser of '
                           f'{s.riser_frequency:g} Hz is too soft for this drop)')
 
     for n in range(int(60.0 / DT)):
@@ -493,7 +494,9 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None):
             x += v_p * sin_t * dt
             z -= v_p * cos_t * dt
             if v_c <= 0.0:
-                raise stopped(t)
+                raise stopped(t, 'canopy')
+            if v_p <= 0.1:   # the flight path would turn back: outside this model
+                raise stopped(t, 'payload')
         if not math.isfinite(v_p + v_c):
             raise ValueError(f'{s.name}: the integration diverged at t={t:.4f} s')
         if until is None and v_ic is not None:
@@ -806,8 +809,12 @@ def simulate_drop(scenario, seed: int = 0) -> SimulatedDrop:
 def add_arguments(parser) -> None:
     """``decel-drag simulate`` arguments."""
     parser.add_argument('scenario', nargs='?', help='preset name or YAML file of drop parameters')
-    parser.add_argument('-o', '--output', help='output recording (.mcap)')
+    parser.add_argument('-o', '--output', help='output recording (.mcap); with --campaign a directory')
     parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    parser.add_argument('--campaign', type=int, metavar='N',
+                        help='write N drops drawn at random across the variability of real test '
+                             'drops (drop k depends only on --seed and k) as -o DIR/drop_NNN.mcap '
+                             'with their truth and scenario in DIR/drop_NNN.json')
     parser.add_argument('--all-presets', action='store_true',
                         help='write every preset to --bags-dir and its parameters to --config-dir')
     parser.add_argument('--bags-dir', default='bags', help='directory for --all-presets recordings')
@@ -826,10 +833,25 @@ def _summary(sim: SimulatedDrop, path) -> str:
 def run(args) -> int:
     """Run ``decel-drag simulate``."""
     from .cli import CliError
-    from .presets import ALL_PRESETS, write_params_file
+    from .presets import ALL_PRESETS, EXTRA_PRESETS, write_params_file
     if args.list:
         for name, preset in ALL_PRESETS.items():
             print(f'{name}: {preset.drop}')
+        for name, preset in EXTRA_PRESETS.items():
+            print(f'{name} (not in bags/): {preset.drop}')
+        return 0
+    if args.campaign is not None:
+        from .campaign import write_campaign
+        if args.campaign < 1 or not args.output or args.scenario or args.all_presets:
+            raise CliError('--campaign N takes N >= 1, -o DIR and --seed S, no scenario')
+        start = time.monotonic()
+        try:
+            write_campaign(args.campaign, args.seed, args.output)
+        except (RuntimeError, OSError) as exc:
+            raise CliError(str(exc)) from None
+        elapsed = time.monotonic() - start
+        print(f'{args.campaign} drops of campaign seed {args.seed} in {args.output} '
+              f'({args.campaign / elapsed:.3g} drops/s)')
         return 0
     try:
         if args.all_presets:
