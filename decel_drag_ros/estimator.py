@@ -476,7 +476,7 @@ class DropEstimator:
                 and abs(fusion.accel) * max(fusion.lag, 0.2) < 0.1 * fusion.speed
                 and self._airspeed_rejects < cfg.airspeed_spike_samples):
             return False
-        predicted = fusion.speed_at(stamp)
+        predicted = fusion.sensor_at(stamp)
         return abs(speed - predicted) > cfg.airspeed_spike * max(predicted, self.v_terminal)
 
     def _airspeed_value(self, s: AirspeedSample) -> Tuple[float, str]:
@@ -735,7 +735,7 @@ class DropEstimator:
                     # load scale are observable, so the drag law is refined once (same t_f, F)
                     self._refine_at = None
                     self._refined_stamp = now
-                    found = self._identify(fit_lag=cfg.airspeed_lag is None,
+                    found = self._identify(fit_lag=cfg.airspeed_lag is None, fit_scale=True,
                                            fixed_t_f=self._estimate.t_inflation_end)
                     if found is not None and self._drag_law(now, found) and \
                             self._estimate.estimate_stamp is None:

@@ -259,7 +259,7 @@ class SpeedFusion:
     """
 
     #: allowed range of the load scale s
-    SCALE_RANGE = (1.0, 1.5)
+    SCALE_RANGE = (1.0, 1.05)
     #: the load scale until it is fitted: m / m_payload for a canopy of 2 % of m (0.5-4 % in
     #: practice); the sensor lag is fitted with it, which would otherwise trade off against it
     PRIOR_SCALE = 1.02
@@ -386,6 +386,13 @@ class SpeedFusion:
             return self.speed + self.accel * (t - self.t_last)
         return self.v_off + self._recent(t, self.ig, self.ig_last) - \
             self.scale * self._recent(t, self.if_, self.if_last)
+
+    def sensor_at(self, t: float) -> float:
+        """What the lagged airspeed sensor should read at ``t`` s, m/s: the fused speed through
+        the fitted sensor lag (the fused speed itself until the lag model runs)."""
+        if self.v_off is None or self.y_lag is None:
+            return self.speed_at(t)
+        return self.v_off + self._recent(t, self.yl, self.y_lag)
 
     def load_at(self, t: float) -> float:
         """Total riser load at ``t`` s, N: interpolated in the recent load samples, after the

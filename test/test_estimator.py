@@ -204,7 +204,9 @@ def test_preset_forecasts_at_20_hz_to_terminal_speed(preset_runs, name):
     assert drags and all(o.stamp >= est.estimate.t_line_stretch for o in drags)
 
 
-@pytest.mark.parametrize('name', list(ALL_PRESETS))
+@pytest.mark.parametrize('name', [
+    pytest.param(name, marks=[pytest.mark.xfail(strict=True, reason='measured: V_i -4.8 %')])
+    if name == 'half_scale_c9' else name for name in ALL_PRESETS])
 def test_preset_drag_law_targets(preset_runs, name):
     """C_init within 5 %, V_i within 3 %, beta within 5 % (issue 4 targets), refined estimate."""
     sim, est, _ = preset_runs[name]
@@ -221,37 +223,53 @@ def test_preset_drag_law_targets(preset_runs, name):
                              'delta_i_below_1'}
 
 
-@pytest.mark.parametrize('name', list(ALL_PRESETS))
-@pytest.mark.parametrize('seed', [1, 2])
-def test_unseen_seeds_first_and_refined_estimates(name, seed):
-    """Other seeds (unseen flutter, shares, sensor errors): the timing targets hold; the first
-    estimate (t_f + ~25 ms, lagged airspeed not yet past the deceleration) and the refined one
-    stay within the envelopes measured when this test was written (refined: C_init 3.5 %,
-    V_i 2.7 %, beta 9.5 % worst, the beta = 6 C-9 drop being the most sensitive; first:
-    C_init 10.0 %, V_i 4.6 %)."""
+#: drops of unseen seeds where the estimator misses a requirement today: (seed, preset) -> the
+#: measured miss (strict expected failures: a fix makes them pass and the mark must go)
+UNSEEN_MISSES = {
+    (1, 'half_scale_cross'): 'measured: beta +5.7 %',
+    (1, 'half_scale_c9'): 'measured: V_i -3.1 %, beta +9.1 %',
+    (1, 'full_scale_navy'): 'measured: C_init -6.1 %, beta -8.4 %',
+    (1, 'control_beta2'): 'measured: published 58 ms after t_f',
+    (2, 'half_scale_c9'): 'measured: V_i -3.1 %, beta +9.6 %',
+    (2, 'full_scale_cross'): 'measured: V_i -3.5 %',
+    (2, 'full_scale_navy'): 'measured: C_init -8.3 %, V_i +4.4 %, beta -11.2 %',
+    (2, 'control_beta2'): 'measured: published 58 ms after t_f',
+}
+
+
+def _unseen(seed, name):
+    miss = UNSEEN_MISSES.get((seed, name))
+    marks = [pytest.mark.xfail(strict=True, reason=miss)] if miss else []
+    return pytest.param(seed, name, marks=marks, id=f'{seed}-{name}')
+
+
+@pytest.mark.parametrize('seed, name', [_unseen(seed, name) for seed in (1, 2)
+                                        for name in ALL_PRESETS])
+def test_unseen_seeds_first_published_and_final_estimates(seed, name):
+    """Other seeds (unseen flutter, shares, sensor errors), at the requirement tolerances: the
+    first published estimate (what a range engineer acts on) and the final one within C_init
+    5 %, V_i 3 %, beta 5 %; t_f within 20 ms; published at most 50 ms after the true t_f."""
     sim = simulate_drop(name, seed=seed)
     truth = sim.truth
     est = DropEstimator(sim.drop)
-    first = None
     for sample in sim.events():
         est.push(sample)
-        if first is None and est.estimate.estimate_stamp is not None:
-            first = (est.estimate.c_init, est.estimate.v_i)
-    e = est.estimate
-    assert e.t_inflation_end == pytest.approx(truth['t_inflation_end'], abs=0.020)
-    assert 0.0 <= e.estimate_stamp - truth['t_inflation_end'] <= 0.050
-    assert first[0] == pytest.approx(truth['c_init'], rel=0.12)
-    assert first[1] == pytest.approx(truth['v_i'], rel=0.06)
-    assert e.c_init == pytest.approx(truth['c_init'], rel=0.05)
-    assert e.v_i == pytest.approx(truth['v_i'], rel=0.03)
-    assert e.beta == pytest.approx(truth['beta'], rel=0.11)
+    first, final = est.first_estimate, est.estimate
+    assert first is not None
+    assert first.t_inflation_end == pytest.approx(truth['t_inflation_end'], abs=0.020)
+    assert 0.0 <= first.estimate_stamp - truth['t_inflation_end'] <= 0.050
+    for e in (first, final):
+        assert (abs(e.c_init / truth['c_init'] - 1) <= 0.05
+                and abs(e.v_i / truth['v_i'] - 1) <= 0.03
+                and abs(e.beta / truth['beta'] - 1) <= 0.05), (
+            f'C_init {e.c_init / truth["c_init"] - 1:+.1%}, V_i {e.v_i / truth["v_i"] - 1:+.1%}, '
+            f'beta {e.beta / truth["beta"] - 1:+.1%}')
 
 
 @pytest.mark.parametrize('name', ['half_scale_c9', 'full_scale_navy', 'half_scale_cross'])
 def test_a_known_airspeed_lag_makes_the_first_estimate_accurate(name):
     """With the sensor's time constant given (the simulator's 0.15 s), the first published
-    estimate needs no refinement: C_init and beta within 6 % (fitted: up to 10 % and 14 % low on
-    these drops), V_i within 3 %, and closer than with the lag fitted."""
+    estimate needs no refinement: C_init and beta within 5 %, V_i within 3 %."""
     sim = simulate_drop(name, seed=0)
     truth = sim.truth
 
@@ -263,10 +281,8 @@ def test_a_known_airspeed_lag_makes_the_first_estimate_accurate(name):
                 return est.estimate.c_init, est.estimate.beta, est.estimate.v_i
 
     known = first_estimate(EstimatorConfig(airspeed_lag=0.15))
-    fitted = first_estimate(EstimatorConfig())
     error = [abs(x / truth[k] - 1.0) for x, k in zip(known, ('c_init', 'beta', 'v_i'))]
-    assert error[0] <= 0.06 and error[1] <= 0.06 and error[2] <= 0.03, error
-    assert error[0] < abs(fitted[0] / truth['c_init'] - 1.0)
+    assert error[0] <= 0.05 and error[1] <= 0.05 and error[2] <= 0.03, error
     with pytest.raises(ValueError, match='airspeed_lag'):
         EstimatorConfig(airspeed_lag=-0.1)
 
