@@ -85,7 +85,7 @@ def _table3(c_ratio, speed_ratio, beta, delta):
     return {'c_init_ratio': c_ratio, 'speed_ratio': speed_ratio, 'beta': beta, 'delta_i': delta}
 
 
-#: the faults of ``fault_injection`` (issue 6): the full-scale cross drop, same seed, with a cell
+#: the faults of ``fault_injection``: the full-scale cross drop, same seed, with a cell
 #: stuck from t_f + 1 s, a 100 ms loss of every cell during inflation, a 1 s airspeed gap after
 #: t_f, six cell and three airspeed single-sample spikes, and the airspeed clock jumping back
 #: 0.8 s at t_f + 2.5 s
@@ -119,7 +119,7 @@ def _presets():
 
 #: preset name -> DropScenario: the paper's four drops and the beta = 2 control
 PRESETS = _presets()
-#: fault-injection drops (issue 6): kept apart so that code iterating the clean drops skips them
+#: fault-injection drops: kept apart so that code iterating the clean drops skips them
 FAULT_PRESETS = {'fault_injection': replace(PRESETS['full_scale_cross'], name='fault_injection',
                                             faults=FAULTS)}
 #: every preset ``make bags`` writes

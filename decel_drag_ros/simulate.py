@@ -402,6 +402,7 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None):
     n_ls = int(round(_line_stretch_time(s) / DT))
     t_ls, t_fill = n_ls * DT, s.fill_time
     t_f = t_ls + t_fill
+    t_law = t_f - 1e-9   # a t_f on the grid is taken at its grid step despite rounding
     area, cd = d.canopy_area, d.cd_steady
     v_t = model.terminal_speed(m_total, rho, area, cd)
     added = rho * d.chute_air_volume
@@ -425,7 +426,7 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None):
         eps = 0.0
         for w, phase, amp in flutter:
             eps += amp * math.sin(w * t + phase)
-        if t < t_f:
+        if t < t_law:
             tau = t - t_ls
             drag_area = b0 + b1 * tau ** 6
             eps *= tau / t_fill
@@ -433,7 +434,7 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None):
         else:
             drag_area = area * s.c_init * (v_c / v_ic) ** (beta_exp - 2.0)
             if ramp > 0.0 and t - t_f < ramp:
-                m_canopy = m_c + added * (t - t_f) / ramp
+                m_canopy = m_c + added * max(t - t_f, 0.0) / ramp
             else:
                 m_canopy = m_c + added
         return tension, half_rho * drag_area * v_c * v_c * (1.0 + eps), m_canopy
@@ -456,7 +457,7 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None):
             tension = drag = 0.0
             v_c = v_p
         else:
-            if v_ic is None and t >= t_f:
+            if v_ic is None and t >= t_law:
                 law = law_from(t, v_c)
                 v_ic, beta_exp = law['v_i'], law['beta']
             tension, drag, m_canopy = forces(t, v_p, v_c, stretch)
@@ -482,7 +483,7 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None):
             if j:
                 tj = t + j * dt
                 sin_t, cos_t = math.sin(theta), math.cos(theta)
-                if v_ic is None and tj >= t_f:
+                if v_ic is None and tj >= t_law:
                     law = law_from(tj, v_c)
                     v_ic, beta_exp = law['v_i'], law['beta']
                 tension, drag, m_canopy = forces(tj, v_p, v_c, stretch)
