@@ -15,14 +15,10 @@ PURE_CORE = ['drop', 'events', 'cdr', 'model', 'inflation', 'forecast', 'traject
 
 #: a reference to the project's issue tracker ("issue 4", "issue #4", "issue-5")
 ISSUE_REFERENCE = re.compile(r'issues?[\s#-]*[0-9]+', re.IGNORECASE)
-#: modules still citing issues, expected to fail until they say what they do instead
-ISSUE_REFERENCES_PENDING = {'presets.py'}
 SOURCES = sorted(p.name for p in (REPO / 'decel_drag_ros').glob('*.py'))
 
 
-@pytest.mark.parametrize('name', [
-    pytest.param(n, marks=pytest.mark.xfail(reason='issue references being removed elsewhere'))
-    if n in ISSUE_REFERENCES_PENDING else n for n in SOURCES])
+@pytest.mark.parametrize('name', SOURCES)
 def test_code_says_what_it_does_not_its_history(name):
     text = (REPO / 'decel_drag_ros' / name).read_text()
     found = [f'{name}:{text.count(chr(10), 0, m.start()) + 1}: {m.group(0)}'
