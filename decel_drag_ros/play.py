@@ -10,6 +10,7 @@ until every reliable subscriber has acknowledged everything, so that nothing is 
 end.
 """
 import importlib
+import math
 import sys
 import time
 from typing import Dict, List
@@ -130,8 +131,9 @@ def _play_once(recording, publishers, clock_publisher, rate, start_offset) -> in
             start_wall = monotonic()
         due = start_wall + (message.log_time_ns - first) * 1e-9 / rate
         ahead = due - monotonic()
-        if ahead > PACING_SLACK:
-            sleep(ahead)
+        while ahead > PACING_SLACK:   # in steps: a slow rate never overflows sleep()
+            sleep(min(ahead, 1.0))
+            ahead = due - monotonic()
         if clock_publisher is not None:
             clock_publisher.publish(encode_clock(message.log_time_ns))
         publishers[message.topic].publish(bytes(message.data))
@@ -142,32 +144,41 @@ def _play_once(recording, publishers, clock_publisher, rate, start_offset) -> in
 def add_arguments(parser) -> None:
     """``decel-drag play BAG [--rate R] [--clock] [--loop] [--start-offset S] [--topics T...]``."""
     parser.add_argument('bag', help='MCAP recording')
-    parser.add_argument('--rate', type=float, default=1.0, help='playback speed factor (default 1)')
+    parser.add_argument('--rate', type=float, default=1.0, help='playback speed factor, finite and > 0 (default 1)')
     parser.add_argument('--clock', action='store_true',
                         help='publish /clock before every message (for use_sim_time)')
     parser.add_argument('--loop', action='store_true', help='play again and again')
     parser.add_argument('--start-offset', type=float, default=0.0, metavar='S',
-                        help='skip the first S seconds of the recording')
+                        help='skip the first S seconds of the recording '
+                        '(0 <= S <= its length)')
     parser.add_argument('--topics', nargs='+', metavar='T', help='play only these topics')
 
 
 def run(args) -> int:
     """Play ``args.bag``; returns 0 (a one-line CliError for bad input)."""
     from .cli import CliError
-    if not args.rate > 0:
-        raise CliError(f'--rate must be > 0 (got {args.rate})')
-    if not args.start_offset >= 0:
-        raise CliError(f'--start-offset must be >= 0 s (got {args.start_offset})')
+    if not (math.isfinite(args.rate) and args.rate > 0):
+        raise CliError(f'--rate must be a finite number > 0 (got {args.rate})')
+    if not (math.isfinite(args.start_offset) and args.start_offset >= 0):
+        raise CliError(f'--start-offset must be a finite number >= 0 s (got {args.start_offset})')
     try:
         recording = Recording(args.bag)
         recording.check_contract()
         topics = select_topics(recording, args.topics)
         for topic in topics:
             message_class(recording.channels[topic])
-        for _ in recording.messages(topics=topics):   # damage is reported before anything is sent
-            pass
+        # every message read once: damage is reported before anything is sent
+        first = last = None
+        for message in recording.messages(topics=topics):
+            if first is None:
+                first = message.log_time_ns
+            last = message.log_time_ns
     except (RecordingError, ValueError) as exc:
         raise CliError(str(exc)) from None
+    span = 0.0 if first is None else (last - first) * 1e-9
+    if args.start_offset > span:
+        raise CliError(f'--start-offset {args.start_offset:g} s is beyond the end of the recording '
+                       f'(its messages span {span:.3f} s of log time)')
     for warning in recording.warnings:
         print(f'decel-drag play: warning: {warning}', file=sys.stderr)
     import rclpy

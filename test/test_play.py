@@ -129,14 +129,22 @@ def test_loop_replays_with_the_clock_jumping_back(short_bag, domain):
 
 
 @pytest.mark.parametrize('args, fragment', [
-    (['--rate', '0'], '--rate must be > 0'),
+    (['--rate', '0'], '--rate must be a finite number > 0 (got 0.0)'),
+    (['--rate', '-2'], '--rate must be a finite number > 0 (got -2.0)'),
+    (['--rate', 'nan'], '--rate must be a finite number > 0 (got nan)'),
+    (['--rate', 'inf'], '--rate must be a finite number > 0 (got inf)'),
+    (['--start-offset', 'inf'], '--start-offset must be a finite number >= 0 s (got inf)'),
+    (['--start-offset', 'nan'], '--start-offset must be a finite number >= 0 s (got nan)'),
+    (['--start-offset', '-1'], '--start-offset must be a finite number >= 0 s (got -1.0)'),
+    (['--start-offset', '1e300'], '--start-offset 1e+300 s is beyond the end of the recording'),
+    (['--start-offset', '5'], '--start-offset 5 s is beyond the end of the recording'),
     (['--topics', '/nope'], 'topic(s) not in the recording: /nope'),
 ])
 def test_bad_arguments(short_bag, args, fragment):
     result = ros_helpers.run('decel-drag', 'play', short_bag, *args, timeout=30)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith('decel-drag play: error: ')
+    assert len(lines) == 1 and lines[0].startswith('decel-drag play: error: '), result.stderr
     assert fragment in lines[0]
 
 
