@@ -60,6 +60,11 @@ class InputMonitor:
             ts = self.topics[topic] = TopicStats(topic)
         return ts
 
+    def latest_stamp(self) -> Optional[float]:
+        """Input time of the newest accepted message on any topic, s (None before any)."""
+        stamps = [ts.last_stamp for ts in self.topics.values() if ts.count]
+        return max(stamps) if stamps else None
+
     def fault(self, topic: str, reason: str, level: int, stamp: float) -> None:
         """Record a fault on ``topic`` at input time ``stamp`` (a WARN or ERROR ``reason``)."""
         key = (topic, reason)

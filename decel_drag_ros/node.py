@@ -8,12 +8,18 @@ airspeed topic and on every riser load cell feed the estimator, whose outputs ar
 The physics uses message stamps only (never wall or ROS time), so the node gives the same
 numbers live, under ``use_sim_time`` with ``decel-drag play --clock``, and offline. Wall-clock
 (steady) timers poll the ROS graph for riser-load topics and keep ``/diagnostics`` alive when
-inputs stop. Parameters (:mod:`parameters`) are validated at start-up (a bad one stops the node
-with one line naming it and its allowed range, exit status 2) and on every ``set_parameters``
-(a bad value is refused with the reason and nothing changes; a good one rebuilds the estimator).
+inputs stop; without new input, ``/diagnostics`` is stamped with the input time of the last
+message plus the wall-clock time since it arrived, so staleness compares input time with input
+time. Parameters (:mod:`parameters`) are validated at start-up (a bad one, a missing or
+malformed ``--params-file`` included, stops the node with one line naming it, exit status 2)
+and on every ``set_parameters``: a bad value, or a topic parameter naming a topic published
+with another type, is refused with the reason and nothing changes; a good change of reporting
+parameters only (``parameters.REPORTING_ONLY``) keeps the estimate, any other rebuilds the
+estimator.
 """
 import gc
 import math
+import os
 import sys
 import time
 from typing import Dict
@@ -34,8 +40,9 @@ from rclpy.task import Future
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 
 from .events import ERROR, WARN
-from .parameters import (AIRSPEED_TYPE, PARAMETERS, RISER_LOAD_PREFIX, RISER_LOAD_TYPE, Settings,
-                         check_value, input_type, resolve, split_known)
+from .parameters import (AIRSPEED_TYPE, PARAMETERS, REPORTING_ONLY, RISER_LOAD_PREFIX,
+                         RISER_LOAD_TYPE, Settings, check_params_file, check_value, input_type,
+                         resolve, split_known)
 from .ros_messages import FORECAST_TOPIC, OUTPUT_TYPES, TRAJECTORY_TOPIC, TelemetryPipeline
 
 NODE_NAME = 'decel_drag'
@@ -97,6 +104,7 @@ class DecelDragNode(Node):
         if unknown:
             self.get_logger().warning(f'unknown parameter(s) ignored: {", ".join(unknown)}')
         self.settings: Settings = resolve(self._values())
+        self._check_topic_types(self.settings)
         #: completed (with a one-line message) when a start-up check fails
         self.fatal = Future()
         self._started = time.monotonic()
@@ -149,13 +157,37 @@ class DecelDragNode(Node):
                 values[parameter.name] = parameter.value
         return values
 
+    def _check_topic_types(self, settings: Settings, previous: Settings = None) -> None:
+        """Raise ValueError when a topic parameter names a topic the graph already shows with
+        another type (only topics not named by ``previous``, when given)."""
+        def inputs(s: Settings):
+            return [('airspeed_topic', s.airspeed_topic, AIRSPEED_TYPE)] + [
+                ('riser_load_topics', topic, RISER_LOAD_TYPE) for topic in s.riser_load_topics]
+        before = set() if previous is None else {inp[1:] for inp in inputs(previous)}
+        for name, topic, expected in inputs(settings):
+            if (topic, expected) in before:
+                continue
+            types = sorted({info.topic_type for info in self.get_publishers_info_by_topic(topic)}
+                           - {expected})
+            if types:
+                raise ValueError(f'{name}: topic {topic} has type {", ".join(types)}, '
+                                 f'expected {expected}')
+
     def _on_set_parameters(self, parameters) -> SetParametersResult:
-        """Refuse a bad value with its reason (nothing changes); apply a good set atomically."""
+        """Refuse a bad value with its reason (nothing changes); apply a good set atomically:
+        reporting parameters in place (the estimate is kept), any other by a new estimator."""
         if not any(p.name in PARAMETERS for p in parameters):
             return SetParametersResult(successful=True)
+        current = self._values()
+        values = self._values(parameters)
+        changed = {name for name in PARAMETERS if values[name] != current[name]}
         try:
-            settings = resolve(self._values(parameters))
-            self.pipeline.configure(settings)
+            settings = resolve(values)
+            self._check_topic_types(settings, self.settings)
+            if changed <= REPORTING_ONLY:
+                self.pipeline.retune(settings)
+            else:
+                self.pipeline.configure(settings)
         except ValueError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         previous, self.settings = self.settings, settings
@@ -168,7 +200,8 @@ class DecelDragNode(Node):
         if (previous.config.diagnostics_period != settings.config.diagnostics_period
                 or previous.topic_poll_period != settings.topic_poll_period):
             self._start_timers()
-        self.get_logger().info('parameters changed: estimator rebuilt')
+        self.get_logger().info('parameters changed: ' + (
+            'estimate kept' if changed <= REPORTING_ONLY else 'estimator rebuilt'))
         return SetParametersResult(successful=True)
 
     # -- subscriptions -------------------------------------------------------------------
@@ -285,20 +318,80 @@ class DecelDragNode(Node):
             seen = self.pipeline.counts_total()
             if seen == self._seen_at_last_tick:
                 self.pipeline.flush()
-                now = self.get_clock().now().nanoseconds * 1e-9
-                last = self.pipeline.last_stamp
-                stamp = now if now > 0 else (last if last and math.isfinite(last) else 0.0)
-                self.pipeline.diagnostics(stamp)
+                self.pipeline.diagnostics(self._idle_stamp())
             self._seen_at_last_tick = seen
         except Exception as exc:
             self._callback_error('diagnostics', exc)
 
     _seen_at_last_tick = -1
 
+    def _idle_stamp(self) -> float:
+        """Input time now, while no input comes: the newest accepted input time plus the wall
+        time since the last message arrived (the estimator compares it with input stamps, so
+        never the wall or ROS clock itself: a recording's stamps may be years old). Before
+        any input, the ROS time."""
+        latest = self.pipeline.estimator.monitor.latest_stamp()
+        arrival = self.pipeline.last_arrival
+        if latest is not None and math.isfinite(latest) and arrival is not None:
+            return latest + max(0.0, time.monotonic() - arrival)
+        now = self.get_clock().now().nanoseconds * 1e-9
+        return now if now > 0 else 0.0
+
+
+def _params_files(argv) -> list:
+    """The ``--params-file`` arguments among the ``--ros-args`` of ``argv``."""
+    files, ros_args = [], False
+    for i, arg in enumerate(argv):
+        if arg == '--ros-args':
+            ros_args = True
+        elif arg == '--':
+            ros_args = False
+        elif ros_args and arg == '--params-file':
+            if i + 1 == len(argv):
+                raise ValueError('--params-file needs a file name')
+            files.append(argv[i + 1])
+    return files
+
+
+def _init_quietly(args) -> None:
+    """``rclpy.init(args=args)`` with what rcl writes to stderr held back: shown when it
+    succeeds, dropped when it fails (the caller reports the failure in one line)."""
+    import tempfile
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            rclpy.init(args=args)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        held.seek(0)
+        text = held.read()
+    if text:
+        sys.stderr.buffer.write(text)
+        sys.stderr.flush()
+
+
+def _one_line(exc: Exception) -> str:
+    """An rcl error as one line, without its C source locations."""
+    text = ' '.join(str(exc).split())
+    return text.split(', at /')[0]
+
 
 def main(args=None) -> int:
     """Run the node until Ctrl-C / shutdown; returns the exit status (2: bad configuration)."""
-    rclpy.init(args=args)
+    argv = sys.argv if args is None else args
+    try:
+        for path in _params_files(argv):
+            check_params_file(path)
+        _init_quietly(args)
+    except ValueError as exc:
+        print(f'decel-drag-node: error: {exc}', file=sys.stderr)
+        return 2
+    except Exception as exc:   # rcl refusing the arguments (RCLError): one line, no traceback
+        print(f'decel-drag-node: error: {_one_line(exc)}', file=sys.stderr)
+        return 2
     node = None
     status = 0
     try:

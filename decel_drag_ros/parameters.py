@@ -7,6 +7,7 @@ description); :func:`resolve` turns a mapping of values into validated settings,
 refuse exactly the same configurations. This module imports no rclpy.
 """
 import math
+import numbers
 import re
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -99,6 +100,12 @@ def _knob_specs() -> Dict[str, Spec]:
 
 
 PARAMETERS.update(_knob_specs())
+#: parameters that change only what is reported and when, neither the physics nor the inputs:
+#: changed at run time, they are applied to the running estimator and its estimate is kept
+#: (every other change rebuilds the estimator)
+REPORTING_ONLY = frozenset({'diagnostics_period', 'stale_timeout', 'forecast_rate',
+                            'forecast_output_dt', 'forecast_horizon', 'topic_poll_period',
+                            'fault_hold'})
 _CHOICES = {'input_reliability': RELIABILITIES}
 _DROP_NAMES = tuple(f.name for f in fields(DropParameters))
 #: estimator knobs that map 1:1 onto EstimatorConfig fields
@@ -163,11 +170,11 @@ def describe(name: str) -> str:
 
 
 def _number(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f'{name}={value!r} is not a number (allowed {describe(name)})') from None
+    """A numeric parameter's value: an int or a float, never a bool or a string (``true`` or
+    ``"45.3"`` in a parameters file is refused, not read as 1 or 45.3)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f'{name}={value!r} is not a number (allowed {describe(name)})')
+    value = float(value)
     if not math.isfinite(value):
         raise ValueError(f'{name}={value!r} is outside the allowed range {describe(name)}')
     return float(value)
@@ -219,10 +226,23 @@ def _check_topic(name: str, topic: str) -> None:
         raise ValueError(f'{name}: {topic!r} is not an absolute ROS topic name')
 
 
+def _check_inputs_apart(checked: Mapping[str, object]) -> None:
+    """The airspeed topic is neither a riser-load topic nor one of ``riser_load_topics``."""
+    airspeed = checked.get('airspeed_topic', AIRSPEED_TOPIC)
+    if airspeed.startswith(RISER_LOAD_PREFIX):
+        raise ValueError(f'airspeed_topic: {airspeed} is a riser-load topic '
+                         f'({RISER_LOAD_TYPE} under {RISER_LOAD_PREFIX}); the airspeed is a '
+                         f'{AIRSPEED_TYPE} topic')
+    if airspeed in checked.get('riser_load_topics', ()):
+        raise ValueError(f'airspeed_topic: {airspeed} is also listed in riser_load_topics')
+
+
 def resolve(values: Mapping[str, object]) -> Settings:
     """Validate a mapping of parameter values (missing = default) into :class:`Settings`.
 
-    ``air_density`` may be replaced by ``altitude`` (ISA density, :func:`model.isa_density`).
+    Numeric parameters take ints or floats only (a recording's ``drop`` metadata, decimal
+    strings, goes through :func:`metadata_values` first). ``air_density`` may be replaced by
+    ``altitude`` (ISA density, :func:`model.isa_density`).
 
     Raises
     ------
@@ -231,6 +251,7 @@ def resolve(values: Mapping[str, object]) -> Settings:
     """
     given = {k: v for k, v in values.items() if v is not None}
     checked = {name: check_value(name, value) for name, value in given.items()}
+    _check_inputs_apart(checked)
     if 'air_density' not in checked and 'altitude' in checked:
         checked['air_density'] = float(isa_density(checked['altitude']))
     missing = [name for name in _DROP_NAMES if name not in checked]
@@ -251,6 +272,19 @@ def resolve(values: Mapping[str, object]) -> Settings:
                                              'input_order_window', 'airspeed_merge_delay')
              if name in checked}
     return Settings(drop=drop, config=config, **extra)
+
+
+def metadata_values(record: Mapping[str, str]) -> Dict[str, object]:
+    """A recording's ``drop`` metadata record (names to decimal strings) as parameter values:
+    each decimal string as a float (anything else is left as it is, for :func:`resolve` to
+    name)."""
+    values: Dict[str, object] = {}
+    for name, text in record.items():
+        try:
+            values[name] = float(text)
+        except (TypeError, ValueError):
+            values[name] = text
+    return values
 
 
 def split_known(values: Mapping[str, object]) -> Tuple[Dict[str, object], List[str]]:
@@ -282,7 +316,7 @@ def load_params_file(path, node_name: str = 'decel_drag') -> Dict[str, object]:
     try:
         document = yaml.safe_load(Path(path).read_text())
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise ValueError(f'cannot read parameters file {path}: {str(exc).splitlines()[0]}') from None
+        raise ValueError(f'cannot read parameters file {path}: {_read_error(exc)}') from None
     if not isinstance(document, dict):
         raise ValueError(f'parameters file {path} is not a ROS 2 parameters mapping')
     values: Dict[str, object] = {}
@@ -294,3 +328,45 @@ def load_params_file(path, node_name: str = 'decel_drag') -> Dict[str, object]:
         raise ValueError(f'parameters file {path} has no "{node_name}: ros__parameters:" section')
     values.pop('use_sim_time', None)
     return values
+
+
+def _read_error(exc: Exception) -> str:
+    """One line saying why a parameters file could not be read (I/O, encoding or YAML)."""
+    mark = getattr(exc, 'problem_mark', None)
+    if getattr(exc, 'problem', None) and mark is not None:
+        return f'invalid YAML at line {mark.line + 1}, column {mark.column + 1}: {exc.problem}'
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror
+    return ' '.join(str(exc).split())
+
+
+def check_params_file(path) -> None:
+    """Check a ROS 2 parameters file before ROS reads it: readable, valid YAML, a mapping of
+    node names (or namespaces holding them) to ``ros__parameters`` mappings, any node's.
+
+    Raises
+    ------
+    ValueError
+        ``"cannot read parameters file <path>: <reason>"`` or ``"parameters file <path> ..."``.
+    """
+    import yaml
+    try:
+        document = yaml.safe_load(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ValueError(f'cannot read parameters file {path}: {_read_error(exc)}') from None
+    if not isinstance(document, dict) or not document:
+        raise ValueError(f'parameters file {path} is not a mapping of node names to '
+                         f'"ros__parameters:" sections')
+
+    def check(name, section):
+        if isinstance(section, dict) and 'ros__parameters' in section:
+            if not isinstance(section['ros__parameters'], dict):
+                raise ValueError(f'parameters file {path}: "ros__parameters" of {name} is not a '
+                                 f'mapping of parameter names to values')
+        elif isinstance(section, dict) and section:   # a namespace: node sections inside
+            for node, inner in section.items():
+                check(f'{name}/{node}'.replace('//', '/'), inner)
+        else:
+            raise ValueError(f'parameters file {path}: {name} has no "ros__parameters:" section')
+    for node, section in document.items():
+        check(str(node), section)

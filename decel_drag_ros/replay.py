@@ -27,7 +27,8 @@ from .cdr import CdrError, decode_stamped6
 from .drop import DropParameters
 from .events import DiagnosticsOutput, Estimate, ForecastOutput
 from .forecast import Forecast, forecast
-from .parameters import input_type, load_params_file, merge, resolve, split_known
+from .parameters import (input_type, load_params_file, merge, metadata_values, resolve,
+                         split_known)
 from .ros_messages import OUTPUT_TYPES, TelemetryPipeline, serialize
 
 #: length of the forecast scoring window after the first post-inflation forecast, s
@@ -180,7 +181,7 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
     explicit, unknown = split_known(overrides or {})
     if unknown:
         notes.append(f'unknown parameter(s) ignored: {", ".join(unknown)}')
-    values = merge(recording.metadata.get('drop', {}), explicit)
+    values = merge(metadata_values(recording.metadata.get('drop', {})), explicit)
     try:
         settings = resolve(values)
     except ValueError as exc:

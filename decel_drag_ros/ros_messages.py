@@ -21,7 +21,7 @@ holding NaN or Inf is dropped and counted in the inputs diagnostics.
 import heapq
 import math
 from collections import deque
-from dataclasses import replace
+from dataclasses import fields, replace
 from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
@@ -34,7 +34,7 @@ from .cdr import (CdrError, decode_stamped6, encode_float64_array, encode_path,
 from .estimator import DropEstimator
 from .events import (ERROR, FORECAST_COLUMNS, OK, WARN, AirspeedSample, DiagnosticsOutput,
                      DiagnosticStatus, DragOutput, ForecastOutput, RiserLoadSample)
-from .parameters import Settings
+from .parameters import REPORTING_ONLY, Settings
 
 DRAG_TOPIC = '/decel_drag/drag'
 FORECAST_TOPIC = '/decel_drag/forecast'
@@ -298,6 +298,8 @@ class TelemetryPipeline:
         self._dropped = 0
         #: stamp of the last decoded input message, s (None before any)
         self.last_stamp: Optional[float] = None
+        #: arrival time of the last decoded input message (``handle``'s ``arrival``), s
+        self.last_arrival: Optional[float] = None
         self.last_diagnostics: Optional[DiagnosticsOutput] = None
         #: topic -> [undecodable messages, of which since the last diagnostics, last reason]
         self._undecodable: Dict[str, list] = {}
@@ -329,6 +331,35 @@ class TelemetryPipeline:
         self.counts.setdefault(settings.airspeed_topic, 0)
         for topic in settings.riser_load_topics:
             self.add_riser_topic(topic)
+
+    def retune(self, settings: Settings) -> None:
+        """Apply ``settings`` that differ from the current ones only in reporting parameters
+        (``parameters.REPORTING_ONLY``) to the running estimator: its estimate, state and
+        input order are kept; each new value is used from the estimator's next use of it (a
+        period already scheduled ends first).
+
+        Raises
+        ------
+        ValueError
+            When ``settings`` change more than the reporting parameters; nothing changes.
+        """
+        current = self.settings
+        # forecast_rate is the config's forecast_period; riser_cells follow riser_load_topics
+        kept = [f.name for f in fields(Settings) if f.name not in REPORTING_ONLY | {'config'}]
+        knobs = [f.name for f in fields(type(settings.config))
+                 if f.name not in REPORTING_ONLY | {'forecast_period', 'riser_cells'}]
+        changed = [name for name in kept if getattr(current, name) != getattr(settings, name)]
+        changed += [name for name in knobs
+                    if getattr(current.config, name) != getattr(settings.config, name)]
+        if changed:
+            raise ValueError(f'not a reporting parameter: {", ".join(changed)}')
+        estimator = self.estimator
+        # the estimator reads these knobs from its config at each use; its input monitor
+        # holds its own copies of the two it judges staleness and faults by
+        estimator.config = replace(settings.config, riser_cells=estimator.config.riser_cells)
+        estimator.monitor.stale_timeout = settings.config.stale_timeout
+        estimator.monitor.hold = settings.config.fault_hold
+        self.settings = settings
 
     def add_riser_topic(self, topic: str) -> None:
         """Accept ``topic`` as a load cell named by its last component."""
@@ -379,6 +410,7 @@ class TelemetryPipeline:
             sample = RiserLoadSample(topic, stamp, cell, -tension if z < 0.0 else tension)
         self.last_stamp = stamp
         arrival = stamp if arrival is None else arrival
+        self.last_arrival = arrival
         events = self._feed(self._order.push(sample, arrival))
         if cell is None:
             self._nowcasts.append(sample)

@@ -4,7 +4,9 @@ Start-up errors run ``decel-drag-node`` as a process (exit status, one line on s
 ``set_parameters`` and the callbacks use a node in this process, in its own rclpy context.
 """
 import math
+import re
 
+import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message
 
@@ -36,6 +38,10 @@ def node_args(**overrides):
     ({'input_reliability': 'sometimes'}, "input_reliability='sometimes' is not allowed"),
     ({'airspeed_topic': 'no_slash'}, "airspeed_topic: 'no_slash' is not an absolute ROS topic name"),
     ({'forecast_rate': 5.0}, 'forecast_rate=5.0 is outside the allowed range 20 <= forecast_rate <= 1000 Hz'),
+    ({'payload_mass': 'true'}, 'payload_mass=True is not a number'),
+    ({'canopy_area': "'9.6'"}, "canopy_area='9.6' is not a number"),
+    ({'forecast_rate': 'true'}, 'forecast_rate=True is not a number'),
+    ({'airspeed_topic': '/drop/riser_load/r0'}, 'airspeed_topic: /drop/riser_load/r0 is a riser-load topic'),
 ])
 def test_bad_configuration_stops_the_node_with_one_line(overrides, expected):
     result = ros_helpers.run('decel-drag-node', *node_args(**overrides), timeout=60)
@@ -46,8 +52,44 @@ def test_bad_configuration_stops_the_node_with_one_line(overrides, expected):
     assert expected in lines[0]
 
 
+def _one_line(result, *fragments):
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith('decel-drag-node: error: ')
+    for fragment in fragments:
+        assert fragment in lines[0]
+
+
+@pytest.mark.parametrize('value, expected', [
+    ('true', 'payload_mass=True is not a number'),
+    ('"45.3"', "payload_mass='45.3' is not a number"),
+])
+def test_params_file_value_of_the_wrong_type_stops_the_node(tmp_path, value, expected):
+    path = tmp_path / 'typed.yaml'
+    lines = [f'    {k}: {float(v)!r}' for k, v in DROP.to_metadata().items() if k != 'payload_mass']
+    path.write_text('decel_drag:\n  ros__parameters:\n' + '\n'.join(lines)
+                    + f'\n    payload_mass: {value}\n')
+    _one_line(ros_helpers.run('decel-drag-node', '--ros-args', '--params-file', path, timeout=60),
+              expected)
+
+
+@pytest.mark.parametrize('content, expected', [
+    (None, 'cannot read parameters file'),
+    ('decel_drag:\n  ros__parameters:\n    payload_mass: [1\n', 'cannot read parameters file'),
+    ('decel_drag:\n  ros__parameters: [1, 2]\n', 'parameters file'),
+])
+def test_missing_or_malformed_params_file_is_one_line(tmp_path, content, expected):
+    path = tmp_path / 'params.yaml'
+    if content is not None:
+        path.write_text(content)
+    result = ros_helpers.run('decel-drag-node', '--ros-args', '--params-file', path, timeout=60)
+    _one_line(result, expected, str(path))
+    assert 'Traceback' not in result.stderr
+
+
 def test_params_file_integer_and_altitude_accepted():
-    settings = parameters.resolve({**DROP.to_metadata(), 'payload_mass': 45, 'air_density': None,
+    settings = parameters.resolve({**parameters.metadata_values(DROP.to_metadata()), 'payload_mass': 45, 'air_density': None,
                                    'altitude': 335.0})
     assert settings.drop.payload_mass == 45.0
     # ISA troposphere at 335 m (the paper's drop altitude): rho0 (T/T0)^(g/(R L) - 1)
@@ -61,7 +103,7 @@ def test_every_estimator_knob_is_a_parameter():
     from decel_drag_ros.estimator import EstimatorConfig
     knobs = {f.name for f in fields(EstimatorConfig)} - {'riser_cells', 'forecast_period'}
     assert knobs <= set(parameters.PARAMETERS)
-    assert parameters.resolve({**DROP.to_metadata(), 'forecast_rate': 50.0}).config.forecast_period == 0.02
+    assert parameters.resolve({**parameters.metadata_values(DROP.to_metadata()), 'forecast_rate': 50.0}).config.forecast_period == 0.02
 
 
 @pytest.fixture
@@ -106,6 +148,99 @@ def test_runtime_good_value_rebuilds_the_estimator(node):
     _feed(node, '/drop/riser_load/r0', encode_stamped6(100_002_000_000, 'p', (0, 0, 5.0, 0, 0, 0)))
     _published(node, node.pipeline.flush)   # (held for ordering until the airspeed is heard from)
     assert '/drop/riser_load/r0' in node.pipeline.estimator.monitor.topics
+
+
+@pytest.mark.parametrize('name, value, expected', [
+    ('payload_mass', True, 'payload_mass=True is not a number'),
+    ('payload_mass', '45.3', "payload_mass='45.3' is not a number"),
+    ('diagnostics_period', False, 'diagnostics_period=False is not a number'),
+    ('airspeed_topic', '/drop/riser_load/r1', 'airspeed_topic: /drop/riser_load/r1 is a riser-load topic'),
+])
+def test_runtime_value_of_the_wrong_type_is_refused(node, name, value, expected):
+    from rclpy.parameter import Parameter
+    estimator, before = node.pipeline.estimator, node.get_parameter(name).value
+    result = node.set_parameters([Parameter(name, value=value)])[0]
+    assert not result.successful and expected in result.reason
+    assert node.get_parameter(name).value == before and node.pipeline.estimator is estimator
+
+
+def _drop_through(node, until):
+    """Feed the synthetic drop's cell r0 and airspeed to ``node`` up to time ``until``."""
+    node._subscribe('/drop/riser_load/r0')
+    for i, (t, v, theta, load) in enumerate(motion(until - 100.0)):
+        ns = int(round(t * 1e9))
+        if i % 2 == 0:
+            _feed(node, '/drop/riser_load/r0', encode_stamped6(ns, 'p', (0, 0, load, 0, 0, 0)))
+        if i % 20 == 0:
+            _feed(node, '/drop/airspeed',
+                  encode_stamped6(ns, 'l', (v * math.sin(theta), 0, -v * math.cos(theta), 0, 0, 0)))
+
+
+REPORTING = {'diagnostics_period': 0.2, 'stale_timeout': 2.0, 'forecast_rate': 50.0,
+             'forecast_output_dt': 0.05, 'forecast_horizon': 10.0, 'topic_poll_period': 1.0,
+             'fault_hold': 3.0}
+
+
+def test_runtime_change_of_reporting_parameters_keeps_the_estimate(node):
+    from rclpy.parameter import Parameter
+    _drop_through(node, 101.5)
+    estimator = node.pipeline.estimator
+    c_init, cells = estimator.estimate.c_init, estimator.config.riser_cells
+    assert c_init is not None
+    for name, value in REPORTING.items():
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert result.successful, (name, result.reason)
+        assert node.pipeline.estimator is estimator, name
+        assert estimator.estimate.c_init == c_init, name
+    config = estimator.config
+    assert (config.diagnostics_period, config.stale_timeout, config.forecast_period,
+            config.forecast_output_dt, config.forecast_horizon, config.fault_hold) == (
+        0.2, 2.0, 0.02, 0.05, 10.0, 3.0)
+    assert (estimator.monitor.stale_timeout, estimator.monitor.hold) == (2.0, 3.0)
+    assert config.riser_cells == cells
+    # used at once: a forecast at the new spacing and horizon, diagnostics at the new period
+    outputs = []
+    for i, (t, v, theta, load) in enumerate(motion(2.6)):
+        if t <= 101.5:
+            continue
+        ns = int(round(t * 1e9))
+        if i % 2 == 0:
+            outputs += _feed(node, '/drop/riser_load/r0', encode_stamped6(ns, 'p', (0, 0, load, 0, 0, 0)))
+        if i % 20 == 0:
+            outputs += _feed(node, '/drop/airspeed', encode_stamped6(
+                ns, 'l', (v * math.sin(theta), 0, -v * math.cos(theta), 0, 0, 0)))
+    forecasts = [m for t, m in outputs if t == '/decel_drag/forecast']
+    assert forecasts
+    rows = np.array(forecasts[-1].data).reshape(-1, 6)
+    assert np.diff(rows[:, 0]) == pytest.approx(0.05, abs=1e-9)
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+              for t, m in outputs if t == '/diagnostics']
+    assert len(stamps) >= 2 and np.diff(stamps) == pytest.approx(0.2, abs=0.01)
+    assert estimator.estimate.c_init is not None
+    # a physics parameter still rebuilds the estimator
+    assert node.set_parameters([Parameter('cd_steady', value=0.9)])[0].successful
+    assert node.pipeline.estimator is not estimator
+    assert node.pipeline.estimator.config.diagnostics_period == 0.2
+
+
+def test_idle_diagnostics_compare_input_time_with_input_time(node):
+    """Stamps from a recording (1970 here) and no use_sim_time: the idle diagnostics judge a
+    silent topic by the time since its last message arrived, not wall clock minus stamp."""
+    import time
+    node._subscribe('/drop/riser_load/r0')
+    for ns in (100_000_000_000, 100_002_000_000):
+        _feed(node, '/drop/riser_load/r0', encode_stamped6(ns, 'p', (0, 0, 5.0, 0, 0, 0)))
+    _feed(node, '/drop/airspeed', encode_stamped6(100_002_000_000, 'l', (0, 0, -40.0, 0, 0, 0)))
+    _published(node, node._keep_diagnostics)      # the first tick only notes the count
+    time.sleep(0.8)                               # > stale_timeout (0.5 s) of silence
+    published = _published(node, node._keep_diagnostics)
+    diagnostics = [m for t, m in published if t == '/diagnostics']
+    assert len(diagnostics) == 1
+    inputs = next(s for s in diagnostics[0].status if s.name == 'decel_drag: inputs')
+    found = re.findall(r'(/drop/[a-z_/0-9]+): stale, no message for ([0-9.]+) s', inputs.message)
+    assert {topic for topic, _ in found} == {'/drop/airspeed', '/drop/riser_load/r0'}, inputs.message
+    for _, silent in found:
+        assert 0.7 <= float(silent) <= 5.0, inputs.message
 
 
 def test_descriptors_carry_ranges_and_descriptions(node):
@@ -197,6 +332,40 @@ def test_wrong_type_on_a_contract_topic_stops_the_node_at_start_up():
     assert result.stderr.strip().splitlines()[-1] == (
         'decel-drag-node: error: topic /drop/airspeed has type std_msgs/msg/String, '
         'expected geometry_msgs/msg/TwistStamped')
+
+
+def test_runtime_topic_parameter_naming_a_topic_of_another_type_is_refused(node):
+    import time
+    import rclpy
+    from geometry_msgs.msg import TwistStamped, WrenchStamped
+    from rclpy.parameter import Parameter
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    other = rclpy.create_node('other_sensors', context=context)
+    other.create_publisher(WrenchStamped, '/test/wrench', 10)
+    other.create_publisher(TwistStamped, '/test/twist', 10)
+    try:
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and not (node.get_publishers_info_by_topic('/test/wrench')
+                                                   and node.get_publishers_info_by_topic('/test/twist')):
+            time.sleep(0.1)
+        estimator = node.pipeline.estimator
+        result = node.set_parameters([Parameter('airspeed_topic', value='/test/wrench')])[0]
+        assert not result.successful
+        assert result.reason == ('airspeed_topic: topic /test/wrench has type '
+                                 'geometry_msgs/msg/WrenchStamped, expected geometry_msgs/msg/TwistStamped')
+        result = node.set_parameters([Parameter('riser_load_topics', value=['/test/twist'])])[0]
+        assert not result.successful
+        assert result.reason == ('riser_load_topics: topic /test/twist has type '
+                                 'geometry_msgs/msg/TwistStamped, expected geometry_msgs/msg/WrenchStamped')
+        assert node.get_parameter('airspeed_topic').value == '/drop/airspeed'
+        assert node.pipeline.estimator is estimator
+        # a topic of the right type is taken
+        assert node.set_parameters([Parameter('airspeed_topic', value='/test/twist')])[0].successful
+        assert '/test/twist' in node._inputs
+    finally:
+        other.destroy_node()
+        rclpy.try_shutdown(context=context)
 
 
 def test_incompatible_qos_publisher_is_reported(node):

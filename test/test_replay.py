@@ -178,6 +178,26 @@ def test_bad_params_file(synthetic, tmp_path, capsys):
                     'payload_mass=-3.0 is outside the allowed range 0 < payload_mass <= 100000 kg')
 
 
+@pytest.mark.parametrize('value, fragment', [
+    (True, 'payload_mass=True is not a number'),
+    ('45.3', "payload_mass='45.3' is not a number"),
+    (False, 'payload_mass=False is not a number'),
+    ([45.3], 'payload_mass=[45.3] is not a number'),
+])
+def test_params_file_value_of_the_wrong_type_is_refused(synthetic, tmp_path, capsys, value,
+                                                         fragment):
+    params = write_params_file(tmp_path / 'typed.yaml', payload_mass=value)
+    _one_line_error(*replay_cli(capsys, synthetic[0], '--params-file', params)[::2], fragment)
+    with pytest.raises(ValueError, match='payload_mass'):
+        replay_recording(synthetic[0], overrides={'payload_mass': value})
+
+
+def test_airspeed_topic_naming_a_riser_load_topic_is_refused(synthetic, tmp_path, capsys):
+    params = write_params_file(tmp_path / 'swapped.yaml', airspeed_topic='/drop/riser_load/r0')
+    _one_line_error(*replay_cli(capsys, synthetic[0], '--params-file', params)[::2],
+                    'airspeed_topic', '/drop/riser_load/r0')
+
+
 def test_truncated_file_is_replayed_up_to_the_damage(synthetic, tmp_path):
     data = synthetic[0].read_bytes()
     spans = chunk_spans(synthetic[0])
@@ -216,11 +236,11 @@ def test_stamp_order_makes_delivery_order_irrelevant(synthetic):
     """The pipeline re-sequences cross-topic disorder: the estimator sees the same sequence, so
     estimate, forecasts and diagnostics equal the replay's; the drag outputs, made on each
     airspeed sample's arrival from the state then, agree closely."""
-    from decel_drag_ros.parameters import resolve
+    from decel_drag_ros.parameters import metadata_values, resolve
     from decel_drag_ros.ros_messages import DRAG_TOPIC, TelemetryPipeline
     path, _ = synthetic
     recording = Recording(path)
-    settings = resolve(recording.metadata['drop'])
+    settings = resolve(metadata_values(recording.metadata['drop']))
     messages = list(recording.messages())
 
     def run(sequence, settings=settings):
@@ -354,11 +374,11 @@ def test_stamp_order_delay_lets_the_loads_pass_a_slow_topic():
 def test_the_drag_output_waits_for_no_later_input_and_precedes_the_forecasts(synthetic):
     """In a steady stream an airspeed sample's drag output leaves with the sample itself; the
     forecasts made by the same call come after it and are integrated only when read."""
-    from decel_drag_ros.parameters import resolve
+    from decel_drag_ros.parameters import metadata_values, resolve
     from decel_drag_ros.ros_messages import DRAG_TOPIC, FORECAST_TOPIC, TelemetryPipeline
     path, _ = synthetic
     recording = Recording(path)
-    pipeline = TelemetryPipeline(resolve(recording.metadata['drop']), build_messages=False)
+    pipeline = TelemetryPipeline(resolve(metadata_values(recording.metadata['drop'])), build_messages=False)
     for topic in recording.riser_topics():
         pipeline.add_riser_topic(topic)
     own = later = 0
@@ -410,11 +430,11 @@ def test_a_forecast_is_integrated_once_when_read_and_a_failed_one_is_withheld():
 
 
 def test_drag_outputs_resume_at_once_after_a_looped_replay_resets_the_estimator(synthetic):
-    from decel_drag_ros.parameters import resolve
+    from decel_drag_ros.parameters import metadata_values, resolve
     from decel_drag_ros.ros_messages import DRAG_TOPIC, TelemetryPipeline
     path, _ = synthetic
     recording = Recording(path)
-    pipeline = TelemetryPipeline(resolve(recording.metadata['drop']), build_messages=False)
+    pipeline = TelemetryPipeline(resolve(metadata_values(recording.metadata['drop'])), build_messages=False)
     for topic in recording.riser_topics():
         pipeline.add_riser_topic(topic)
     messages = list(recording.messages())
