@@ -144,7 +144,8 @@ def _play_once(recording, publishers, clock_publisher, rate, start_offset) -> in
 def add_arguments(parser) -> None:
     """``decel-drag play BAG [--rate R] [--clock] [--loop] [--start-offset S] [--topics T...]``."""
     parser.add_argument('bag', help='MCAP recording')
-    parser.add_argument('--rate', type=float, default=1.0, help='playback speed factor, finite and > 0 (default 1)')
+    parser.add_argument('--rate', type=float, default=1.0,
+                        help='playback speed factor, finite and > 0 (default 1)')
     parser.add_argument('--clock', action='store_true',
                         help='publish /clock before every message (for use_sim_time)')
     parser.add_argument('--loop', action='store_true', help='play again and again')
@@ -177,8 +178,8 @@ def run(args) -> int:
         raise CliError(str(exc)) from None
     span = 0.0 if first is None else (last - first) * 1e-9
     if args.start_offset > span:
-        raise CliError(f'--start-offset {args.start_offset:g} s is beyond the end of the recording '
-                       f'(its messages span {span:.3f} s of log time)')
+        raise CliError(f'--start-offset {args.start_offset:g} s is beyond the end of the '
+                       f'recording (its messages span {span:.3f} s of log time)')
     for warning in recording.warnings:
         print(f'decel-drag play: warning: {warning}', file=sys.stderr)
     import rclpy
