@@ -535,8 +535,10 @@ def run_campaign(directory, jobs: int = 1, progress: bool = True) -> List[dict]:
                 bar.step(path.stem)
     else:
         import multiprocessing
-        # spawn: the workers never inherit a parent's DDS threads
-        with multiprocessing.get_context('spawn').Pool(min(jobs, len(paths))) as pool:
+        # fork is the fastest start; spawn where a parent has rclpy (and its DDS threads) loaded
+        method = 'fork' if ('fork' in multiprocessing.get_all_start_methods()
+                            and 'rclpy' not in sys.modules) else 'spawn'
+        with multiprocessing.get_context(method).Pool(min(jobs, len(paths))) as pool:
             for row in pool.imap_unordered(replay_row, [str(p) for p in paths]):
                 rows.append(row)
                 if bar:
