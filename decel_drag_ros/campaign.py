@@ -575,15 +575,16 @@ def format_report(data: dict) -> str:
         if not d['drops']:
             lines.append('')
             continue
-        lines.append(f'  {"|error|":34s} {"first published":>24s}   {"final":>24s}')
-        lines.append(f'  {"":34s} {"median":>8s}{"p90":>8s}{"max":>8s}   {"median":>8s}{"p90":>8s}{"max":>8s}')
+        lines.append(f'  {"|error|":34s} {"first published":>27s}   {"final":>27s}')
+        head = ''.join(f' {q:>8s}' for q in ('median', 'p90', 'max'))
+        lines.append(f'  {"":34s} {head}   {head}')
         for key, (label, unit, _, absolute) in METRICS.items():
             name = f'{label} ({unit})' + ('' if absolute else ' [signed]')
-            cells = ''
+            cells = []
             for kind in ('first', 'final'):
                 s = d[kind][key]
-                cells += ''.join(f'{_fmt(s[q]):>8s}' for q in ('median', 'p90', 'max')) + '   '
-            lines.append(f'  {name:34s} {cells.rstrip()}')
+                cells.append(''.join(f' {_fmt(s[q]):>8s}' for q in ('median', 'p90', 'max')))
+            lines.append(f'  {name:34s} {cells[0]}   {cells[1]}')
         lines.append('  targets (first published estimate):')
         for name, (metric, _, bound, meaning) in TARGETS.items():
             share = d['targets'][name]
