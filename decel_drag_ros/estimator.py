@@ -63,12 +63,12 @@ RISER_TOTAL = 'riser_load (total)'
 #: why the estimate is withheld while no airspeed sample anchored the speed
 NO_AIRSPEED = 'no airspeed sample: speed unknown'
 #: airspeed samples this far before line stretch anchor the fused speed during inflation, s
-PRE_LINE_STRETCH_ANCHOR = 0.5
+PRE_LINE_STRETCH_ANCHOR = 1.0
 #: input time between batch anchorings of the fused speed before the first estimate, s
 BATCH_ANCHOR_PERIOD = 0.2
 #: identifications in a row that must place t_f within :data:`T_F_AGREEMENT` load sample
 #: periods (and at least 6 ms) of each other before the estimate is published
-T_F_REPEATS, T_F_AGREEMENT = 3, 2.0
+T_F_REPEATS, T_F_AGREEMENT = 2, 2.0
 #: load samples after t_f that the identification needs (and ``min_post_inflation`` s)
 MIN_POST_SAMPLES = 3
 #: share of the t^6 growth rate 6 / t_fill the drag area must show before t_f and lose at it
@@ -135,7 +135,9 @@ class EstimatorConfig:
     min_post_inflation : float
         Data after a candidate t_f needed to accept it, s.
     max_inflation_time : float
-        Inflation longer than this after line stretch is reported as an error, s.
+        With no confirmed end of inflation this long after line stretch, the last identification
+        is published with a WARN check ``inflation_end`` (none: the estimate is withheld with an
+        ERROR), s.
     anchor_window : float
         Before line stretch, the fused speed is fitted to this long a window of airspeed
         samples; after the estimate, it follows the airspeed with this time constant, s.
@@ -173,7 +175,7 @@ class EstimatorConfig:
     fault_hold: float = 1.0
     inflation_check_period: float = 0.008
     min_post_inflation: float = 0.012
-    max_inflation_time: float = 5.0
+    max_inflation_time: float = 12.0
     anchor_window: float = 2.0
     min_slope_change: float = 0.5
     refine_delay: float = 1.5
@@ -237,8 +239,8 @@ class DropEstimator:
     first_forecast : ForecastOutput or None
         The first post-inflation forecast (made when the estimate is first published).
     first_estimate : Estimate or None
-        A copy of the estimate as the first diagnostics that carried numbers published it (the
-        value a range engineer acts on; later refinements do not change it).
+        A copy of the estimate as the first diagnostics that carried a drag law published it
+        (the value a range engineer acts on; later refinements do not change it).
     """
 
     def __init__(self, drop: DropParameters, config: Optional[EstimatorConfig] = None,
@@ -290,6 +292,8 @@ class DropEstimator:
         self._refine_at = None          # input time of the drag-law refinement, s
         self._refined_stamp = None
         self._inflation_end: Optional[InflationEnd] = None
+        self._last_found: Optional[InflationEnd] = None  # the last identification, published or not
+        self._t_f_unconfirmed = False   # published at max_inflation_time without confirmation
         self._load_period = 0.002       # running mean riser-load sample period, s
         self._peak_load = 0.0
         self._t_peak = -math.inf
@@ -583,8 +587,7 @@ class DropEstimator:
         if self._withheld == NO_AIRSPEED:
             self._withheld = ''
         if now - t_ls > cfg.max_inflation_time:
-            self.monitor.fault(RISER_TOTAL, f'no end of inflation within '
-                               f'{cfg.max_inflation_time:g} s of line stretch', ERROR, now)
+            self._inflation_timeout(now)
             return
         early = self._early_load[1] / self._early_load[0] if self._early_load[0] else math.inf
         post = max(cfg.min_post_inflation, MIN_POST_SAMPLES * self._load_period)
@@ -592,6 +595,8 @@ class DropEstimator:
                 and now - self._t_peak >= post):
             return
         found = self._identify(fit_lag=False)
+        if found is not None:
+            self._last_found = found
         if found is None or now - found.t_inflation_end < post or \
                 found.post_samples < MIN_POST_SAMPLES:
             self._prev_t_f = []
@@ -603,10 +608,26 @@ class DropEstimator:
             self._prev_t_f = [found.t_inflation_end]
         if len(self._prev_t_f) < T_F_REPEATS or not self._area_stops_growing(found.t_inflation_end):
             return
-        if self.config.airspeed_lag is None:
-            # the sensor lag is observable now (it has seen most of the inflation deceleration)
-            found = self._identify(fit_lag=True) or found
+        # the sensor lag and the load scale are observable now (the sensor has seen most of
+        # the inflation deceleration): refit them and identify once more
+        found = self._identify(fit_lag=self.config.airspeed_lag is None, fit_scale=True) or found
         self._finish_inflation(now, found)
+
+    def _inflation_timeout(self, now: float) -> None:
+        """No confirmed end of inflation ``max_inflation_time`` s after line stretch: publish the
+        last identification flagged (check ``inflation_end`` WARN), or withhold the estimate
+        with an ERROR saying so; never wait on at OK."""
+        cfg = self.config
+        found = self._last_found
+        if found is not None:
+            found = self._identify(fit_lag=cfg.airspeed_lag is None, fit_scale=True,
+                                   fixed_t_f=found.t_inflation_end) or found
+            self._t_f_unconfirmed = True
+            self._finish_inflation(now, found)
+            return
+        self._withheld = (f'no end of inflation found within {cfg.max_inflation_time:g} s of '
+                          'line stretch')
+        self.monitor.fault(RISER_TOTAL, self._withheld, ERROR, now)
 
     def _identify(self, fit_lag: bool, fixed_t_f: Optional[float] = None,
                   fit_scale: bool = False) -> Optional[InflationEnd]:
@@ -689,6 +710,11 @@ class DropEstimator:
         self._check_messages = {c.name: c.message for c in checks}
         if self._withheld.startswith('riser-load gap'):
             est.checks['inputs'] = 'warn'
+        if self._t_f_unconfirmed:
+            est.checks['inflation_end'] = 'warn'
+            self._check_messages['inflation_end'] = (
+                f'end of inflation not confirmed within {self.config.max_inflation_time:g} s of '
+                'line stretch: t_f is the best fit of the inflation history')
         if self._load_period > COARSE_LOAD_PERIOD:
             est.checks['load_rate'] = 'warn'
             self._check_messages['load_rate'] = (
@@ -816,7 +842,7 @@ class DropEstimator:
     def _emit_diagnostics(self, now: float) -> None:
         self._next_diag = now + self.config.diagnostics_period
         self._out.append(self.diagnostics(now))
-        if self.first_estimate is None and self._estimate.c_init is not None:
+        if self.first_estimate is None and self._estimate.estimate_stamp is not None:
             self.first_estimate = copy.deepcopy(self.estimate)
 
     def diagnostics(self, stamp: float) -> DiagnosticsOutput:

@@ -31,6 +31,12 @@ MAX_CELLS = 32
 RECENT = 128
 #: load samples whose mean slope extrapolates the load to a later time (10 ms at 500 Hz)
 SLOPE_SAMPLES = 5
+#: weight of the load scale's prior, (m/s)^2: an airspeed noise of about 0.2 m/s against a
+#: prior standard deviation of 0.015 (canopy 0.5-4 % of m, cell gains within about 1 %)
+SCALE_PRIOR_WEIGHT = (0.2 / 0.015) ** 2
+#: fits of the speed model when the lag is fitted: the second rebuilds the pre-line-stretch
+#: drag basis from the first's speed (the measured airspeed lags it)
+KNEE_PASSES = 2
 #: the sensor-lag search first tries every this-many-th candidate lag, then the neighbours of
 #: the best of those
 COARSE_STEP = 4
@@ -236,11 +242,13 @@ class RiserSum:
 class SpeedFusion:
     """Fused speed and flight-path angle from the riser load and the lagged airspeed.
 
-    V(t) = V_off + I_g(t) - s I_F(t) + c min(t - t_knee, 0), with I_g = int g cos(theta) dt and
+    V(t) = V_off + I_g(t) - s I_F(t) + c K(t), with I_g = int g cos(theta) dt and
     I_F = int F_r/m dt integrated at each total load (trapezoid rule), i.e. Eq. 17's tangential
     acceleration a = g cos(theta) - F_r/m. The load scale s absorbs the canopy's share of m (the
-    payload alone is pulled by the risers) and the airspeed gain; the slope c the aerodynamic
-    drag of payload and pack before line stretch (t_knee), which no load cell sees.
+    payload alone is pulled by the risers) and the airspeed gain; c K(t) the aerodynamic drag of
+    payload and pack before line stretch (t_knee), which no load cell sees: a drag area b0 on a
+    slack riser decelerates them as (V / V_knee)^2, so K(t) = -int_t^t_knee (V / V_knee)^2 dt'
+    before t_knee (V the measured airspeed) and 0 after, and c is that deceleration at t_knee.
     theta(t) = theta_int(t) + theta_off with d(theta_int)/dt = -g sin(theta)/V (Eq. 19).
     :meth:`anchor` fits V_off, s, c, theta_off and the airspeed sensor's first-order lag tau by
     least squares (s clamped to :attr:`SCALE_RANGE`: m/m_payload >= 1; one robust pass drops
@@ -290,6 +298,9 @@ class SpeedFusion:
         self.scale = self.PRIOR_SCALE
         self.slope = 0.0
         self.t_knee = None
+        self._knee = None     # (times, K) of the pre-line-stretch drag basis, or None
+        self.vector_sensor = False  # the sensor lags each velocity component (else the speed)
+        self._fit_angles = None  # (theta_int at the load times, measured theta) of a fit
         self.th_off = 0.0
         self.lag = float(self.lags[0]) if len(self.lags) == 1 else 0.0
         self.t_last = None
@@ -422,9 +433,30 @@ class SpeedFusion:
 
     def _model(self, t, ig, i_f):
         v = self.v_off + ig - self.scale * i_f
-        if self.t_knee is not None and self.slope:
-            v = v + self.slope * np.minimum(t - self.t_knee, 0.0)
+        if self._knee is not None and self.slope:
+            v = v + self.slope * np.interp(t, *self._knee, right=0.0)
         return v
+
+    def _knee_basis(self, lt: np.ndarray, t_knee: float, ig: np.ndarray,
+                    i_f: np.ndarray) -> Optional[np.ndarray]:
+        """K(t) at the load sample times ``lt`` (see the class docstring), or None when no
+        sample is before ``t_knee``. V is the fused speed of the last fit with a knee (the
+        measured airspeed lags it), else the measured airspeed."""
+        before = lt < t_knee
+        if not before.any() or len(self.at) < 2:
+            return None
+        if self._knee is not None and self.t_knee == t_knee:
+            speed = np.maximum(self._model(lt, ig, i_f), 1.0)
+        else:
+            speed = np.interp(lt, _tail(self.at, None), _tail(self.av, None))
+        v_knee = float(np.interp(t_knee, lt, speed))
+        if not v_knee > 0.0:
+            return None
+        w = (speed / v_knee) ** 2
+        w[~before] = 0.0
+        cum = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(lt))])
+        k_at_knee = float(np.interp(t_knee, lt, cum))
+        return np.where(before, cum - k_at_knee, 0.0)
 
     def arrays(self, t_from: float):
         """Load history since ``t_from`` s: times, fused speeds, loads, thetas (numpy arrays)."""
@@ -482,21 +514,17 @@ class SpeedFusion:
         observable = float(np.ptp(i_f)) >= min_span
         lags = self.lags if fit_lag and observable else np.asarray([self.lag])
         fit_scale = fit_scale and observable
-        knee = None if t_knee is None else np.minimum(lt - t_knee, 0.0)
-        if knee is not None and not knee.any():
-            knee = None
-        best = self._fit_lags(lags, at, av, lt, ig, i_f, knee, dt, fit_scale, None)
-        # one robust pass: drop airspeed samples far off the best fit (spikes, faults), refit
-        resid = best[3]
-        mad = float(np.median(np.abs(resid - np.median(resid))))
-        keep = np.abs(resid) <= max(6.0 * 1.4826 * mad, 1.0)
-        if not keep.all() and keep.sum() >= 4:
-            best = self._fit_lags(lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep)
+        for _ in range(KNEE_PASSES if fit_lag else 1):
+            best = self._fit_all(t_knee=t_knee, lags=lags, at=at, av=av, ath=ath, lt=lt, ig=ig,
+                                 i_f=i_f, lth=lth, dt=dt, fit_lag=fit_lag and observable,
+                                 fit_scale=fit_scale)
+        sse, tau, (self.v_off, self.scale, self.slope), _, keep, knee = best
+        if keep is not None:
             at, av, ath = at[keep], av[keep], ath[keep]
-        sse, tau, (self.v_off, self.scale, self.slope), _ = best
         if len(lags) > 1:
             self.lag = float(tau)
         self.t_knee = t_knee
+        self._knee = None if knee is None else (lt, knee)
         yth = _lag_filter(lth, self.lag, dt)
         self.th_off = float(np.mean(ath - np.interp(at, lt, yth)))
         x = ig - self.scale * i_f + (self.slope * knee if knee is not None else 0.0)
@@ -509,7 +537,38 @@ class SpeedFusion:
         self.yt.extend(yth[-RECENT:].tolist())
         return math.sqrt(sse / len(at))
 
-
+    def _fit_all(self, *, t_knee, lags, at, av, ath, lt, ig, i_f, lth, dt, fit_lag, fit_scale):
+        """One fit of the speed model (both sensor models when ``fit_lag``), with its robust
+        pass: ``(sse, tau, (V_off, s, c), residuals, kept samples or None, knee basis)``; sets
+        the model's parameters so that a further pass rebuilds the knee basis from them."""
+        knee = None if t_knee is None else self._knee_basis(lt, t_knee, ig, i_f)
+        if knee is not None and not knee.any():
+            knee = None
+        self._fit_angles = (lth, ath)
+        if fit_lag and len(lags) > 1:
+            # which sensor model: a lagged speed or a lagged velocity vector (the better fit)
+            fits = []
+            for vector in (False, True):
+                self.vector_sensor = vector
+                fits.append(self._fit_lags(lags, at, av, lt, ig, i_f, knee, dt, fit_scale,
+                                           None))
+            self.vector_sensor = fits[1][0] < fits[0][0]
+            best = fits[int(self.vector_sensor)]
+        else:
+            best = self._fit_lags(lags, at, av, lt, ig, i_f, knee, dt, fit_scale, None)
+        # one robust pass: drop airspeed samples far off the best fit (spikes, faults), refit
+        resid = best[3]
+        mad = float(np.median(np.abs(resid - np.median(resid))))
+        keep = np.abs(resid) <= max(6.0 * 1.4826 * mad, 1.0)
+        if not keep.all() and keep.sum() >= 4:
+            best = self._fit_lags(lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep)
+        else:
+            keep = None
+        self.v_off, self.scale, self.slope = best[2]
+        self.lag = float(best[1]) if len(lags) > 1 else self.lag
+        self.t_knee = t_knee
+        self._knee = None if knee is None else (lt, knee)
+        return best + (keep, knee)
 
     def _fit_lags(self, lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep):
         """The best fit over the candidate lags (see :meth:`_fit_lag_grid`), searched coarse to
@@ -535,7 +594,11 @@ class SpeedFusion:
 
         For each tau the sensor model av = V_off + L(I_g) - s L(I_F) + c L(knee) (L: the lag
         filter, linear and exact on constants) is linear in (V_off, c, s); the normal equations
-        of all the lags are solved together (a few columns, well conditioned in float64).
+        of all the lags are solved together (a few columns, well conditioned in float64). With
+        :attr:`vector_sensor` the sensor lags each velocity component instead (a sensor of the
+        velocity vector while the flight path turns reads less than the lagged speed): the
+        measured speed is divided by |L(V u)| / L(V), u the unit vector along the path, from the
+        current speed model (the ratio depends on the path's rotation, not on its offset).
         """
         if keep is not None:
             at, av = at[keep], av[keep]
@@ -544,31 +607,51 @@ class SpeedFusion:
         j = np.clip(np.searchsorted(lt, at, side='right') - 1, 0, len(lt) - 2)
         w = np.clip((at - lt[j]) / (lt[j + 1] - lt[j]), 0.0, 1.0)
         sampled = np.empty((len(lags), len(signals), len(at)))
+        observed = np.empty((len(lags), len(at)))
+        if self.vector_sensor:
+            theta = self._fit_angles[0]
+            speed = np.maximum(self._model(lt, ig, i_f), 1.0)
+            path = np.vstack([speed * np.sin(theta), speed * np.cos(theta), speed])
         for k, tau in enumerate(lags):
             y = _lag_filter(signals, tau, dt)
             sampled[k] = y[:, j] * (1.0 - w) + y[:, j + 1] * w
-        base = av - sampled[:, 0]                         # (lags, samples)
+            if self.vector_sensor:
+                lagged = _lag_filter(path, tau, dt)
+                ratio = np.hypot(lagged[0], lagged[1]) / lagged[2]
+                observed[k] = av / (ratio[j] * (1.0 - w) + ratio[j + 1] * w)
+            else:
+                observed[k] = av
+        base = observed - sampled[:, 0]                   # (lags, samples)
         lf = sampled[:, 1]
         cols = [np.ones_like(base)] + ([] if knee is None else [sampled[:, 2]])
         lo, hi = self.SCALE_RANGE
         scale = np.full(len(lags), float(self.scale))
         if fit_scale:
-            coef, _ = _solve(cols + [-lf], base)
+            coef, _ = _solve(cols + [-lf], base, prior=(self.PRIOR_SCALE, SCALE_PRIOR_WEIGHT))
             scale = np.clip(coef[:, -1], lo, hi)
         coef, resid = _solve(cols, base + scale[:, None] * lf)
         sse = np.einsum('ij,ij->i', resid, resid)
+        if fit_scale:
+            sse = sse + SCALE_PRIOR_WEIGHT * (scale - self.PRIOR_SCALE) ** 2
         k = int(np.argmin(sse))
         return (float(sse[k]), float(lags[k]),
                 (float(coef[k, 0]), float(scale[k]),
                  float(coef[k, 1]) if knee is not None else 0.0), resid[k])
 
 
-def _solve(columns, y):
+def _solve(columns, y, prior=None):
     """Least squares y ~ sum_c coef_c columns_c, per row (one problem per candidate lag), by the
-    normal equations: (coef of shape (rows, columns), residuals of the shape of ``y``)."""
+    normal equations: (coef of shape (rows, columns), residuals of the shape of ``y``).
+
+    ``prior`` = (value, weight) adds the penalty weight * (coef_last - value)^2 (a Gaussian
+    prior on the last coefficient, weight = residual variance / prior variance)."""
     x = np.stack(columns, axis=-1)                        # (rows, samples, columns)
     gram = np.einsum('rsi,rsj->rij', x, x)
     rhs = np.einsum('rsi,rs->ri', x, y)
+    if prior is not None:
+        value, weight = prior
+        gram[:, -1, -1] += weight
+        rhs[:, -1] += weight * value
     coef = np.linalg.solve(gram, rhs[..., None])[..., 0]
     return coef, y - np.einsum('rsi,ri->rs', x, coef)
 

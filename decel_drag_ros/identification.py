@@ -35,6 +35,8 @@ SMOOTHING_WIDTH = 0.02
 #: the t^6 fit starts this fraction of the way from line stretch to the load peak (the snatch
 #: at line stretch and the pack's drag area before it are not part of Eq. 18)
 PRE_FIT_START = 0.15
+#: b0 is measured where tau <= this share of the fill time (the t^6 term below 5 % of A_f)
+EARLY_SHARE = 0.6
 #: most candidate end-of-inflation times scored per identification
 MAX_CANDIDATES = 120
 #: the drag area must grow at least this many times from the start of the t^6 fit to t_f
@@ -142,81 +144,109 @@ def identify_inflation_end(*, t: np.ndarray, load: np.ndarray, payload_speed: np
     tau = t - t_line_stretch
     i_peak = int(np.argmax(smooth))
     tau_peak = max(float(tau[i_peak]), 1e-3)
-    kappa = mass / (mass + air_density * chute_air_volume)
     if fixed_t_f is None:
-        lo = t_line_stretch + 0.7 * tau_peak
-        cand = np.flatnonzero((t >= lo) & (t <= t[-1] - min_post))
+        lo, hi = t_line_stretch + 0.7 * tau_peak, float(t[-1]) - min_post
+        if hi <= lo:
+            return None
+        cand = np.linspace(lo, hi, min(MAX_CANDIDATES, max(int((hi - lo) / 2e-4), 2)))
     else:
-        cand = np.array([min(int(np.searchsorted(t, fixed_t_f)), n - 2)])
-    if len(cand) == 0:
-        return None
-    if len(cand) > MAX_CANDIDATES:
-        cand = cand[np.linspace(0, len(cand) - 1, MAX_CANDIDATES).astype(int)]
+        cand = np.array([float(fixed_t_f)])
     pre_from = int(np.searchsorted(tau, PRE_FIT_START * tau_peak))
     slope_max = float(np.max(np.abs(slope[pre_from:]))) if n > pre_from else 0.0
     v_peak = float(v_p[i_peak])
-    tau6 = tau ** 6
+    history = dict(t=t, load=load, v_p=v_p, slope=slope, tau6=tau ** 6, pre_from=pre_from,
+                   t_line_stretch=t_line_stretch,
+                   air_density=air_density, kappa=mass / (mass + air_density * chute_air_volume),
+                   canopy_area=canopy_area, cd_steady=cd_steady, v_terminal=v_terminal)
     best = None
     for fraction in STRETCH_FRACTIONS:
         compliance = fraction * v_peak / slope_max if slope_max > 0.0 else 0.0
         if fraction > 0.0 and compliance == 0.0:
             break
-        v_c = v_p - slope * compliance
-        if np.any(v_c[pre_from:] < 1.0):
-            continue
-        area = 2.0 * load / (air_density * v_c * v_c)
-        scored = _score_candidates(area=area, tau6=tau6, v_c=v_c, cand=cand, pre_from=pre_from,
-                                   kappa=kappa, canopy_area=canopy_area, cd_steady=cd_steady,
-                                   v_terminal=v_terminal)
-        if scored is None:
-            continue
-        k, sse, b0, b1 = scored
-        if best is None or sse < best[0]:
-            best = (sse, compliance, cand[k], b0, b1, v_c)
+        scored = _best_candidate(history, compliance=compliance, cand=cand)
+        if scored is not None and (best is None or scored[0] < best[1]):
+            best = (compliance,) + scored
     if best is None:
         return None
-    sse, compliance, j, b0, b1, v_c = best
-    t_f = float(t[j])
+    if len(cand) > 1:
+        # refine t_f around the best candidate at a tenth of the grid (and of the samples)
+        step = float(cand[1] - cand[0])
+        fine = np.linspace(best[4] - step, best[4] + step, 21)
+        fine = fine[(fine >= cand[0]) & (fine <= cand[-1])]
+        scored = _best_candidate(history, compliance=best[0], cand=fine)
+        if scored is not None and scored[0] <= best[1]:
+            best = (best[0],) + scored
+    compliance, sse, b0, b1, t_f = best
     tau_f = t_f - t_line_stretch
     area_f = b0 + b1 * tau_f ** 6
+    v_c = v_p - slope * compliance
     area_start = 2.0 * float(smooth[pre_from]) / (air_density * float(v_c[pre_from]) ** 2)
     if not (math.isfinite(area_f) and area_f >= MIN_AREA_GROWTH * max(b0, area_start, 0.0)
             and MIN_C_INIT <= area_f / canopy_area <= MAX_C_INIT):
         return None   # no inflation in the data yet (e.g. the snatch at line stretch)
-    v_i_payload = float(v_p[j])
+    # b0 from the early opening alone (there the t^6 term is small and the fit's intercept,
+    # weighted by the large areas near t_f, is least certain); b1 keeps A_f
+    area = 2.0 * load / (air_density * v_c * v_c)
+    early = (tau >= PRE_FIT_START * tau_peak) & (tau <= EARLY_SHARE * tau_f)
+    if early.sum() >= 5:
+        b0 = float(np.median(area[early] - b1 * tau[early] ** 6))
+        b1 = (area_f - b0) / tau_f ** 6
+    v_i_payload = float(np.interp(t_f, t, v_p))
     # the stretch rate just before t_f (one-sided: the load turns at t_f)
     left = (t <= t_f) & (t > t_f - SMOOTHING_WIDTH)
     if left.sum() >= 3:
         rate = float(np.polyfit(t[left] - t_f, load[left], 1)[0])
     else:
-        rate = float(slope[j])
+        rate = float(np.interp(t_f, t, slope))
     v_i = v_i_payload - rate * compliance
     if not v_i > 0.0:
         return None
-    return InflationEnd(t_inflation_end=t_f, c_init=area_f / canopy_area, v_i=v_i,
+    return InflationEnd(t_inflation_end=float(t_f), c_init=area_f / canopy_area, v_i=v_i,
                         v_i_payload=v_i_payload, b0=float(b0), b1=float(b1),
                         riser_compliance=float(compliance),
                         load_f=0.5 * air_density * area_f * v_i * v_i,
-                        rms=math.sqrt(max(sse, 0.0)), post_samples=int(n - 1 - j))
+                        rms=math.sqrt(max(sse, 0.0)),
+                        post_samples=int(n - np.searchsorted(t, t_f, side='right')))
 
 
-def _score_candidates(*, area, tau6, v_c, cand, pre_from, kappa, canopy_area, cd_steady,
-                      v_terminal):
+def _best_candidate(history: dict, *, compliance: float, cand: np.ndarray):
+    """The best of the candidate times ``cand`` for one riser compliance:
+    ``(mean squared residual, b0, b1, t_f)``, or None (no physical speed, no valid fit)."""
+    h = history
+    v_c = h['v_p'] - h['slope'] * compliance
+    if np.any(v_c[h['pre_from']:] < 1.0):
+        return None
+    area = 2.0 * h['load'] / (h['air_density'] * v_c * v_c)
+    scored = _score_candidates(area=area, t=h['t'], tau6=h['tau6'], v_c=v_c, cand=cand,
+                               t_line_stretch=h['t_line_stretch'],
+                               pre_from=h['pre_from'], kappa=h['kappa'],
+                               canopy_area=h['canopy_area'], cd_steady=h['cd_steady'],
+                               v_terminal=h['v_terminal'])
+    if scored is None:
+        return None
+    k, sse, b0, b1 = scored
+    return sse, b0, b1, float(cand[k])
+
+
+def _score_candidates(*, area, t, tau6, v_c, cand, t_line_stretch, pre_from, kappa,
+                      canopy_area, cd_steady, v_terminal):
     """Best candidate of one compliance: ``(index into cand, mean squared residual, b0, b1)``.
 
-    For candidate end index j the residual is that of the two-parameter least squares
-    A[i] ~ b0 + b1 tau6[i] (pre_from <= i <= j) and A[i] ~ kappa (b0 + b1 tau_f^6) g_i (i > j),
-    g_i = 1 + (beta - 2) (V_c[i] / V_c[j] - 1) (Eq. 9 linearised about V_i), all candidates at
+    For a candidate time t_f the residual is that of the two-parameter least squares
+    A[i] ~ b0 + b1 tau6[i] (samples from pre_from up to t_f) and
+    A[i] ~ kappa (b0 + b1 tau_f^6) g_i (samples after t_f),
+    g_i = 1 + (beta - 2) (V_c[i] / V_c(t_f) - 1) (Eq. 9 linearised about V_i), all candidates at
     once from cumulative sums.
     """
     a, x = area[pre_from:], tau6[pre_from:]
     v = v_c[pre_from:]
-    jj = cand - pre_from
-    ok = jj >= 5
+    jj = np.searchsorted(t, cand, side='right') - 1 - pre_from   # last sample up to t_f
+    ok = (jj >= 5) & (jj < len(a) - 2)
     if not ok.any():
         return None
     jj = jj[ok]
     cand_idx = np.flatnonzero(ok)
+    t_f = cand[ok]
 
     def csum(values):
         return np.concatenate([[0.0], np.cumsum(values)])
@@ -231,8 +261,8 @@ def _score_candidates(*, area, tau6, v_c, cand, pre_from, kappa, canopy_area, cd
     s_v, s_vv = cv[-1] - cv[e], cvv[-1] - cvv[e]
     s_a, s_av, s_aa = ca[-1] - ca[e], cav[-1] - cav[e], caa[-1] - caa[e]
     has_post = n_post >= 2
-    v_f = v[jj]
-    x_f = x[jj]
+    v_f = np.interp(t_f, t, v_c)
+    x_f = (t_f - t_line_stretch) ** 6
     # beta from the post-t_f level of the drag area (Eq. 10), clipped to a physical range
     level = np.where(has_post, s_a / np.maximum(n_post, 1), a[jj]) / kappa
     ratio = np.maximum(level / canopy_area / cd_steady, 1e-3)

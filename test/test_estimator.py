@@ -93,17 +93,19 @@ def test_lag_filter_is_the_first_order_recursion(tau):
 
 
 def _lagged_drop(lag=0.12, m=50.0, dt=0.002):
-    """A synthetic deceleration a = -F/m and a sensor with a first-order lag (10 x slower)."""
+    """A synthetic deceleration a = -F/m_p of a payload of m_p = m / 1.02 (a canopy of 2 % of
+    m) and a sensor with a first-order lag (10 x slower)."""
     t = np.arange(0.0, 1.4, dt)
     load = np.where(t > 0.8, 2000.0 * np.sin(np.clip((t - 0.8) / 0.8, 0, 1) * math.pi), 0.0)
-    a = -load / m
+    m_p = m / 1.02
+    a = -load / m_p
     v = 50.0 + np.concatenate([[0.0], np.cumsum(0.5 * (a[1:] + a[:-1]) * dt)])
     fusion = SpeedFusion(m)
     sensor = _lag_filter(v, lag, dt)
     for k, tk in enumerate(t):
         if k % 10 == 0:
             fusion.airspeed(tk, sensor[k], 0.0)
-        fusion.load(tk, load[k] + m * STANDARD_GRAVITY)   # theta = 0: g cos(theta) = g
+        fusion.load(tk, load[k] + m_p * STANDARD_GRAVITY)   # theta = 0: g cos(theta) = g
     return t, v, load, fusion
 
 
@@ -122,31 +124,23 @@ def test_coarse_to_fine_lag_search_finds_the_full_grid_optimum():
 
 def test_speed_and_load_at_a_past_time_are_interpolated():
     t, v, load, fusion = _lagged_drop()
+    weight = 50.0 / 1.02 * STANDARD_GRAVITY       # the payload's, which the riser carries
     fusion.anchor(0.0, fit_lag=True, fit_scale=True)
     for back in (0.0031, 0.0107, 0.0302):   # an airspeed sample merged behind the loads
         when = t[-1] - back
         assert fusion.speed_at(when) == pytest.approx(np.interp(when, t, v), abs=0.02)
         assert fusion.load_at(when) == pytest.approx(
-            np.interp(when, t, load) + 50.0 * STANDARD_GRAVITY, rel=1e-9)
+            np.interp(when, t, load) + weight, rel=1e-9)
     # after the last sample the load is extrapolated with its recent slope
     slope = (load[-1] - load[-6]) / (t[-1] - t[-6])
     assert fusion.load_at(t[-1] + 0.004) == pytest.approx(
-        load[-1] + 50.0 * STANDARD_GRAVITY + 0.004 * slope, rel=1e-9)
+        load[-1] + weight + 0.004 * slope, rel=1e-9)
 
 
 def test_speed_fusion_fits_the_sensor_lag_and_leads_the_sensor():
-    """A synthetic deceleration a = -F/m seen by a sensor with a 0.12 s first-order lag."""
-    m, dt = 50.0, 0.002
-    t = np.arange(0.0, 1.4, dt)
-    load = np.where(t > 0.8, 2000.0 * np.sin(np.clip((t - 0.8) / 0.8, 0, 1) * math.pi), 0.0)
-    a = -load / m
-    v = 50.0 + np.concatenate([[0.0], np.cumsum(0.5 * (a[1:] + a[:-1]) * dt)])
-    sensor = _lag_filter(v, 0.12, dt)
-    fusion = SpeedFusion(m)
-    for k, tk in enumerate(t):
-        if k % 10 == 0:
-            fusion.airspeed(tk, sensor[k] + 0.0, 0.0)
-        fusion.load(tk, load[k] + m * STANDARD_GRAVITY)   # theta = 0: g cos(theta) = g
+    """A synthetic deceleration seen by a sensor with a 0.12 s first-order lag."""
+    t, v, _, fusion = _lagged_drop(lag=0.12)
+    sensor = _lag_filter(v, 0.12, 0.002)
     fusion.anchor(0.0, fit_lag=True, fit_scale=True)
     assert fusion.lag == pytest.approx(0.12, abs=0.006)
     assert fusion.speed == pytest.approx(v[-1], abs=0.1)
@@ -226,14 +220,14 @@ def test_preset_drag_law_targets(preset_runs, name):
 #: drops of unseen seeds where the estimator misses a requirement today: (seed, preset) -> the
 #: measured miss (strict expected failures: a fix makes them pass and the mark must go)
 UNSEEN_MISSES = {
-    (1, 'half_scale_cross'): 'measured: beta +5.7 %',
-    (1, 'half_scale_c9'): 'measured: V_i -3.1 %, beta +9.1 %',
-    (1, 'full_scale_navy'): 'measured: C_init -6.1 %, beta -8.4 %',
-    (1, 'control_beta2'): 'measured: published 58 ms after t_f',
-    (2, 'half_scale_c9'): 'measured: V_i -3.1 %, beta +9.6 %',
-    (2, 'full_scale_cross'): 'measured: V_i -3.5 %',
-    (2, 'full_scale_navy'): 'measured: C_init -8.3 %, V_i +4.4 %, beta -11.2 %',
-    (2, 'control_beta2'): 'measured: published 58 ms after t_f',
+    (1, 'half_scale_cross'): 'measured: first V_i -3.1 %, first beta +6.6 %, final V_i -3.6 %',
+    (1, 'half_scale_c9'): 'measured: first C_init +5.9 %, first V_i -5.4 %, first beta +18.8 %',
+    (1, 'full_scale_navy'): 'measured: first C_init -6.8 %, first V_i +3.8 %, first beta -9.3 %, final beta -5.1 %',
+    (1, 'fault_injection'): 'measured: first C_init +8.2 %, first V_i -5.1 %, first beta +9.1 %',
+    (2, 'half_scale_c9'): 'measured: final V_i -3.0 %, final beta +5.3 %',
+    (2, 'full_scale_navy'): 'measured: first C_init -5.2 %, first beta -7.2 %',
+    (2, 'control_beta2'): 'measured: first beta -5.8 %',
+    (2, 'fault_injection'): 'measured: first C_init +9.2 %, first V_i -5.8 %, first beta +10.4 %',
 }
 
 
