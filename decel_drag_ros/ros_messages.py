@@ -17,6 +17,12 @@ NumPy: no message object per trajectory point); diagnostics are message objects.
 publishes either as it comes (rclpy publishes ``bytes`` as serialized), the replay writes
 :func:`serialize` of the same value into MCAP, so both produce byte-identical content. Nothing non-finite is ever converted: an output
 holding NaN or Inf is dropped and counted in the inputs diagnostics.
+
+Nothing physically absurd is published either: a drag output, or a forecast whose drag or
+riser-load column, exceeds :meth:`TelemetryPipeline.output_bound` (the smaller of
+:data:`OUTPUT_LOAD_FACTOR` times the largest total riser load measured so far, at least the
+weight, and the drag at ``max_airspeed`` with a drag area of :data:`OUTPUT_AREA_FACTOR` times
+the canopy area) is withheld, counted and named in the inputs diagnostics (ERROR).
 """
 import heapq
 import math
@@ -55,6 +61,14 @@ NOWCAST_SLACK = 0.005
 MAX_NOWCASTS = 1000
 #: name of the diagnostics status the pipeline adds its per-topic counts and problems to
 INPUTS_STATUS = 'decel_drag: inputs'
+#: an output above this many times the largest total riser load measured so far (or the
+#: weight, if larger) is withheld: a decelerating canopy's drag stays within about 1.4 times
+#: its opening-shock load in every bundled drop
+OUTPUT_LOAD_FACTOR = 3.0
+#: ... and above the drag at ``max_airspeed`` with this many times the canopy area as drag area
+OUTPUT_AREA_FACTOR = 10.0
+#: keys of the inputs status for the outputs withheld above the physical bound
+BOUND_KEY, BOUND_COUNT_KEY = 'output bound', 'outputs above the physical bound withheld'
 _FORECAST_LABEL = ','.join(FORECAST_COLUMNS)
 
 Message = object
@@ -303,6 +317,11 @@ class TelemetryPipeline:
         self.last_diagnostics: Optional[DiagnosticsOutput] = None
         #: topic -> [undecodable messages, of which since the last diagnostics, last reason]
         self._undecodable: Dict[str, list] = {}
+        #: largest finite total riser load measured so far, N (the estimator's riser sums)
+        self.peak_riser_load = 0.0
+        #: outputs withheld above the physical bound: [total, since the last diagnostics,
+        #: largest value withheld since then (N), what it was, the bound then]
+        self._absurd = [0, 0, 0.0, '', '']
         self.configure(settings)
 
     # -- configuration -------------------------------------------------------------------
@@ -318,8 +337,11 @@ class TelemetryPipeline:
         config = settings.config
         if cells:
             config = replace(config, riser_cells=cells)
-        self.estimator = DropEstimator(settings.drop, config, observer=self._observer)
+        self.estimator = DropEstimator(settings.drop, config, observer=self._observe)
         self.settings = settings
+        drop = settings.drop
+        self._physical_bound = 0.5 * drop.air_density * OUTPUT_AREA_FACTOR * drop.canopy_area \
+            * config.max_airspeed ** 2
         self._order = StampOrder(hold=settings.input_order_window, jump=config.time_jump_threshold,
                                  delays={settings.airspeed_topic: settings.airspeed_merge_delay})
         self.estimator.nowcast_on_push = False   # handle() nowcasts (see above)
@@ -360,6 +382,53 @@ class TelemetryPipeline:
         estimator.monitor.stale_timeout = settings.config.stale_timeout
         estimator.monitor.hold = settings.config.fault_hold
         self.settings = settings
+
+    def _observe(self, stamp, total_riser_load, fused_speed) -> None:
+        """The estimator's per-riser-sum observer: tracks the peak load, then the caller's."""
+        if total_riser_load > self.peak_riser_load and total_riser_load < math.inf:
+            self.peak_riser_load = total_riser_load
+        if self._observer is not None:
+            self._observer(stamp, total_riser_load, fused_speed)
+
+    def output_bound(self) -> Tuple[float, str]:
+        """(bound, what it is): the largest drag or riser load that may be published, N.
+
+        The smaller of :data:`OUTPUT_LOAD_FACTOR` x max(largest total riser load measured so
+        far, weight) and the drag at ``max_airspeed`` with :data:`OUTPUT_AREA_FACTOR` x the
+        canopy area as drag area (1/2 rho 10 S v_max^2).
+        """
+        weight = self.settings.drop.weight
+        peak = max(self.peak_riser_load, weight)
+        measured = OUTPUT_LOAD_FACTOR * peak
+        if measured <= self._physical_bound:
+            what = 'weight' if peak == weight else 'largest measured riser load'
+            return measured, f'{OUTPUT_LOAD_FACTOR:g} x the {what} {peak:.4g} N'
+        return self._physical_bound, (f'drag at max_airspeed {self.settings.config.max_airspeed:g} m/s '
+                                      f'with {OUTPUT_AREA_FACTOR:g} x the canopy area')
+
+    def _above_bound(self, output) -> bool:
+        """Whether ``output`` (finite) exceeds :meth:`output_bound`; counts it if so."""
+        if type(output) is DragOutput:
+            value = output.fx * output.fx + output.fy * output.fy + output.fz * output.fz
+            bound = OUTPUT_LOAD_FACTOR * max(self.peak_riser_load, self.settings.drop.weight)
+            if value <= min(bound, self._physical_bound) ** 2:
+                return False
+            value, what = math.sqrt(value), 'drag'
+        elif isinstance(output, ForecastOutput):
+            loads = np.abs(output.points[:, 2:4])
+            value = float(loads.max())
+            if value <= self.output_bound()[0]:
+                return False
+            what = 'forecast drag' if float(loads[:, 1].max()) >= value else 'forecast riser load'
+        else:
+            return False
+        absurd = self._absurd
+        absurd[0] += 1
+        absurd[1] += 1
+        if value > absurd[2]:
+            bound, basis = self.output_bound()
+            absurd[2:] = value, what, f'{bound:.4g} N ({basis})'
+        return True
 
     def add_riser_topic(self, topic: str) -> None:
         """Accept ``topic`` as a load cell named by its last component."""
@@ -476,6 +545,8 @@ class TelemetryPipeline:
             if not _finite_output(output):
                 self._dropped += 1
                 continue
+            if self._above_bound(output):
+                continue
             self.messages_out += 2 if isinstance(output, ForecastOutput) else 1
             if isinstance(output, DragOutput):
                 emit(DRAG_TOPIC, drag_message(output) if build else output)
@@ -499,6 +570,10 @@ class TelemetryPipeline:
         for topic, count in sorted(self.counts.items()):
             values[f'{topic} received'] = str(count)
         values['non-finite outputs withheld'] = str(self._dropped)
+        bound, basis = self.output_bound()
+        values[BOUND_KEY] = f'{bound:.4g} N ({basis})'
+        absurd = self._absurd
+        values[BOUND_COUNT_KEY] = str(absurd[0])
         level, reasons = inputs.level, [inputs.message] if inputs.level != OK else []
         problems = dict(self._problems)
         if any(self.counts.values()):
@@ -516,6 +591,11 @@ class TelemetryPipeline:
         if self._dropped:
             level = max(level, WARN)
             reasons.append(f'{self._dropped} non-finite outputs withheld')
+        if absurd[1]:
+            level = max(level, ERROR)
+            reasons.append(f'{absurd[1]} output(s) above the physical bound withheld: '
+                           f'{absurd[3]} up to {absurd[2]:.4g} N > {absurd[4]}')
+            absurd[1], absurd[2] = 0, 0.0
         message = '; '.join(reasons) if reasons else inputs.message
         return DiagnosticsOutput(output.stamp, [
             DiagnosticStatus(INPUTS_STATUS, level, message, values) if s is inputs else s
