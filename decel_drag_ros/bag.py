@@ -290,6 +290,8 @@ class Recording:
         self.channels: Dict[str, str] = {}
         self.metadata: Dict[str, Dict[str, str]] = {}
         self.warnings: List[str] = []
+        #: the truncation warning when the file ends inside a record (else None)
+        self.truncated: Optional[str] = None
         self._schemas: Dict[int, str] = {}
         self._channel_ids: Dict[int, Tuple[str, str]] = {}
         self._counts: Optional[Dict[int, int]] = None
@@ -407,9 +409,10 @@ class Recording:
         self._counts = counts
         if self._truncated_at is not None:
             upto = f'up to t={last_ns * 1e-9:.3f} s' if last_ns is not None else 'none of them complete'
-            self.warnings.append(
-                f'truncated: read {self._size} of {self._truncated_at} bytes '
-                f'(file ends inside a record); {sum(counts.values())} messages recovered, {upto}')
+            self.truncated = (f'truncated: read {self._size} of {self._truncated_at} bytes '
+                              f'(file ends inside a record); {sum(counts.values())} messages '
+                              f'recovered, {upto}')
+            self.warnings.append(self.truncated)
 
     def _top_records(self, f) -> Iterator[Tuple[int, int, bytes, bool]]:
         """Top-level records from the current position: (offset, opcode, content, complete)."""
@@ -655,7 +658,10 @@ class Recording:
             return DropParameters.from_mapping(values)
         except ValueError as exc:
             where = '' if 'drop' in self.metadata else \
-                ' (the recording has no "drop" metadata; give them as parameters)'
+                ' (the recording has no "drop" metadata; give them as parameters)' \
+                if self.truncated is None else \
+                f' (the recording is {self.truncated}; no "drop" metadata was read: it may ' \
+                f'have been cut off; give them as parameters)'
             raise RecordingError(f'{self.path}: {exc}{where}') from None
 
     def truth(self) -> Optional[Dict[str, float]]:

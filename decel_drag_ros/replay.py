@@ -186,7 +186,10 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
         settings = resolve(values)
     except ValueError as exc:
         hint = '' if 'drop' in recording.metadata else \
-            ' (the recording has no "drop" metadata: give the drop parameters with --params-file)'
+            ' (the recording has no "drop" metadata: give the drop parameters with --params-file)' \
+            if recording.truncated is None else \
+            (f' (the recording is {recording.truncated}; no "drop" metadata was read: it may have '
+             f'been cut off; give the drop parameters with --params-file)')
         raise ValueError(f'{exc}{hint}') from None
     risers = list(settings.riser_load_topics) or recording.riser_topics()
     inputs = [settings.airspeed_topic] + risers
@@ -234,6 +237,8 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
         if writer is not None:
             writer.close()
 
+    notes += _undecodable_notes(recording, pipeline, settings.airspeed_topic, risers)
+
     estimator = pipeline.estimator
     estimate = estimator.estimate
     first = estimator.first_forecast
@@ -275,6 +280,33 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
         first_forecast=first, baselines=baselines, diagnostics=pipeline.last_diagnostics,
         warnings=list(recording.warnings) + notes, truth=recording.truth(),
         first_estimate=estimator.first_estimate)
+
+
+def _undecodable_notes(recording: Recording, pipeline: TelemetryPipeline, airspeed_topic: str,
+                       risers: List[str]) -> List[str]:
+    """One warning per input topic with undecodable messages (topic, count of total, the last
+    reason).
+
+    Raises
+    ------
+    bag.RecordingError
+        When every airspeed message, or every riser-load message, was undecodable: nothing
+        could be estimated.
+    """
+    bad = pipeline.undecodable
+    counts = pipeline.counts
+    lines = {topic: f'{topic}: {n} of {counts.get(topic, n)} messages undecodable ({reason})'
+             for topic, (n, reason) in sorted(bad.items())}
+    fatal = None
+    if airspeed_topic in bad and bad[airspeed_topic][0] >= counts.get(airspeed_topic, 0):
+        fatal = f'{lines[airspeed_topic]}: no airspeed, nothing to estimate from'
+    elif risers and all(topic in bad and bad[topic][0] >= counts.get(topic, 0) for topic in risers):
+        total = sum(bad[topic][0] for topic in risers)
+        fatal = (f'{", ".join(risers)}: {total} of {total} riser-load messages undecodable '
+                 f'({bad[risers[-1]][1]}): nothing to estimate from')
+    if fatal is not None:
+        raise RecordingError(f'{recording.path}: {fatal}')
+    return list(lines.values())
 
 
 def _record_airspeed(raw, stamps: array.array, speeds: array.array) -> None:

@@ -59,6 +59,9 @@ OUTPUT_TYPES = {
 NOWCAST_SLACK = 0.005
 #: most airspeed samples waiting for their drag output (bounded whatever the loads do)
 MAX_NOWCASTS = 1000
+#: an airspeed sample whose stamp is one of this many latest airspeed stamps is a repeat (a
+#: duplicated message): it gets no second drag output
+RECENT_AIRSPEED_STAMPS = 16
 #: name of the diagnostics status the pipeline adds its per-topic counts and problems to
 INPUTS_STATUS = 'decel_drag: inputs'
 #: an output above this many times the largest total riser load measured so far (or the
@@ -348,6 +351,7 @@ class TelemetryPipeline:
         self._nowcasts: deque = deque()          # airspeed samples not yet nowcast
         self._load_arrival = -math.inf           # arrival of the last riser-load message
         self._resets = 0                         # estimator resets seen by _due_nowcasts
+        self._airspeed_stamps: Dict[float, None] = {}   # the latest airspeed stamps, in order
         self._order.expect(settings.airspeed_topic)
         self._kinds = {settings.airspeed_topic: None}
         self.counts.setdefault(settings.airspeed_topic, 0)
@@ -445,6 +449,11 @@ class TelemetryPipeline:
         """Flagged problems: topic -> (level, reason)."""
         return dict(self._problems)
 
+    @property
+    def undecodable(self) -> Dict[str, Tuple[int, str]]:
+        """Topics with undecodable messages: topic -> (count, the last one's reason)."""
+        return {topic: (entry[0], entry[2]) for topic, entry in self._undecodable.items()}
+
     def clear_flag(self, topic: str) -> None:
         """Forget the problem reported for ``topic``."""
         self._problems.pop(topic, None)
@@ -458,7 +467,9 @@ class TelemetryPipeline:
 
         Samples reach the estimator in stamp order (:class:`StampOrder`), so an output may
         come from an earlier message. Never raises: an undecodable message is counted, and the
-        next diagnostics report it as an ERROR (OK again once only good messages come).
+        next diagnostics report it as an ERROR (OK again once only good messages come). An
+        airspeed message repeating one of the :data:`RECENT_AIRSPEED_STAMPS` latest airspeed
+        stamps (a duplicated message) makes no drag output.
         """
         self.counts[topic] = self.counts.get(topic, 0) + 1
         try:
@@ -470,8 +481,15 @@ class TelemetryPipeline:
             entry[2] = str(exc)
             return []
         cell = self._kinds.get(topic, False)
+        duplicate = False
         if cell is None:
             sample = AirspeedSample(topic, stamp, x, y, z, frame_id)
+            recent = self._airspeed_stamps
+            duplicate = stamp in recent
+            if not duplicate:
+                if len(recent) >= RECENT_AIRSPEED_STAMPS:
+                    recent.pop(next(iter(recent)))
+                recent[stamp] = None
         elif cell is False:
             return []
         else:
@@ -482,7 +500,8 @@ class TelemetryPipeline:
         self.last_arrival = arrival
         events = self._feed(self._order.push(sample, arrival))
         if cell is None:
-            self._nowcasts.append(sample)
+            if not duplicate:   # (the estimator rejects the repeat as a duplicate stamp)
+                self._nowcasts.append(sample)
         else:
             self._load_arrival = arrival
         if self._nowcasts:
