@@ -10,7 +10,9 @@ metadata ``offered_qos_profiles`` (rosbag2 Jazzy YAML) and ``topic_type_hash``;
 * metadata ``drop`` (:class:`~decel_drag_ros.drop.DropParameters`) and ``truth`` (simulated only).
 
 Reading uses an own streaming MCAP record reader (``struct`` plus zstd / lz4 chunk
-decompression, chunks read one after the other) rather than a generic one: it is several
+decompression, chunks read one after the other, or merged by their start times where they
+overlap in log time, holding only the chunks that overlap the current time) rather than a
+generic one: it is several
 times faster, and it is what lets a damaged file be answered precisely. Every record length
 is checked against the file size before anything is allocated, so a corrupt length field
 cannot make memory grow; a file truncated mid-chunk is read up to the damage, with a warning.
@@ -370,6 +372,8 @@ class Recording:
                                      f'(no metadata record at byte {offset})')
             self._add_metadata(f.read(length), 0, length)
         self._counts = counts
+        if not self._chunks:
+            self._index_chunks(f)
         self._chunks.sort()
         if self._counts is None:
             self._counts = self._count_messages()
@@ -553,16 +557,128 @@ class Recording:
             out.sort(key=lambda m: m[0])
         return out
 
-    def _blocks(self, wanted) -> Iterator[list]:
-        """Lists of (log_ns, channel_id, publish_ns, data) that concatenate in log-time order."""
-        blocks = (self._chunk_messages(o, b, c, wanted) for o, b, c in self._chunk_buffers())
-        if any(b.start_ns < a.end_ns for a, b in zip(self._chunks, self._chunks[1:])):
-            blocks = [list(heapq.merge(*blocks, key=lambda m: m[0]))]   # overlapping chunks
-        return iter(blocks)
+    def _blocks(self, wanted, ordered: bool = True) -> Iterator[list]:
+        """Lists of (log_ns, channel_id, publish_ns, data) that concatenate in log-time order
+        (in file order when not ``ordered``).
+
+        Chunks that follow one another in log time are read one after the other; chunks that
+        overlap in log time (or come out of log-time order in the file) are merged by
+        :meth:`_merged`, which holds only the chunks overlapping the current log time.
+        """
+        chunks = self._chunks
+        if ordered and any(b.start_ns < a.end_ns for a, b in zip(chunks, chunks[1:])):
+            return self._merged(wanted)
+        return (self._chunk_messages(o, b, c, wanted) for o, b, c in self._chunk_buffers())
+
+    def _merged(self, wanted) -> Iterator[list]:
+        """The messages of overlapping chunks in log-time order, with bounded memory.
+
+        Chunks are read by their offsets in the order of their start times; a chunk is read
+        only once the merge has reached its start time, and dropped once its last message is
+        out, so memory holds the chunks that overlap the current log time (plus the messages
+        stored outside chunks, streamed in file order).
+        """
+        chunks = sorted(self._chunks, key=lambda c: (c.start_ns, c.offset))
+        count, heap, seq = len(chunks), [], 0
+        heappush, heappop = heapq.heappush, heapq.heappop
+
+        def push(batches) -> None:
+            nonlocal seq
+            for batch in batches:
+                if batch:
+                    seq += 1
+                    heappush(heap, (batch[0][0], seq, batch, 0, batches))
+                    return
+
+        with open(self.path, 'rb') as f, open(self.path, 'rb') as loose:
+            push(self._loose_batches(loose, wanted))
+            k = 0
+            while True:
+                while k < count and (not heap or chunks[k].start_ns <= heap[0][0]):
+                    push(iter((self._read_chunk(f, chunks[k].offset, wanted),)))
+                    k += 1
+                if not heap:
+                    return
+                _, order, batch, i, batches = heappop(heap)
+                limit = heap[0][0] if heap else math.inf
+                if k < count and chunks[k].start_ns < limit:
+                    limit = chunks[k].start_ns
+                j, n = i + 1, len(batch)
+                while j < n and batch[j][0] <= limit:
+                    j += 1
+                yield batch if i == 0 and j == n else batch[i:j]
+                if j < n:
+                    heappush(heap, (batch[j][0], order, batch, j, batches))
+                else:
+                    push(batches)
+
+    def _read_chunk(self, f, offset: int, wanted) -> list:
+        """The messages (see :meth:`_chunk_messages`) of the chunk record at ``offset``."""
+        limit = self._data_end if self._data_end is not None else self._size
+        f.seek(offset)
+        head = f.read(9)
+        if len(head) < 9:
+            return []
+        op, length = _OPLEN.unpack(head)
+        if op != _OP_CHUNK:
+            raise RecordingError(f'{self.path}: corrupted chunk index (no chunk at byte {offset})')
+        complete = offset + 9 + length <= limit
+        if not complete and self._data_end is not None:
+            self._check_length(offset, length, limit)
+        content = f.read(length if complete else max(limit - offset - 9, 0))
+        records = self._chunk_records(content, offset, complete)
+        return [] if records is None else self._chunk_messages(offset, records, complete, wanted)
+
+    def _loose_batches(self, f, wanted) -> Iterator[list]:
+        """Runs of the messages stored outside chunks, in file order (chunks are skipped)."""
+        limit = self._data_end if self._data_end is not None else self._size
+        offset = len(_MAGIC)
+        f.seek(offset)
+        run = []
+        while offset + 9 <= limit:
+            head = f.read(9)
+            if len(head) < 9:
+                break
+            op, length = _OPLEN.unpack(head)
+            if op == _OP_FOOTER or op == _OP_DATA_END or offset + 9 + length > limit:
+                break
+            if op == _OP_MESSAGE:
+                record = head + f.read(length)
+                run += self._chunk_messages(offset, record, True, wanted)
+                if len(run) >= 1024:
+                    yield sorted(run, key=lambda m: m[0])
+                    run = []
+            else:
+                f.seek(length, os.SEEK_CUR)
+            offset += 9 + length
+        if run:
+            yield sorted(run, key=lambda m: m[0])
+
+    def _index_chunks(self, f) -> None:
+        """The chunks' offsets and log-time spans from their own headers (a summary without
+        chunk indexes), reading no chunk content."""
+        limit = self._data_end if self._data_end is not None else self._size
+        offset = len(_MAGIC)
+        f.seek(offset)
+        while offset + 9 <= limit:
+            head = f.read(9)
+            if len(head) < 9:
+                break
+            op, length = _OPLEN.unpack(head)
+            if op == _OP_FOOTER or op == _OP_DATA_END:
+                break
+            self._check_length(offset, length, limit)
+            if op == _OP_CHUNK and length >= 16:
+                start_ns, end_ns = struct.unpack('<QQ', f.read(16))
+                self._chunks.append(_Chunk(offset, start_ns, end_ns))
+                f.seek(length - 16, os.SEEK_CUR)
+            else:
+                f.seek(length, os.SEEK_CUR)
+            offset += 9 + length
 
     def _count_messages(self) -> Dict[int, int]:
         counts: Dict[int, int] = {}
-        for block in self._blocks(set(self._channel_ids)):
+        for block in self._blocks(set(self._channel_ids), ordered=False):
             for m in block:
                 counts[m[1]] = counts.get(m[1], 0) + 1
         return counts
