@@ -3,7 +3,11 @@
 A thin rclpy shell around :class:`ros_messages.TelemetryPipeline`, the code path the offline
 replay runs too: raw CDR subscriptions (``raw=True``, decoded by ``cdr.decode_stamped6``) on the
 airspeed topic and on every riser load cell feed the estimator, whose outputs are published on
-``/decel_drag/drag``, ``/decel_drag/forecast``, ``/decel_drag/trajectory`` and ``/diagnostics``.
+``decel_drag/drag``, ``decel_drag/forecast``, ``decel_drag/trajectory`` and ``diagnostics``.
+Every topic name, inputs (``drop/airspeed``, ``drop/riser_load/*`` by default) and outputs, is
+relative to the node's namespace: at the root namespace they are ``/drop/...``,
+``/decel_drag/...`` and ``/diagnostics``; under ``-r __ns:=/t1``, ``/t1/drop/...`` and so on,
+so instances in different namespaces run side by side. Remappings apply as usual.
 
 The physics uses message stamps only (never wall or ROS time), so the node gives the same
 numbers live, under ``use_sim_time`` with ``decel-drag play --clock``, and offline. Wall-clock
@@ -40,12 +44,11 @@ from rclpy.task import Future
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 
 from .events import ERROR, WARN
-from .parameters import (AIRSPEED_TYPE, PARAMETERS, REPORTING_ONLY, RISER_LOAD_PREFIX,
-                         RISER_LOAD_TYPE, Settings, check_params_file, check_value, input_type,
-                         resolve, split_known)
+from .parameters import (AIRSPEED_TYPE, NODE_NAME, PARAMETERS, REPORTING_ONLY,
+                         RISER_LOAD_TYPE, Settings, applies_to, check_params_file, check_value,
+                         input_type, node_sections, read_params_document, resolve, split_known)
 from .ros_messages import FORECAST_TOPIC, OUTPUT_TYPES, TRAJECTORY_TOPIC, TelemetryPipeline
 
-NODE_NAME = 'decel_drag'
 #: a contract topic of the wrong type seen within this many wall-clock seconds of start-up
 #: stops the node (DDS discovery may take one 3 s announcement period); later it is a
 #: diagnostics ERROR
@@ -103,7 +106,10 @@ class DecelDragNode(Node):
         unknown = [name for name in unknown if name != 'use_sim_time']
         if unknown:
             self.get_logger().warning(f'unknown parameter(s) ignored: {", ".join(unknown)}')
-        self.settings: Settings = resolve(self._values())
+        try:
+            self.settings: Settings = self._resolve(self._values())
+        except ValueError as exc:
+            raise ValueError(f'{exc}{self._params_file_hint(str(exc))}') from None
         self._check_topic_types(self.settings)
         #: completed (with a one-line message) when a start-up check fails
         self.fatal = Future()
@@ -112,9 +118,11 @@ class DecelDragNode(Node):
         # no QoS event handlers on the outputs: every handler is one more entity the executor
         # rebuilds its wait set with for every input message
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        # the pipeline names its outputs at the root (/decel_drag/drag, /diagnostics); each is
+        # published relative to the node's namespace
         self._publishers_by_topic = {
             topic: self.create_publisher(
-                _output_class(msgtype), topic,
+                _output_class(msgtype), topic.lstrip('/'),
                 LARGE_OUTPUT_DEPTH if topic in LARGE_OUTPUTS else OUTPUT_DEPTH,
                 event_callbacks=quiet)
             for topic, msgtype in OUTPUT_TYPES.items()}
@@ -128,6 +136,27 @@ class DecelDragNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
     # -- parameters ----------------------------------------------------------------------
+    def _resolve(self, values) -> Settings:
+        """:func:`parameters.resolve` with topic names in the node's namespace (remapped)."""
+        return resolve(values, resolve_topic=self.resolve_topic_name)
+
+    def _params_file_hint(self, message: str) -> str:
+        """For a missing parameter: which ``--params-file`` sections apply to this node."""
+        if not message.startswith('missing parameter'):
+            return ''
+        fqn = self.get_fully_qualified_name()
+        for path in _params_files(sys.argv if self._argv is None else self._argv):
+            try:
+                sections = [name for name, _ in node_sections(read_params_document(path))]
+            except ValueError:
+                continue
+            if not any(applies_to(name, fqn) for name in sections):
+                return (f' (no section of {path} applies to node {fqn}: it has '
+                        f'{", ".join(sections) or "none"}; key it "/**:" or "{fqn}:")')
+        return ''
+
+    _argv = None
+
     def _declare_parameters(self) -> None:
         for name, spec in PARAMETERS.items():
             descriptor = _descriptor(name)
@@ -182,7 +211,7 @@ class DecelDragNode(Node):
         values = self._values(parameters)
         changed = {name for name in PARAMETERS if values[name] != current[name]}
         try:
-            settings = resolve(values)
+            settings = self._resolve(values)
             self._check_topic_types(settings, self.settings)
             if changed <= REPORTING_ONLY:
                 self.pipeline.retune(settings)
@@ -279,10 +308,11 @@ class DecelDragNode(Node):
         """Subscribe to new riser-load topics; check the types the contract topics are published with."""
         try:
             auto = not self.settings.riser_load_topics
+            prefix = self.settings.riser_load_prefix
             contract = [self.settings.airspeed_topic, *self.settings.riser_load_topics]
             if auto:
                 contract += [t for t, _ in self.get_topic_names_and_types()
-                             if t.startswith(RISER_LOAD_PREFIX) and t not in contract]
+                             if t.startswith(prefix) and t not in contract]
             for topic in contract:
                 types = sorted({info.topic_type for info in self.get_publishers_info_by_topic(topic)})
                 if not types:
@@ -296,9 +326,9 @@ class DecelDragNode(Node):
                     self.pipeline.clear_flag(topic)
                 if topic not in self._inputs:
                     self._subscribe(topic)
-            if auto and not any(t.startswith(RISER_LOAD_PREFIX) for t in self._inputs):
+            if auto and not any(t.startswith(prefix) for t in self._inputs):
                 self.pipeline.flag('riser_load_topics', WARN,
-                                   f'no {RISER_LOAD_PREFIX}* topic on the graph yet')
+                                   f'no {prefix}* topic on the graph yet')
             else:
                 self.pipeline.clear_flag('riser_load_topics')
         except Exception as exc:  # a timer callback never raises
@@ -395,6 +425,7 @@ def main(args=None) -> int:
     node = None
     status = 0
     try:
+        DecelDragNode._argv = argv
         node = DecelDragNode()
         # SingleThreadedExecutor: rclpy 7.1.6's EventsExecutor does not return on SIGINT.
         # Not spin_until_future_complete: it adds a done-callback to the (normally never

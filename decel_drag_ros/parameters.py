@@ -4,24 +4,40 @@ One table, :data:`PARAMETERS`, describes every parameter (type, default, unit, a
 description); :func:`resolve` turns a mapping of values into validated settings, raising a
 ``ValueError`` that names the first bad parameter and its allowed range. The node builds its
 ``ParameterDescriptor`` s from the same table, so the live node and the offline replay accept and
-refuse exactly the same configurations. This module imports no rclpy.
+refuse exactly the same configurations.
+
+Topic parameters may be relative (the defaults are: ``drop/airspeed``, the riser loads under
+``drop/riser_load/``): :func:`resolve` expands them against a namespace (the node's; the root
+namespace for the replay), so at the root namespace they are ``/drop/airspeed`` and
+``/drop/riser_load/*``. Parameters files are read with rcl's rules (:func:`load_params_file`:
+``/**``, ``/*``, namespaced node names, nested namespace keys). This module imports neither
+rclpy nor the MCAP stack.
 """
 import math
 import numbers
 import re
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Dict, List, Mapping, NamedTuple, Optional, Tuple
+from typing import Callable, Dict, List, Mapping, NamedTuple, Optional, Tuple
 
-from .bag import AIRSPEED_TOPIC
-from .bag import RISER_TOPIC_PREFIX as RISER_LOAD_PREFIX
-from .bag import TWIST_STAMPED as AIRSPEED_TYPE
-from .bag import WRENCH_STAMPED as RISER_LOAD_TYPE
 from .drop import PARAMETER_RANGES, DropParameters, check_parameter, describe_range
 from .estimator import EstimatorConfig
 from .model import ISA_ALTITUDE_RANGE, isa_density
 
 RELIABILITIES = ('reliable', 'best_effort')
+#: the contract's input types (as ``bag.TWIST_STAMPED`` and ``bag.WRENCH_STAMPED``; not
+#: imported from there, so that the node does not load the MCAP stack)
+AIRSPEED_TYPE = 'geometry_msgs/msg/TwistStamped'
+RISER_LOAD_TYPE = 'geometry_msgs/msg/WrenchStamped'
+#: default airspeed topic, relative to the node's namespace
+AIRSPEED_NAME = 'drop/airspeed'
+#: namespace of the riser-load topics, relative to the node's namespace
+RISER_LOAD_NAMESPACE = 'drop/riser_load'
+#: the inputs at the root namespace
+AIRSPEED_TOPIC = '/' + AIRSPEED_NAME
+RISER_LOAD_PREFIX = f'/{RISER_LOAD_NAMESPACE}/'
+#: the node's name (parameters files are matched against ``<namespace>/decel_drag``)
+NODE_NAME = 'decel_drag'
 
 
 class Spec(NamedTuple):
@@ -51,11 +67,14 @@ PARAMETERS: Dict[str, Spec] = {
     'altitude': Spec('double', None, 'm', ISA_ALTITUDE_RANGE,
                      'drop altitude above MSL, m; sets air_density from the ISA when air_density '
                      'is not given'),
-    'airspeed_topic': Spec('string', AIRSPEED_TOPIC, '', None,
-                           'geometry_msgs/TwistStamped airspeed input (velocity relative to the air)'),
+    'airspeed_topic': Spec('string', AIRSPEED_NAME, '', None,
+                           'geometry_msgs/TwistStamped airspeed input (velocity relative to the '
+                           'air); a relative name is in the node\'s namespace'),
     'riser_load_topics': Spec('string_array', None, '', None,
-                              'geometry_msgs/WrenchStamped load-cell inputs; empty = every '
-                              f'{RISER_LOAD_PREFIX}* topic found on the graph'),
+                              'geometry_msgs/WrenchStamped load-cell inputs (relative names in the '
+                              'node\'s namespace); empty = every '
+                              f'{RISER_LOAD_NAMESPACE}/* topic of the node\'s namespace found on '
+                              'the graph'),
     'input_reliability': Spec('string', 'reliable', '', None,
                               'QoS reliability of the input subscriptions: reliable or best_effort'),
     'input_queue_depth': Spec('int', 1000, '', (1, 100000),
@@ -123,9 +142,10 @@ class Settings:
     config : EstimatorConfig
         The estimator's knobs.
     airspeed_topic : str
-        Airspeed input topic.
+        Airspeed input topic, fully qualified.
     riser_load_topics : tuple of str
-        Load-cell topics; empty = discover every ``/drop/riser_load/*`` topic.
+        Load-cell topics, fully qualified; empty = discover every topic under
+        ``riser_load_prefix``.
     input_reliability : str
         'reliable' or 'best_effort'.
     input_queue_depth : int
@@ -136,6 +156,9 @@ class Settings:
         Hold of the cross-topic stamp ordering, s (``ros_messages.StampOrder``; 0 = none).
     airspeed_merge_delay : float
         How far behind its stamp an airspeed sample is placed in that order, s.
+    riser_load_prefix : str
+        Fully qualified namespace of the discovered riser-load topics, with its trailing ``/``
+        (``/drop/riser_load/`` at the root namespace).
     """
 
     drop: DropParameters
@@ -147,6 +170,7 @@ class Settings:
     topic_poll_period: float = 0.5
     input_order_window: float = 0.25
     airspeed_merge_delay: float = 0.03
+    riser_load_prefix: str = RISER_LOAD_PREFIX
 
 
 def input_type(airspeed_topic: str, topic: str) -> str:
@@ -220,25 +244,47 @@ def check_value(name: str, value) -> object:
     return topics
 
 
+_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*\Z')
+
+
 def _check_topic(name: str, topic: str) -> None:
-    if not topic.startswith('/') or topic.endswith('/') or '//' in topic or not all(
-            c.isalnum() or c in '_/' for c in topic):
-        raise ValueError(f'{name}: {topic!r} is not an absolute ROS topic name')
+    """A ROS topic name: absolute (``/a/b``), relative (``a/b``) or private (``~/a``)."""
+    body = topic[2:] if topic.startswith('~/') else topic[1:] if topic.startswith('/') else topic
+    if not body or not all(_TOKEN.match(token) for token in body.split('/')):
+        raise ValueError(f'{name}: {topic!r} is not a ROS topic name (absolute /a/b, relative '
+                         f'a/b in the node\'s namespace, or private ~/a)')
 
 
-def _check_inputs_apart(checked: Mapping[str, object]) -> None:
+def expand_topic_name(topic: str, namespace: str = '/', node_name: str = NODE_NAME) -> str:
+    """The fully qualified name of ``topic`` for node ``node_name`` in ``namespace``: an
+    absolute name as it is, a relative one in the namespace, ``~/x`` under the node's name
+    (rcl's expansion, without remapping)."""
+    base = namespace.rstrip('/')
+    if topic.startswith('/'):
+        return topic
+    if topic == '~' or topic.startswith('~/'):
+        return f'{base}/{node_name}{topic[1:]}'
+    return f'{base}/{topic}'
+
+
+def _check_inputs_apart(checked: Mapping[str, object], riser_prefix: str) -> None:
     """The airspeed topic is neither a riser-load topic nor one of ``riser_load_topics``."""
-    airspeed = checked.get('airspeed_topic', AIRSPEED_TOPIC)
-    if airspeed.startswith(RISER_LOAD_PREFIX):
+    airspeed = checked['airspeed_topic']
+    if airspeed.startswith(riser_prefix):
         raise ValueError(f'airspeed_topic: {airspeed} is a riser-load topic '
-                         f'({RISER_LOAD_TYPE} under {RISER_LOAD_PREFIX}); the airspeed is a '
+                         f'({RISER_LOAD_TYPE} under {riser_prefix}); the airspeed is a '
                          f'{AIRSPEED_TYPE} topic')
     if airspeed in checked.get('riser_load_topics', ()):
         raise ValueError(f'airspeed_topic: {airspeed} is also listed in riser_load_topics')
 
 
-def resolve(values: Mapping[str, object]) -> Settings:
+def resolve(values: Mapping[str, object],
+            resolve_topic: Optional[Callable[[str], str]] = None) -> Settings:
     """Validate a mapping of parameter values (missing = default) into :class:`Settings`.
+
+    Topic names are made fully qualified by ``resolve_topic`` (the node's
+    ``resolve_topic_name``: its namespace and remappings); by default they are expanded
+    against the root namespace (:func:`expand_topic_name`).
 
     Numeric parameters take ints or floats only (a recording's ``drop`` metadata, decimal
     strings, goes through :func:`metadata_values` first). ``air_density`` may be replaced by
@@ -251,7 +297,13 @@ def resolve(values: Mapping[str, object]) -> Settings:
     """
     given = {k: v for k, v in values.items() if v is not None}
     checked = {name: check_value(name, value) for name, value in given.items()}
-    _check_inputs_apart(checked)
+    resolve_topic = resolve_topic or expand_topic_name
+    checked['airspeed_topic'] = resolve_topic(checked.get('airspeed_topic', AIRSPEED_NAME))
+    if 'riser_load_topics' in checked:
+        checked['riser_load_topics'] = tuple(dict.fromkeys(
+            resolve_topic(topic) for topic in checked['riser_load_topics']))
+    checked['riser_load_prefix'] = resolve_topic(RISER_LOAD_NAMESPACE).rstrip('/') + '/'
+    _check_inputs_apart(checked, checked['riser_load_prefix'])
     if 'air_density' not in checked and 'altitude' in checked:
         checked['air_density'] = float(isa_density(checked['altitude']))
     missing = [name for name in _DROP_NAMES if name not in checked]
@@ -269,7 +321,8 @@ def resolve(values: Mapping[str, object]) -> Settings:
         raise ValueError(f'estimator configuration: {exc}') from None
     extra = {name: checked[name] for name in ('airspeed_topic', 'riser_load_topics', 'input_reliability',
                                              'input_queue_depth', 'topic_poll_period',
-                                             'input_order_window', 'airspeed_merge_delay')
+                                             'input_order_window', 'airspeed_merge_delay',
+                                             'riser_load_prefix')
              if name in checked}
     return Settings(drop=drop, config=config, **extra)
 
@@ -304,28 +357,102 @@ def merge(base: Mapping[str, object], explicit: Mapping[str, object]) -> Dict[st
     return merged
 
 
-def load_params_file(path, node_name: str = 'decel_drag') -> Dict[str, object]:
-    """Read a ROS 2 parameters YAML file (``<node>: ros__parameters: {...}``, ``/**`` wildcard too).
+def read_params_document(path):
+    """The YAML document of parameters file ``path`` (ValueError naming why it is unreadable)."""
+    import yaml
+    try:
+        return yaml.safe_load(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ValueError(f'cannot read parameters file {path}: {_read_error(exc)}') from None
+
+
+def node_sections(document) -> List[Tuple[str, dict]]:
+    """The node sections of a parameters file, in file order: (node name, ``ros__parameters``).
+
+    A key holding ``ros__parameters`` is a node; any other mapping is a namespace whose keys
+    are joined to the names inside it with ``/`` (``t1: {decel_drag: ...}`` is
+    ``t1/decel_drag``), as rcl's YAML parser does.
+    """
+    found: List[Tuple[str, dict]] = []
+
+    def walk(prefix, mapping):
+        for key, section in mapping.items():
+            name = f'{prefix}/{key}' if prefix else str(key)
+            if isinstance(section, dict) and 'ros__parameters' in section:
+                if isinstance(section['ros__parameters'], dict):
+                    found.append((name, section['ros__parameters']))
+            elif isinstance(section, dict):
+                walk(name, section)
+    if isinstance(document, dict):
+        walk('', document)
+    return found
+
+
+def node_pattern(name: str) -> 're.Pattern':
+    """The regular expression rclpy matches a node's fully qualified name against, for the
+    node name ``name`` of a parameters file: a leading ``/`` added when missing, each ``/*``
+    one name token (``/**``: any number of them)."""
+    if not name.startswith('/'):
+        name = '/' + name
+    return re.compile(name.replace('/*', r'(/\w+)'))
+
+
+def applies_to(name: str, fqn: str) -> bool:
+    """Whether the parameters of file node name ``name`` apply to the node ``fqn``."""
+    return node_pattern(name).fullmatch(fqn) is not None
+
+
+def _flatten(values: Mapping, prefix: str = '') -> Dict[str, object]:
+    """Nested parameter mappings as dotted names (``a: {b: 1}`` is ``a.b``)."""
+    flat: Dict[str, object] = {}
+    for key, value in values.items():
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f'{prefix}{key}.'))
+        else:
+            flat[f'{prefix}{key}'] = value
+    return flat
+
+
+def load_params_file(path, node_name: str = NODE_NAME,
+                     namespace: Optional[str] = None) -> Dict[str, object]:
+    """The parameters a ROS 2 parameters YAML file gives node ``node_name`` in ``namespace``.
+
+    Every node section that applies to the node's fully qualified name (:func:`applies_to`:
+    ``/**``, ``/*``, ``decel_drag``, ``/t1/decel_drag``, nested namespace keys) contributes, in
+    file order, a later one overriding an earlier one, as rclpy gives them to the node.
+    ``namespace`` None: the root namespace when a section applies there, else the one
+    namespace the file's non-wildcard ``.../<node_name>`` sections name.
 
     Raises
     ------
     ValueError
-        When the file cannot be read or holds no parameters for ``node_name``.
+        When the file cannot be read, holds no parameters for the node, or (``namespace``
+        None) names the node in several namespaces and none applies at the root.
     """
-    import yaml
-    try:
-        document = yaml.safe_load(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise ValueError(f'cannot read parameters file {path}: {_read_error(exc)}') from None
+    document = read_params_document(path)
     if not isinstance(document, dict):
         raise ValueError(f'parameters file {path} is not a ROS 2 parameters mapping')
+    sections = node_sections(document)
+    if namespace is None:
+        namespace = '/'
+        if not any(applies_to(name, '/' + node_name) for name, _ in sections):
+            spaces = sorted({'/' + name.lstrip('/').rpartition('/')[0] for name, _ in sections
+                             if '*' not in name and name.rpartition('/')[2] == node_name})
+            if len(spaces) > 1:
+                raise ValueError(f'parameters file {path} has sections for {node_name} in '
+                                 f'several namespaces ({", ".join(spaces)}): none applies at '
+                                 f'the root namespace')
+            if spaces:
+                namespace = spaces[0]
+    fqn = f'{namespace.rstrip("/")}/{node_name}'
     values: Dict[str, object] = {}
-    for key in ('/**', '**', node_name, '/' + node_name):
-        section = document.get(key)
-        if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
-            values.update(section['ros__parameters'])
+    for name, parameters in sections:
+        if applies_to(name, fqn):
+            values.update(_flatten(parameters))
     if not values:
-        raise ValueError(f'parameters file {path} has no "{node_name}: ros__parameters:" section')
+        names = ', '.join(name for name, _ in sections) or 'none'
+        raise ValueError(f'parameters file {path} has no "ros__parameters:" section for node '
+                         f'{fqn} (its node sections: {names})')
     values.pop('use_sim_time', None)
     return values
 
@@ -349,11 +476,7 @@ def check_params_file(path) -> None:
     ValueError
         ``"cannot read parameters file <path>: <reason>"`` or ``"parameters file <path> ..."``.
     """
-    import yaml
-    try:
-        document = yaml.safe_load(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise ValueError(f'cannot read parameters file {path}: {_read_error(exc)}') from None
+    document = read_params_document(path)
     if not isinstance(document, dict) or not document:
         raise ValueError(f'parameters file {path} is not a mapping of node names to '
                          f'"ros__parameters:" sections')

@@ -7,7 +7,8 @@ message's log time is published on ``/clock`` before every message, as
 recording's time. Before the first message the player waits (up to :data:`WAIT_FOR_SUBSCRIBERS`
 s) until every publisher of a contract input topic (``/drop/...``) is matched, and at the end
 until every reliable subscriber has acknowledged everything, so that nothing is lost at either
-end.
+end. ``--namespace NS`` publishes every recorded topic under ``NS`` (``/drop/airspeed`` as
+``/NS/drop/airspeed``), for a node running in that namespace; ``/clock`` stays global.
 """
 import importlib
 import math
@@ -59,8 +60,32 @@ def select_topics(recording: Recording, topics) -> List[str]:
     return list(dict.fromkeys(topics))
 
 
+def namespaced(topic: str, namespace: str = '') -> str:
+    """``topic`` (absolute) under ``namespace`` ('' or '/': unchanged)."""
+    base = namespace.strip('/')
+    return f'/{base}{topic}' if base else topic
+
+
+def check_namespace(namespace: str) -> str:
+    """``namespace`` as an absolute ROS namespace (``t1`` and ``/t1/`` are ``/t1``).
+
+    Raises
+    ------
+    ValueError
+        When it is not made of ROS name tokens.
+    """
+    tokens = namespace.strip('/').split('/') if namespace.strip('/') else []
+    for token in tokens:
+        if not token or not (token[0].isalpha() or token[0] == '_') or not all(
+                c.isalnum() or c == '_' for c in token):
+            raise ValueError(f'--namespace {namespace!r} is not a ROS namespace '
+                             f'(tokens of letters, digits and _ separated by /)')
+    return '/' + '/'.join(tokens)
+
+
 def play(recording: Recording, node, topics: List[str], rate: float = 1.0, clock: bool = False,
-         loop: bool = False, start_offset: float = 0.0, wait: float = WAIT_FOR_SUBSCRIBERS) -> int:
+         loop: bool = False, start_offset: float = 0.0, wait: float = WAIT_FOR_SUBSCRIBERS,
+         namespace: str = '') -> int:
     """Publish ``topics`` of ``recording`` through ``node``; returns the number of messages sent.
 
     Parameters
@@ -78,13 +103,16 @@ def play(recording: Recording, node, topics: List[str], rate: float = 1.0, clock
         Skip the first ``start_offset`` s of log time.
     wait : float
         Longest wait for subscribers, s.
+    namespace : str
+        Publish every topic under this namespace ('' = as recorded).
     """
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
                      reliability=ReliabilityPolicy.RELIABLE)
     publishers: Dict[str, object] = {
-        topic: node.create_publisher(message_class(recording.channels[topic]), topic, qos)
+        topic: node.create_publisher(message_class(recording.channels[topic]),
+                                     namespaced(topic, namespace), qos)
         for topic in topics}
     clock_publisher = node.create_publisher(Clock, CLOCK_TOPIC, qos) if clock else None
     contract = [p for t, p in publishers.items() if t.startswith(CONTRACT_PREFIX)]
@@ -142,7 +170,8 @@ def _play_once(recording, publishers, clock_publisher, rate, start_offset) -> in
 
 
 def add_arguments(parser) -> None:
-    """``decel-drag play BAG [--rate R] [--clock] [--loop] [--start-offset S] [--topics T...]``."""
+    """``decel-drag play BAG [--rate R] [--clock] [--loop] [--start-offset S] [--topics T...]
+    [--namespace NS]``."""
     parser.add_argument('bag', help='MCAP recording')
     parser.add_argument('--rate', type=float, default=1.0,
                         help='playback speed factor, finite and > 0 (default 1)')
@@ -152,7 +181,12 @@ def add_arguments(parser) -> None:
     parser.add_argument('--start-offset', type=float, default=0.0, metavar='S',
                         help='skip the first S seconds of the recording '
                         '(0 <= S <= its length)')
-    parser.add_argument('--topics', nargs='+', metavar='T', help='play only these topics')
+    parser.add_argument('--topics', nargs='+', metavar='T',
+                        help='play only these topics (as recorded)')
+    parser.add_argument('--namespace', default='', metavar='NS',
+                        help='publish every topic under namespace NS (/drop/airspeed as '
+                        '/NS/drop/airspeed), for a decel-drag-node run with -r __ns:=/NS; '
+                        '/clock stays global')
 
 
 def run(args) -> int:
@@ -163,6 +197,7 @@ def run(args) -> int:
     if not (math.isfinite(args.start_offset) and args.start_offset >= 0):
         raise CliError(f'--start-offset must be a finite number >= 0 s (got {args.start_offset})')
     try:
+        namespace = check_namespace(args.namespace)
         recording = Recording(args.bag)
         recording.check_contract()
         topics = select_topics(recording, args.topics)
@@ -188,7 +223,7 @@ def run(args) -> int:
     node = rclpy.create_node('decel_drag_play')
     try:
         sent = play(recording, node, topics, rate=args.rate, clock=args.clock, loop=args.loop,
-                    start_offset=args.start_offset)
+                    start_offset=args.start_offset, namespace=namespace)
     except RecordingError as exc:
         raise CliError(str(exc)) from None
     except (ExternalShutdownException, KeyboardInterrupt):

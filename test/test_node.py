@@ -36,7 +36,7 @@ def node_args(**overrides):
     ({'air_density': 0.0}, 'air_density=0.0 is outside the allowed range 0 < air_density <= 2 kg/m^3'),
     ({'air_density': None}, 'air_density (0 < air_density <= 2 kg/m^3 or altitude)'),
     ({'input_reliability': 'sometimes'}, "input_reliability='sometimes' is not allowed"),
-    ({'airspeed_topic': 'no_slash'}, "airspeed_topic: 'no_slash' is not an absolute ROS topic name"),
+    ({'airspeed_topic': 'drop//x'}, "airspeed_topic: 'drop//x' is not a ROS topic name"),
     ({'forecast_rate': 5.0}, 'forecast_rate=5.0 is outside the allowed range 20 <= forecast_rate <= 1000 Hz'),
     ({'payload_mass': 'true'}, 'payload_mass=True is not a number'),
     ({'canopy_area': "'9.6'"}, "canopy_area='9.6' is not a number"),
@@ -358,7 +358,8 @@ def test_runtime_topic_parameter_naming_a_topic_of_another_type_is_refused(node)
         assert not result.successful
         assert result.reason == ('riser_load_topics: topic /test/twist has type '
                                  'geometry_msgs/msg/TwistStamped, expected geometry_msgs/msg/WrenchStamped')
-        assert node.get_parameter('airspeed_topic').value == '/drop/airspeed'
+        assert node.get_parameter('airspeed_topic').value == 'drop/airspeed'
+        assert node.settings.airspeed_topic == '/drop/airspeed'
         assert node.pipeline.estimator is estimator
         # a topic of the right type is taken
         assert node.set_parameters([Parameter('airspeed_topic', value='/test/twist')])[0].successful

@@ -200,7 +200,7 @@ def test_committed_bag_and_config_are_regenerated_exactly(drops, name, tmp_path)
 
 def test_config_file_is_a_ros2_params_file():
     data = yaml.safe_load((CONFIG / 'half_scale_c9.yaml').read_text())
-    values = data['decel_drag']['ros__parameters']
+    values = data['/**']['ros__parameters']
     assert DropParameters.from_mapping(values) == PRESETS['half_scale_c9'].drop
     assert all(isinstance(v, float) for v in values.values())
 
