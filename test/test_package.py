@@ -95,6 +95,7 @@ def test_colcon_build_installs_an_ament_python_package(tmp_path):
     configs = sorted(p.name for p in (REPO / 'config').glob('*.yaml'))
     assert sorted(p.name for p in (prefix / 'share/decel_drag_ros/config').glob('*.yaml')) == configs
     assert (prefix / 'share/decel_drag_ros/launch/decel_drag.launch.py').is_file()
+    assert (prefix / 'share/decel_drag_ros/layouts/decel_drag.foxglove.json').is_file()
     # the forecast's compiled step loop (optional: built where there is a C compiler)
     if shutil.which('cc') or shutil.which('gcc'):
         assert list(prefix.glob('lib/python3*/site-packages/decel_drag_ros/_dopri*.so'))
