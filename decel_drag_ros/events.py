@@ -141,12 +141,14 @@ class ForecastOutput:
 
 @dataclass
 class DiagnosticStatus:
-    """One ``diagnostic_msgs/DiagnosticStatus``: level (OK/WARN/ERROR/STALE), name, message, values."""
+    """One ``diagnostic_msgs/DiagnosticStatus``: level (OK/WARN/ERROR/STALE), name, message,
+    values, and the ``hardware_id`` it reports on ('' = the node itself)."""
 
     name: str
     level: int
     message: str
     values: Dict[str, str] = field(default_factory=dict)
+    hardware_id: str = ''
 
 
 @dataclass

@@ -6,13 +6,21 @@ finds (:meth:`InputMonitor.fault`: rejected values, spikes, gaps, dead cells, ..
 over the last diagnostics period and, while a fault is recent, a WARN/ERROR naming the topic and
 the reason. A fault older than ``hold`` seconds of input time is dropped from the level, so the
 status returns to OK when good data returns. All times are input times (message stamps), s.
-"""
-from typing import Dict, Iterable, Optional, Tuple
 
-from .events import ERROR, OK, WARN, DiagnosticStatus
+:meth:`InputMonitor.topic_statuses` gives one status per input topic as well, as
+diagnostic_updater's topic diagnostics do: named ``decel_drag: input <topic>``, with
+``hardware_id`` = the topic (each load cell its own), level STALE while the topic is silent
+(never published, or nothing for more than ``stale_timeout``), else the level of its recent
+faults.
+"""
+from typing import Dict, Iterable, List, Optional, Tuple
+
+from .events import ERROR, OK, STALE, WARN, DiagnosticStatus
 
 #: name of the inputs status in ``/diagnostics``
 INPUTS_STATUS = 'decel_drag: inputs'
+#: name of the status of one input topic: this prefix and the topic
+TOPIC_STATUS_PREFIX = 'decel_drag: input '
 #: bound on the number of distinct (topic, reason) faults kept (memory stays bounded)
 MAX_FAULTS = 64
 #: bound on the number of distinct topics tracked
@@ -121,6 +129,43 @@ class InputMonitor:
             level = max(level, lvl)
         message = '; '.join(text for _, text in sorted(problems, key=lambda p: -p[0])) or 'ok'
         return DiagnosticStatus(INPUTS_STATUS, level, message, values)
+
+    def topic_statuses(self, now: float, expected: Iterable[str] = ()) -> List[DiagnosticStatus]:
+        """One status per input topic (those seen and ``expected``) at input time ``now``.
+
+        Each is named :data:`TOPIC_STATUS_PREFIX` + topic with ``hardware_id`` = the topic:
+        STALE when the topic never published or has been silent for more than
+        ``stale_timeout``, else the highest level of its faults of the last ``hold`` s (the
+        faults of a load cell ``/.../<cell>`` are also those recorded as ``riser cell <cell>``),
+        OK when it has none. Reads the rates the last :meth:`status` computed; changes nothing.
+        """
+        faults: Dict[str, list] = {}
+        for topic, reason, level, count in self.active_faults(now):
+            faults.setdefault(topic, []).append((level, f'{reason} (x{count})'))
+        statuses = []
+        for topic in sorted(set(self.topics) | set(expected)):
+            ts = self.topics.get(topic)
+            own = faults.get(topic, []) + faults.get(f'riser cell {topic.rsplit("/", 1)[-1]}', [])
+            values = {'topic': topic}
+            if ts is None or ts.count == 0:
+                level, texts = STALE, ['no message received']
+                values.update(rate='0', messages='0',
+                              rejected=str(ts.invalid if ts is not None else 0))
+            else:
+                silent = now - ts.last_stamp
+                values.update(rate=f'{ts.rate:.1f}', messages=str(ts.count),
+                              rejected=str(ts.invalid), silent=f'{max(silent, 0.0):.3f}')
+                if silent > self.stale_timeout:
+                    level, texts = STALE, [f'stale, no message for {silent:.2f} s']
+                else:
+                    level, texts = OK, []
+            if level != STALE:
+                for fault_level, text in own:
+                    level = max(level, fault_level)
+            texts += [text for _, text in sorted(own, key=lambda f: -f[0])]
+            statuses.append(DiagnosticStatus(TOPIC_STATUS_PREFIX + topic, level,
+                                             '; '.join(texts) or 'ok', values, hardware_id=topic))
+        return statuses
 
     def clear(self) -> None:
         """Forget all counters and faults (estimator reset)."""

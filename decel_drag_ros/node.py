@@ -8,6 +8,8 @@ Every topic name, inputs (``drop/airspeed``, ``drop/riser_load/*`` by default) a
 relative to the node's namespace: at the root namespace they are ``/drop/...``,
 ``/decel_drag/...`` and ``/diagnostics``; under ``-r __ns:=/t1``, ``/t1/drop/...`` and so on,
 so instances in different namespaces run side by side. Remappings apply as usual.
+Each ``/diagnostics`` array also carries one status per input topic
+(``InputMonitor.topic_statuses``: ``hardware_id`` = the topic, STALE while it is silent).
 
 The physics uses message stamps only (never wall or ROS time), so the node gives the same
 numbers live, under ``use_sim_time`` with ``decel-drag play --clock``, and offline. Wall-clock
@@ -41,13 +43,16 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
 from rclpy.task import Future
 
+from diagnostic_msgs.msg import DiagnosticStatus as DiagnosticStatusMsg
+from diagnostic_msgs.msg import KeyValue
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 
 from .events import ERROR, WARN
 from .parameters import (AIRSPEED_TYPE, NODE_NAME, PARAMETERS, REPORTING_ONLY,
                          RISER_LOAD_TYPE, Settings, applies_to, check_params_file, check_value,
                          input_type, node_sections, read_params_document, resolve, split_known)
-from .ros_messages import FORECAST_TOPIC, OUTPUT_TYPES, TRAJECTORY_TOPIC, TelemetryPipeline
+from .ros_messages import (DIAGNOSTICS_TOPIC, FORECAST_TOPIC, OUTPUT_TYPES, TRAJECTORY_TOPIC,
+                           TelemetryPipeline)
 
 #: a contract topic of the wrong type seen within this many wall-clock seconds of start-up
 #: stops the node (DDS discovery may take one 3 s announcement period); later it is a
@@ -281,7 +286,22 @@ class DecelDragNode(Node):
             event_callbacks=events)
 
     def _publish(self, topic: str, msg) -> None:
+        if topic == DIAGNOSTICS_TOPIC:
+            self._add_topic_statuses(msg)
         self._publishers_by_topic[topic].publish(msg)
+
+    def _add_topic_statuses(self, msg) -> None:
+        """Append one status per input topic to a ``/diagnostics`` array
+        (``InputMonitor.topic_statuses`` at the array's stamp: ``hardware_id`` = the topic,
+        STALE while it is silent)."""
+        now = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        monitor = self.pipeline.estimator.monitor
+        for status in monitor.topic_statuses(now, expected=self._inputs):
+            item = DiagnosticStatusMsg(name=status.name, message=status.message,
+                                       hardware_id=status.hardware_id)
+            item.level = bytes([status.level])
+            item.values = [KeyValue(key=k, value=v) for k, v in status.values.items()]
+            msg.status.append(item)
 
     def _incompatible_qos(self, topic: str, event) -> None:
         policy = qos_policy_name_from_kind(event.last_policy_kind)
