@@ -39,6 +39,10 @@ NAMESPACES = ['/', '/t1', '/t2', '/t1/sub']
 #: machine must not starve each other (the live estimate equals the replay's only when every
 #: input is taken in its time)
 PLAY_RATE = 0.5
+#: the live estimates against the replay's: alone, a node gives the replay's numbers; with two
+#: drops played at once on a loaded machine, the arrival order of the inputs differs from the
+#: recording's (measured: up to 2.6 % on c_init), while the two drops' estimates differ by 40 %
+LIVE_TOLERANCE = 0.05
 
 
 def rclpy_overrides(path, namespace):
@@ -74,7 +78,8 @@ def test_params_file_rules_are_rclpys(tmp_path, form):
 
 def test_node_name_patterns():
     assert applies_to('/**', '/decel_drag') and applies_to('/**', '/a/b/decel_drag')
-    assert applies_to('decel_drag', '/decel_drag') and not applies_to('decel_drag', '/t1/decel_drag')
+    assert applies_to('decel_drag', '/decel_drag')
+    assert not applies_to('decel_drag', '/t1/decel_drag')
     assert applies_to('/*/decel_drag', '/t1/decel_drag')
     assert not applies_to('/*/decel_drag', '/a/b/decel_drag')
     assert applies_to('/t1/*', '/t1/decel_drag') and not applies_to('/t1/*', '/t2/decel_drag')
@@ -231,8 +236,8 @@ def test_two_namespaced_nodes_estimate_two_drops_at_once():
         assert drags[ns] > 0
         for key in ('c_init', 'beta', 'v_i'):
             assert expected[ns][key] is not None, key
-            assert float(estimates[ns][key]) == pytest.approx(expected[ns][key], rel=0.005), \
-                (ns, key)
+            assert float(estimates[ns][key]) == pytest.approx(
+                expected[ns][key], rel=LIVE_TOLERANCE), (ns, key)
     # two drops, two different estimates (not one node's numbers seen twice)
     assert float(estimates['/t1']['c_init']) != pytest.approx(
         float(estimates['/t2']['c_init']), rel=0.01)
