@@ -75,8 +75,9 @@ MIN_POST_SAMPLES = 3
 GROWTH_SHARE = 0.3
 #: share of the fill time before t_f over which the drag area's growth rate is measured
 GROWTH_WINDOW = 0.15
-#: load history after t_f a refinement fits (the linearised drag law holds near t_f), s
-REFINE_POST = 0.1
+#: load history after t_f a refinement fits (the riser load's transition after t_f is fitted
+#: by a straight line only near t_f), s
+REFINE_POST = 0.03
 #: riser-load sample period above which the diagnostics say how far it limits t_f, s
 COARSE_LOAD_PERIOD = 0.005
 
@@ -594,6 +595,9 @@ class DropEstimator:
         if not (self._peak_load > 1.3 * early and self._riser.total < 0.98 * self._peak_load
                 and now - self._t_peak >= post):
             return
+        if self._area_growing(now, post):
+            self._prev_t_f = []
+            return
         found = self._identify(fit_lag=False)
         if found is not None:
             self._last_found = found
@@ -637,7 +641,7 @@ class DropEstimator:
         fusion = self._fusion
         if fit_lag or fit_scale:
             fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=fit_lag, fit_scale=fit_scale,
-                          t_knee=t_ls)
+                          t_knee=t_ls, thorough=True)
         t, v, f, _ = fusion.arrays(t_ls - 0.05)
         if fixed_t_f is not None:
             n = int(np.searchsorted(t, fixed_t_f + REFINE_POST))
@@ -645,10 +649,18 @@ class DropEstimator:
         drop = self.drop
         return identify_inflation_end(
             t=t, load=f, payload_speed=v, t_line_stretch=t_ls, air_density=drop.air_density,
-            canopy_area=drop.canopy_area, mass=drop.payload_mass,
-            chute_air_volume=drop.chute_air_volume, cd_steady=drop.cd_steady,
-            v_terminal=self.v_terminal, min_post=self.config.min_post_inflation,
+            canopy_area=drop.canopy_area, min_post=self.config.min_post_inflation,
             fixed_t_f=fixed_t_f)
+
+    def _area_growing(self, now: float, window: float) -> bool:
+        """True while the measured drag area F_r / V^2 still grows over the last ``window`` s at
+        half the t^6 rate 6 / tau or more (inflation goes on: no identification is needed)."""
+        t, v, f, _ = self._fusion.arrays(now - window)
+        if len(t) < 3 or not np.all(v > 0.0) or not np.all(f > 0.0):
+            return False
+        tau = max(now - self._estimate.t_line_stretch, 1e-3)
+        slope = np.polyfit(t - now, np.log(f) - 2.0 * np.log(v), 1)[0]
+        return slope > 0.5 * 6.0 / tau
 
     def _area_stops_growing(self, t_f: float) -> bool:
         """True if the measured drag area stops growing at ``t_f`` (Eq. 18 ends there).
@@ -748,8 +760,7 @@ class DropEstimator:
                 self._next_anchor = now + BATCH_ANCHOR_PERIOD
                 t_ls = self._estimate.t_line_stretch
                 fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=cfg.airspeed_lag is None,
-                              fit_scale=False,
-                              t_knee=t_ls)
+                              fit_scale=False, t_knee=t_ls)
         else:
             if self._refine_at is not None and now >= self._refine_at:
                 if (self._airspeed_after_tf < 25.0 * cfg.refine_delay

@@ -34,8 +34,11 @@ SLOPE_SAMPLES = 5
 #: weight of the load scale's prior, (m/s)^2: an airspeed noise of about 0.2 m/s against a
 #: prior standard deviation of 0.015 (canopy 0.5-4 % of m, cell gains within about 1 %)
 SCALE_PRIOR_WEIGHT = (0.2 / 0.015) ** 2
-#: fits of the speed model when the lag is fitted: the second rebuilds the pre-line-stretch
-#: drag basis from the first's speed (the measured airspeed lags it)
+#: after a fit of the lag, the speed offset is set from the airspeed samples of this last
+#: stretch of the window, s, when it holds at least LOCAL_SAMPLES of them
+LOCAL_ANCHOR, LOCAL_SAMPLES = 0.2, 3
+#: fits of a thorough anchoring: the second rebuilds the pre-line-stretch drag basis from the
+#: first's speed (the measured airspeed lags it)
 KNEE_PASSES = 2
 #: the sensor-lag search first tries every this-many-th candidate lag, then the neighbours of
 #: the best of those
@@ -466,7 +469,8 @@ class SpeedFusion:
         return t, self._model(t, ig, i_f), f, th + self.th_off
 
     def anchor(self, t_from: float, fit_lag: bool, fit_scale: bool,
-               t_knee: Optional[float] = None, min_span: float = 2.0) -> Optional[float]:
+               t_knee: Optional[float] = None, min_span: float = 2.0,
+               thorough: bool = False) -> Optional[float]:
         """Refit the speed model (and tau when ``fit_lag``) to the airspeed since ``t_from`` s.
 
         Parameters
@@ -483,6 +487,10 @@ class SpeedFusion:
             waiting); None keeps c = 0 and drops the term.
         min_span : float
             See ``fit_lag``, m/s.
+        thorough : bool
+            With ``fit_lag``: also choose between the lagged-speed and lagged-vector sensor
+            models and rebuild the pre-line-stretch basis from the first fit's speed (the fits
+            an estimate is made from; the routine ones keep the last choice).
 
         Returns
         -------
@@ -514,13 +522,21 @@ class SpeedFusion:
         observable = float(np.ptp(i_f)) >= min_span
         lags = self.lags if fit_lag and observable else np.asarray([self.lag])
         fit_scale = fit_scale and observable
-        for _ in range(KNEE_PASSES if fit_lag else 1):
+        thorough = thorough and fit_lag and observable
+        for _ in range(KNEE_PASSES if thorough else 1):
             best = self._fit_all(t_knee=t_knee, lags=lags, at=at, av=av, ath=ath, lt=lt, ig=ig,
-                                 i_f=i_f, lth=lth, dt=dt, fit_lag=fit_lag and observable,
+                                 i_f=i_f, lth=lth, dt=dt, compare_models=thorough,
                                  fit_scale=fit_scale)
-        sse, tau, (self.v_off, self.scale, self.slope), _, keep, knee = best
+        sse, tau, (self.v_off, self.scale, self.slope), resid, keep, knee = best
         if keep is not None:
             at, av, ath = at[keep], av[keep], ath[keep]
+        if thorough:
+            # the speed offset from the latest samples alone: a sensor gain or offset error
+            # fitted at the high speeds of the whole window would be a large share of the low
+            # speed now (the load integral carries the speed the rest of the way)
+            recent = at >= at[-1] - LOCAL_ANCHOR
+            if recent.sum() >= LOCAL_SAMPLES:
+                self.v_off += float(np.mean(resid[recent]))
         if len(lags) > 1:
             self.lag = float(tau)
         self.t_knee = t_knee
@@ -537,15 +553,16 @@ class SpeedFusion:
         self.yt.extend(yth[-RECENT:].tolist())
         return math.sqrt(sse / len(at))
 
-    def _fit_all(self, *, t_knee, lags, at, av, ath, lt, ig, i_f, lth, dt, fit_lag, fit_scale):
-        """One fit of the speed model (both sensor models when ``fit_lag``), with its robust
+    def _fit_all(self, *, t_knee, lags, at, av, ath, lt, ig, i_f, lth, dt, compare_models,
+                 fit_scale):
+        """One fit of the speed model (both sensor models when ``compare_models``), with its robust
         pass: ``(sse, tau, (V_off, s, c), residuals, kept samples or None, knee basis)``; sets
         the model's parameters so that a further pass rebuilds the knee basis from them."""
         knee = None if t_knee is None else self._knee_basis(lt, t_knee, ig, i_f)
         if knee is not None and not knee.any():
             knee = None
         self._fit_angles = (lth, ath)
-        if fit_lag and len(lags) > 1:
+        if compare_models and len(lags) > 1:
             # which sensor model: a lagged speed or a lagged velocity vector (the better fit)
             fits = []
             for vector in (False, True):
@@ -573,7 +590,7 @@ class SpeedFusion:
     def _fit_lags(self, lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep):
         """The best fit over the candidate lags (see :meth:`_fit_lag_grid`), searched coarse to
         fine: every :data:`COARSE_STEP`-th candidate, then the candidates around the best of
-        those (the fit error is smooth in tau)."""
+        those (the fit error is smooth in tau), then between the grid's lags."""
         step = COARSE_STEP
         if len(lags) <= 2 * step:
             return self._fit_lag_grid(lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep)
@@ -585,6 +602,20 @@ class SpeedFusion:
             near = self._fit_lag_grid(fine, at, av, lt, ig, i_f, knee, dt, fit_scale, keep)
             if near[0] < best[0] or (near[0] == best[0] and near[1] < best[1]):
                 best = near
+        # between the grid's lags: the vertex of the parabola through the best and its
+        # neighbours (a few ms of lag are a few per cent of speed in a fast deceleration)
+        h = float(lags[1] - lags[0])
+        tau = best[1]
+        if tau - h >= 0.0:
+            sides = [self._fit_lag_grid(np.array([x]), at, av, lt, ig, i_f, knee, dt,
+                                        fit_scale, keep)[0] for x in (tau - h, tau + h)]
+            curvature = sides[0] - 2.0 * best[0] + sides[1]
+            if curvature > 0.0:
+                vertex = tau + 0.5 * h * (sides[0] - sides[1]) / curvature
+                refined = self._fit_lag_grid(np.array([vertex]), at, av, lt, ig, i_f, knee,
+                                             dt, fit_scale, keep)
+                if refined[0] < best[0]:
+                    best = refined
         return best
 
     def _fit_lag_grid(self, lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep):

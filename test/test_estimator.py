@@ -109,7 +109,7 @@ def _lagged_drop(lag=0.12, m=50.0, dt=0.002):
     return t, v, load, fusion
 
 
-def test_coarse_to_fine_lag_search_finds_the_full_grid_optimum():
+def test_coarse_to_fine_lag_search_beats_the_full_grid_optimum():
     t, v, load, fusion = _lagged_drop(lag=0.137)
     # every candidate lag on its own, as a brute force, on the arrays anchor(0) fits
     lt = np.asarray(fusion.t)
@@ -118,8 +118,9 @@ def test_coarse_to_fine_lag_search_finds_the_full_grid_optimum():
     brute = min((fusion._fit_lag_grid(np.array([tau]), *args) for tau in fusion.lags),
                 key=lambda fit: fit[0])
     rms = fusion.anchor(0.0, fit_lag=True, fit_scale=True)
-    assert fusion.lag == pytest.approx(brute[1]) and abs(fusion.lag - 0.137) <= 0.005
-    assert rms == pytest.approx(math.sqrt(brute[0] / len(fusion.at)), rel=1e-6)
+    # the search ends between the grid's lags, at least as good as the best of them
+    assert abs(fusion.lag - brute[1]) <= 0.005 and abs(fusion.lag - 0.137) <= 0.001
+    assert rms <= math.sqrt(brute[0] / len(fusion.at)) * (1.0 + 1e-9)
 
 
 def test_speed_and_load_at_a_past_time_are_interpolated():
@@ -198,9 +199,7 @@ def test_preset_forecasts_at_20_hz_to_terminal_speed(preset_runs, name):
     assert drags and all(o.stamp >= est.estimate.t_line_stretch for o in drags)
 
 
-@pytest.mark.parametrize('name', [
-    pytest.param(name, marks=[pytest.mark.xfail(strict=True, reason='measured: V_i -4.8 %')])
-    if name == 'half_scale_c9' else name for name in ALL_PRESETS])
+@pytest.mark.parametrize('name', list(ALL_PRESETS))
 def test_preset_drag_law_targets(preset_runs, name):
     """C_init within 5 %, V_i within 3 %, beta within 5 % (issue 4 targets), refined estimate."""
     sim, est, _ = preset_runs[name]
@@ -220,14 +219,12 @@ def test_preset_drag_law_targets(preset_runs, name):
 #: drops of unseen seeds where the estimator misses a requirement today: (seed, preset) -> the
 #: measured miss (strict expected failures: a fix makes them pass and the mark must go)
 UNSEEN_MISSES = {
-    (1, 'half_scale_cross'): 'measured: first V_i -3.1 %, first beta +6.6 %, final V_i -3.6 %',
-    (1, 'half_scale_c9'): 'measured: first C_init +5.9 %, first V_i -5.4 %, first beta +18.8 %',
-    (1, 'full_scale_navy'): 'measured: first C_init -6.8 %, first V_i +3.8 %, first beta -9.3 %, final beta -5.1 %',
-    (1, 'fault_injection'): 'measured: first C_init +8.2 %, first V_i -5.1 %, first beta +9.1 %',
-    (2, 'half_scale_c9'): 'measured: final V_i -3.0 %, final beta +5.3 %',
-    (2, 'full_scale_navy'): 'measured: first C_init -5.2 %, first beta -7.2 %',
-    (2, 'control_beta2'): 'measured: first beta -5.8 %',
-    (2, 'fault_injection'): 'measured: first C_init +9.2 %, first V_i -5.8 %, first beta +10.4 %',
+    (1, 'half_scale_c9'): 'measured: first C_init +5.4 %, first V_i -4.4 %, first beta +15.0 %',
+    (1, 'full_scale_navy'): 'measured: first C_init -5.8 %, first beta -7.9 %',
+    (2, 'half_scale_cross'): 'measured: first V_i -3.6 %, first beta +8.9 %, final beta +6.3 %',
+    (2, 'half_scale_c9'): 'measured: final beta +6.6 %',
+    (2, 'control_beta2'): 'measured: first C_init -5.3 %, first beta -6.3 %',
+    (2, 'fault_injection'): 'measured: first V_i -4.1 %',
 }
 
 

@@ -27,9 +27,7 @@ def _identify(sim, post):
     return identify_inflation_end(
         t=t[keep], load=load[keep], payload_speed=speed[keep],
         t_line_stretch=truth['t_line_stretch'], air_density=drop.air_density,
-        canopy_area=drop.canopy_area, mass=drop.payload_mass,
-        chute_air_volume=drop.chute_air_volume, cd_steady=drop.cd_steady,
-        v_terminal=truth['v_terminal'], min_post=0.01)
+        canopy_area=drop.canopy_area, min_post=0.01)
 
 
 def _canopy_speed_at_t_f(sim):
