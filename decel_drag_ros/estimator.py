@@ -62,6 +62,8 @@ ESTIMATE_STATUS = 'decel_drag: estimate'
 RISER_TOTAL = 'riser_load (total)'
 #: why the estimate is withheld while no airspeed sample anchored the speed
 NO_AIRSPEED = 'no airspeed sample: speed unknown'
+#: why the estimate is withheld while the speed nears V_T with no end of inflation identified
+NO_INFLATION_END = 'the speed is near V_T and no end of inflation was identified'
 #: airspeed samples this far before line stretch anchor the fused speed during inflation, s
 PRE_LINE_STRETCH_ANCHOR = 1.0
 #: input time between batch anchorings of the fused speed before the first estimate, s
@@ -71,6 +73,11 @@ BATCH_ANCHOR_PERIOD = 0.2
 T_F_REPEATS, T_F_AGREEMENT = 2, 2.0
 #: load samples after t_f that the identification needs (and ``min_post_inflation`` s)
 MIN_POST_SAMPLES = 3
+#: identifications in a row agreeing on a t_f the drag-area test does not confirm, after which
+#: it is published flagged
+UNCONFIRMED_REPEATS = 8
+#: a fused speed below this many V_T with no end of inflation identified withholds the estimate
+NEAR_TERMINAL = 1.1
 #: share of the t^6 growth rate 6 / t_fill the drag area must show before t_f and lose at it
 GROWTH_SHARE = 0.3
 #: share of the fill time before t_f over which the drag area's growth rate is measured
@@ -587,9 +594,11 @@ class DropEstimator:
             return
         if self._withheld == NO_AIRSPEED:
             self._withheld = ''
-        if now - t_ls > cfg.max_inflation_time:
+        if now - t_ls > cfg.max_inflation_time or len(self._prev_t_f) >= UNCONFIRMED_REPEATS:
             self._inflation_timeout(now)
             return
+        if fusion.speed < NEAR_TERMINAL * self.v_terminal and self._last_found is None:
+            self._withheld = NO_INFLATION_END
         early = self._early_load[1] / self._early_load[0] if self._early_load[0] else math.inf
         post = max(cfg.min_post_inflation, MIN_POST_SAMPLES * self._load_period)
         if not (self._peak_load > 1.3 * early and self._riser.total < 0.98 * self._peak_load
@@ -618,9 +627,11 @@ class DropEstimator:
         self._finish_inflation(now, found)
 
     def _inflation_timeout(self, now: float) -> None:
-        """No confirmed end of inflation ``max_inflation_time`` s after line stretch: publish the
-        last identification flagged (check ``inflation_end`` WARN), or withhold the estimate
-        with an ERROR saying so; never wait on at OK."""
+        """No confirmed end of inflation ``max_inflation_time`` s after line stretch, or
+        :data:`UNCONFIRMED_REPEATS` identifications in a row agreeing on a t_f that the drag
+        area's stop does not confirm: publish the last identification flagged (check
+        ``inflation_end`` WARN), or withhold the estimate with an ERROR saying so; never wait
+        on at OK."""
         cfg = self.config
         found = self._last_found
         if found is not None:
@@ -689,6 +700,8 @@ class DropEstimator:
         """Publish the first estimate from the identified end of inflation and make the first
         forecast."""
         est = self._estimate
+        if self._withheld == NO_INFLATION_END:
+            self._withheld = ''
         est.t_inflation_end = found.t_inflation_end
         est.fill_time = found.t_inflation_end - est.t_line_stretch
         self._phase = 'deceleration'
@@ -725,8 +738,8 @@ class DropEstimator:
         if self._t_f_unconfirmed:
             est.checks['inflation_end'] = 'warn'
             self._check_messages['inflation_end'] = (
-                f'end of inflation not confirmed within {self.config.max_inflation_time:g} s of '
-                'line stretch: t_f is the best fit of the inflation history')
+                'end of inflation not confirmed (by two agreeing identifications and the drag '
+                'area\'s stop): t_f is the best fit of the inflation history')
         if self._load_period > COARSE_LOAD_PERIOD:
             est.checks['load_rate'] = 'warn'
             self._check_messages['load_rate'] = (
