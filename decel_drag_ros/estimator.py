@@ -62,6 +62,8 @@ ESTIMATE_STATUS = 'decel_drag: estimate'
 RISER_TOTAL = 'riser_load (total)'
 #: why the estimate is withheld while no airspeed sample anchored the speed
 NO_AIRSPEED = 'no airspeed sample: speed unknown'
+#: window after line stretch whose mean load is the level the opening peak must rise above, s
+EARLY_WINDOW = (0.05, 0.15)
 #: why the estimate is withheld while the speed nears V_T with no end of inflation identified
 NO_INFLATION_END = 'the speed is near V_T and no end of inflation was identified'
 #: airspeed samples this far before line stretch anchor the fused speed during inflation, s
@@ -305,7 +307,7 @@ class DropEstimator:
         self._load_period = 0.002       # running mean riser-load sample period, s
         self._peak_load = 0.0
         self._t_peak = -math.inf
-        self._early_load = [0, 0.0]
+        self._early_load = None         # mean load just after line stretch, N
         self._model: Optional[Tuple[float, float, float]] = None
         self._airspeed_topics = set()
         self._airspeed_rejects = 0
@@ -543,10 +545,6 @@ class DropEstimator:
         elif phase == 'inflation':
             if f > self._peak_load:
                 self._peak_load, self._t_peak = f, t
-            tau = t - self._estimate.t_line_stretch
-            if 0.05 <= tau <= 0.15:
-                self._early_load[0] += 1
-                self._early_load[1] += f
             if t >= self._next_check:
                 self._next_check = t + cfg.inflation_check_period
                 self._check_inflation_end(t)
@@ -599,7 +597,7 @@ class DropEstimator:
             return
         if fusion.speed < NEAR_TERMINAL * self.v_terminal and self._last_found is None:
             self._withheld = NO_INFLATION_END
-        early = self._early_load[1] / self._early_load[0] if self._early_load[0] else math.inf
+        early = self._early_level()
         post = max(cfg.min_post_inflation, MIN_POST_SAMPLES * self._load_period)
         if not (self._peak_load > 1.3 * early and self._riser.total < 0.98 * self._peak_load
                 and now - self._t_peak >= post):
@@ -625,6 +623,20 @@ class DropEstimator:
         # the inflation deceleration): refit them and identify once more
         found = self._identify(fit_lag=self.config.airspeed_lag is None, fit_scale=True) or found
         self._finish_inflation(now, found)
+
+    def _early_level(self) -> float:
+        """Mean total load over :data:`EARLY_WINDOW` after line stretch (at least the first
+        three samples), N; inf until those samples are in."""
+        if self._early_load is None:
+            t_ls = self._estimate.t_line_stretch
+            t, _, f, _ = self._fusion.arrays(t_ls)
+            if len(t) == 0 or t[-1] < t_ls + EARLY_WINDOW[1]:
+                return math.inf
+            sel = (t >= t_ls + EARLY_WINDOW[0]) & (t <= t_ls + EARLY_WINDOW[1])
+            if sel.sum() < 3:
+                sel = np.arange(len(t)) < 3
+            self._early_load = float(np.mean(f[sel]))
+        return self._early_load
 
     def _inflation_timeout(self, now: float) -> None:
         """No confirmed end of inflation ``max_inflation_time`` s after line stretch, or
@@ -740,11 +752,13 @@ class DropEstimator:
             self._check_messages['inflation_end'] = (
                 'end of inflation not confirmed (by two agreeing identifications and the drag '
                 'area\'s stop): t_f is the best fit of the inflation history')
-        if self._load_period > COARSE_LOAD_PERIOD:
+        t_loads, _, _, _ = self._fusion.arrays(est.t_line_stretch)
+        period = float(np.median(np.diff(t_loads))) if len(t_loads) > 2 else self._load_period
+        if period > COARSE_LOAD_PERIOD:
             est.checks['load_rate'] = 'warn'
             self._check_messages['load_rate'] = (
-                f'riser-load rate {1.0 / self._load_period:.0f} Hz: t_f cannot be placed closer '
-                f'than +/-{0.5e3 * self._load_period:.0f} ms')
+                f'riser-load rate {1.0 / period:.0f} Hz: t_f cannot be placed closer than '
+                f'+/-{0.5e3 * period:.0f} ms')
         try:
             est.beta = model.beta_exponent(c_init, drop.cd_steady, v_i, self.v_terminal)
         except ValueError as exc:

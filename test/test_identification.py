@@ -73,3 +73,24 @@ def test_smoothed_load_derivative_of_a_quadratic_is_exact():
     smooth, slope = smoothed_load(t, load)
     np.testing.assert_allclose(smooth, load, rtol=1e-9)
     np.testing.assert_allclose(slope, 50.0 + 800.0 * t, rtol=1e-7, atol=1e-6)
+
+
+def test_a_field_log_rate_drop_gets_an_estimate_that_names_its_rate_limit():
+    """20 Hz riser loads and a 5 Hz speed (accelerometer-class telemetry): an estimate, with a
+    WARN saying how far the load rate limits t_f; at 20 Hz t_f is known to +/-25 ms, which by
+    Eq. 18 is +/-6 x 25 ms / t_fill of the drag area (about 11 % on this 1.4 s opening)."""
+    from decel_drag_ros.estimator import ESTIMATE_STATUS, DropEstimator
+    from decel_drag_ros.events import WARN
+    sim = simulate_drop('field_log_20hz', seed=0)
+    truth = sim.truth
+    est = DropEstimator(sim.drop)
+    for sample in sim.events():
+        est.push(sample)
+    first = est.first_estimate
+    assert first is not None and first.checks.get('load_rate') == 'warn'
+    status = next(s for s in est.diagnostics(est.loads_time).statuses
+                  if s.name == ESTIMATE_STATUS)
+    assert status.level >= WARN
+    assert 'riser-load rate 20 Hz: t_f cannot be placed closer than +/-25 ms' in status.message
+    assert first.t_inflation_end == pytest.approx(truth['t_inflation_end'], abs=0.050)
+    assert first.c_init == pytest.approx(truth['c_init'], rel=0.2)
