@@ -264,10 +264,10 @@ def small_campaign_misses(rows):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    'estimator of 7967380 on the 30 drops of seed 2025 (21 inside the validity): 2 without an '
-    'estimate; first published C_init within 5 % on 52 %, V_i within 3 % on 57 %, beta within '
-    '5 % on 52 %, t_f within 20 ms on 86 %, published within 50 ms on 52 %; within 10/6/10 %: '
-    '76/76/62 %'))
+    'measured on the 30 drops of seed 2025 (21 inside the validity): 3 without an estimate; '
+    'first published C_init within 5 % on 52 %, V_i within 3 % on 52 %, beta within 5 % on '
+    '52 %, t_f within 20 ms on 76 %, published within 50 ms on 57 %; within 10/6/10 %: '
+    '71/71/71 %'))
 def test_the_small_campaign_meets_the_accuracy_targets(small_campaign):
     _, rows = small_campaign
     misses, d = small_campaign_misses(rows)
