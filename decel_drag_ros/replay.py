@@ -37,7 +37,9 @@ SCORE_WINDOW = 2.0
 SUMMARY_KEYS = ('c_init', 'cd_steady', 'beta', 'v_i', 'v_terminal', 'delta_i', 't_line_stretch',
                 't_inflation_end', 'estimate_stamp', 'peak_riser_load', 'forecast_rms_error',
                 'baseline_steady_rms_error', 'baseline_cinit_rms_error', 'checks',
-                'messages_in', 'messages_out')
+                'messages_in', 'messages_out', 'first_published')
+#: keys of ``first_published``: the estimate as first published, before any refinement
+FIRST_PUBLISHED_KEYS = ('c_init', 'beta', 'v_i', 'delta_i', 't_inflation_end', 'estimate_stamp')
 
 
 @dataclass
@@ -272,6 +274,8 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
         'checks': {str(k): str(v) for k, v in sorted(estimate.checks.items())},
         'messages_in': sum(pipeline.counts.get(topic, 0) for topic in inputs),
         'messages_out': pipeline.messages_out,
+        'first_published': None if estimator.first_estimate is None else {
+            key: _number(getattr(estimator.first_estimate, key)) for key in FIRST_PUBLISHED_KEYS},
     }
     return ReplayResult(
         path=recording.path, drop=settings.drop, summary=summary, estimate=estimate,

@@ -9,7 +9,7 @@ import ros_helpers
 from decel_drag_ros import cli
 from decel_drag_ros.bag import Recording
 from decel_drag_ros.cdr import decode_stamped6
-from decel_drag_ros.replay import replay_recording, rms_error
+from decel_drag_ros.replay import FIRST_PUBLISHED_KEYS, replay_recording, rms_error
 from synthetic_drop import (DROP, bundled_or_synthetic, chunk_spans, write_params_file,
                             write_recording)
 
@@ -34,15 +34,22 @@ def synthetic(tmp_path_factory):
     return path, counts
 
 
-def test_json_has_exactly_the_issue_keys(tmp_path, capsys):
+def test_json_has_the_contract_keys_then_the_first_published_estimate(tmp_path, capsys):
     bag, params = bundled_or_synthetic(tmp_path)
     status, out, err = replay_cli(capsys, bag, '--json')
     assert status == 0, err
     summary = json.loads(out)
-    assert list(summary) == JSON_KEYS
+    # the contract's keys first and unchanged, then the additions
+    assert list(summary)[:len(JSON_KEYS)] == JSON_KEYS
+    assert list(summary)[len(JSON_KEYS):] == ['first_published']
     for key, value in summary.items():
         if key == 'checks':
             assert value and set(value.values()) <= {'ok', 'warn', 'error'}
+        elif key == 'first_published':
+            assert list(value) == list(FIRST_PUBLISHED_KEYS)
+            assert all(isinstance(x, float) and math.isfinite(x) for x in value.values())
+            assert value['estimate_stamp'] == summary['estimate_stamp']
+            assert value['t_inflation_end'] == summary['t_inflation_end']
         else:
             assert value is None or (isinstance(value, (int, float)) and math.isfinite(value)), key
     counts = Recording(bag).message_counts()
