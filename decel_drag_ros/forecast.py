@@ -25,6 +25,7 @@ V_T = sqrt(2 W / (rho S C_D^steady)) whenever beta comes from Eq. 10; for a cons
 (beta = 2, C = C_init != C_D^steady) it is that baseline's own terminal speed, so the baselines
 end too.
 """
+import functools
 import math
 import numbers
 from array import array
@@ -194,6 +195,18 @@ class _StepFailed(Exception):
     """A trial stage left the physical domain (V <= 0)."""
 
 
+def _without_float_warnings(function):
+    """Run ``function`` with NumPy's overflow and invalid-value warnings off: a drag law that
+    overflows (F_D ~ (V/V_i)^beta at a large beta) gives a non-finite forecast, which its
+    callers withhold and diagnose, not a warning on stderr."""
+    @functools.wraps(function)
+    def quiet(*args, **kwargs):
+        with np.errstate(over='ignore', invalid='ignore'):
+            return function(*args, **kwargs)
+    return quiet
+
+
+@_without_float_warnings
 def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: float, v0: float,
              theta0: float, horizon=None, output_dt: float = 0.02, stop_fraction: float = 0.01,
              gravity: float = STANDARD_GRAVITY) -> Forecast:
