@@ -1,22 +1,68 @@
-"""The README stays true: every parameter, subcommand, topic and replay key it must document."""
+"""README.md and docs/ stay true: every parameter, subcommand, topic and replay key documented
+where it belongs, the README short, and every relative link pointing at a file that exists."""
 import re
+import unicodedata
 
+import pytest
 from conftest import REPO
 from decel_drag_ros.cli import SUBCOMMANDS
 from decel_drag_ros.parameters import PARAMETERS
 from decel_drag_ros.replay import SUMMARY_KEYS
 from decel_drag_ros.ros_messages import OUTPUT_TYPES
 
-README = (REPO / 'README.md').read_text()
+README_PATH = REPO / 'README.md'
+README = README_PATH.read_text()
+DOCS = REPO / 'docs'
+PARAMETERS_DOC = (DOCS / 'parameters.md').read_text()
+#: the Markdown files whose links are checked
+LINKED = [README_PATH, REPO / 'CHANGELOG.md', *sorted(DOCS.glob('*.md'))]
+#: link targets another document is being written for; each is checked as soon as it exists
+PENDING = {DOCS / 'mutations.md'}
+README_LIMIT = 16384   # bytes
+
+_LINK = re.compile(r'!?\[[^\]]*\]\(\s*<?([^)\s>]+)>?(?:\s+"[^"]*")?\s*\)')
+_CODE = re.compile(r'```.*?```|`[^`\n]*`', flags=re.S)
+
+
+def _links(text: str):
+    """Targets of the Markdown links and images in ``text`` (code spans and blocks skipped)."""
+    return _LINK.findall(_CODE.sub('', text))
+
+
+def _anchor(heading: str) -> str:
+    """GitHub's anchor of a heading: lower case, punctuation dropped, spaces to hyphens."""
+    text = unicodedata.normalize('NFC', heading.strip().lower())
+    text = ''.join(c for c in text if c in ' -_' or unicodedata.category(c)[0] in 'LN')
+    return text.replace(' ', '-')
+
+
+def _anchors(path) -> set:
+    text = re.sub(r'```.*?```', '', path.read_text(), flags=re.S)
+    return {_anchor(h) for h in re.findall(r'^#{1,6}\s+(.*?)\s*#*\s*$', text, flags=re.M)}
 
 
 def test_readme_shows_the_two_commands():
     assert 'make demo' in README and 'make test' in README
 
 
+def test_readme_is_at_most_16_kb():
+    size = README_PATH.stat().st_size
+    assert size <= README_LIMIT, f'README.md is {size} bytes (limit {README_LIMIT})'
+
+
 def test_every_parameter_is_in_the_parameter_table():
-    table = set(re.findall(r'^\| `([a-z_]+)` \|', README, flags=re.M))
+    table = set(re.findall(r'^\| `([a-z_]+)` \|', PARAMETERS_DOC, flags=re.M))
     assert set(PARAMETERS) <= table, sorted(set(PARAMETERS) - table)
+
+
+def test_the_parameter_table_names_no_parameter_the_node_lacks():
+    table = set(re.findall(r'^\| `([a-z_]+)` \|', PARAMETERS_DOC, flags=re.M))
+    assert table <= set(PARAMETERS), sorted(table - set(PARAMETERS))
+
+
+def test_readme_links_the_parameter_table():
+    assert 'docs/parameters.md' in _links(README) or any(
+        t.startswith('docs/parameters.md#') for t in _links(README))
 
 
 def test_every_subcommand_and_output_topic_is_documented():
@@ -29,3 +75,29 @@ def test_every_subcommand_and_output_topic_is_documented():
 def test_replay_json_keys_are_listed():
     for key in SUMMARY_KEYS:
         assert f'`{key}`' in README, key
+
+
+@pytest.mark.parametrize('path', LINKED, ids=lambda p: str(p.relative_to(REPO)))
+def test_every_relative_link_points_to_an_existing_file(path):
+    if not path.exists():
+        pytest.skip(f'{path.name} not written')
+    broken = []
+    for target in _links(path.read_text()):
+        if re.match(r'^[a-z][a-z0-9+.-]*:', target):   # http:, https:, mailto:, ...
+            continue
+        file, _, anchor = target.partition('#')
+        resolved = (path.parent / file).resolve() if file else path
+        if not resolved.exists():
+            if resolved not in PENDING:
+                broken.append(target)
+            continue
+        if anchor and resolved.suffix == '.md' and anchor not in _anchors(resolved):
+            broken.append(target)
+    assert not broken, f'{path.relative_to(REPO)}: broken links {broken}'
+
+
+def test_the_docs_the_readme_promises_exist():
+    for name in ('parameters', 'estimation', 'recordings', 'performance', 'failure-behaviour',
+                 'development'):
+        assert (DOCS / f'{name}.md').exists(), name
+        assert f'docs/{name}.md' in README, name
