@@ -28,7 +28,17 @@ Pipeline (all times are input times, i.e. message stamps in s; all quantities SI
    ``refine_delay`` s the lagged airspeed has seen the whole inflation deceleration and the
    drag law is refined once (same t_f and F(t_f), refitted speed). ``terminal`` once the fused
    speed is within 1 % of V_T.
-4. Outputs: a :class:`~decel_drag_ros.events.ForecastOutput` (Eqs. 19-20 from the fused state
+4. Re-arming (:meth:`DropEstimator.rearm`): after terminal descent (phase ``terminal`` held for
+   :data:`TERMINAL_HOLD` s of input time, the refinement done), or after ``rearm_timeout`` s of
+   total riser loads within :data:`QUIET_BAND` W of the weight or of zero (a payload hanging or
+   on the ground; no riser load at all counts as quiet), the estimator forgets the drop and
+   returns to ``waiting`` for the next one, learning the pre-deployment load level anew (a level
+   that falls well below the learned one, e.g. a release from a hanging payload, is learned
+   again at once). A re-arm is no fault: the diagnostics say "re-armed for the next drop" (OK;
+   WARN when the drop ended by the timeout without an estimate) and count the re-arms. Each
+   drop's summary (:class:`DropRecord`: first published and final estimate, first forecast,
+   input times) is kept in :attr:`DropEstimator.drops`.
+5. Outputs: a :class:`~decel_drag_ros.events.ForecastOutput` (Eqs. 19-20 from the fused state
    until 1 % of V_T) at t_f and then every ``forecast_period``; a
    :class:`~decel_drag_ros.events.DragOutput` at each airspeed sample: nothing while waiting,
    during inflation the measured total riser load (Eq. 17: the riser carries the drag),
@@ -89,6 +99,20 @@ GROWTH_WINDOW = 0.15
 REFINE_POST = 0.03
 #: riser-load sample period above which the diagnostics say how far it limits t_f, s
 COARSE_LOAD_PERIOD = 0.005
+#: input time the phase ``terminal`` must last before the estimator re-arms for the next drop, s
+#: (longer than any bundled recording's terminal tail, so a single drop's final state stays
+#: the estimator's; the drop's summary is kept in any case)
+TERMINAL_HOLD = 5.0
+#: total riser loads within this many W of the weight (hanging, terminal descent) or of zero
+#: (on the ground, not yet deployed) are quiet: ``rearm_timeout`` s of them re-arm
+QUIET_BAND = 0.2
+#: a fused speed above this many V_i is no deceleration of the identified drag law: no model
+#: drag is nowcast there (a new drop before the estimator re-armed)
+NOWCAST_SPEED_LIMIT = 1.25
+#: most drop summaries kept (later drops are counted, not kept)
+MAX_DROPS = 1000
+#: what the diagnostics say once the estimator has re-armed
+REARMED = 're-armed for the next drop'
 
 
 @dataclass
@@ -162,6 +186,10 @@ class EstimatorConfig:
         First-order time constant of the airspeed sensor, s, when it is known (not set: fitted
         to the data, at the first estimate and at the refinement). Known, it makes the first
         published estimate about as accurate as the refined one.
+    rearm_timeout : float
+        After line stretch, this long with the total riser load within 0.2 W of the weight or
+        of zero (or no riser load at all) re-arms the estimator for the next drop, s (it
+        re-arms also 5 s into terminal descent, and on the node's ~/reset service).
     """
 
     forecast_period: float = 0.05
@@ -190,6 +218,7 @@ class EstimatorConfig:
     min_slope_change: float = 0.5
     refine_delay: float = 1.5
     airspeed_lag: Optional[float] = None
+    rearm_timeout: float = 10.0
 
     #: name -> (lower bound exclusive, upper bound inclusive)
     RANGES = {
@@ -205,6 +234,7 @@ class EstimatorConfig:
         'min_post_inflation': (0.0, 0.05), 'max_inflation_time': (0.0, 60.0),
         'anchor_window': (0.0, 60.0), 'min_slope_change': (0.0, 1000.0),
         'refine_delay': (0.0, 10.0), 'airspeed_lag': (0.0, 5.0),
+        'rearm_timeout': (0.0, 3600.0),
     }
 
     def __post_init__(self):
@@ -231,6 +261,35 @@ class EstimatorConfig:
                              f'min_airspeed={self.min_airspeed!r}')
 
 
+@dataclass
+class DropRecord:
+    """One drop's results, kept when the estimator re-arms (and for the drop under way).
+
+    Attributes
+    ----------
+    estimate : Estimate
+        The final estimate (a copy, at the re-arm; the live one for the drop under way).
+    first_estimate : Estimate or None
+        The estimate as first published.
+    first_forecast : ForecastOutput or None
+        The first post-inflation forecast.
+    t_start, t_end : float
+        First and last accepted input time of the drop's arming, s.
+    ended : str
+        Why the estimator re-armed after it ('' for the drop under way).
+    arming : int
+        Number of the arming (0 first; each re-arm or reset starts the next).
+    """
+
+    estimate: Estimate
+    first_estimate: Optional[Estimate]
+    first_forecast: Optional[ForecastOutput]
+    t_start: float
+    t_end: float
+    ended: str = ''
+    arming: int = 0
+
+
 class DropEstimator:
     """Online estimator of the decelerating-parachute drag law (see the module docstring).
 
@@ -251,6 +310,10 @@ class DropEstimator:
     first_estimate : Estimate or None
         A copy of the estimate as the first diagnostics that carried a drag law published it
         (the value a range engineer acts on; later refinements do not change it).
+    resets, rearms : int
+        Resets (a fault: time jumped backwards) and re-arms for the next drop so far.
+    arming : int
+        Number of the current arming (each reset or re-arm starts the next).
     """
 
     def __init__(self, drop: DropParameters, config: Optional[EstimatorConfig] = None,
@@ -271,6 +334,11 @@ class DropEstimator:
         cfg = self.config
         self.monitor = InputMonitor(cfg.stale_timeout, cfg.fault_hold)
         self.resets = 0
+        self.rearms = 0
+        self.arming = 0
+        self._drops: list = []          # DropRecord of each drop re-armed after (bounded)
+        self._drops_not_kept = 0
+        self._rearm_note: Optional[Tuple[int, str]] = None   # (level, text) since the re-arm
         self._init_state()
 
     # ------------------------------------------------------------------ state
@@ -319,14 +387,65 @@ class DropEstimator:
         self._check_messages = {}       # validity check name -> its message
         self._frame_id = ''             # frame of the airspeed input
         self._heading = (1.0, 0.0)      # unit horizontal direction of the last airspeed
+        self._below = 0                 # totals in a row well below the pre-deployment level
+        self._t_terminal = None         # input time the phase became 'terminal', s
+        self._t_unquiet = None          # last input time the total was not quiet, s
 
     def reset(self, reason: str) -> None:
         """Forget the drop (estimate, fusion, phase) and start over; ``reason`` is diagnosed."""
         stamp = self._now if math.isfinite(self._now) else 0.0
         self.resets += 1
+        self.arming += 1
+        self._rearm_note = None
         self.monitor.clear()
         self.monitor.fault('estimator', f'reset: {reason}', WARN, stamp)
         self._init_state()
+
+    def rearm(self, reason: str) -> None:
+        """Forget the drop (estimate, fusion, phase; not the inputs' statistics nor the
+        learned cells) and wait for the next one; its summary is kept in :attr:`drops`.
+        ``reason`` (e.g. 'terminal descent') is said in the diagnostics, at OK (WARN when a
+        drop that had started ended by the quiet-load timeout without an estimate)."""
+        self._riser.flush()   # (the open sample time is the drop's, not the next one's)
+        record = self._current_record()
+        level = OK
+        if record is not None:
+            record.ended = reason
+            record.estimate = copy.deepcopy(record.estimate)
+            if len(self._drops) < MAX_DROPS:
+                self._drops.append(record)
+            else:
+                self._drops_not_kept += 1
+            if record.first_estimate is None and reason.startswith('quiet'):
+                level = WARN
+                reason += ', the drop had no estimate'
+        self.rearms += 1
+        self.arming += 1
+        at = self._now
+        self._rearm_note = (level, f'{REARMED} ({reason}' +
+                            (f' at {at:.3f} s)' if math.isfinite(at) else ')'))
+        offset, period = self._airspeed_offset, self._airspeed_period
+        riser, load_period = self._riser, self._load_period
+        self._init_state()
+        # the inputs' own properties outlive the drop: learned cells, sensor clock, rates
+        self._riser, self._load_period = riser, load_period
+        self._airspeed_offset, self._airspeed_period = offset, period
+
+    def _current_record(self) -> Optional[DropRecord]:
+        """The drop under way as a :class:`DropRecord`, or None before its line stretch."""
+        if self._estimate.t_line_stretch is None:
+            return None
+        return DropRecord(estimate=self.estimate, first_estimate=self.first_estimate,
+                          first_forecast=self.first_forecast,
+                          t_start=self._t_start if self._t_start is not None else self._now,
+                          t_end=self._now, arming=self.arming)
+
+    @property
+    def drops(self) -> list:
+        """A :class:`DropRecord` per drop (line stretch seen) since the estimator was made:
+        those it re-armed after (at most :data:`MAX_DROPS`), then the one under way."""
+        current = self._current_record()
+        return self._drops + ([current] if current is not None else [])
 
     @property
     def loads_time(self) -> float:
@@ -429,6 +548,10 @@ class DropEstimator:
                 reason = 'negative load'
             self._reject(ts, s.topic, reason, stamp)
             return
+        if self._phase != 'waiting' and stamp > self._now:
+            reason = self._rearm_due(stamp)
+            if reason:
+                self.rearm(reason)
         ts.count += 1
         ts.last_stamp = stamp
         self._loads_since_airspeed += 1
@@ -437,6 +560,18 @@ class DropEstimator:
             if self._t_start is None:
                 self._start(stamp)
         self._riser.add(s.cell, stamp, x)
+
+    def _rearm_due(self, stamp: float) -> str:
+        """Why the estimator re-arms before a riser sample at ``stamp`` s ('' = it does not):
+        terminal descent held :data:`TERMINAL_HOLD` s (the refinement done), or
+        ``rearm_timeout`` s of quiet loads (:data:`QUIET_BAND`)."""
+        if self._phase == 'terminal' and self._refine_at is None and \
+                self._t_terminal is not None and stamp - self._t_terminal >= TERMINAL_HOLD:
+            return f'terminal descent for {stamp - self._t_terminal:.1f} s'
+        timeout = self.config.rearm_timeout
+        if self._t_unquiet is not None and stamp - self._t_unquiet >= timeout:
+            return f'quiet loads for {timeout:g} s'
+        return ''
 
     def _push_airspeed(self, s: AirspeedSample) -> None:
         ts = self.monitor.stats(s.topic)
@@ -540,6 +675,10 @@ class DropEstimator:
         if self.observer is not None:
             self.observer(t, f, fusion.speed if fusion.ready else math.nan)
         phase = self._phase
+        if phase != 'waiting':
+            w = self.weight
+            if abs(f - w) > QUIET_BAND * w and abs(f) > QUIET_BAND * w:
+                self._t_unquiet = t
         if phase == 'waiting':
             self._watch_line_stretch(t, f)
         elif phase == 'inflation':
@@ -551,6 +690,7 @@ class DropEstimator:
         elif phase == 'deceleration' and fusion.ready and \
                 abs(fusion.speed - self.v_terminal) <= 0.01 * self.v_terminal:
             self._phase = 'terminal'
+            self._t_terminal = t
 
     def _watch_line_stretch(self, t: float, f: float) -> None:
         """Line stretch: the total load leaves the pre-deployment noise for good."""
@@ -559,6 +699,15 @@ class DropEstimator:
             self._base, self._t_quiet = f, t
             return
         sigma = math.sqrt(self._base_var)
+        if self._base - f > max(8.0 * sigma, self.config.line_stretch_threshold * w):
+            # well below the learned level (e.g. released from hanging at the weight): learn
+            # the level again once that lasts
+            self._below += 1
+            if self._below >= 3:
+                self._base, self._base_var, self._t_quiet, self._below = f, 0.0, t, 0
+                self._above = 0
+            return
+        self._below = 0
         if f - self._base <= max(4.0 * sigma, 0.02 * w):
             self._t_quiet = t
             self._above = 0
@@ -570,6 +719,8 @@ class DropEstimator:
             self._above += 1
             if self._above >= 3:
                 self._estimate.t_line_stretch = self._t_quiet
+                self._rearm_note = None
+                self._t_unquiet = t
                 self._phase = 'inflation'
                 self._next_check = t
                 self._next_anchor = -math.inf
@@ -868,8 +1019,8 @@ class DropEstimator:
         else:
             c_init, v_i, beta = self._model
             v = self._fusion.speed_at(min(stamp, self._t_total + self.config.max_gap))
-            if not v > 0.0:
-                return []
+            if not (v > 0.0 and v <= NOWCAST_SPEED_LIMIT * v_i):
+                return []   # (faster than V_i: not this drag law's deceleration)
             magnitude = model.model_drag_force(v, self.drop.air_density, self.drop.canopy_area,
                                                c_init, v_i, beta)
         if not (magnitude >= 0.0 and magnitude < math.inf):
@@ -902,9 +1053,14 @@ class DropEstimator:
             'b0': text(est.b0), 'b1': text(est.b1), 'fill_time': text(est.fill_time),
             'airspeed_lag': text(self._fusion.lag), 'load_scale': text(self._fusion.scale),
             'refined_stamp': text(self._refined_stamp, '.6f'),
+            'rearms': str(self.rearms), 'drops': str(len(self._drops) + self._drops_not_kept
+                                                     + (est.t_line_stretch is not None)),
         }
         level = OK
         messages = []
+        if self._rearm_note is not None:
+            level = self._rearm_note[0]
+            messages.append(self._rearm_note[1])
         for name, lvl in est.checks.items():
             values[f'check {name}'] = lvl
             if lvl != 'ok':
@@ -914,7 +1070,7 @@ class DropEstimator:
             level = max(level, WARN if est.c_init is not None else ERROR)
             messages.insert(0, f'estimate {"degraded" if est.c_init is not None else "withheld"}'
                             f': {self._withheld}')
-        if not messages:
+        if not messages or messages == [self._rearm_note and self._rearm_note[1]]:
             messages.append({'waiting': 'waiting for line stretch',
                              'inflation': 'inflating: waiting for the end of inflation'}.get(
                 est.phase, f'drag law: C_init={text(est.c_init, ".4g")}, '

@@ -21,7 +21,9 @@ malformed ``--params-file`` included, stops the node with one line naming it, ex
 and on every ``set_parameters``: a bad value, or a topic parameter naming a topic published
 with another type, is refused with the reason and nothing changes; a good change of reporting
 parameters only (``parameters.REPORTING_ONLY``) keeps the estimate, any other rebuilds the
-estimator.
+estimator. The service ``~/reset`` (``std_srvs/srv/Trigger``) re-arms the estimator for the
+next drop on demand (it re-arms by itself after terminal descent or ``rearm_timeout`` s of
+quiet loads); it answers success with what it did.
 """
 import gc
 import math
@@ -46,7 +48,9 @@ from rclpy.task import Future
 from diagnostic_msgs.msg import DiagnosticStatus as DiagnosticStatusMsg
 from diagnostic_msgs.msg import KeyValue
 from geometry_msgs.msg import TwistStamped, WrenchStamped
+from std_srvs.srv import Trigger
 
+from .estimator import REARMED
 from .events import ERROR, WARN
 from .parameters import (AIRSPEED_TYPE, NODE_NAME, PARAMETERS, REPORTING_ONLY,
                          RISER_LOAD_TYPE, Settings, applies_to, check_params_file, check_value,
@@ -139,6 +143,7 @@ class DecelDragNode(Node):
         self._timers = []
         self._start_timers()
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._reset_service = self.create_service(Trigger, '~/reset', self._on_reset)
 
     # -- parameters ----------------------------------------------------------------------
     def _resolve(self, values) -> Settings:
@@ -237,6 +242,22 @@ class DecelDragNode(Node):
         self.get_logger().info('parameters changed: ' + (
             'estimate kept' if changed <= REPORTING_ONLY else 'estimator rebuilt'))
         return SetParametersResult(successful=True)
+
+    def _on_reset(self, request, response):
+        """``~/reset``: re-arm the estimator for the next drop (the drop's summary is kept)
+        and publish the diagnostics saying so."""
+        try:
+            estimator = self.pipeline.estimator
+            phase = estimator.estimate.phase
+            self.pipeline.rearm('reset service')
+            response.success = True
+            response.message = (f'{REARMED} (was {phase}; re-arms so far: {estimator.rearms})')
+            self.get_logger().info(response.message)
+        except Exception as exc:  # a service callback never raises
+            response.success = False
+            response.message = f'internal error: {type(exc).__name__}: {exc}'
+            self._callback_error('reset', exc)
+        return response
 
     # -- subscriptions -------------------------------------------------------------------
     def _qos(self) -> QoSProfile:

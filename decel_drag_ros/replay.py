@@ -11,6 +11,10 @@ The first post-inflation forecast is scored against the measured total riser loa
 following :data:`SCORE_WINDOW` s, beside the two constant-coefficient baselines (constant
 C_D^steady and constant C_init, both beta = 2, i.e. what RocketPy/OpenRocket-style constant C*S
 models predict) integrated from the same initial state.
+
+A recording of several drops (the estimator re-arms after each: terminal descent, quiet loads)
+gets one summary per drop, in ``drops``; the top-level values are the first drop's (the
+message counts: the whole recording's).
 """
 import array
 import json
@@ -25,6 +29,7 @@ import numpy as np
 from .bag import Recording, RecordingError, RecordingWriter
 from .cdr import CdrError, decode_stamped6
 from .drop import DropParameters
+from .estimator import DropRecord
 from .events import DiagnosticsOutput, Estimate, ForecastOutput
 from .forecast import Forecast, forecast
 from .parameters import (input_type, load_params_file, merge, metadata_values, resolve,
@@ -37,7 +42,9 @@ SCORE_WINDOW = 2.0
 SUMMARY_KEYS = ('c_init', 'cd_steady', 'beta', 'v_i', 'v_terminal', 'delta_i', 't_line_stretch',
                 't_inflation_end', 'estimate_stamp', 'peak_riser_load', 'forecast_rms_error',
                 'baseline_steady_rms_error', 'baseline_cinit_rms_error', 'checks',
-                'messages_in', 'messages_out', 'first_published')
+                'messages_in', 'messages_out', 'first_published', 'drops')
+#: keys of each entry of ``drops``: the top-level keys of one drop
+DROP_KEYS = SUMMARY_KEYS[:-1]
 #: keys of ``first_published``: the estimate as first published, before any refinement
 FIRST_PUBLISHED_KEYS = ('c_init', 'beta', 'v_i', 'delta_i', 't_inflation_end', 'estimate_stamp')
 
@@ -53,9 +60,10 @@ class ReplayResult:
     drop : DropParameters
         The drop parameters used.
     summary : dict
-        Exactly :data:`SUMMARY_KEYS`; numbers or None, never NaN.
+        Exactly :data:`SUMMARY_KEYS`; numbers or None, never NaN; ``drops`` a list of dicts
+        with :data:`DROP_KEYS`, one per drop.
     estimate : events.Estimate
-        The final estimate.
+        The first drop's final estimate (the estimator's, when no drop started).
     first_estimate : events.Estimate or None
         The estimate as first published (the first diagnostics that carried numbers).
     measured_t, measured_load, fused_speed : numpy.ndarray
@@ -220,18 +228,26 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
     airspeed_t, airspeed = array.array('d'), array.array('d')
     airspeed_topic = settings.airspeed_topic
     log_ns = 0
+    per_arming: Dict[int, List[int]] = {}   # arming -> [messages in, messages out]
     try:
         for message in recording.messages(topics=inputs):
             log_ns = message.log_time_ns
+            out_before = pipeline.messages_out
             outgoing = pipeline.handle(message.topic, message.data, log_ns * 1e-9)
+            counts = per_arming.setdefault(pipeline.estimator.arming, [0, 0])
+            counts[0] += 1
+            counts[1] += pipeline.messages_out - out_before
             if message.topic == airspeed_topic:
                 _record_airspeed(message.data, airspeed_t, airspeed)
             if writer is not None:
                 for topic, msg in outgoing:
                     writer.write(topic, log_ns, serialize(msg))
+        out_before = pipeline.messages_out
         final = pipeline.flush()
         last = pipeline.last_stamp
         final += pipeline.diagnostics(last if last is not None and math.isfinite(last) else log_ns * 1e-9)
+        per_arming.setdefault(pipeline.estimator.arming, [0, 0])[1] += \
+            pipeline.messages_out - out_before
         if writer is not None:
             for topic, msg in final:
                 writer.write(topic, log_ns, serialize(msg))
@@ -242,9 +258,39 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
     notes += _undecodable_notes(recording, pipeline, settings.airspeed_topic, risers)
 
     estimator = pipeline.estimator
-    estimate = estimator.estimate
-    first = estimator.first_forecast
     measured_t, measured_load = np.frombuffer(series.t), np.frombuffer(series.load)
+    records = estimator.drops
+    drops = [_drop_summary(record, settings, measured_t, measured_load,
+                           per_arming.get(record.arming, [0, 0]))
+             for record in records]
+    if records:
+        first_drop = records[0]
+        summary = dict(drops[0][0])
+        baselines = drops[0][1]
+    else:   # no line stretch: the estimator's state, as for a drop
+        first_drop = DropRecord(estimate=estimator.estimate,
+                                first_estimate=estimator.first_estimate,
+                                first_forecast=estimator.first_forecast,
+                                t_start=-math.inf, t_end=math.inf)
+        summary, baselines = _drop_summary(first_drop, settings, measured_t, measured_load,
+                                           [0, 0])
+    summary['messages_in'] = sum(pipeline.counts.get(topic, 0) for topic in inputs)
+    summary['messages_out'] = pipeline.messages_out
+    summary['drops'] = [entry for entry, _ in drops]
+    estimate, first = first_drop.estimate, first_drop.first_forecast
+    return ReplayResult(
+        path=recording.path, drop=settings.drop, summary=summary, estimate=estimate,
+        measured_t=measured_t, measured_load=measured_load, fused_speed=np.frombuffer(series.speed),
+        airspeed_t=np.frombuffer(airspeed_t), airspeed=np.frombuffer(airspeed),
+        first_forecast=first, baselines=baselines, diagnostics=pipeline.last_diagnostics,
+        warnings=list(recording.warnings) + notes, truth=recording.truth(),
+        first_estimate=first_drop.first_estimate)
+
+
+def _drop_summary(record: DropRecord, settings, measured_t, measured_load, counts):
+    """(one drop's summary with :data:`DROP_KEYS`, its baseline forecasts) from its
+    :class:`estimator.DropRecord`, the measured total riser load and its [messages in, out]."""
+    estimate, first = record.estimate, record.first_forecast
     baselines, scores = {}, {'forecast': None, 'steady': None, 'cinit': None}
     if first is not None and len(first.points):
         config = settings.config
@@ -255,7 +301,9 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
                                        measured_load, t0)
         for name, baseline in baselines.items():
             scores[name] = rms_error(baseline.t, baseline.riser_load, measured_t, measured_load, t0)
-    finite_load = measured_load[np.isfinite(measured_load)]
+    inside = (measured_t >= record.t_start) & (measured_t <= record.t_end) & \
+        np.isfinite(measured_load)
+    loads = measured_load[inside]
     summary = {
         'c_init': _number(estimate.c_init),
         'cd_steady': _number(estimate.cd_steady if estimate.cd_steady is not None
@@ -267,23 +315,17 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
         't_line_stretch': _number(estimate.t_line_stretch),
         't_inflation_end': _number(estimate.t_inflation_end),
         'estimate_stamp': _number(estimate.estimate_stamp),
-        'peak_riser_load': _number(finite_load.max()) if len(finite_load) else None,
+        'peak_riser_load': _number(loads.max()) if len(loads) else None,
         'forecast_rms_error': scores['forecast'],
         'baseline_steady_rms_error': scores['steady'],
         'baseline_cinit_rms_error': scores['cinit'],
         'checks': {str(k): str(v) for k, v in sorted(estimate.checks.items())},
-        'messages_in': sum(pipeline.counts.get(topic, 0) for topic in inputs),
-        'messages_out': pipeline.messages_out,
-        'first_published': None if estimator.first_estimate is None else {
-            key: _number(getattr(estimator.first_estimate, key)) for key in FIRST_PUBLISHED_KEYS},
+        'messages_in': counts[0],
+        'messages_out': counts[1],
+        'first_published': None if record.first_estimate is None else {
+            key: _number(getattr(record.first_estimate, key)) for key in FIRST_PUBLISHED_KEYS},
     }
-    return ReplayResult(
-        path=recording.path, drop=settings.drop, summary=summary, estimate=estimate,
-        measured_t=measured_t, measured_load=measured_load, fused_speed=np.frombuffer(series.speed),
-        airspeed_t=np.frombuffer(airspeed_t), airspeed=np.frombuffer(airspeed),
-        first_forecast=first, baselines=baselines, diagnostics=pipeline.last_diagnostics,
-        warnings=list(recording.warnings) + notes, truth=recording.truth(),
-        first_estimate=estimator.first_estimate)
+    return summary, baselines
 
 
 def _undecodable_notes(recording: Recording, pipeline: TelemetryPipeline, airspeed_topic: str,
@@ -363,7 +405,8 @@ def add_arguments(parser) -> None:
     parser.add_argument('-o', '--output', help='record every output message into this MCAP file')
     parser.add_argument('--json', action='store_true',
                         help='print the summary as one JSON object with exactly the keys '
-                        + ', '.join(SUMMARY_KEYS) + ' (numbers or null)')
+                        + ', '.join(SUMMARY_KEYS) + ' (numbers or null; the first drop\'s '
+                        'values, and drops: the same keys for each drop of the recording)')
 
 
 def run(args) -> int:

@@ -387,6 +387,16 @@ class TelemetryPipeline:
         estimator.monitor.hold = settings.config.fault_hold
         self.settings = settings
 
+    def rearm(self, reason: str) -> Outgoing:
+        """Re-arm the estimator for the next drop on demand (``DropEstimator.rearm``; the
+        drop's summary is kept); returns the diagnostics saying so, stamped with the latest
+        input time (none before any input)."""
+        self.estimator.rearm(reason)
+        latest = self.estimator.monitor.latest_stamp()
+        if latest is None or not math.isfinite(latest):
+            return []
+        return self.diagnostics(latest)
+
     def _observe(self, stamp, total_riser_load, fused_speed) -> None:
         """The estimator's per-riser-sum observer: tracks the peak load, then the caller's."""
         if total_riser_load > self.peak_riser_load and total_riser_load < math.inf:

@@ -41,7 +41,9 @@ def test_json_has_the_contract_keys_then_the_first_published_estimate(tmp_path, 
     summary = json.loads(out)
     # the contract's keys first and unchanged, then the additions
     assert list(summary)[:len(JSON_KEYS)] == JSON_KEYS
-    assert list(summary)[len(JSON_KEYS):] == ['first_published']
+    assert list(summary)[len(JSON_KEYS):] == ['first_published', 'drops']
+    drops = summary.pop('drops')   # one drop: the top level's values, the same keys
+    assert len(drops) == 1 and drops[0] == summary
     for key, value in summary.items():
         if key == 'checks':
             assert value and set(value.values()) <= {'ok', 'warn', 'error'}
@@ -56,7 +58,7 @@ def test_json_has_the_contract_keys_then_the_first_published_estimate(tmp_path, 
     assert summary['messages_in'] == sum(n for t, n in counts.items() if t.startswith('/drop/'))
     # the same recording gives the same answer, explicit parameters equal to the metadata too
     status, again, _ = replay_cli(capsys, bag, '--json', '--params-file', params)
-    assert status == 0 and json.loads(again) == summary
+    assert status == 0 and json.loads(again) == {**summary, "drops": drops}
 
 
 def test_replay_of_the_synthetic_drop_finds_its_motion(synthetic):
