@@ -809,13 +809,14 @@ class DropEstimator:
 
     def _identify(self, fit_lag: bool, fixed_t_f: Optional[float] = None,
                   fit_scale: bool = False) -> Optional[InflationEnd]:
-        """One identification of the inflation history (after refitting the speed model to the
-        airspeed when ``fit_lag`` or ``fit_scale``)."""
+        """One identification of the inflation history, after refitting the speed model to the
+        airspeed when ``fit_lag`` or ``fit_scale`` (thoroughly for the first estimate: see
+        :meth:`SpeedFusion.anchor`; the refinement at ``fixed_t_f`` keeps its sensor model)."""
         t_ls = self._estimate.t_line_stretch
         fusion = self._fusion
         if fit_lag or fit_scale:
             fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=fit_lag, fit_scale=fit_scale,
-                          t_knee=t_ls, thorough=True)
+                          t_knee=t_ls, thorough=fixed_t_f is None)
         t, v, f, _ = fusion.arrays(t_ls - 0.05)
         if fixed_t_f is not None:
             n = int(np.searchsorted(t, fixed_t_f + REFINE_POST))

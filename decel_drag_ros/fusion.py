@@ -37,6 +37,8 @@ SCALE_PRIOR_WEIGHT = (0.2 / 0.015) ** 2
 #: after a fit of the lag, the speed offset is set from the airspeed samples of this last
 #: stretch of the window, s, when it holds at least LOCAL_SAMPLES of them
 LOCAL_ANCHOR, LOCAL_SAMPLES = 0.2, 3
+#: a thorough anchoring after an earlier lag fit searches this far around that lag, s
+THOROUGH_LAG_WINDOW = 0.06
 #: fits of a thorough anchoring: the second rebuilds the pre-line-stretch drag basis from the
 #: first's speed (the measured airspeed lags it)
 KNEE_PASSES = 2
@@ -303,6 +305,7 @@ class SpeedFusion:
         self.t_knee = None
         self._knee = None     # (times, K) of the pre-line-stretch drag basis, or None
         self.vector_sensor = False  # the sensor lags each velocity component (else the speed)
+        self._lag_fitted = False    # a fit has found the sensor lag
         self._fit_angles = None  # (theta_int at the load times, measured theta) of a fit
         self.th_off = 0.0
         self.lag = float(self.lags[0]) if len(self.lags) == 1 else 0.0
@@ -523,9 +526,14 @@ class SpeedFusion:
         lags = self.lags if fit_lag and observable else np.asarray([self.lag])
         fit_scale = fit_scale and observable
         thorough = thorough and fit_lag and observable
-        for _ in range(KNEE_PASSES if thorough else 1):
+        if thorough and self._lag_fitted:
+            # an earlier fit found the lag: search its neighbourhood only
+            near = np.abs(lags - self.lag) <= THOROUGH_LAG_WINDOW
+            if near.sum() >= 3:
+                lags = lags[near]
+        for n_pass in range(KNEE_PASSES if thorough else 1):
             best = self._fit_all(t_knee=t_knee, lags=lags, at=at, av=av, ath=ath, lt=lt, ig=ig,
-                                 i_f=i_f, lth=lth, dt=dt, compare_models=thorough,
+                                 i_f=i_f, lth=lth, dt=dt, compare_models=thorough and n_pass == 0,
                                  fit_scale=fit_scale)
         sse, tau, (self.v_off, self.scale, self.slope), resid, keep, knee = best
         if keep is not None:
@@ -539,6 +547,7 @@ class SpeedFusion:
                 self.v_off += float(np.mean(resid[recent]))
         if len(lags) > 1:
             self.lag = float(tau)
+            self._lag_fitted = True
         self.t_knee = t_knee
         self._knee = None if knee is None else (lt, knee)
         yth = _lag_filter(lth, self.lag, dt)
