@@ -4,6 +4,8 @@
 #   make bags   regenerate bags/*.mcap and config/*.yaml from the simulator presets
 #   make report the paper's figures and Table 3 for every bag, in out/report
 #   make bench  performance benchmarks (ratios against rclpy and mcap measured in the same run)
+#   make mutate mutations of the physics and estimates on a scratch copy, each must fail a test
+#               (slow, not part of make test; see docs/mutations.md)
 PYTHON ?= python3
 VENV := $(CURDIR)/.venv
 PY := $(VENV)/bin/python
@@ -15,7 +17,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(VENV)
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: demo test bags bench report clean
+.PHONY: demo test bags bench report mutate clean
 
 $(VENV)/.deps: requirements.txt
 	$(PYTHON) -m venv $(VENV)
@@ -42,6 +44,9 @@ bench: $(VENV)/.installed
 
 report: $(VENV)/.installed
 	$(VENV)/bin/decel-drag report bags/*.mcap -o out/report --jobs 0
+
+mutate: $(VENV)/.deps
+	$(PY) test/mutate.py $(MUTATE_ARGS)
 
 clean:
 	rm -rf $(VENV) build install log decel_drag_ros.egg-info out

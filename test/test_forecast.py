@@ -55,10 +55,7 @@ def test_reduces_to_eq14_without_external_force():
                                           2.0, drop.payload_mass)
     np.testing.assert_allclose(f.speed, exact, rtol=1e-4)
     assert not f.reached_terminal and f.t[-1] == pytest.approx(7.0)
-    # with W = 0 and no added mass the riser carries exactly the drag: F_r = -m a = F_D
-    np.testing.assert_allclose(f.riser_load, f.drag, rtol=1e-12)
-    np.testing.assert_allclose(
-        f.drag, model.drag_force(exact, drop.air_density, drop.canopy_area, 2.0), rtol=2e-4)
+    # the riser load against Eq. 15's own derivative: test_physics_references
     np.testing.assert_allclose(f.theta, 0.0)
     # delta stays at the Eq. 16 value along the whole free deceleration (T_decel = 0.08 s)
     f = forecast(drop, 2.0, 30.0, 2.0, 5.0, 30.0, 0.0, horizon=0.5, output_dt=2e-4, gravity=0.0)

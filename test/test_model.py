@@ -6,7 +6,6 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from decel_drag_ros import model
-from decel_drag_ros.drop import STANDARD_GRAVITY
 
 
 def _rounding_interval(f, c_ratio, v_ratio, half_unit=0.005):
@@ -175,10 +174,10 @@ def test_drag_function_reaches_cd_steady_at_terminal_speed():
     assert model.drag_function(v_t, c_init, v_i, beta) == pytest.approx(cd)
 
 
-def test_terminal_speed_balances_weight():
+def test_terminal_speed_scales_as_one_over_root_density():
     m, rho, s, cd = 45.36, 1.186, 16.4, 1.0
     v_t = model.terminal_speed(m, rho, s, cd)
-    assert 0.5 * rho * s * cd * v_t ** 2 == pytest.approx(m * STANDARD_GRAVITY)
+    # where a free fall settles: test_physics_references
     np.testing.assert_allclose(model.terminal_speed(m, np.array([rho, rho / 4]), s, cd),
                                [v_t, 2 * v_t])
 
