@@ -16,8 +16,6 @@ DOCS = REPO / 'docs'
 PARAMETERS_DOC = (DOCS / 'parameters.md').read_text()
 #: the Markdown files whose links are checked
 LINKED = [README_PATH, REPO / 'CHANGELOG.md', *sorted(DOCS.glob('*.md'))]
-#: link targets another document is being written for; each is checked as soon as it exists
-PENDING = {DOCS / 'mutations.md'}
 README_LIMIT = 16384   # bytes
 
 _LINK = re.compile(r'!?\[[^\]]*\]\(\s*<?([^)\s>]+)>?(?:\s+"[^"]*")?\s*\)')
@@ -88,8 +86,7 @@ def test_every_relative_link_points_to_an_existing_file(path):
         file, _, anchor = target.partition('#')
         resolved = (path.parent / file).resolve() if file else path
         if not resolved.exists():
-            if resolved not in PENDING:
-                broken.append(target)
+            broken.append(target)
             continue
         if anchor and resolved.suffix == '.md' and anchor not in _anchors(resolved):
             broken.append(target)
