@@ -33,7 +33,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .cli import CliError
+from .errors import CliError
 
 #: the JSON keys, in order
 KEYS = ('replay_msgs_per_s', 'mcap_raw_msgs_per_s', 'replay_vs_raw',

@@ -121,7 +121,7 @@ def scenario_from_values(values: Dict[str, float], name: str):
     """
     from dataclasses import replace
     from .presets import enclosed_volume
-    from .simulate import DT, KNOT, RHO_SEA_LEVEL, DropScenario, SensorModel, line_stretch_speed
+    from .simulator import DT, KNOT, RHO_SEA_LEVEL, DropScenario, SensorModel, line_stretch_speed
     v = values
     m, rho, v_t = v['payload_mass'], v['air_density'], v['v_terminal']
     cross = v['kind'] == 1
@@ -189,13 +189,13 @@ def campaign_drop(seed: int, k: int):
     RuntimeError
         No attempt of :data:`MAX_ATTEMPTS` simulated.
     """
-    from .simulate import simulate_drop
+    from .simulator import simulate_scenario
     rejected = []
     for attempt in range(MAX_ATTEMPTS):
         values = draw_values(seed, k, attempt)
         try:
             scenario, derived = scenario_from_values(values, f'drop_{k:03d}')
-            sim = simulate_drop(scenario, seed=values['simulation_seed'])
+            sim = simulate_scenario(scenario, seed=values['simulation_seed'])
         except ValueError as exc:
             rejected.append(str(exc))
             continue
@@ -676,7 +676,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Run ``decel-drag campaign``."""
-    from .cli import CliError
+    from .errors import CliError
     try:
         rows = run_campaign(args.directory, jobs=args.jobs)
     except ValueError as exc:

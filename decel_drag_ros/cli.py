@@ -9,6 +9,8 @@ import argparse
 import importlib
 import sys
 
+from .errors import CliError, DecelDragError  # noqa: F401  (re-exported)
+
 #: subcommand -> (module, one-line help)
 SUBCOMMANDS = {
     'demo': ('decel_drag_ros.demo', 'replay a bundled drop and print its estimate beside the truth'),
@@ -21,14 +23,6 @@ SUBCOMMANDS = {
     'report': ('decel_drag_ros.report', "render the paper's figures and Table 3 from recordings"),
     'bench': ('decel_drag_ros.bench', 'measure the node and the replay against rclpy and mcap'),
 }
-
-
-class CliError(Exception):
-    """A user-facing error: printed as one line, exit status 2 (or ``status``)."""
-
-    def __init__(self, message: str, status: int = 2):
-        super().__init__(message)
-        self.status = status
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -63,6 +57,6 @@ def main(argv=None) -> int:
 
 if __name__ == '__main__':
     # ``python -m decel_drag_ros.cli``: run the package's module, not this ``__main__`` copy, so
-    # that the subcommands' ``from .cli import CliError`` is the class caught in main()
+    # that the package's ``errors.CliError`` is the class caught in main()
     from decel_drag_ros.cli import main as package_main
     sys.exit(package_main())

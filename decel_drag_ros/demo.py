@@ -34,7 +34,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Replay every recording in ``args.bags``; returns 0, or 2 when there is none."""
-    from .cli import CliError
+    from .errors import CliError
     bags = sorted(Path(args.bags).glob('*.mcap'))
     if not bags:
         raise CliError(f'no recordings (*.mcap) in {args.bags}')

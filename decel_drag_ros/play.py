@@ -191,7 +191,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Play ``args.bag``; returns 0 (a one-line CliError for bad input)."""
-    from .cli import CliError
+    from .errors import CliError
     if not (math.isfinite(args.rate) and args.rate > 0):
         raise CliError(f'--rate must be a finite number > 0 (got {args.rate})')
     if not (math.isfinite(args.start_offset) and args.start_offset >= 0):

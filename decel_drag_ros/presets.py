@@ -32,7 +32,7 @@ import yaml
 
 from . import model
 from .drop import STANDARD_GRAVITY, DropParameters
-from .simulate import (DROP_ALTITUDE, KNOT, RHO_SEA_LEVEL, DropScenario, FaultModel, SensorModel,
+from .simulator import (DROP_ALTITUDE, KNOT, RHO_SEA_LEVEL, DropScenario, FaultModel, SensorModel,
                        inflation_end_state)
 
 FOOT = 0.3048

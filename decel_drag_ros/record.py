@@ -242,7 +242,7 @@ def _drop_metadata(path) -> Dict[str, str]:
 
 def run(args) -> int:
     """Record until stopped; returns 0 (a one-line CliError for bad input)."""
-    from .cli import CliError
+    from .errors import CliError
     if args.duration is not None and not args.duration > 0:
         raise CliError(f'--duration must be > 0 s (got {args.duration})')
     output = Path(args.output)

@@ -411,7 +411,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Replay ``args.bag``; prints the summary (or JSON) and returns 0."""
-    from .cli import CliError
+    from .errors import CliError
     try:
         overrides = load_params_file(args.params_file) if args.params_file else None
         result = replay_recording(args.bag, overrides=overrides, output=args.output)

@@ -373,7 +373,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Write the report; prints the path of ``report.md``. 0 if any recording was replayed, else 1."""
-    from .cli import CliError
+    from .errors import CliError
     try:
         report = build_report(args.bags, args.output, jobs=args.jobs, progress=not args.quiet)
     except ValueError as exc:

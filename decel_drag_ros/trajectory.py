@@ -14,7 +14,7 @@ import numpy as np
 from . import model
 from .drop import STANDARD_GRAVITY, DropParameters
 from .forecast import forecast
-from .inflation import integrate_inflation
+from .inflation_law import integrate_inflation
 
 
 class Table3Row(NamedTuple):
