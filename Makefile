@@ -1,6 +1,7 @@
 # decel_drag_ros: every target does its own set-up on a fresh machine.
 #   make demo   replay a bundled drop, print its estimate beside the truth, write the report
-#   make test   the whole test suite (unit, bag interoperability, colcon build, live DDS)
+#   make test   the whole test suite (unit, integration, system: colcon build, live DDS, bench)
+#   make test-unit  the fast part: the tests marked unit (no DDS, no colcon, no bench)
 #   make bags   regenerate bags/*.mcap and config/*.yaml from the simulator presets
 #   make report the paper's figures and Table 3 for every bag, in out/report
 #   make bench  performance benchmarks (ratios against rclpy and mcap measured in the same run)
@@ -17,7 +18,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(VENV)
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: demo test bags bench report mutate clean
+.PHONY: demo test test-unit bags bench report mutate clean
 
 $(VENV)/.deps: requirements.txt
 	$(PYTHON) -m venv $(VENV)
@@ -35,6 +36,9 @@ demo: $(VENV)/.installed
 
 test: $(VENV)/.installed
 	cd test && $(PY) -m pytest -q -p no:cacheprovider $(PYTEST_ARGS)
+
+test-unit: $(VENV)/.installed
+	cd test && $(PY) -m pytest -q -p no:cacheprovider -m unit $(PYTEST_ARGS)
 
 bags: $(VENV)/.installed
 	$(VENV)/bin/decel-drag simulate --all-presets --bags-dir bags --config-dir config

@@ -4,7 +4,8 @@ The contract (see the README, "Recordings"): MCAP profile ``ros2``, schemas ``ro
 full definition and its dependencies as rosbag2 writes them, messages ``cdr``, channel
 metadata ``offered_qos_profiles`` (rosbag2 Jazzy YAML) and ``topic_type_hash``;
 
-* ``/drop/airspeed`` (``geometry_msgs/msg/TwistStamped``): payload velocity relative to the air, m/s;
+* ``/drop/airspeed`` (``geometry_msgs/msg/TwistStamped``): payload velocity relative to the air,
+  m/s;
 * ``/drop/riser_load/<cell>`` (``geometry_msgs/msg/WrenchStamped``): cell tension |force|, N;
 * ``/truth/...``: simulator truth, ignored by consumers;
 * metadata ``drop`` (:class:`~decel_drag_ros.drop.DropParameters`) and ``truth`` (simulated only).
@@ -95,7 +96,8 @@ def _interface_file(msgtype: str, suffix: str) -> Path:
         path = share / kind / f'{name}{suffix}'
         if path.is_file():
             return path
-    raise RecordingError(f'no {suffix} definition of {msgtype} under AMENT_PREFIX_PATH or {sys.prefix}')
+    raise RecordingError(
+        f'no {suffix} definition of {msgtype} under AMENT_PREFIX_PATH or {sys.prefix}')
 
 
 def schema_text(msgtype: str) -> str:
@@ -131,7 +133,8 @@ def schema_text(msgtype: str) -> str:
 
 
 def type_hash(msgtype: str) -> Optional[str]:
-    """The ``RIHS01_...`` type hash of ``msgtype`` from its installed ``.json`` description, or None."""
+    """The ``RIHS01_...`` type hash of ``msgtype`` from its installed ``.json`` description, or
+    None."""
     try:
         description = json.loads(_interface_file(msgtype, '.json').read_text(encoding='utf-8'))
     except (RecordingError, OSError, ValueError):
@@ -172,7 +175,8 @@ class RecordingWriter:
     """
 
     def __init__(self, path, compression: str = 'zstd', chunk_size: int = 1 << 20):
-        kinds = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4, 'none': CompressionType.NONE}
+        kinds = {'zstd': CompressionType.ZSTD,
+                 'lz4': CompressionType.LZ4, 'none': CompressionType.NONE}
         if compression not in kinds:
             raise ValueError(f'compression={compression!r} must be one of {", ".join(kinds)}')
         self.path = Path(path)
@@ -195,7 +199,8 @@ class RecordingWriter:
         if rihs:
             metadata['topic_type_hash'] = rihs
         self._channels[topic] = self._writer.register_channel(
-            topic=topic, message_encoding='cdr', schema_id=self._schemas[msgtype], metadata=metadata)
+            topic=topic, message_encoding='cdr', schema_id=self._schemas[msgtype],
+            metadata=metadata)
         self._sequence[topic] = 0
 
     def write(self, topic: str, log_time_ns: int, data: bytes,
@@ -337,8 +342,9 @@ class Recording:
 
     def _check_length(self, offset: int, length: int, limit: int) -> None:
         if offset + 9 + length > limit:
-            raise RecordingError(f'{self.path}: corrupted record at byte {offset}: its length field '
-                                 f'claims {length} bytes, only {max(limit - offset - 9, 0)} remain')
+            raise RecordingError(f'{self.path}: corrupted record at byte {offset}: its length '
+                                 f'field claims {length} bytes, only '
+                                 f'{max(limit - offset - 9, 0)} remain')
 
     def _read_summary(self, f, summary: bytes) -> None:
         pos, metadata_offsets, counts = 0, [], None
@@ -412,7 +418,8 @@ class Recording:
                     last_ns = log_ns if last_ns is None else max(last_ns, log_ns)
         self._counts = counts
         if self._truncated_at is not None:
-            upto = f'up to t={last_ns * 1e-9:.3f} s' if last_ns is not None else 'none of them complete'
+            upto = (f'up to t={last_ns * 1e-9:.3f} s' if last_ns is not None
+                    else 'none of them complete')
             self.truncated = (f'truncated: read {self._size} of {self._truncated_at} bytes '
                               f'(file ends inside a record); {sum(counts.values())} messages '
                               f'recovered, {upto}')
@@ -451,7 +458,8 @@ class Recording:
             (n,) = _U64.unpack_from(content, pos)
         except struct.error:
             if complete:
-                raise RecordingError(f'{self.path}: corrupted chunk header at byte {offset}') from None
+                raise RecordingError(
+                    f'{self.path}: corrupted chunk header at byte {offset}') from None
             return None
         pos += 8
         data = content[pos:pos + n]
@@ -475,9 +483,11 @@ class Recording:
                 raise RecordingError(f'{self.path}: chunk at byte {offset} uses unsupported '
                                      f'compression {compression!r}')
         except (zstandard.ZstdError, RuntimeError) as exc:
-            raise RecordingError(f'{self.path}: corrupted chunk at byte {offset} ({exc})') from None
+            raise RecordingError(
+                f'{self.path}: corrupted chunk at byte {offset} ({exc})') from None
         if complete and (len(records) != size or (crc and zlib.crc32(records) != crc)):
-            raise RecordingError(f'{self.path}: corrupted chunk at byte {offset} (CRC or size mismatch)')
+            raise RecordingError(
+                f'{self.path}: corrupted chunk at byte {offset} (CRC or size mismatch)')
         return records
 
     def _records(self, buf, offset: int, complete: bool):
@@ -488,7 +498,8 @@ class Recording:
             end = pos + 9 + length
             if end > n:
                 if complete:
-                    raise RecordingError(f'{self.path}: corrupted record in the chunk at byte {offset}')
+                    raise RecordingError(
+                        f'{self.path}: corrupted record in the chunk at byte {offset}')
                 return
             yield op, buf, pos + 9, end
             pos = end
@@ -540,7 +551,8 @@ class Recording:
             end = pos + 9 + length
             if end > n:
                 if complete:
-                    raise RecordingError(f'{self.path}: corrupted record in the chunk at byte {offset}')
+                    raise RecordingError(
+                        f'{self.path}: corrupted record in the chunk at byte {offset}')
                 break
             if op == 5 and length >= 22:
                 cid, _, log_ns, pub_ns = unpack_msg(buf, pos + 9)

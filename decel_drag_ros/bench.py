@@ -82,14 +82,17 @@ def _sizes(args) -> dict:
         raise CliError(f'--scaling {sizes["scaling"]!r}: expected comma-separated integers '
                        f'such as 1,10,100') from None
     if len(sizes['scaling']) < 2 or sizes['scaling'][0] < 1:
-        raise CliError(f'--scaling needs at least two distinct factors >= 1, got {sizes["scaling"]}')
+        raise CliError(
+            f'--scaling needs at least two distinct factors >= 1, got {sizes["scaling"]}')
     for name in ('trial_seconds', 'rate_start', 'rate_cap', 'steady_seconds'):
         if not (sizes[name] > 0 and math.isfinite(sizes[name])):
             raise CliError(f'--{name.replace("_", "-")} must be positive, got {sizes[name]}')
     if sizes['rate_cap'] < sizes['rate_start']:
-        raise CliError(f'--rate-cap {sizes["rate_cap"]:g} is below --rate-start {sizes["rate_start"]:g}')
+        raise CliError(
+            f'--rate-cap {sizes["rate_cap"]:g} is below --rate-start {sizes["rate_start"]:g}')
     if not 0 <= sizes['rss_warmup'] < sizes['steady_seconds']:
-        raise CliError(f'--rss-warmup must be in [0, --steady-seconds), got {sizes["rss_warmup"]:g}')
+        raise CliError(
+            f'--rss-warmup must be in [0, --steady-seconds), got {sizes["rss_warmup"]:g}')
     if sizes['bisections'] < 0 or sizes['repeat'] < 1:
         raise CliError('--bisections must be >= 0 and --repeat >= 1')
     return sizes
@@ -156,7 +159,8 @@ def offline(bag: Path, sizes: dict, progress) -> dict:
         for factor in sizes['scaling']:
             path = Path(tmp) / f'looped_{factor}x.mcap'
             count = looped_recording(stream, factor, path, drop)
-            seconds, = best_seconds([lambda: replay_messages(path)], max(1, round(repeat / factor)))
+            seconds, = best_seconds([lambda: replay_messages(path)],
+                                    max(1, round(repeat / factor)))
             progress(f'replay of {factor}x the drop ({count} messages): {seconds:.3f} s')
             scaling.append({'factor': factor, 'seconds': seconds})
             path.unlink()
@@ -236,7 +240,8 @@ def format_table(result: dict, steady: dict, bag, sizes: dict) -> str:
         ('node vs rclpy raw, lossless msg/s', f'{r["node_max_lossless_hz"]:,.0f}',
          f'{r["rclpy_raw_max_hz"]:,.0f}', _fmt(r['node_vs_rclpy'], '.2f'), '>= 0.8, >= 4,000',
          _verdict(node_ok)),
-        ('drag latency p50 / p99, ms', f'{_fmt(r["latency_p50_ms"])} / {_fmt(r["latency_p99_ms"])}',
+        ('drag latency p50 / p99, ms',
+         f'{_fmt(r["latency_p50_ms"])} / {_fmt(r["latency_p99_ms"])}',
          '', '', 'p99 <= 5',
          _verdict(None if r['latency_p99_ms'] is None else r['latency_p99_ms'] <= 5.0)),
         (f'forecast {FORECAST_HORIZON:g} s vs solve_ivp, us', f'{r["forecast_us"]:,.0f}',

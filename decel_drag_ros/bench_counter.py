@@ -1,4 +1,4 @@
-"""Counting subscriber process of ``decel-drag bench``: the rclpy limit the node is measured against.
+"""Counting subscriber of ``decel-drag bench``: the rclpy limit the node is measured against.
 
 Run as ``python -m decel_drag_ros.bench_counter TOPIC:TYPE ... [--depth N]``.
 It subscribes to every topic with ``raw=True`` (the bytes are not even looked at), counts the
@@ -24,7 +24,8 @@ def main(argv=None) -> int:
     parser.add_argument('topics', nargs='+', metavar='TOPIC:TYPE',
                         help='e.g. /drop/airspeed:geometry_msgs/msg/TwistStamped')
     parser.add_argument('--depth', type=int, default=PARAMETERS['input_queue_depth'].default,
-                        help="keep-last history depth (reliable); default: the node's input_queue_depth")
+                        help="keep-last history depth (reliable); default: the node's "
+                             'input_queue_depth')
     args = parser.parse_args(argv)
     import importlib
     import time

@@ -52,7 +52,8 @@ def ros_environment(domain_id: int) -> Dict[str, str]:
 
 
 def search_max_rate(trial: Callable[[float], 'Trial'], start: float, cap: float, bisections: int,
-                    on_trial: Callable[['Trial'], None] = lambda t: None, attempts: int = 2) -> float:
+                    on_trial: Callable[['Trial'], None] = lambda t: None,
+                    attempts: int = 2) -> float:
     """Highest lossless rate (the achieved msg/s of the best lossless trial).
 
     Doubles from ``start`` while ``trial(rate)`` is lossless and ``rate <= cap``, then bisects
@@ -147,7 +148,8 @@ class Probe:
         self.context = rclpy.Context()
         rclpy.init(args=[], context=self.context)
         self.node = rclpy.create_node('decel_drag_bench_probe', context=self.context)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                         reliability=ReliabilityPolicy.RELIABLE)
         self.drag_arrivals: Dict[int, int] = {}
         #: (arrival_ns, header stamp s, inputs status values) of each /diagnostics
         self.diagnostics_arrivals: List[tuple] = []
@@ -164,7 +166,8 @@ class Probe:
                     stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
                     self.diagnostics_arrivals.append((arrived, stamp, values))
 
-        self.drag = self.node.create_subscription(WrenchStamped, DRAG_TOPIC, on_drag, qos, raw=True)
+        self.drag = self.node.create_subscription(
+            WrenchStamped, DRAG_TOPIC, on_drag, qos, raw=True)
         self.diagnostics = self.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                          on_diagnostics, qos)
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -224,7 +227,8 @@ class LiveBench:
     Parameters
     ----------
     bag : str or Path
-        Drop recording whose inputs are published (and whose ``drop`` metadata configures the node).
+        Drop recording whose inputs are published (and whose ``drop`` metadata configures the
+        node).
     domain_id : int
         ROS_DOMAIN_ID of every process.
     queue_depth : int
@@ -289,8 +293,8 @@ class LiveBench:
         for name, value in parameters.items():
             command += ['-p', f'{name}:={value}']
         self.probe.reset()
-        process = subprocess.Popen(command, env=self.env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                   text=True)
+        process = subprocess.Popen(command, env=self.env, stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.PIPE, text=True)
         try:
             self.probe.wait_for_node(process)
         except RuntimeError as exc:
@@ -302,8 +306,8 @@ class LiveBench:
         command = _python_command('decel_drag_ros.bench_counter') + [
             f'{topic}:{msgtype}' for topic, msgtype in self.stream.topics] + [
             '--depth', str(self.queue_depth)]
-        process = subprocess.Popen(command, env=self.env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                   text=True)
+        process = subprocess.Popen(command, env=self.env, stdin=subprocess.PIPE,
+                                   stdout=subprocess.PIPE, text=True)
         if process.stdout.readline().strip() != 'ready':
             stop_process(process)
             raise RuntimeError('the counting subscriber did not start')
@@ -346,7 +350,8 @@ class LiveBench:
         deadline = time.monotonic() + COUNTS_TIMEOUT
         while True:
             received = self.probe.received(self.topics)
-            if received is not None and all(received[t] >= report['counts'][t] for t in self.topics):
+            if received is not None and all(received[t] >= report['counts'][t]
+                                            for t in self.topics):
                 return received
             after = [totals for arrived, _, totals in self.probe.diagnostics_arrivals
                      if arrived > report['end_ns']]
@@ -386,8 +391,8 @@ class LiveBench:
         return out
 
     # -- measurements ----------------------------------------------------------------------
-    def max_lossless_rate(self, trial: Callable[[float, float], Trial], duration: float, start: float,
-                          cap: float, bisections: int, label: str) -> float:
+    def max_lossless_rate(self, trial: Callable[[float, float], Trial], duration: float,
+                          start: float, cap: float, bisections: int, label: str) -> float:
         """:func:`search_max_rate` over ``trial(rate, duration)``, each trial reported."""
         return search_max_rate(lambda rate: trial(rate, duration), start, cap, bisections,
                                lambda t: self._report_trial(label, t))
@@ -417,7 +422,8 @@ class LiveBench:
             stop_process(node)
         latencies = self._latencies(report)
         publish_start = report['start_ns'] * 1e-9
-        after_warmup = [rss for t, rss in samples if t >= publish_start + warmup] or [samples[-1][1]]
+        after_warmup = ([rss for t, rss in samples if t >= publish_start + warmup]
+                        or [samples[-1][1]])
         return {
             'latencies_ms': latencies,
             'airspeed_published': len(report['airspeed_times']),

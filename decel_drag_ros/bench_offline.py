@@ -52,7 +52,8 @@ def replay_messages(path) -> int:
 
 
 def looped_recording(stream: InputStream, copies: int, path, drop_metadata: dict) -> int:
-    """Write ``copies`` passes of ``stream`` into the MCAP recording ``path``; returns its message count.
+    """Write ``copies`` passes of ``stream`` into the MCAP recording ``path``; returns its message
+    count.
 
     Pass ``j`` has its log times and ``header.stamp`` s shifted by ``j * stream.period_ns``, so
     time only moves forward; the ``drop`` metadata is copied so that the replay configures itself.

@@ -53,7 +53,8 @@ class InputStream(NamedTuple):
 
 
 def load_input_stream(path) -> InputStream:
-    """Read a recording's contract inputs (airspeed and riser-load topics) into an :class:`InputStream`.
+    """Read a recording's contract inputs (airspeed and riser-load topics) into an
+    :class:`InputStream`.
 
     Raises
     ------
@@ -75,7 +76,8 @@ def load_input_stream(path) -> InputStream:
         entries.append((index[message.topic], message.log_time_ns - first, round(stamp_s * 1e9),
                         frame_id, tuple(values)))
     if len(entries) < 2:
-        raise ValueError(f'{path}: {len(entries)} input messages, at least 2 are needed to loop a drop')
+        raise ValueError(
+            f'{path}: {len(entries)} input messages, at least 2 are needed to loop a drop')
     span = entries[-1][1]
     return InputStream([(t, recording.channels[t]) for t in names], entries,
                        span + max(span // (len(entries) - 1), 1), first)
@@ -83,7 +85,8 @@ def load_input_stream(path) -> InputStream:
 
 def publish_stream(node, stream: InputStream, rate: float, duration: float, subscribers: int,
                    record_airspeed: bool, match_timeout: float = 20.0) -> dict:
-    """Publish ``stream`` at ``rate`` messages/s for ``duration`` s of wall time; return the report.
+    """Publish ``stream`` at ``rate`` messages/s for ``duration`` s of wall time; return the
+    report.
 
     Message ``k`` of pass ``j`` is due ``(j * period + offset_k) * natural_rate / rate`` after
     the start; everything due is published at once, then the process sleeps until the next is
@@ -92,7 +95,8 @@ def publish_stream(node, stream: InputStream, rate: float, duration: float, subs
     Raises
     ------
     TimeoutError
-        When a topic has fewer than ``subscribers`` matched subscriptions after ``match_timeout`` s.
+        When a topic has fewer than ``subscribers`` matched subscriptions after
+        ``match_timeout`` s.
     """
     import rclpy
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -101,7 +105,8 @@ def publish_stream(node, stream: InputStream, rate: float, duration: float, subs
                'geometry_msgs/msg/WrenchStamped': WrenchStamped}
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=PUBLISHER_DEPTH,
                      reliability=ReliabilityPolicy.RELIABLE)
-    publishers = [node.create_publisher(classes[msgtype], topic, qos) for topic, msgtype in stream.topics]
+    publishers = [node.create_publisher(classes[msgtype], topic, qos)
+                  for topic, msgtype in stream.topics]
     deadline = time.monotonic() + match_timeout
     while any(p.get_subscription_count() < subscribers for p in publishers):
         if time.monotonic() > deadline:

@@ -23,7 +23,7 @@ import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
-from typing import Dict, List, Optional, Tuple
+from typing import Dict, List, Optional
 
 import numpy as np
 
@@ -81,7 +81,8 @@ CAMPAIGN_MIN_AFTER_INFLATION = 3.0
 
 
 def draw_values(seed: int, k: int, attempt: int = 0) -> Dict[str, float]:
-    """The drawn quantities (:data:`RANGES`) of drop ``k``, attempt ``attempt``, of campaign ``seed``."""
+    """The drawn quantities (:data:`RANGES`) of drop ``k``, attempt ``attempt``, of campaign
+    ``seed``."""
     rng = np.random.default_rng([int(seed), int(k), int(attempt)])
     out = {}
     for name, (low, high, kind, _, _) in RANGES.items():
@@ -104,8 +105,8 @@ def draw_values(seed: int, k: int, attempt: int = 0) -> Dict[str, float]:
         else:  # pragma: no cover - the table above is the only input
             raise AssertionError(kind)
         out[name] = float(value) if not isinstance(value, int) else value
-    out['cell_shares'] = rng.uniform(1.0 - out['cell_share_spread'], 1.0 + out['cell_share_spread'],
-                                     out['cells']).tolist()
+    out['cell_shares'] = rng.uniform(1.0 - out['cell_share_spread'],
+                                     1.0 + out['cell_share_spread'], out['cells']).tolist()
     out['simulation_seed'] = int(rng.integers(0, 2 ** 31))
     return out
 
@@ -138,8 +139,9 @@ def scenario_from_values(values: Dict[str, float], name: str):
     weight = m * STANDARD_GRAVITY
     floor = v['cell_noise_floor_fraction'] * weight
     cells = tuple(f'r{j}' for j in range(v['cells']))
-    sensors = SensorModel(cells=cells, cell_shares=tuple(v['cell_shares']), cell_rate=v['cell_rate'],
-                          share_variation=v['share_variation'], cell_gain_sigma=v['cell_gain_sigma'],
+    sensors = SensorModel(cells=cells, cell_shares=tuple(v['cell_shares']),
+                          cell_rate=v['cell_rate'], share_variation=v['share_variation'],
+                          cell_gain_sigma=v['cell_gain_sigma'],
                           cell_noise_fraction=v['cell_noise_fraction'], cell_noise_floor=floor,
                           cell_offset_sigma=floor, cell_quantum=1e-4 * weight,
                           airspeed_rate=v['airspeed_rate'], airspeed_lag=v['airspeed_lag'],
@@ -199,7 +201,8 @@ def campaign_drop(seed: int, k: int):
         except ValueError as exc:
             rejected.append(str(exc))
             continue
-        elongation = sim.truth['peak_riser_load'] / riser_stiffness(scenario) / scenario.riser_length
+        elongation = (sim.truth['peak_riser_load'] / riser_stiffness(scenario)
+                      / scenario.riser_length)
         if elongation > MAX_RISER_ELONGATION:
             rejected.append(f'the riser stretches {100 * elongation:.0f} % of its length at the '
                             f'peak load (> {100 * MAX_RISER_ELONGATION:g} %)')
@@ -226,10 +229,12 @@ def _jsonable(value):
 def _line(k: int, record: dict, path: Path) -> str:
     t, s = record['truth'], record['scenario']
     return (f'{path.name}: m={s["payload_mass"]:.4g} kg V_T={t["v_terminal"]:.3g} m/s '
-            f'C_init/C_D={t["c_init"] / t["cd_steady"]:.3g} V_i/V_T={t["v_i"] / t["v_terminal"]:.3g} '
+            f'C_init/C_D={t["c_init"] / t["cd_steady"]:.3g} '
+            f'V_i/V_T={t["v_i"] / t["v_terminal"]:.3g} '
             f'beta={t["beta"]:.3g} riser {s["riser_frequency"]:.3g} Hz, {s["cells"]} x '
             f'{s["cell_rate"]:.0f} Hz cells, airspeed {s["airspeed_rate"]:.3g} Hz lag '
-            f'{s["airspeed_lag"]:.3g} s' + (f' ({record["attempt"]} redrawn)' if record['attempt'] else ''))
+            f'{s["airspeed_lag"]:.3g} s'
+            + (f' ({record["attempt"]} redrawn)' if record['attempt'] else ''))
 
 
 def write_campaign(count: int, seed: int, directory, out=None) -> List[Path]:
@@ -296,7 +301,8 @@ TARGETS = {
     'v_i': ('v_i', 3.0, 6.0, 'V_i within 3 % (6 % on every drop)'),
     'beta': ('beta', 5.0, 10.0, 'beta within 5 % (10 % on every drop)'),
     't_f': ('t_f', 20.0, None, 't_f within 20 ms'),
-    'forecast_rms': ('forecast_rms', 5.0, None, 'first-forecast RMS <= 5 % of the peak riser load'),
+    'forecast_rms': ('forecast_rms', 5.0, None,
+                     'first-forecast RMS <= 5 % of the peak riser load'),
     'baselines': (None, None, None,
                   'first-forecast RMS below both baselines where |beta - 2| > 0.3'),
 }
@@ -382,8 +388,8 @@ def _stats(values: List[float], absolute: bool) -> dict:
     if not values:
         return {'n': 0, 'median': None, 'p90': None, 'max': None}
     arr = np.array(values)
-    return {'n': len(values), 'median': float(np.median(arr)), 'p90': float(np.percentile(arr, 90)),
-            'max': float(arr.max())}
+    return {'n': len(values), 'median': float(np.median(arr)),
+            'p90': float(np.percentile(arr, 90)), 'max': float(arr.max())}
 
 
 def distribution(rows: List[dict]) -> dict:
@@ -409,7 +415,8 @@ def distribution(rows: List[dict]) -> dict:
     def share(count):
         return count / n if n else None
 
-    out['targets'] = {name: share(sum(1 for r in scored if r['targets'][name])) for name in TARGETS}
+    out['targets'] = {name: share(sum(1 for r in scored if r['targets'][name]))
+                      for name in TARGETS}
     out['bounds'] = {}
     for name, (metric, _, bound, _) in TARGETS.items():
         if bound is not None:
@@ -425,8 +432,8 @@ def distribution(rows: List[dict]) -> dict:
 
 #: scenario values a row carries (for the plot and the JSON)
 ROW_SCENARIO_KEYS = ('riser_frequency', 'riser_damping', 'canopy_mass_fraction', 'cells',
-                     'cell_rate', 'airspeed_rate', 'airspeed_lag', 'airspeed_noise', 'payload_mass',
-                     'fill_constant', 'c_init_ratio')
+                     'cell_rate', 'airspeed_rate', 'airspeed_lag', 'airspeed_noise',
+                     'payload_mass', 'fill_constant', 'c_init_ratio')
 
 
 def _scenario_of(path: Path, metadata: Optional[dict]) -> dict:
@@ -551,7 +558,8 @@ def report(rows: List[dict]) -> dict:
     """The campaign's JSON object: per-drop rows and the distribution (inside the paper's
     validity and over all drops)."""
     valid = [r for r in rows if r.get('valid')]
-    return {'metrics': {k: {'label': v[0], 'unit': v[1], 'absolute': v[3]} for k, v in METRICS.items()},
+    return {'metrics': {k: {'label': v[0], 'unit': v[1], 'absolute': v[3]}
+                        for k, v in METRICS.items()},
             'targets': {k: {'metric': v[0], 'limit': v[1], 'bound': v[2], 'meaning': v[3]}
                         for k, v in TARGETS.items()},
             'validity': list(VALIDITY),
@@ -567,7 +575,7 @@ def format_report(data: dict) -> str:
     """The text output of ``decel-drag campaign`` from :func:`report`'s object."""
     lines = []
     for population, title in (('valid', f'inside the paper\'s validity ({VALIDITY[0]:g} <= '
-                                         f'V_i/V_T < {VALIDITY[1]:g})'),
+                               f'V_i/V_T < {VALIDITY[1]:g})'),
                               ('all', 'all drops')):
         d = data['distribution'][population]
         lines.append(f'{title}: {d["drops"]} drops, {d["without_estimate"]} without an estimate'

@@ -13,7 +13,8 @@ from .errors import CliError, DecelDragError  # noqa: F401  (re-exported)
 
 #: subcommand -> (module, one-line help)
 SUBCOMMANDS = {
-    'demo': ('decel_drag_ros.demo', 'replay a bundled drop and print its estimate beside the truth'),
+    'demo': ('decel_drag_ros.demo',
+             'replay a bundled drop and print its estimate beside the truth'),
     'simulate': ('decel_drag_ros.simulate', 'simulate a drop and record it as MCAP'),
     'replay': ('decel_drag_ros.replay', 'run the estimator offline over an MCAP recording'),
     'campaign': ('decel_drag_ros.campaign',

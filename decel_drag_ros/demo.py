@@ -21,7 +21,8 @@ def table3_lines(name: str, summary: dict, truth: dict) -> list:
     paper = PRESETS[name].paper if name in PRESETS else {}
     lines = [f'  {"Table 3":20s} {"paper":>8s} {"truth":>8s} {"estimate":>8s}']
     for label, key, of in TABLE3_COLUMNS:
-        lines.append(f'  {label:20s} {_cell(paper.get(key))} {_cell(of(truth or {}))} {_cell(of(summary))}')
+        lines.append(
+            f'  {label:20s} {_cell(paper.get(key))} {_cell(of(truth or {}))} {_cell(of(summary))}')
     return lines
 
 

@@ -8,7 +8,8 @@ PARAMETER_RANGES = {
     'payload_mass': ('kg', 0.0, 1.0e5, 'total suspended mass m'),
     'canopy_area': ('m^2', 0.0, 1.0e4, 'reference surface area S'),
     'canopy_diameter': ('m', 0.0, 1.0e3, 'characteristic diameter D'),
-    'chute_air_volume': ('m^3', -1.0e-12, 1.0e5, 'air volume moving with the canopy v_chute (>= 0)'),
+    'chute_air_volume': ('m^3', -1.0e-12, 1.0e5,
+                         'air volume moving with the canopy v_chute (>= 0)'),
     'cd_steady': ('', 0.0, 10.0, 'steady-descent drag coefficient C_D^steady'),
     'air_density': ('kg/m^3', 0.0, 2.0, 'air density rho'),
 }

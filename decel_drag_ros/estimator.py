@@ -59,7 +59,7 @@ import numpy as np
 
 from . import forecast as forecast_module
 from . import model
-from .drop import STANDARD_GRAVITY, DropParameters
+from .drop import DropParameters
 from .events import (ERROR, OK, WARN, AirspeedSample, DiagnosticsOutput, DiagnosticStatus,
                      DragOutput, Estimate, ForecastOutput, RiserLoadSample)
 from .fusion import RiserSum, SpeedFusion
@@ -370,7 +370,8 @@ class DropEstimator:
         self._refine_at = None          # input time of the drag-law refinement, s
         self._refined_stamp = None
         self._inflation_end: Optional[InflationEnd] = None
-        self._last_found: Optional[InflationEnd] = None  # the last identification, published or not
+        # the last identification, published or not
+        self._last_found: Optional[InflationEnd] = None
         self._t_f_unconfirmed = False   # published at max_inflation_time without confirmation
         self._load_period = 0.002       # running mean riser-load sample period, s
         self._peak_load = 0.0
@@ -492,7 +493,8 @@ class DropEstimator:
         return out
 
     def _check_stamp(self, ts, topic: str, stamp, airspeed: bool = False) -> Optional[float]:
-        """The accepted stamp of a sample of ``topic`` (stats ``ts``), or None (counted) to drop it.
+        """The accepted stamp of a sample of ``topic`` (stats ``ts``), or None (counted) to drop
+        it.
 
         Jumps are judged on each topic's own clock, so topics delivered with different
         latencies never trigger them. A riser stamp more than ``time_jump_threshold`` behind
@@ -768,7 +770,8 @@ class DropEstimator:
             self._prev_t_f.append(found.t_inflation_end)
         else:
             self._prev_t_f = [found.t_inflation_end]
-        if len(self._prev_t_f) < T_F_REPEATS or not self._area_stops_growing(found.t_inflation_end):
+        if (len(self._prev_t_f) < T_F_REPEATS
+                or not self._area_stops_growing(found.t_inflation_end)):
             return
         # the sensor lag and the load scale are observable now (the sensor has seen most of
         # the inflation deceleration): refit them and identify once more

@@ -76,7 +76,8 @@ class DragOutput(NamedTuple):
 
 
 class ForecastOutput:
-    """A forecast from the current state to terminal speed (``/decel_drag/forecast``, ``/trajectory``).
+    """A forecast from the current state to terminal speed (``/decel_drag/forecast``,
+    ``/trajectory``).
 
     Either given its arrays, or lazily by ``compute``: the estimator snapshots the state a
     forecast starts from and the integration runs when ``points`` is first read, so that a

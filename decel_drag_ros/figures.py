@@ -13,10 +13,11 @@ From one :class:`~decel_drag_ros.replay.ReplayResult`:
 * ``forecast_error``: predicted minus measured riser force vs time for the forecast and the
   baselines, the scoring window of ``replay`` shaded.
 
-Times are relative to line stretch (s), or to the first riser-load sample if none was detected. Figures are drawn on :class:`matplotlib.figure.Figure`
-with the Agg canvas, never through ``pyplot``, so no display and no global state is involved
-and worker processes can render in parallel. Missing pieces (no line stretch detected, no
-post-inflation estimate) leave their curves out and say so on the figure.
+Times are relative to line stretch (s), or to the first riser-load sample if none was detected.
+Figures are drawn on :class:`matplotlib.figure.Figure` with the Agg canvas, never through
+``pyplot``, so no display and no global state is involved and worker processes can render in
+parallel. Missing pieces (no line stretch detected, no post-inflation estimate) leave their curves
+out and say so on the figure.
 """
 import math
 from dataclasses import dataclass, field
@@ -48,10 +49,12 @@ PARACHUTE_NAMES = {
 #: baseline name -> legend label
 BASELINE_LABELS = {'steady': r'constant $C_D^{steady}$ ($\beta$ = 2)',
                    'cinit': r'constant $C^{init}$ ($\beta$ = 2)'}
-_STYLE = {'measured': dict(color='0.45', lw=0.7), 'sensor': dict(color='0.45', ls='none', marker='.', ms=3),
+_STYLE = {'measured': dict(color='0.45', lw=0.7),
+          'sensor': dict(color='0.45', ls='none', marker='.', ms=3),
           'fused': dict(color='tab:green', lw=1.2), 'inflation': dict(color='tab:blue', lw=2.0),
           'forecast': dict(color='tab:red', lw=2.0),
-          'steady': dict(color='tab:purple', lw=1.3, ls='--'), 'cinit': dict(color='tab:orange', lw=1.3, ls=':')}
+          'steady': dict(color='tab:purple', lw=1.3, ls='--'),
+          'cinit': dict(color='tab:orange', lw=1.3, ls=':')}
 DPI = 110
 SIZE = (7.5, 4.6)
 
@@ -121,7 +124,8 @@ def line_stretch_angle(path, t_line_stretch: float) -> Optional[float]:
 
 def _speed_at(result: ReplayResult, t: float) -> Optional[float]:
     """V at absolute time t: the fused estimate where known, else the airspeed sensor, m/s."""
-    for stamps, speeds in ((result.measured_t, result.fused_speed), (result.airspeed_t, result.airspeed)):
+    for stamps, speeds in ((result.measured_t, result.fused_speed),
+                           (result.airspeed_t, result.airspeed)):
         known = np.isfinite(speeds)
         if known.any() and stamps[known][0] <= t <= stamps[known][-1]:
             return float(np.interp(t, stamps[known], speeds[known]))
@@ -160,9 +164,11 @@ def curves(result: ReplayResult) -> Curves:
         return out
     p = first.points
     out.forecast = (p[:, 0] - t0, p[:, 1], p[:, 2])
-    out.baselines = {name: (b.t - t0, b.speed, b.riser_load) for name, b in result.baselines.items()}
+    out.baselines = {name: (b.t - t0, b.speed, b.riser_load)
+                     for name, b in result.baselines.items()}
     try:
-        out.drag_function = (p[:, 0] - t0, np.asarray(model.drag_function(p[:, 1], est.c_init, est.v_i, est.beta)))
+        out.drag_function = (p[:, 0] - t0, np.asarray(
+            model.drag_function(p[:, 1], est.c_init, est.v_i, est.beta)))
     except (TypeError, ValueError) as exc:
         out.notes.append(f'C(t) not drawn: {exc}')
     return out
@@ -176,13 +182,15 @@ def forecast_residual(t, predicted, measured_t, measured, t_start: float, t_end:
 
 
 def _time_label(c: Curves) -> str:
-    return 'time since line stretch (s)' if c.line_stretch else 'time since the first riser-load sample (s)'
+    return ('time since line stretch (s)' if c.line_stretch
+            else 'time since the first riser-load sample (s)')
 
 
 def _new_figure(title: str, xlabel: str, ylabel: str):
     fig = Figure(figsize=SIZE, dpi=DPI)
     FigureCanvasAgg(fig)
-    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.11, top=0.88)  # fixed: a layout engine doubles the cost
+    # fixed: a layout engine doubles the cost
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.11, top=0.88)
     ax = fig.add_subplot()
     ax.set_title(title, fontsize=10)
     ax.set_xlabel(xlabel)
@@ -218,7 +226,8 @@ def _parameter_box(ax, result: ReplayResult) -> None:
 
     lines = [f'm = {d.payload_mass:.4g} kg, S = {d.canopy_area:.4g} m$^2$, '
              f'$\\rho$ = {d.air_density:.4g} kg/m$^3$',
-             f'$b_0$ = {g(est.b0)} m$^2$, $b_1$ = {g(est.b1)} m$^2$/s$^6$, $t_f$ = {g(est.fill_time)} s',
+             f'$b_0$ = {g(est.b0)} m$^2$, $b_1$ = {g(est.b1)} m$^2$/s$^6$, '
+             f'$t_f$ = {g(est.fill_time)} s',
              f'$C^{{init}}$ = {g(est.c_init)}, $C_D^{{steady}}$ = {g(est.cd_steady)}, '
              f'$V_i$ = {g(est.v_i)} m/s, $\\beta$ = {g(est.beta, ".3g")}']
     ax.text(0.99, 0.98, '\n'.join(lines), transform=ax.transAxes, ha='right', va='top', fontsize=7,
@@ -227,7 +236,8 @@ def _parameter_box(ax, result: ReplayResult) -> None:
 
 def _x_limits(ax, result: ReplayResult, c: Curves) -> None:
     if len(result.measured_t):
-        ax.set_xlim(min(-0.3, float(result.measured_t[0]) - c.t0), float(result.measured_t[-1]) - c.t0)
+        ax.set_xlim(min(-0.3, float(result.measured_t[0]) - c.t0),
+                    float(result.measured_t[-1]) - c.t0)
 
 
 def riser_force_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
@@ -238,11 +248,13 @@ def riser_force_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
     ax.plot(result.measured_t - c.t0, result.measured_load / w, label='measured (sum of cells)',
             **_STYLE['measured'])
     if c.inflation is not None:
-        ax.plot(c.inflation[0], c.inflation[2] / w, label='fitted inflation (Eqs. 17-19)', **_STYLE['inflation'])
+        ax.plot(c.inflation[0], c.inflation[2] / w,
+                label='fitted inflation (Eqs. 17-19)', **_STYLE['inflation'])
     for name, (t, _, load) in c.baselines.items():
         ax.plot(t, load / w, label=BASELINE_LABELS.get(name, name), **_STYLE.get(name, {}))
     if c.forecast is not None:
-        ax.plot(c.forecast[0], c.forecast[2] / w, label='first forecast (Eqs. 19-20)', **_STYLE['forecast'])
+        ax.plot(c.forecast[0], c.forecast[2] / w,
+                label='first forecast (Eqs. 19-20)', **_STYLE['forecast'])
     _mark_times(ax, c)
     _x_limits(ax, result, c)
     bottom, top = ax.get_ylim()
@@ -257,13 +269,16 @@ def speed_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
     """Speed vs time: sensor, fused estimate, fitted inflation, forecast, terminal speed V_T."""
     fig, ax = _new_figure(f'{title}\nspeed relative to the air', _time_label(c), 'speed V (m/s)')
     ax.plot(result.airspeed_t - c.t0, result.airspeed, label='airspeed sensor', **_STYLE['sensor'])
-    ax.plot(result.measured_t - c.t0, result.fused_speed, label='fused estimate', **_STYLE['fused'])
+    ax.plot(result.measured_t - c.t0, result.fused_speed,
+            label='fused estimate', **_STYLE['fused'])
     if c.inflation is not None:
-        ax.plot(c.inflation[0], c.inflation[1], label='fitted inflation (Eqs. 17-19)', **_STYLE['inflation'])
+        ax.plot(c.inflation[0], c.inflation[1],
+                label='fitted inflation (Eqs. 17-19)', **_STYLE['inflation'])
     for name, (t, speed, _) in c.baselines.items():
         ax.plot(t, speed, label=BASELINE_LABELS.get(name, name), **_STYLE.get(name, {}))
     if c.forecast is not None:
-        ax.plot(c.forecast[0], c.forecast[1], label='first forecast (Eqs. 19-20)', **_STYLE['forecast'])
+        ax.plot(c.forecast[0], c.forecast[1],
+                label='first forecast (Eqs. 19-20)', **_STYLE['forecast'])
     v_t = result.summary.get('v_terminal')
     if v_t is not None:
         ax.axhline(v_t, color='k', lw=0.9, ls=':', label=f'$V_T$ = {v_t:.3g} m/s')
@@ -287,7 +302,8 @@ def drag_function_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
     if cd is not None:
         ax.axhline(cd, color='tab:purple', lw=1.0, ls='--', label=f'$C_D^{{steady}}$ = {cd:.3g}')
     if est.c_init is not None:
-        ax.axhline(est.c_init, color='tab:orange', lw=1.0, ls=':', label=f'$C^{{init}}$ = {est.c_init:.3g}')
+        ax.axhline(est.c_init, color='tab:orange', lw=1.0, ls=':',
+                   label=f'$C^{{init}}$ = {est.c_init:.3g}')
     if c.t_fill is not None:
         ax.axvline(c.t_fill, color='k', lw=0.8, ls='--')
     if c.drag_function is not None:
@@ -313,7 +329,8 @@ def forecast_error_figure(result: ReplayResult, c: Curves, title: str) -> Figure
         for name in ('steady', 'cinit', 'forecast'):
             if name in series:
                 t, _, load = series[name]
-                et, err = forecast_residual(t, load, measured_t, result.measured_load, t_start, t_end)
+                et, err = forecast_residual(
+                    t, load, measured_t, result.measured_load, t_start, t_end)
                 label = labels[name] + ('' if rms[name] is None else f', RMS {rms[name]:.3g} N')
                 ax.plot(et, err, label=label, **dict(_STYLE[name], lw=0.9))
         ax.axvspan(t_start, t_start + SCORE_WINDOW, color='0.9', zorder=0,
@@ -329,7 +346,8 @@ _RENDERERS = {'riser_force': riser_force_figure, 'speed': speed_figure,
               'drag_function': drag_function_figure, 'forecast_error': forecast_error_figure}
 
 
-def render_figures(result: ReplayResult, out_dir, stem: str, name: Optional[str] = None) -> Tuple[Dict[str, Path], List[str]]:
+def render_figures(result: ReplayResult, out_dir, stem: str,
+                   name: Optional[str] = None) -> Tuple[Dict[str, Path], List[str]]:
     """Write the :data:`FIGURES` of one recording as ``<out_dir>/<stem>_<figure>.png``.
 
     Parameters
@@ -340,7 +358,8 @@ def render_figures(result: ReplayResult, out_dir, stem: str, name: Optional[str]
     stem : str
         File-name prefix (unique per recording in a report).
     name : str, optional
-        Recording name for the title (default ``stem``; a preset name gets the paper's parachute name).
+        Recording name for the title (default ``stem``; a preset name gets the paper's parachute
+        name).
 
     Returns
     -------

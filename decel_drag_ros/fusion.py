@@ -339,7 +339,8 @@ class SpeedFusion:
 
     @property
     def accel(self) -> float:
-        """Load-derived tangential acceleration g cos(theta) - s F_r/m at the last sample, m/s^2."""
+        """Load-derived tangential acceleration g cos(theta) - s F_r/m at the last sample,
+        m/s^2."""
         return self.g_last - self.scale * self.f_last * self.inv_mass
 
     def load(self, t: float, f: float) -> None:
@@ -377,7 +378,8 @@ class SpeedFusion:
             self.yt.append(self.y_th)
 
     def airspeed(self, t: float, speed: float, theta: float) -> None:
-        """Record an accepted airspeed sample at ``t`` s: speed m/s, theta rad from the vertical."""
+        """Record an accepted airspeed sample at ``t`` s: speed m/s, theta rad from the
+        vertical."""
         self.at.append(t)
         self.av.append(speed)
         self.ath.append(theta)

@@ -25,6 +25,7 @@ from .inflation_law import (  # noqa: F401  (re-exported: Eqs. 17-19)
     STEPS_PER_FILL, InflationTrajectory, drag_area, integrate_inflation)
 from .trajectory import paper_drop
 
+
 @dataclass(frozen=True)
 class InflationFit:
     """Least-squares fit of the Eq. 18 inflation to a measured riser load (SI units).

@@ -261,7 +261,8 @@ class DecelDragNode(Node):
 
     # -- subscriptions -------------------------------------------------------------------
     def _qos(self) -> QoSProfile:
-        reliability = (ReliabilityPolicy.BEST_EFFORT if self.settings.input_reliability == 'best_effort'
+        reliability = (ReliabilityPolicy.BEST_EFFORT
+                       if self.settings.input_reliability == 'best_effort'
                        else ReliabilityPolicy.RELIABLE)
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.settings.input_queue_depth,
                           reliability=reliability)
@@ -340,13 +341,15 @@ class DecelDragNode(Node):
         for timer in self._timers:
             self.destroy_timer(timer)
         self._timers = [
-            self.create_timer(self.settings.topic_poll_period, self._poll_graph, clock=self._steady),
+            self.create_timer(self.settings.topic_poll_period,
+                              self._poll_graph, clock=self._steady),
             self.create_timer(self.settings.config.diagnostics_period, self._keep_diagnostics,
                               clock=self._steady)]
         self._poll_graph()
 
     def _poll_graph(self) -> None:
-        """Subscribe to new riser-load topics; check the types the contract topics are published with."""
+        """Subscribe to new riser-load topics; check the types the contract topics are published
+        with."""
         try:
             auto = not self.settings.riser_load_topics
             prefix = self.settings.riser_load_prefix
@@ -355,7 +358,8 @@ class DecelDragNode(Node):
                 contract += [t for t, _ in self.get_topic_names_and_types()
                              if t.startswith(prefix) and t not in contract]
             for topic in contract:
-                types = sorted({info.topic_type for info in self.get_publishers_info_by_topic(topic)})
+                types = sorted(
+                    {info.topic_type for info in self.get_publishers_info_by_topic(topic)})
                 if not types:
                     continue
                 expected = input_type(self.settings.airspeed_topic, topic)

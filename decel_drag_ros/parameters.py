@@ -71,12 +71,13 @@ PARAMETERS: Dict[str, Spec] = {
                            'geometry_msgs/TwistStamped airspeed input (velocity relative to the '
                            'air); a relative name is in the node\'s namespace'),
     'riser_load_topics': Spec('string_array', None, '', None,
-                              'geometry_msgs/WrenchStamped load-cell inputs (relative names in the '
-                              'node\'s namespace); empty = every '
+                              'geometry_msgs/WrenchStamped load-cell inputs (relative names in '
+                              'the node\'s namespace); empty = every '
                               f'{RISER_LOAD_NAMESPACE}/* topic of the node\'s namespace found on '
                               'the graph'),
     'input_reliability': Spec('string', 'reliable', '', None,
-                              'QoS reliability of the input subscriptions: reliable or best_effort'),
+                              'QoS reliability of the input subscriptions: reliable or '
+                              'best_effort'),
     'input_queue_depth': Spec('int', 1000, '', (1, 100000),
                               'KEEP_LAST depth of each input subscription'),
     'input_order_window': Spec('double', 0.25, 's', (0.0, 5.0),
@@ -85,7 +86,8 @@ PARAMETERS: Dict[str, Spec] = {
     'airspeed_merge_delay': Spec('double', 0.03, 's', (0.0, 0.1),
                                  'the airspeed joins that order this much behind its stamp, so '
                                  'the riser loads never wait for it (at least one airspeed '
-                                 'period; its drag output is made on arrival, waiting for nothing)'),
+                                 'period; its drag output is made on arrival, waiting for '
+                                 'nothing)'),
     'forecast_rate': Spec('double', 20.0, 'Hz', (20.0, 1000.0),
                           'forecasts per second of input time (forecast_period = 1 / rate)'),
     'topic_poll_period': Spec('double', 0.5, 's', (0.05, 60.0),
@@ -205,7 +207,8 @@ def _number(name: str, value) -> float:
 
 
 def check_value(name: str, value) -> object:
-    """Validate one parameter value; returns it normalised (ints to float for doubles, lists to tuples).
+    """Validate one parameter value; returns it normalised (ints to float for doubles, lists to
+    tuples).
 
     Raises
     ------
@@ -319,10 +322,10 @@ def resolve(values: Mapping[str, object],
         config = EstimatorConfig(**knobs)
     except ValueError as exc:
         raise ValueError(f'estimator configuration: {exc}') from None
-    extra = {name: checked[name] for name in ('airspeed_topic', 'riser_load_topics', 'input_reliability',
-                                             'input_queue_depth', 'topic_poll_period',
-                                             'input_order_window', 'airspeed_merge_delay',
-                                             'riser_load_prefix')
+    extra = {name: checked[name] for name in ('airspeed_topic', 'riser_load_topics',
+                                              'input_reliability', 'input_queue_depth',
+                                              'topic_poll_period', 'input_order_window',
+                                              'airspeed_merge_delay', 'riser_load_prefix')
              if name in checked}
     return Settings(drop=drop, config=config, **extra)
 

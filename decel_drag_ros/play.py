@@ -50,7 +50,8 @@ def message_class(msgtype: str):
 
 
 def select_topics(recording: Recording, topics) -> List[str]:
-    """The recording's topics to play (all, or those named); raises ValueError for unknown names."""
+    """The recording's topics to play (all, or those named); raises ValueError for unknown
+    names."""
     if not topics:
         return sorted(recording.channels)
     unknown = [t for t in topics if t not in recording.channels]
@@ -235,5 +236,6 @@ def run(args) -> int:
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    print(f'decel-drag play: {sent} messages published from {recording.path.name}', file=sys.stderr)
+    print(f'decel-drag play: {sent} messages published from {recording.path.name}',
+          file=sys.stderr)
     return 0

@@ -2,14 +2,14 @@
 
 Paper inputs (section "Experimental Conditions", SI from the paper's ft / lb):
 
-=================  ========  ==============================  =========  ==========  ==========
-preset             D         S (reference area)              payload    V_T         Table 3
-=================  ========  ==============================  =========  ==========  ==========
-half_scale_cross   10.7 ft   cross of two 4.2 x 10.7 ft      128 lb     32 ft/s     3.25 1.43 5.29 0.64
-half_scale_c9      15.0 ft   pi D^2 / 4                      100 lb     22 ft/s     3.12 1.33 5.98 2.31
-full_scale_cross   24.0 ft   cross of two 9.2 x 24.0 ft      100 lb     17.8 ft/s   1.06 1.63 2.12 1.24
-full_scale_navy    28.0 ft   pi D^2 / 4                      120 lb     16.6 ft/s   ~1.00 1.41 2.13 3.17
-=================  ========  ==============================  =========  ==========  ==========
+=================  ========  ==========================  =======  ==========  ====================
+preset             D         S (reference area)          payload  V_T         Table 3
+=================  ========  ==========================  =======  ==========  ====================
+half_scale_cross   10.7 ft   cross of two 4.2 x 10.7 ft  128 lb   32 ft/s     3.25 1.43 5.29 0.64
+half_scale_c9      15.0 ft   pi D^2 / 4                  100 lb   22 ft/s     3.12 1.33 5.98 2.31
+full_scale_cross   24.0 ft   cross of two 9.2 x 24.0 ft  100 lb   17.8 ft/s   1.06 1.63 2.12 1.24
+full_scale_navy    28.0 ft   pi D^2 / 4                  120 lb   16.6 ft/s   ~1.00 1.41 2.13 3.17
+=================  ========  ==========================  =======  ==========  ====================
 
 The paper gives the cross chutes' terminal speeds and payloads as "17.8 and 32 ft/s ... 100 and
 128 lb" without saying which is which: the full-scale cross (33.2 m^2) carrying 128 lb at 32 ft/s
@@ -32,8 +32,8 @@ import yaml
 
 from . import model
 from .drop import STANDARD_GRAVITY, DropParameters
-from .simulator import (DROP_ALTITUDE, KNOT, RHO_SEA_LEVEL, DropScenario, FaultModel, SensorModel,
-                       inflation_end_state)
+from .simulator import (DROP_ALTITUDE, KNOT, RHO_SEA_LEVEL, DropScenario, FaultModel,
+                        SensorModel, inflation_end_state)
 
 FOOT = 0.3048
 POUND = 0.45359237
@@ -52,7 +52,8 @@ SENSOR_FIELDS = ('cell_rate', 'share_variation', 'cell_noise_fraction', 'cell_no
 
 
 def cross_area(width: float, length: float) -> float:
-    """Cloth area of a cruciform canopy of two ``width`` x ``length`` panels sewn into a cross, m^2."""
+    """Cloth area of a cruciform canopy of two ``width`` x ``length`` panels sewn into a cross,
+    m^2."""
     return 2.0 * width * length - width * width
 
 
@@ -89,8 +90,9 @@ def _table3(c_ratio, speed_ratio, beta, delta):
 #: stuck from t_f + 1 s, a 100 ms loss of every cell during inflation, a 1 s airspeed gap after
 #: t_f, six cell and three airspeed single-sample spikes, and the airspeed clock jumping back
 #: 0.8 s at t_f + 2.5 s
-FAULTS = FaultModel(dead_cell='r2', dead_cell_at=1.0, cell_gap=(-0.6, 0.1), airspeed_gap=(0.5, 1.0),
-                    cell_spikes=6, airspeed_spikes=3, airspeed_clock_jump=(2.5, -0.8))
+FAULTS = FaultModel(dead_cell='r2', dead_cell_at=1.0, cell_gap=(-0.6, 0.1),
+                    airspeed_gap=(0.5, 1.0), cell_spikes=6, airspeed_spikes=3,
+                    airspeed_clock_jump=(2.5, -0.8))
 
 
 def _presets():
@@ -109,11 +111,12 @@ def _presets():
          2.99473, 0.4, 0.6, 110.0, 0.45, 4.9, {}),
     ]
     out = {}
-    for (name, d_ft, area, lb, vt, v_chute, ratio, fill, b0, m_c, kias, deploy, riser, row) in specs:
+    for (name, d_ft, area, lb, vt, v_chute, ratio, fill, b0, m_c, kias, deploy, riser,
+         row) in specs:
         drop = _paper_drop(d_ft, area, lb, vt, v_chute)
-        out[name] = DropScenario(name=name, drop=drop, c_init=ratio * drop.cd_steady, fill_time=fill,
-                                 b0=b0, canopy_mass=m_c, release_kias=kias, deployment_time=deploy,
-                                 riser_length=riser, paper=row)
+        out[name] = DropScenario(name=name, drop=drop, c_init=ratio * drop.cd_steady,
+                                 fill_time=fill, b0=b0, canopy_mass=m_c, release_kias=kias,
+                                 deployment_time=deploy, riser_length=riser, paper=row)
     return out
 
 
@@ -138,7 +141,8 @@ def _field_log_presets():
     area = disk_area(diameter)
     drop = DropParameters(payload_mass=mass, canopy_area=area, canopy_diameter=diameter,
                           chute_air_volume=0.5 * enclosed_volume(diameter),
-                          cd_steady=cd_for_terminal_speed(mass, area, v_t), air_density=AIR_DENSITY)
+                          cd_steady=cd_for_terminal_speed(mass, area, v_t),
+                          air_density=AIR_DENSITY)
     release_kias = 40.0 / KNOT / math.sqrt(RHO_SEA_LEVEL / AIR_DENSITY)
     sensors = SensorModel(cells=('r0',), cell_shares=(1.0,), cell_rate=20.0, share_variation=0.0,
                           cell_noise_fraction=0.01, cell_noise_floor=5.0, cell_offset_sigma=5.0,
@@ -157,7 +161,8 @@ EXTRA_PRESETS = _field_log_presets()
 
 
 def load_scenario(spec):
-    """A :class:`~decel_drag_ros.simulate.DropScenario` from a preset, a YAML file or drop parameters.
+    """A :class:`~decel_drag_ros.simulate.DropScenario` from a preset, a YAML file or drop
+    parameters.
 
     The YAML file is either a ROS 2 params file (``/**: {ros__parameters: {...}}``, as in
     ``config/``) or a flat mapping, holding the six drop parameters and optionally any of

@@ -28,8 +28,8 @@ import time
 from pathlib import Path
 from typing import Dict, Optional, Sequence
 
-from .bag import (AIRSPEED_TOPIC, RISER_TOPIC_PREFIX, TWIST_STAMPED, WRENCH_STAMPED, RecordingError,
-                  RecordingWriter)
+from .bag import (AIRSPEED_TOPIC, RISER_TOPIC_PREFIX, TWIST_STAMPED, WRENCH_STAMPED,
+                  RecordingError, RecordingWriter)
 from .parameters import load_params_file, resolve, split_known
 from .play import message_class
 
@@ -207,8 +207,9 @@ def record(writer: RecordingWriter, topics: Sequence[str] = (), duration: Option
         node.stop_ns = time.time_ns()
         stopped = time.monotonic()
         # the backlog: what DDS received before the stop but the executor has not taken yet
-        while spinner.is_alive() and stop.count < 2 and time.monotonic() - stopped < DRAIN_TIMEOUT \
-                and time.monotonic() - max(stopped, node.last_written) < DRAIN_IDLE:
+        while (spinner.is_alive() and stop.count < 2
+               and time.monotonic() - stopped < DRAIN_TIMEOUT
+               and time.monotonic() - max(stopped, node.last_written) < DRAIN_IDLE):
             time.sleep(0.02)
     finally:
         executor.shutdown(timeout_sec=DRAIN_TIMEOUT)

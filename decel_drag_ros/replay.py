@@ -196,7 +196,8 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
         settings = resolve(values)
     except ValueError as exc:
         hint = '' if 'drop' in recording.metadata else \
-            ' (the recording has no "drop" metadata: give the drop parameters with --params-file)' \
+            (' (the recording has no "drop" metadata: give the drop parameters with '
+             '--params-file)') \
             if recording.truncated is None else \
             (f' (the recording is {recording.truncated}; no "drop" metadata was read: it may have '
              f'been cut off; give the drop parameters with --params-file)')
@@ -245,7 +246,8 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
         out_before = pipeline.messages_out
         final = pipeline.flush()
         last = pipeline.last_stamp
-        final += pipeline.diagnostics(last if last is not None and math.isfinite(last) else log_ns * 1e-9)
+        final += pipeline.diagnostics(last if last is not None and math.isfinite(last)
+                                      else log_ns * 1e-9)
         per_arming.setdefault(pipeline.estimator.arming, [0, 0])[1] += \
             pipeline.messages_out - out_before
         if writer is not None:
@@ -280,7 +282,8 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
     estimate, first = first_drop.estimate, first_drop.first_forecast
     return ReplayResult(
         path=recording.path, drop=settings.drop, summary=summary, estimate=estimate,
-        measured_t=measured_t, measured_load=measured_load, fused_speed=np.frombuffer(series.speed),
+        measured_t=measured_t, measured_load=measured_load,
+        fused_speed=np.frombuffer(series.speed),
         airspeed_t=np.frombuffer(airspeed_t), airspeed=np.frombuffer(airspeed),
         first_forecast=first, baselines=baselines, diagnostics=pipeline.last_diagnostics,
         warnings=list(recording.warnings) + notes, truth=recording.truth(),
@@ -300,7 +303,8 @@ def _drop_summary(record: DropRecord, settings, measured_t, measured_load, count
         scores['forecast'] = rms_error(first.points[:, 0], first.points[:, 2], measured_t,
                                        measured_load, t0)
         for name, baseline in baselines.items():
-            scores[name] = rms_error(baseline.t, baseline.riser_load, measured_t, measured_load, t0)
+            scores[name] = rms_error(baseline.t, baseline.riser_load,
+                                     measured_t, measured_load, t0)
     inside = (measured_t >= record.t_start) & (measured_t <= record.t_end) & \
         np.isfinite(measured_load)
     loads = measured_load[inside]
@@ -346,7 +350,8 @@ def _undecodable_notes(recording: Recording, pipeline: TelemetryPipeline, airspe
     fatal = None
     if airspeed_topic in bad and bad[airspeed_topic][0] >= counts.get(airspeed_topic, 0):
         fatal = f'{lines[airspeed_topic]}: no airspeed, nothing to estimate from'
-    elif risers and all(topic in bad and bad[topic][0] >= counts.get(topic, 0) for topic in risers):
+    elif risers and all(topic in bad and bad[topic][0] >= counts.get(topic, 0)
+                        for topic in risers):
         total = sum(bad[topic][0] for topic in risers)
         fatal = (f'{", ".join(risers)}: {total} of {total} riser-load messages undecodable '
                  f'({bad[risers[-1]][1]}): nothing to estimate from')
@@ -382,7 +387,8 @@ def format_summary(result: ReplayResult) -> str:
             ('V_i', 'v_i', 'm/s'), ('V_T', 'v_terminal', 'm/s'), ('delta(t_i)', 'delta_i', ''),
             ('t_line_stretch', 't_line_stretch', 'stamp'),
             ('t_inflation_end', 't_inflation_end', 'stamp'),
-            ('estimate published', 'estimate_stamp', 'stamp'), ('peak riser load', 'peak_riser_load', 'N')]
+            ('estimate published', 'estimate_stamp', 'stamp'),
+            ('peak riser load', 'peak_riser_load', 'N')]
     lines = [f'{result.path.name}: {s["messages_in"]} messages in, {s["messages_out"]} out',
              f'  {"":20s} {"estimate":>16s} {"truth":>16s}' if truth else '']
     for label, key, unit in rows:
@@ -390,7 +396,8 @@ def format_summary(result: ReplayResult) -> str:
         if key in truth:
             line += f' {_format(truth[key], unit):>16s}'
         lines.append(line)
-    lines.append(f'  forecast RMS error over {SCORE_WINDOW:g} s: {_format(s["forecast_rms_error"], "N")} '
+    lines.append(f'  forecast RMS error over {SCORE_WINDOW:g} s: '
+                 f'{_format(s["forecast_rms_error"], "N")} '
                  f'(constant C_D_steady {_format(s["baseline_steady_rms_error"], "N")}, '
                  f'constant C_init {_format(s["baseline_cinit_rms_error"], "N")})')
     checks = ', '.join(f'{k}: {v}' for k, v in s['checks'].items())
@@ -401,7 +408,8 @@ def format_summary(result: ReplayResult) -> str:
 def add_arguments(parser) -> None:
     """``decel-drag replay BAG [--params-file F] [-o OUT.mcap] [--json]``."""
     parser.add_argument('bag', help='MCAP drop recording')
-    parser.add_argument('--params-file', help='ROS 2 parameters YAML (wins over the drop metadata)')
+    parser.add_argument('--params-file',
+                        help='ROS 2 parameters YAML (wins over the drop metadata)')
     parser.add_argument('-o', '--output', help='record every output message into this MCAP file')
     parser.add_argument('--json', action='store_true',
                         help='print the summary as one JSON object with exactly the keys '

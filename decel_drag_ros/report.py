@@ -54,7 +54,8 @@ RELATIVE_ERRORS = ('c_init', 'beta', 'v_i', 'delta_i')
 _TABLE3_KEYS = tuple(key for _, key, _ in TABLE3_COLUMNS)
 #: ``table3.csv`` columns, in order
 CSV_COLUMNS = (('recording', 'parachute', 'status', 'reason', 'path') + _TABLE3_KEYS
-               + tuple(f'truth_{k}' for k in _TABLE3_KEYS) + tuple(f'paper_{k}' for k in _TABLE3_KEYS)
+               + tuple(f'truth_{k}' for k in _TABLE3_KEYS)
+               + tuple(f'paper_{k}' for k in _TABLE3_KEYS)
                + SUMMARY_COLUMNS + ('t_f', 'peak_load_per_weight')
                + tuple(f'{k}_error' for k in RELATIVE_ERRORS) + ('t_f_error',))
 FIGURE_DIR = 'figures'
@@ -102,7 +103,9 @@ def table_row(name: str, result: ReplayResult) -> Dict[str, object]:
 
 def _one_line(exc: BaseException) -> str:
     text = ' '.join(str(exc).split()) or type(exc).__name__
-    return text if isinstance(exc, (RecordingError, ValueError, OSError)) else f'{type(exc).__name__}: {text}'
+    if isinstance(exc, (RecordingError, ValueError, OSError)):
+        return text
+    return f'{type(exc).__name__}: {text}'
 
 
 def report_recording(path, figure_dir, stem: str) -> dict:
@@ -155,7 +158,8 @@ class Progress:
         if self.stream is None:
             return
         filled = round(self.WIDTH * self.done / max(self.total, 1))
-        text = f'report [{"#" * filled}{"-" * (self.WIDTH - filled)}] {self.done}/{self.total} {label}'
+        text = (f'report [{"#" * filled}{"-" * (self.WIDTH - filled)}] '
+                f'{self.done}/{self.total} {label}')
         if self.tty:
             self.stream.write('\r' + text.ljust(self.WIDTH + 60)[:self.WIDTH + 60]
                               + ('\n' if self.done == self.total else ''))
@@ -202,7 +206,8 @@ class Report:
         return sum(r['row']['status'] == status for r in self.results)
 
 
-def _process(paths: List[Path], stems: List[str], figure_dir: Path, jobs: int, progress: Progress) -> List[dict]:
+def _process(paths: List[Path], stems: List[str], figure_dir: Path, jobs: int,
+             progress: Progress) -> List[dict]:
     if jobs <= 1 or len(paths) <= 1:
         results = []
         for path, stem in zip(paths, stems):
@@ -218,7 +223,8 @@ def _process(paths: List[Path], stems: List[str], figure_dir: Path, jobs: int, p
             try:
                 results[i] = future.result()
             except Exception as exc:  # noqa: BLE001 - a crashed worker fails its recording only
-                results[i] = {'row': {'recording': stems[i], 'status': FAILED, 'path': str(paths[i]),
+                results[i] = {'row': {'recording': stems[i], 'status': FAILED,
+                                      'path': str(paths[i]),
                                       'reason': f'worker failed: {_one_line(exc)}'},
                               'figures': {}, 'notes': [], 'warnings': [], 'checks': {}}
             progress.step(f'{stems[i]}: {results[i]["row"]["status"]}')
@@ -226,7 +232,8 @@ def _process(paths: List[Path], stems: List[str], figure_dir: Path, jobs: int, p
 
 
 def build_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True) -> Report:
-    """Replay ``bags``, render their figures and write ``table3.csv``, ``table3.md``, ``report.md``.
+    """Replay ``bags``, render their figures and write ``table3.csv``, ``table3.md``,
+    ``report.md``.
 
     Parameters
     ----------
@@ -255,7 +262,8 @@ def build_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True) 
     try:
         figure_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise ValueError(f'cannot create the report folder {out_dir}: {exc.strerror or exc}') from None
+        raise ValueError(
+            f'cannot create the report folder {out_dir}: {exc.strerror or exc}') from None
     results = _process(paths, _unique_stems(paths), figure_dir,
                        jobs, Progress(len(paths), sys.stderr if progress else None))
     rows = [r['row'] for r in results]
@@ -273,7 +281,8 @@ def write_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True) 
 
 
 def table_csv(rows: List[dict]) -> str:
-    """``table3.csv``: :data:`CSV_COLUMNS`, numbers as Python writes them (exact), '' for unknown."""
+    """``table3.csv``: :data:`CSV_COLUMNS`, numbers as Python writes them (exact), '' for
+    unknown."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator='\n')
     writer.writerow(CSV_COLUMNS)
@@ -304,39 +313,43 @@ def table_markdown(rows: List[dict]) -> str:
     labels = {'c_init_ratio': 'C_init/C_D^steady', 'speed_ratio': 'V_i/V_f', 'beta': 'β',
               'delta_i': 'δ(t_i)'}
     lines = ['### Table 3: deceleration properties (estimate / truth / paper)', '',
-             '| recording | parachute | ' + ' | '.join(labels[k] for k in _TABLE3_KEYS) + ' | status |',
+             '| recording | parachute | ' + ' | '.join(labels[k] for k in _TABLE3_KEYS)
+             + ' | status |',
              '|---|---|' + '---:|' * len(_TABLE3_KEYS) + '---|']
     for row in rows:
-        cells = [' / '.join(number(row.get(f'{prefix}{key}')) for prefix in ('', 'truth_', 'paper_'))
+        cells = [' / '.join(number(row.get(f'{prefix}{key}'))
+                            for prefix in ('', 'truth_', 'paper_'))
                  for key in _TABLE3_KEYS]
         status = row['status'] + (f': {row["reason"]}' if row.get('reason') else '')
         lines.append(f'| {row["recording"]} | {row.get("parachute", "")} | ' + ' | '.join(cells)
                      + f' | {_cell(status)} |')
-    lines += ['', 'estimate: this replay (the node\'s estimator); truth: the simulator\'s, from the '
-              'recording; paper: Potvin et al., Table 3 (bundled drops); – unknown.', '',
+    lines += ['', 'estimate: this replay (the node\'s estimator); truth: the simulator\'s, '
+              'from the recording; paper: Potvin et al., Table 3 (bundled drops); – unknown.', '',
               '### Forecast, loads and the estimate\'s error', '',
               '| recording | C_init | C_D^steady | t_f (s) | peak load (N) | peak / W | '
-              f'forecast RMS (N) | const. C_D^steady RMS (N) | const. C_init RMS (N) | '
+              'forecast RMS (N) | const. C_D^steady RMS (N) | const. C_init RMS (N) | '
               'error C_init | error β | error V_i | error δ(t_i) | error t_f (ms) |',
               '|---|' + '---:|' * 13]
     for row in rows:
         cells = [number(row.get(k)) for k in ('c_init', 'cd_steady', 't_f', 'peak_riser_load',
                                               'peak_load_per_weight', 'forecast_rms_error',
-                                              'baseline_steady_rms_error', 'baseline_cinit_rms_error')]
+                                              'baseline_steady_rms_error',
+                                              'baseline_cinit_rms_error')]
         cells += [_percent(row.get(f'{k}_error')) for k in RELATIVE_ERRORS]
         t_f_error = row.get('t_f_error')
         cells.append(number(None if t_f_error is None else 1e3 * t_f_error))
         lines.append(f'| {row["recording"]} | ' + ' | '.join(cells) + ' |')
-    lines += ['', f't_f: end of inflation since line stretch. RMS: riser force over the {SCORE_WINDOW:g} s '
-              'after the first post-inflation forecast, for it and for the constant-C (β = 2) '
-              'baselines integrated from the same state. Errors: estimate against the truth '
-              '(relative; t_f in ms).', '']
+    lines += ['', 't_f: end of inflation since line stretch. RMS: riser force over the '
+              f'{SCORE_WINDOW:g} s after the first post-inflation forecast, for it and for the '
+              'constant-C (β = 2) baselines integrated from the same state. Errors: estimate '
+              'against the truth (relative; t_f in ms).', '']
     return '\n'.join(lines)
 
 
 #: figure name -> caption in report.md
 CAPTIONS = {'riser_force': 'riser force per unit payload weight', 'speed': 'speed',
-            'drag_function': 'drag function C(t) after inflation', 'forecast_error': 'forecast error'}
+            'drag_function': 'drag function C(t) after inflation',
+            'forecast_error': 'forecast error'}
 
 
 def report_markdown(results: List[dict], table: str, out_dir: Path) -> str:
@@ -353,26 +366,32 @@ def report_markdown(results: List[dict], table: str, out_dir: Path) -> str:
         lines += [f'## {row["recording"]}', '', f'`{row["path"]}`: **{row["status"]}**'
                   + (f': {row["reason"]}' if row.get('reason') else ''), '']
         if r['checks']:
-            lines += ['validity checks: ' + ', '.join(f'{k} {v}' for k, v in r['checks'].items()), '']
-        lines += [f'- warning: {w}' for w in r['warnings']] + [f'- figures: {n}' for n in r['notes']]
+            lines += ['validity checks: '
+                      + ', '.join(f'{k} {v}' for k, v in r['checks'].items()), '']
+        lines += ([f'- warning: {w}' for w in r['warnings']]
+                  + [f'- figures: {n}' for n in r['notes']])
         if r['warnings'] or r['notes']:
             lines.append('')
         for key, path in r['figures'].items():
-            lines += [f'![{CAPTIONS.get(key, key)}]({Path(path).relative_to(out_dir).as_posix()})', '']
+            link = Path(path).relative_to(out_dir).as_posix()
+            lines += [f'![{CAPTIONS.get(key, key)}]({link})', '']
     return '\n'.join(lines)
 
 
 def add_arguments(parser) -> None:
     """``decel-drag report BAG... -o DIR [--jobs N] [--quiet]``."""
-    parser.add_argument('bags', nargs='+', metavar='BAG', help='MCAP drop recordings (or folders of them)')
-    parser.add_argument('-o', '--output', required=True, metavar='DIR', help='report folder (created)')
+    parser.add_argument('bags', nargs='+', metavar='BAG',
+                        help='MCAP drop recordings (or folders of them)')
+    parser.add_argument('-o', '--output', required=True,
+                        metavar='DIR', help='report folder (created)')
     parser.add_argument('-j', '--jobs', type=int, default=1,
                         help='recordings processed in parallel (default 1; 0: one per CPU)')
     parser.add_argument('-q', '--quiet', action='store_true', help='no progress bar on stderr')
 
 
 def run(args) -> int:
-    """Write the report; prints the path of ``report.md``. 0 if any recording was replayed, else 1."""
+    """Write the report; prints the path of ``report.md``. 0 if any recording was replayed, else
+    1."""
     from .errors import CliError
     try:
         report = build_report(args.bags, args.output, jobs=args.jobs, progress=not args.quiet)
@@ -380,6 +399,7 @@ def run(args) -> int:
         raise CliError(str(exc)) from None
     for r in report.results:
         if r['row']['status'] == FAILED:
-            print(f'decel-drag report: {r["row"]["recording"]}: failed: {r["row"]["reason"]}', file=sys.stderr)
+            print(f'decel-drag report: {r["row"]["recording"]}: failed: {r["row"]["reason"]}',
+                  file=sys.stderr)
     print(report.index)
     return 0 if report.count(FAILED) < len(report.results) else 1

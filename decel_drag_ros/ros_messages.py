@@ -15,8 +15,9 @@ outputs into the ROS messages of the node's contract:
 Drag, forecast and trajectory are encoded straight to CDR bytes (:mod:`cdr`, fixed layouts and
 NumPy: no message object per trajectory point); diagnostics are message objects. The node
 publishes either as it comes (rclpy publishes ``bytes`` as serialized), the replay writes
-:func:`serialize` of the same value into MCAP, so both produce byte-identical content. Nothing non-finite is ever converted: an output
-holding NaN or Inf is dropped and counted in the inputs diagnostics.
+:func:`serialize` of the same value into MCAP, so both produce byte-identical content. Nothing
+non-finite is ever converted: an output holding NaN or Inf is dropped and counted in the inputs
+diagnostics.
 
 Nothing physically absurd is published either: a drag output, or a forecast whose drag or
 riser-load column, exceeds :meth:`TelemetryPipeline.output_bound` (the smaller of
@@ -152,7 +153,8 @@ def _finite_output(output) -> bool:
             and math.isfinite(output.stamp)
     if isinstance(output, ForecastOutput):
         return (output.points.ndim == 2 and output.points.shape[1] == 6 and len(output.points) > 0
-                and bool(np.isfinite(output.points).all()) and bool(np.isfinite(output.downrange).all()))
+                and bool(np.isfinite(output.points).all())
+                and bool(np.isfinite(output.downrange).all()))
     return True
 
 
@@ -218,7 +220,8 @@ class StampOrder:
             self._waiting.add(topic)
 
     def push(self, sample, arrival: float) -> list:
-        """Add one sample that arrived at ``arrival`` (s); returns the samples now due, in order."""
+        """Add one sample that arrived at ``arrival`` (s); returns the samples now due, in
+        order."""
         stamp = sample.stamp
         if not 0.0 < stamp < math.inf or self.hold <= 0.0:
             return [sample]   # (invalid stamps go straight on: the estimator rejects them)
@@ -288,7 +291,8 @@ class TelemetryPipeline:
     settings : parameters.Settings
         Drop, estimator configuration and input topics.
     observer : callable, optional
-        Passed to :class:`estimator.DropEstimator` (``observer(stamp, total_riser_load, fused_speed)``).
+        Passed to :class:`estimator.DropEstimator`
+        (``observer(stamp, total_riser_load, fused_speed)``).
     build_messages : bool, optional
         False: return the core output events in place of the ROS messages they would become
         (same topics, same count), for a replay that records nothing.
@@ -417,7 +421,8 @@ class TelemetryPipeline:
         if measured <= self._physical_bound:
             what = 'weight' if peak == weight else 'largest measured riser load'
             return measured, f'{OUTPUT_LOAD_FACTOR:g} x the {what} {peak:.4g} N'
-        return self._physical_bound, (f'drag at max_airspeed {self.settings.config.max_airspeed:g} m/s '
+        return self._physical_bound, (f'drag at max_airspeed '
+                                      f'{self.settings.config.max_airspeed:g} m/s '
                                       f'with {OUTPUT_AREA_FACTOR:g} x the canopy area')
 
     def _above_bound(self, output) -> bool:

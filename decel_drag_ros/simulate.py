@@ -65,7 +65,8 @@ def simulate_drop(scenario, seed: int = 0) -> SimulatedDrop:
 def add_arguments(parser) -> None:
     """``decel-drag simulate`` arguments."""
     parser.add_argument('scenario', nargs='?', help='preset name or YAML file of drop parameters')
-    parser.add_argument('-o', '--output', help='output recording (.mcap); with --campaign a directory')
+    parser.add_argument('-o', '--output',
+                        help='output recording (.mcap); with --campaign a directory')
     parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
     parser.add_argument('--campaign', type=int, metavar='N',
                         help='write N drops drawn at random across the variability of real test '
@@ -73,7 +74,8 @@ def add_arguments(parser) -> None:
                              'with their truth and scenario in DIR/drop_NNN.json')
     parser.add_argument('--all-presets', action='store_true',
                         help='write every preset to --bags-dir and its parameters to --config-dir')
-    parser.add_argument('--bags-dir', default='bags', help='directory for --all-presets recordings')
+    parser.add_argument('--bags-dir', default='bags',
+                        help='directory for --all-presets recordings')
     parser.add_argument('--config-dir', default='config',
                         help='directory for --all-presets params files')
     parser.add_argument('--list', action='store_true', help='list the presets and exit')

@@ -127,7 +127,8 @@ class SensorModel:
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
                 raise ValueError(f'{name}={value!r} must be a positive rate in Hz')
             if value > 1.0 / DT:
-                raise ValueError(f'{name}={value!r} Hz is above the integration rate {1.0 / DT:g} Hz')
+                raise ValueError(
+                    f'{name}={value!r} Hz is above the integration rate {1.0 / DT:g} Hz')
         for name in ('airspeed_lag', 'airspeed_noise', 'share_variation', 'cell_gain_sigma'):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
@@ -340,7 +341,8 @@ class SimulatedDrop:
     def settings(self) -> Dict[str, str]:
         """The ``simulation`` metadata: scenario name, seed and the simulator's own inputs."""
         s = self.scenario
-        values = {'scenario': s.name, 'seed': str(self.seed), 'simulator': 'decel_drag_ros.simulate'}
+        values = {'scenario': s.name, 'seed': str(self.seed),
+                  'simulator': 'decel_drag_ros.simulate'}
         for name in SETTINGS_FIELDS:
             values[name] = repr(float(getattr(s, name)))
         values['b1'] = repr(s.b1)
@@ -439,7 +441,8 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None):
         return tension, half_rho * drag_area * v_c * v_c * (1.0 + eps), m_canopy
 
     def law_from(t, v_ic):
-        """The post-inflation drag law's variables, the canopy at speed v_ic taking it over at t."""
+        """The post-inflation drag law's variables, the canopy at speed v_ic taking it over at
+        t."""
         if v_ic <= v_t:
             raise ValueError(f'the canopy reached terminal speed ({v_t:.2f} m/s) during '
                              f'inflation; shorten fill_time={t_fill!r} s')
@@ -514,7 +517,8 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None):
     return series, law
 
 
-def _substeps(riser_substeps: int, damping: float, drag: float, v_c: float, m_canopy: float) -> int:
+def _substeps(riser_substeps: int, damping: float, drag: float, v_c: float,
+              m_canopy: float) -> int:
     """Sub-steps for the next 0.5 ms step after line stretch.
 
     Semi-implicit Euler is stable while the riser's natural frequency times the step and the
@@ -622,7 +626,8 @@ def _sample(values, t, times, idx):
 
 
 def _sensors(s: DropScenario, series, rng) -> Dict[str, list]:
-    """Sample the sensors and truth topics: topic -> [log_ns, stamp_ns, values (N, 6), frame_id]."""
+    """Sample the sensors and truth topics: topic -> [log_ns, stamp_ns, values (N, 6),
+    frame_id]."""
     sen = s.sensors
     t, tension = series['t'], series['tension']
     n = len(t)
@@ -705,7 +710,8 @@ def _inject_faults(s: DropScenario, streams, truth, rng) -> Dict[str, str]:
     if f.cell_gap:
         for topic in cells:
             drop_window(topic, *f.cell_gap)
-        done['cell_gap'] = f'every cell silent for {f.cell_gap[1]:g} s from t_f{f.cell_gap[0]:+g} s'
+        done['cell_gap'] = (f'every cell silent for {f.cell_gap[1]:g} s '
+                            f'from t_f{f.cell_gap[0]:+g} s')
     if f.airspeed_gap:
         drop_window(AIRSPEED_TOPIC, *f.airspeed_gap)
         start, duration = f.airspeed_gap
@@ -716,7 +722,8 @@ def _inject_faults(s: DropScenario, streams, truth, rng) -> Dict[str, str]:
         for _ in range(count):
             name = topic or cells[int(rng.integers(len(cells)))]
             log, _, values, _ = streams[name]
-            ok = np.flatnonzero((log > t_ls_ns - 200_000_000) & (np.abs(log - t_f_ns) > 50_000_000))
+            ok = np.flatnonzero((log > t_ls_ns - 200_000_000)
+                                & (np.abs(log - t_f_ns) > 50_000_000))
             k = int(ok[int(rng.integers(len(ok)))])
             values[k, column] += size
             spikes.append(f'{name}@{log[k] * 1e-9:.4f}')
@@ -725,7 +732,8 @@ def _inject_faults(s: DropScenario, streams, truth, rng) -> Dict[str, str]:
     if f.dead_cell:
         topic = RISER_TOPIC_PREFIX + f.dead_cell
         if topic not in streams:
-            raise ValueError(f'dead_cell={f.dead_cell!r} is not one of the cells {", ".join(sen.cells)}')
+            raise ValueError(
+                f'dead_cell={f.dead_cell!r} is not one of the cells {", ".join(sen.cells)}')
         log, _, values, _ = streams[topic]
         dead = log >= rel(f.dead_cell_at)
         if dead.any():

@@ -1,4 +1,5 @@
-"""Test-wide set-up: DDS on loopback, a ROS domain of this run's own, the venv on the ament index."""
+"""Test-wide set-up: DDS on loopback, a ROS domain of this run's own, the venv on the ament
+index."""
 import os
 import sys
 from pathlib import Path

@@ -188,7 +188,8 @@ def run_tests(root: Path, tests, deselect=(), stop_first=True, timeout=TIMEOUT):
 def check_isolation(root: Path):
     """The scratch tree's package is the one the tests import (not the installed one)."""
     env = dict(os.environ, PYTHONPATH=str(root))
-    out = subprocess.run([sys.executable, '-c', 'import decel_drag_ros; print(decel_drag_ros.__file__)'],
+    out = subprocess.run([sys.executable, '-c',
+                          'import decel_drag_ros; print(decel_drag_ros.__file__)'],
                          cwd=root / 'test', env=env, capture_output=True, text=True)
     where = out.stdout.strip()
     if not where.startswith(str(root)):
@@ -266,7 +267,8 @@ def main(argv=None) -> int:
                 survivors.append(m.name)
                 print(f'NOT caught    {m.name} ({elapsed:.0f} s): {m.description}')
             else:
-                print(f'caught        {m.name} ({elapsed:.0f} s) by {failed[0] if failed else tail}')
+                by = failed[0] if failed else tail
+                print(f'caught        {m.name} ({elapsed:.0f} s) by {by}')
         caught = len(chosen) - len(survivors) - len(tool_errors)
         print(f'{caught} caught, {len(survivors)} NOT caught, {len(tool_errors)} anchor failures'
               f' of {len(chosen)} mutations')

@@ -38,8 +38,8 @@ def quiet_domain(settle=1.5, tries=4):
     import random
     import rclpy
     candidates = [int(os.environ.get('ROS_DOMAIN_ID', '0'))]
-    candidates += random.Random(os.getpid()).sample([d for d in range(1, 102) if d != candidates[0]],
-                                                    tries - 1)
+    candidates += random.Random(os.getpid()).sample(
+        [d for d in range(1, 102) if d != candidates[0]], tries - 1)
     for domain in candidates:
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain)
@@ -124,7 +124,8 @@ class Listener:
         for array in reversed(arrays):
             for status in array.status:
                 if status.name == name:
-                    return {kv.key: kv.value for kv in status.values}, status.level[0], status.message
+                    values = {kv.key: kv.value for kv in status.values}
+                    return values, status.level[0], status.message
         return None
 
     def wait_for(self, predicate, timeout):

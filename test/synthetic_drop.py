@@ -67,8 +67,8 @@ def write_recording(path, cells=CELLS, duration=4.0, drop_metadata=True, airspee
             if i % 2 == 0:
                 for cell in cells:
                     topic = f'/drop/riser_load/{cell}'
-                    writer.write(topic, ns, encode_stamped6(ns, 'payload',
-                                                            (0.0, 0.0, load / len(cells), 0, 0, 0)))
+                    writer.write(topic, ns, encode_stamped6(
+                        ns, 'payload', (0.0, 0.0, load / len(cells), 0, 0, 0)))
                     counts[topic] = counts.get(topic, 0) + 1
             if i % 20 == 0:
                 velocity = (v * math.sin(theta), 0.0, -v * math.cos(theta), 0.0, 0.0, 0.0)
@@ -152,7 +152,8 @@ def write_faulty_recording(path, duration=4.0):
                     for cell in CELLS:
                         share = load / len(CELLS)
                         if lap == 0 and t < T_LINE_STRETCH:
-                            share = -0.5 if i % 4 == 0 else share   # small negative cell noise: kept
+                            # small negative cell noise: kept
+                            share = -0.5 if i % 4 == 0 else share
                         if lap == 0:
                             if cell == 'r0' and i in (1200, 1210):
                                 share = 1e8 if i == 1200 else -2.0 * weight
@@ -163,9 +164,11 @@ def write_faulty_recording(path, duration=4.0):
                         stamp = ns
                         if lap == 0 and cell == 'r2' and i == 1400:
                             stamp = ns - 4_000_000                  # out of order
-                        put(f'/drop/riser_load/{cell}', log, stamp, (0.0, 0.0, share, 0, 0, 0), 'payload')
+                        put(f'/drop/riser_load/{cell}', log, stamp,
+                            (0.0, 0.0, share, 0, 0, 0), 'payload')
                         if lap == 0 and cell == 'r2' and i == 1300:
-                            put(f'/drop/riser_load/{cell}', log, stamp, (0.0, 0.0, share, 0, 0, 0), 'payload')
+                            put(f'/drop/riser_load/{cell}', log, stamp,
+                                (0.0, 0.0, share, 0, 0, 0), 'payload')
                 if i % 20 == 0:
                     if lap == 0 and 102.0 <= t < 103.0:     # airspeed silent for 1 s
                         continue

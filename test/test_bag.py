@@ -1,4 +1,5 @@
-"""decel_drag_ros.bag: the recording contract written exactly, read fast, damage answered clearly."""
+"""decel_drag_ros.bag: the recording contract written exactly, read fast, damage answered
+clearly."""
 import math
 import struct
 import tracemalloc
@@ -7,10 +8,13 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 
-from decel_drag_ros.bag import (AIRSPEED_TOPIC, TWIST_STAMPED, WRENCH_STAMPED, Recording, RecordingError,
-                                RecordingWriter, offered_qos_profiles, schema_text, type_hash)
+from decel_drag_ros.bag import (AIRSPEED_TOPIC, TWIST_STAMPED, WRENCH_STAMPED, Recording,
+                                RecordingError, RecordingWriter, offered_qos_profiles,
+                                schema_text, type_hash)
 from decel_drag_ros.cdr import encode_stamped6
 from decel_drag_ros.events import AirspeedSample, RiserLoadSample
+
+pytestmark = pytest.mark.unit
 
 T0 = 1_750_000_000 * 10**9
 DROP = {'payload_mass': '45.359237', 'canopy_area': '16.4', 'canopy_diameter': '4.572',
@@ -53,8 +57,8 @@ def test_schema_text_is_rosbag2s_layout():
     assert parts[0].startswith('# A wrench with reference coordinate frame and timestamp')
     # rosbag2_storage_mcap: depth first, each definition's field types in sorted order
     names = [p.split('\n', 1)[0] for p in parts[1:]]
-    assert names == ['MSG: geometry_msgs/Wrench', 'MSG: geometry_msgs/Vector3', 'MSG: std_msgs/Header',
-                     'MSG: builtin_interfaces/Time']
+    assert names == ['MSG: geometry_msgs/Wrench', 'MSG: geometry_msgs/Vector3',
+                     'MSG: std_msgs/Header', 'MSG: builtin_interfaces/Time']
     assert 'float64 x' in parts[2] and 'uint32 nanosec' in parts[4]
     twist = schema_text(TWIST_STAMPED).split(SEPARATOR)
     assert [p.split('\n', 1)[0] for p in twist[1:3]] == ['MSG: geometry_msgs/Twist',
@@ -138,8 +142,10 @@ def test_round_trip(tmp_path, compression):
     events = list(rec.events())
     assert len(events) == 1050
     first = events[:3]
-    assert first[0] == RiserLoadSample('/drop/riser_load/r0', 1_750_000_000.0, 'r0', 3.0)  # |(3, 0, 0)|
-    assert first[1] == RiserLoadSample('/drop/riser_load/r1', 1_750_000_000.0, 'r1', 5.0)  # |(3, 0, 4)|
+    assert first[0] == RiserLoadSample(
+        '/drop/riser_load/r0', 1_750_000_000.0, 'r0', 3.0)  # |(3, 0, 0)|
+    assert first[1] == RiserLoadSample(
+        '/drop/riser_load/r1', 1_750_000_000.0, 'r1', 5.0)  # |(3, 0, 4)|
     assert first[2] == AirspeedSample(AIRSPEED_TOPIC, 1_750_000_000.0, 50.0, 0.0, -2.0, 'level')
     last = [e for e in events if e.topic == '/drop/riser_load/r1'][-1]
     assert last.stamp == pytest.approx(1_750_000_000 + 499 * 0.002, abs=1e-6)
@@ -154,7 +160,8 @@ def test_messages_raw_and_filtered(drop_file):
     assert len(raws) == 300
     assert raws[1].topic == AIRSPEED_TOPIC and raws[1].msgtype == TWIST_STAMPED
     assert raws[1].log_time_ns == raws[1].publish_time_ns == T0 + 10 * 2_000_000
-    assert bytes(raws[1].data) == encode_stamped6(T0 + 20_000_000, 'level', (49.9, 0.0, -2.0, 0, 0, 0))
+    assert bytes(raws[1].data) == encode_stamped6(
+        T0 + 20_000_000, 'level', (49.9, 0.0, -2.0, 0, 0, 0))
     assert sum(1 for _ in rec.messages()) == 6300
 
 
@@ -242,7 +249,8 @@ def test_corrupted_bytes_in_a_chunk(tmp_path, drop_file):
 
 def test_wrong_type_on_a_contract_topic(tmp_path):
     rec = Recording(write_drop(tmp_path / 'w.mcap', n=20, airspeed_type=WRENCH_STAMPED))
-    with pytest.raises(RecordingError, match='/drop/airspeed has type geometry_msgs/msg/WrenchStamped'):
+    with pytest.raises(RecordingError,
+                       match='/drop/airspeed has type geometry_msgs/msg/WrenchStamped'):
         next(rec.events())
 
 

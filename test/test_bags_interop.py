@@ -11,6 +11,8 @@ from decel_drag_ros.bag import AIRSPEED_TOPIC, TWIST_STAMPED, WRENCH_STAMPED, Re
 from decel_drag_ros.events import AirspeedSample, RiserLoadSample
 from decel_drag_ros.presets import ALL_PRESETS
 
+pytestmark = pytest.mark.unit
+
 STORE = get_typestore(Stores.ROS2_JAZZY)
 BAG_FILES = sorted(BAGS.glob('*.mcap'))
 
@@ -37,23 +39,23 @@ def test_rosbags_reads_what_recording_reads(path):
             stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
             if conn.msgtype == TWIST_STAMPED:
                 v = msg.twist.linear
-                theirs.append(AirspeedSample(conn.topic, stamp, v.x, v.y, v.z, msg.header.frame_id))
+                theirs.append(AirspeedSample(conn.topic, stamp,
+                              v.x, v.y, v.z, msg.header.frame_id))
             else:
                 f = msg.wrench.force
                 tension = math.copysign(math.sqrt(f.x ** 2 + f.y ** 2 + f.z ** 2), f.z)
-                theirs.append(RiserLoadSample(conn.topic, stamp, conn.topic.rsplit('/', 1)[1], tension))
+                theirs.append(RiserLoadSample(conn.topic, stamp,
+                              conn.topic.rsplit('/', 1)[1], tension))
     assert len(theirs) == len(ours) > 5000
     assert sorted(theirs) == sorted(ours)
 
 
 def test_recording_reads_a_rosbags_written_bag(tmp_path):
-    from rosbags.typesys.stores.ros2_jazzy import (builtin_interfaces__msg__Time as Time,
-                                                   geometry_msgs__msg__Twist as Twist,
-                                                   geometry_msgs__msg__TwistStamped as TwistStamped,
-                                                   geometry_msgs__msg__Vector3 as Vector3,
-                                                   geometry_msgs__msg__Wrench as Wrench,
-                                                   geometry_msgs__msg__WrenchStamped as WrenchStamped,
-                                                   std_msgs__msg__Header as Header)
+    from rosbags.typesys.stores.ros2_jazzy import (
+        builtin_interfaces__msg__Time as Time, geometry_msgs__msg__Twist as Twist,
+        geometry_msgs__msg__TwistStamped as TwistStamped, geometry_msgs__msg__Vector3 as Vector3,
+        geometry_msgs__msg__Wrench as Wrench, geometry_msgs__msg__WrenchStamped as WrenchStamped,
+        std_msgs__msg__Header as Header)
     out = tmp_path / 'rosbags_drop'
     t0 = 1_760_000_000 * 10 ** 9
     expected = []
@@ -76,13 +78,15 @@ def test_recording_reads_a_rosbags_written_bag(tmp_path):
                                    twist=Twist(linear=Vector3(x=40.0 - k * 0.1, y=0.0, z=-1.0),
                                                angular=Vector3(x=0.0, y=0.0, z=0.0)))
                 writer.write(air, t, STORE.serialize_cdr(msg, TWIST_STAMPED))
-                expected.append(AirspeedSample(AIRSPEED_TOPIC, seconds, 40.0 - k * 0.1, 0.0, -1.0, 'level'))
+                expected.append(AirspeedSample(AIRSPEED_TOPIC, seconds,
+                                40.0 - k * 0.1, 0.0, -1.0, 'level'))
     (mcap_file,) = out.glob('*.mcap')
     assert Recording(out).path == mcap_file     # the bag directory works too
     rec = Recording(mcap_file)
     assert rec.warnings == []
     assert rec.channels[AIRSPEED_TOPIC] == TWIST_STAMPED
-    assert rec.message_counts() == {AIRSPEED_TOPIC: 20, **{f'/drop/riser_load/c{i}': 200 for i in range(3)}}
+    assert rec.message_counts() == {AIRSPEED_TOPIC: 20,
+                                    **{f'/drop/riser_load/c{i}': 200 for i in range(3)}}
     assert sorted(rec.events()) == sorted(expected)
     assert 'drop' not in rec.metadata
     with pytest.raises(Exception, match='no "drop" metadata'):

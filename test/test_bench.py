@@ -19,6 +19,8 @@ from decel_drag_ros.bench_offline import looped_recording, scaling_exponent
 from decel_drag_ros.bench_publisher import load_input_stream
 from decel_drag_ros.cdr import decode_stamped6
 
+pytestmark = pytest.mark.system
+
 BAG = BAGS / 'half_scale_c9.mcap'
 
 

@@ -11,6 +11,8 @@ from decel_drag_ros.cli import main
 from decel_drag_ros.events import Estimate
 from decel_drag_ros.simulate import DT, _line_stretch_time
 
+pytestmark = pytest.mark.integration
+
 #: the small campaign every test run replays (a seed of its own)
 SMALL_SEED, SMALL_COUNT = 2025, 30
 
@@ -117,7 +119,8 @@ def test_the_truth_of_a_drawn_drop_is_the_drag_laws_own():
 
 
 def test_a_low_rate_field_log_drop_simulates(tmp_path):
-    sim = __import__('decel_drag_ros.simulate', fromlist=['simulate_drop']).simulate_drop('field_log_20hz')
+    sim = __import__('decel_drag_ros.simulate',
+                     fromlist=['simulate_drop']).simulate_drop('field_log_20hz')
     events = sim.events()
     loads = [e for e in events if hasattr(e, 'tension')]
     air = [e for e in events if hasattr(e, 'vx')]

@@ -13,6 +13,8 @@ from decel_drag_ros.cdr import (CdrError, decode_stamped6, encode_clock, encode_
                                 encode_path, encode_stamped6)
 from decel_drag_ros.drop import DropParameters
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.mark.parametrize('frame_id', ['', 'a', 'abc', 'abcd', 'payload', 'local_level_frame'])
 def test_decode_matches_rclpy_serialization(frame_id):

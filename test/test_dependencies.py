@@ -6,7 +6,11 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
+import pytest
+
 from conftest import REPO
+
+pytestmark = pytest.mark.unit
 
 #: top-level module -> rosdep key (None: no rosdep key; installed with pip from requirements.txt,
 #: and named in a package.xml comment)
@@ -24,7 +28,7 @@ MODULE_KEYS = {
     **{name: name for name in (
         'rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'geometry_msgs', 'nav_msgs',
         'diagnostic_msgs', 'rosgraph_msgs', 'std_srvs', 'lifecycle_msgs', 'ament_index_python',
-        'launch', 'launch_ros')},
+        'launch', 'launch_ros', 'ament_flake8')},
 }
 #: PyPI distribution of each pip-only module (as pinned in requirements.txt)
 PIP_DISTRIBUTIONS = {'mcap': 'mcap', 'rosbags': 'rosbags'}

@@ -10,6 +10,8 @@ from decel_drag_ros.input_monitor import INPUTS_STATUS, TOPIC_STATUS_PREFIX
 from synthetic_drop import CELLS, DROP, motion
 from test_node import _feed, _published, node_args
 
+pytestmark = pytest.mark.system
+
 AIRSPEED = '/drop/airspeed'
 RISERS = [f'/drop/riser_load/{cell}' for cell in CELLS]
 

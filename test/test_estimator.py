@@ -12,6 +12,8 @@ from decel_drag_ros.fusion import RiserSum, SpeedFusion, _lag_filter
 from decel_drag_ros.presets import ALL_PRESETS
 from decel_drag_ros.simulate import simulate_drop
 
+pytestmark = pytest.mark.unit
+
 DROP = DropParameters(payload_mass=45.4, canopy_area=9.6, canopy_diameter=3.5,
                       chute_air_volume=3.0, cd_steady=0.8, air_density=1.1868)
 
@@ -37,7 +39,8 @@ def test_config_defaults_forecast_at_least_20_hz():
 def _collector():
     totals, faults = [], []
     return totals, faults, RiserSum((), 0.0018, 445.0, 1.0, 25, 0.05,
-                                    lambda t, f: totals.append((t, f)), lambda *a: faults.append(a))
+                                    lambda t, f: totals.append((t, f)),
+                                    lambda *a: faults.append(a))
 
 
 def test_riser_sum_adds_cells_at_matching_jittered_stamps():
@@ -219,7 +222,8 @@ def test_preset_drag_law_targets(preset_runs, name):
 #: drops of unseen seeds where the estimator misses a requirement today: (seed, preset) -> the
 #: measured miss (strict expected failures: a fix makes them pass and the mark must go)
 UNSEEN_MISSES = {
-    (1, 'half_scale_c9'): 'measured: first C_init +5.4 %, first V_i -4.4 %, first beta +15.0 %, final beta +8.6 %',
+    (1, 'half_scale_c9'): 'measured: first C_init +5.4 %, first V_i -4.4 %, first beta +15.0 %, '
+                          'final beta +8.6 %',
     (1, 'full_scale_navy'): 'measured: first C_init -5.8 %, first beta -7.9 %',
     (2, 'half_scale_cross'): 'measured: first V_i -3.6 %, first beta +8.9 %, final beta +6.5 %',
     (2, 'control_beta2'): 'measured: first C_init -5.3 %, first beta -6.3 %',

@@ -12,6 +12,8 @@ from decel_drag_ros.events import (ERROR, OK, WARN, AirspeedSample, DiagnosticsO
                                    ForecastOutput, RiserLoadSample)
 from decel_drag_ros.simulate import simulate_drop
 
+pytestmark = pytest.mark.unit
+
 AIR = '/drop/airspeed'
 
 
@@ -108,7 +110,7 @@ def test_spike_duplicates_and_out_of_order_stamps(sim):
 def test_riser_gap_is_reported_and_estimation_recovers(sim, gap):
     t_a = sim.truth['t_line_stretch'] + 0.2
     events = [e for e in _until(sim, 0.3) if not (isinstance(e, RiserLoadSample)
-                                                    and t_a <= e.stamp < t_a + gap)]
+                                                  and t_a <= e.stamp < t_a + gap)]
     est, outputs = _run(sim.drop, events)
     found = re.findall(r'gap of (\d+) ms', _inputs_message(est, outputs).message)
     assert found and abs(int(found[0]) - gap * 1e3) <= 5
@@ -207,7 +209,7 @@ def test_inputs_status_recovers_when_good_data_returns(sim):
 def test_airspeed_returning_during_inflation_releases_the_estimate(sim):
     t_back = sim.truth['t_line_stretch'] + 0.5
     events = [e for e in _until(sim, 0.3) if not (isinstance(e, AirspeedSample)
-                                                    and e.stamp < t_back)]
+                                                  and e.stamp < t_back)]
     est, outputs = _run(sim.drop, events)
     e = est.estimate
     assert e.c_init is not None and e.t_inflation_end == pytest.approx(
@@ -281,7 +283,8 @@ def test_an_airspeed_believed_again_after_its_spike_limit_gets_a_drag_output(sim
             e = e._replace(vx=1.4 * e.vx, vy=1.4 * e.vy, vz=1.4 * e.vz)
         events.append(e)
     est, outputs = _run(sim.drop, events)
-    stepped = sorted(e.stamp for e in events if isinstance(e, AirspeedSample) and e.stamp >= t_step)
+    stepped = sorted(e.stamp for e in events
+                     if isinstance(e, AirspeedSample) and e.stamp >= t_step)
     drags = {out.stamp for out in outputs if isinstance(out, DragOutput)}
     limit = EstimatorConfig().airspeed_spike_samples
     assert not drags & set(stepped[:limit])

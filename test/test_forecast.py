@@ -12,6 +12,8 @@ from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
 from decel_drag_ros.events import FORECAST_COLUMNS
 from decel_drag_ros.forecast import forecast, forecast_reference
 
+pytestmark = pytest.mark.unit
+
 # Half-scale C-9 of the paper: 100 lb payload, 15 ft canopy, V_T = 6.7 m/s at 335 m
 C9 = DropParameters(payload_mass=45.36, canopy_area=16.4, canopy_diameter=4.57,
                     chute_air_volume=8.6, cd_steady=1.02, air_density=1.186)

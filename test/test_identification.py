@@ -10,6 +10,8 @@ from decel_drag_ros.identification import identify_inflation_end, smoothed_load
 from decel_drag_ros.presets import ALL_PRESETS
 from decel_drag_ros.simulate import simulate_drop
 
+pytestmark = pytest.mark.unit
+
 
 def _drop(riser_frequency, canopy_share):
     base = ALL_PRESETS['half_scale_cross']
@@ -38,7 +40,7 @@ def _canopy_speed_at_t_f(sim):
 @pytest.mark.parametrize('riser_frequency, canopy_share', [(12.0, 0.02), (25.0, 0.01),
                                                            (60.0, 0.02)])
 def test_identification_recovers_the_canopys_drag_law_on_elastic_risers(riser_frequency,
-                                                                         canopy_share):
+                                                                        canopy_share):
     sim = _drop(riser_frequency, canopy_share)
     found = _identify(sim, post=0.03)
     assert found is not None

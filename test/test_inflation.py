@@ -9,6 +9,8 @@ from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
 from decel_drag_ros.inflation import (drag_area, fit_inflation, integrate_inflation,
                                       model_riser_load)
 
+pytestmark = pytest.mark.unit
+
 C9 = DropParameters(payload_mass=45.36, canopy_area=16.4, canopy_diameter=4.57,
                     chute_air_volume=8.6, cd_steady=1.02, air_density=1.186)
 TRUE = dict(b0=0.5, sc_f=52.0, t_fill=1.0, v0=35.0, theta0=1.2)

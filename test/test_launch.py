@@ -4,7 +4,11 @@ installs it to share/decel_drag_ros/launch."""
 import ast
 import xml.etree.ElementTree as ET
 
+import pytest
+
 from conftest import CONFIG, REPO
+
+pytestmark = pytest.mark.unit
 
 LAUNCH = REPO / 'launch' / 'decel_drag.launch.py'
 ARGUMENTS = {'config', 'namespace', 'use_sim_time', 'riser_load_topics'}

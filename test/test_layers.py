@@ -4,9 +4,13 @@ and the layer map in docs/development.md shows the same table."""
 import ast
 import re
 
+import pytest
+
 from conftest import REPO
 
 from decel_drag_ros.layers import LAYERS, PURE_LAYERS, RCLPY_LAYERS
+
+pytestmark = pytest.mark.unit
 
 PACKAGE = 'decel_drag_ros'
 SOURCE = REPO / PACKAGE

@@ -12,6 +12,8 @@ from decel_drag_ros.parameters import (AIRSPEED_TOPIC, AIRSPEED_TYPE, RISER_LOAD
                                        RISER_LOAD_TYPE)
 from decel_drag_ros.ros_messages import DIAGNOSTICS_TOPIC, OUTPUT_TYPES
 
+pytestmark = pytest.mark.unit
+
 LAYOUT = REPO / 'layouts' / 'decel_drag.foxglove.json'
 
 
@@ -23,7 +25,8 @@ def node_topic_type(topic):
     """The type of ``topic`` when the node subscribes or publishes it, else None."""
     if topic == AIRSPEED_TOPIC:
         return AIRSPEED_TYPE
-    if topic.startswith(RISER_LOAD_PREFIX) and re.fullmatch(r'\w+', topic[len(RISER_LOAD_PREFIX):]):
+    if (topic.startswith(RISER_LOAD_PREFIX)
+            and re.fullmatch(r'\w+', topic[len(RISER_LOAD_PREFIX):])):
         return RISER_LOAD_TYPE
     return OUTPUT_TYPES.get(topic)
 

@@ -12,6 +12,8 @@ from decel_drag_ros.bag import Recording
 from synthetic_drop import (FAULTS, bundled_or_synthetic, write_faulty_recording,
                             write_params_file)
 
+pytestmark = pytest.mark.system
+
 #: play at most this long (s of wall time): long recordings are played faster
 MAX_PLAY_SECONDS = 20.0
 #: the node's input queues for these runs: 40 s at 500 Hz, so that a test machine starved of
@@ -103,7 +105,8 @@ def test_outputs_follow_the_contract(live_run):
         assert ros_helpers.finite((force.x, force.y, force.z))
     forecast = messages['forecast'][0]
     rows, columns = forecast.layout.dim
-    assert (columns.label, columns.size, columns.stride) == ('t,speed,riser_load,drag,theta,altitude', 6, 6)
+    assert (columns.label, columns.size, columns.stride) == (
+        't,speed,riser_load,drag,theta,altitude', 6, 6)
     assert rows.label == 'points' and rows.stride == 6 * rows.size == len(forecast.data)
     points = np.asarray(forecast.data).reshape(rows.size, 6)
     assert np.isfinite(points).all()
@@ -113,7 +116,8 @@ def test_outputs_follow_the_contract(live_run):
     path = messages['trajectory'][0]
     assert len(path.poses) == rows.size
     last = path.poses[-1]
-    assert last.header.stamp.sec + last.header.stamp.nanosec * 1e-9 == pytest.approx(points[-1, 0], abs=1e-6)
+    stamp = last.header.stamp.sec + last.header.stamp.nanosec * 1e-9
+    assert stamp == pytest.approx(points[-1, 0], abs=1e-6)
     assert last.pose.position.z == pytest.approx(points[-1, 5])
     assert math.hypot(last.pose.position.x, last.pose.position.y) > 0
 
@@ -140,7 +144,8 @@ def test_faults_through_a_live_node(faulty_run):
     assert named == {topic for topic, _ in FAULTS}
     assert any('reset' in s.message and 'time jumped backwards' in s.message
                for a in messages['diagnostics'] for s in a.status)
-    received = {t: int(faulty_run['inputs'][0].get(f'{t} received', -1)) for t in faulty_run['counts']}
+    received = {t: int(faulty_run['inputs'][0].get(f'{t} received', -1))
+                for t in faulty_run['counts']}
     assert received == faulty_run['counts']
     values = faulty_run['estimate'][0]
     expected = faulty_run['expected']

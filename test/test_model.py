@@ -7,6 +7,8 @@ from scipy.integrate import solve_ivp
 
 from decel_drag_ros import model
 
+pytestmark = pytest.mark.unit
+
 
 def _rounding_interval(f, c_ratio, v_ratio, half_unit=0.005):
     """Range of f over the inputs' rounding intervals (Table 3 prints 3 significant digits)."""

@@ -16,13 +16,16 @@ from decel_drag_ros import model
 from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
 from decel_drag_ros.forecast import forecast, forecast_reference
 
+pytestmark = pytest.mark.unit
+
 FAST = settings(max_examples=60, deadline=None)
 SLOW = settings(max_examples=20, deadline=None)
 
 
 def between(low, high, **kwargs):
     """Finite floats in [low, high]."""
-    return st.floats(min_value=low, max_value=high, allow_nan=False, allow_infinity=False, **kwargs)
+    return st.floats(min_value=low, max_value=high, allow_nan=False, allow_infinity=False,
+                     **kwargs)
 
 
 #: physically sensible ranges (SI): suspended mass, area, diameter, density, drag coefficients,
@@ -68,7 +71,7 @@ def test_beta_is_finite_for_any_deceleration(c_init, cd, v_t, ratio):
 @given(mass=MASS, rho=DENSITY, area=AREA, cd=CD, c_ratio=between(0.2, 20.0),
        ratio=WELL_POSED_RATIO)
 def test_eq9_with_eq10_beta_balances_the_weight_at_terminal_speed(mass, rho, area, cd, c_ratio,
-                                                                   ratio):
+                                                                  ratio):
     """C(V_T) = C_D^steady (Eq. 9 at V = V_T), so F_D(V_T) = W (Eq. 4 with a = 0)."""
     v_t = model.terminal_speed(mass, rho, area, cd)
     c_init, v_i = c_ratio * cd, ratio * v_t
@@ -178,7 +181,7 @@ def test_model_drag_force_refuses_non_physical_density_or_area(argument, bad):
     rejects(lambda: model.model_drag_force(**values), argument)
 
 
-# --------------------------------------------------------------------------- V_T, delta (Eqs. 4, 6)
+# -------------------------------------------------------------------------- V_T, delta (Eqs. 4, 6)
 
 @FAST
 @given(mass=MASS, rho=DENSITY, area=AREA, cd=CD, k=between(0.01, 100.0))
@@ -372,7 +375,8 @@ def test_validity_checks_never_raise_and_judge_by_the_papers_bounds(c_init, v_i,
 
 @st.composite
 def decelerations(draw, theta0=st.just(0.0)):
-    """(drop, c_init, v_i, beta, v0, theta0): a post-inflation state above V_T, beta from Eq. 10."""
+    """(drop, c_init, v_i, beta, v0, theta0): a post-inflation state above V_T, beta from Eq.
+    10."""
     mass, cd, rho = draw(between(1.0, 5000.0)), draw(between(0.3, 2.0)), draw(between(0.1, 1.3))
     # the canopy sized for a terminal speed of a parachute (2-50 m/s), Eq. 4 with a = 0
     v_t = draw(between(2.0, 50.0))
@@ -400,7 +404,8 @@ def test_vertical_forecast_from_above_v_t_falls_monotonically_to_v_t(case):
     assert np.isfinite(f.points()).all()
     assert f.speed[0] == v0
     assert (np.diff(f.speed) <= 1e-6 * v0).all()
-    assert (f.speed >= v_t * (1.0 - 1e-5)).all()      # it never undershoots V_T going straight down
+    # it never undershoots V_T going straight down
+    assert (f.speed >= v_t * (1.0 - 1e-5)).all()
     assert math.isclose(f.v_terminal, v_t, rel_tol=1e-9)
     assert f.reached_terminal and abs(f.speed[-1] - v_t) <= 0.0101 * v_t
     # decelerating straight down the risers carry more than the weight: F_r = W - m a > W

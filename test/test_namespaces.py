@@ -15,6 +15,8 @@ from decel_drag_ros.parameters import (AIRSPEED_TOPIC, RISER_LOAD_PREFIX, applie
                                        expand_topic_name, load_params_file, resolve)
 from decel_drag_ros.presets import ALL_PRESETS, write_params_file
 
+pytestmark = pytest.mark.system
+
 DROP = {'payload_mass': 45.4, 'canopy_area': 9.6, 'canopy_diameter': 3.5,
         'chute_air_volume': 3.0, 'cd_steady': 0.8, 'air_density': 1.1868}
 

@@ -15,6 +15,8 @@ from decel_drag_ros import parameters
 from decel_drag_ros.cdr import encode_stamped6
 from synthetic_drop import DROP, motion
 
+pytestmark = pytest.mark.system
+
 DROP_ARGS = [f'{k}:={float(v)!r}' for k, v in DROP.to_metadata().items()]
 
 
@@ -30,18 +32,23 @@ def node_args(**overrides):
 
 @pytest.mark.parametrize('overrides, expected', [
     ({'payload_mass': None}, 'missing parameter payload_mass (0 < payload_mass <= 100000 kg)'),
-    ({'payload_mass': -45.0}, 'payload_mass=-45.0 is outside the allowed range 0 < payload_mass <= 100000 kg'),
-    ({'canopy_area': 0.0}, 'canopy_area=0.0 is outside the allowed range 0 < canopy_area <= 10000 m^2'),
+    ({'payload_mass': -45.0},
+     'payload_mass=-45.0 is outside the allowed range 0 < payload_mass <= 100000 kg'),
+    ({'canopy_area': 0.0},
+     'canopy_area=0.0 is outside the allowed range 0 < canopy_area <= 10000 m^2'),
     ({'cd_steady': -1.0}, 'cd_steady=-1.0 is outside the allowed range 0 < cd_steady <= 10'),
-    ({'air_density': 0.0}, 'air_density=0.0 is outside the allowed range 0 < air_density <= 2 kg/m^3'),
+    ({'air_density': 0.0},
+     'air_density=0.0 is outside the allowed range 0 < air_density <= 2 kg/m^3'),
     ({'air_density': None}, 'air_density (0 < air_density <= 2 kg/m^3 or altitude)'),
     ({'input_reliability': 'sometimes'}, "input_reliability='sometimes' is not allowed"),
     ({'airspeed_topic': 'drop//x'}, "airspeed_topic: 'drop//x' is not a ROS topic name"),
-    ({'forecast_rate': 5.0}, 'forecast_rate=5.0 is outside the allowed range 20 <= forecast_rate <= 1000 Hz'),
+    ({'forecast_rate': 5.0},
+     'forecast_rate=5.0 is outside the allowed range 20 <= forecast_rate <= 1000 Hz'),
     ({'payload_mass': 'true'}, 'payload_mass=True is not a number'),
     ({'canopy_area': "'9.6'"}, "canopy_area='9.6' is not a number"),
     ({'forecast_rate': 'true'}, 'forecast_rate=True is not a number'),
-    ({'airspeed_topic': '/drop/riser_load/r0'}, 'airspeed_topic: /drop/riser_load/r0 is a riser-load topic'),
+    ({'airspeed_topic': '/drop/riser_load/r0'},
+     'airspeed_topic: /drop/riser_load/r0 is a riser-load topic'),
 ])
 def test_bad_configuration_stops_the_node_with_one_line(overrides, expected):
     result = ros_helpers.run('decel-drag-node', *node_args(**overrides), timeout=60)
@@ -67,7 +74,8 @@ def _one_line(result, *fragments):
 ])
 def test_params_file_value_of_the_wrong_type_stops_the_node(tmp_path, value, expected):
     path = tmp_path / 'typed.yaml'
-    lines = [f'    {k}: {float(v)!r}' for k, v in DROP.to_metadata().items() if k != 'payload_mass']
+    lines = [f'    {k}: {float(v)!r}' for k, v in DROP.to_metadata().items()
+             if k != 'payload_mass']
     path.write_text('decel_drag:\n  ros__parameters:\n' + '\n'.join(lines)
                     + f'\n    payload_mass: {value}\n')
     _one_line(ros_helpers.run('decel-drag-node', '--ros-args', '--params-file', path, timeout=60),
@@ -89,8 +97,8 @@ def test_missing_or_malformed_params_file_is_one_line(tmp_path, content, expecte
 
 
 def test_params_file_integer_and_altitude_accepted():
-    settings = parameters.resolve({**parameters.metadata_values(DROP.to_metadata()), 'payload_mass': 45, 'air_density': None,
-                                   'altitude': 335.0})
+    settings = parameters.resolve({**parameters.metadata_values(DROP.to_metadata()),
+                                   'payload_mass': 45, 'air_density': None, 'altitude': 335.0})
     assert settings.drop.payload_mass == 45.0
     # ISA troposphere at 335 m (the paper's drop altitude): rho0 (T/T0)^(g/(R L) - 1)
     h = 6356766.0 * 335.0 / (6356766.0 + 335.0)
@@ -103,7 +111,8 @@ def test_every_estimator_knob_is_a_parameter():
     from decel_drag_ros.estimator import EstimatorConfig
     knobs = {f.name for f in fields(EstimatorConfig)} - {'riser_cells', 'forecast_period'}
     assert knobs <= set(parameters.PARAMETERS)
-    assert parameters.resolve({**parameters.metadata_values(DROP.to_metadata()), 'forecast_rate': 50.0}).config.forecast_period == 0.02
+    assert parameters.resolve({**parameters.metadata_values(DROP.to_metadata()),
+                              'forecast_rate': 50.0}).config.forecast_period == 0.02
 
 
 @pytest.fixture
@@ -124,7 +133,8 @@ def test_runtime_bad_value_is_refused_and_nothing_changes(node):
     estimator = node.pipeline.estimator
     results = node.set_parameters([Parameter('payload_mass', value=0.0)])
     assert not results[0].successful
-    assert 'payload_mass=0.0 is outside the allowed range 0 < payload_mass <= 100000 kg' in results[0].reason
+    assert ('payload_mass=0.0 is outside the allowed range 0 < payload_mass <= 100000 kg'
+            in results[0].reason)
     assert node.get_parameter('payload_mass').value == DROP.payload_mass
     assert node.pipeline.estimator is estimator and node.settings.drop == DROP
     # atomically: one bad value refuses the whole set
@@ -154,7 +164,8 @@ def test_runtime_good_value_rebuilds_the_estimator(node):
     ('payload_mass', True, 'payload_mass=True is not a number'),
     ('payload_mass', '45.3', "payload_mass='45.3' is not a number"),
     ('diagnostics_period', False, 'diagnostics_period=False is not a number'),
-    ('airspeed_topic', '/drop/riser_load/r1', 'airspeed_topic: /drop/riser_load/r1 is a riser-load topic'),
+    ('airspeed_topic', '/drop/riser_load/r1',
+     'airspeed_topic: /drop/riser_load/r1 is a riser-load topic'),
 ])
 def test_runtime_value_of_the_wrong_type_is_refused(node, name, value, expected):
     from rclpy.parameter import Parameter
@@ -172,8 +183,8 @@ def _drop_through(node, until):
         if i % 2 == 0:
             _feed(node, '/drop/riser_load/r0', encode_stamped6(ns, 'p', (0, 0, load, 0, 0, 0)))
         if i % 20 == 0:
-            _feed(node, '/drop/airspeed',
-                  encode_stamped6(ns, 'l', (v * math.sin(theta), 0, -v * math.cos(theta), 0, 0, 0)))
+            _feed(node, '/drop/airspeed', encode_stamped6(
+                ns, 'l', (v * math.sin(theta), 0, -v * math.cos(theta), 0, 0, 0)))
 
 
 REPORTING = {'diagnostics_period': 0.2, 'stale_timeout': 2.0, 'forecast_rate': 50.0,
@@ -205,7 +216,8 @@ def test_runtime_change_of_reporting_parameters_keeps_the_estimate(node):
             continue
         ns = int(round(t * 1e9))
         if i % 2 == 0:
-            outputs += _feed(node, '/drop/riser_load/r0', encode_stamped6(ns, 'p', (0, 0, load, 0, 0, 0)))
+            outputs += _feed(node, '/drop/riser_load/r0',
+                             encode_stamped6(ns, 'p', (0, 0, load, 0, 0, 0)))
         if i % 20 == 0:
             outputs += _feed(node, '/drop/airspeed', encode_stamped6(
                 ns, 'l', (v * math.sin(theta), 0, -v * math.cos(theta), 0, 0, 0)))
@@ -238,7 +250,8 @@ def test_idle_diagnostics_compare_input_time_with_input_time(node):
     assert len(diagnostics) == 1
     inputs = next(s for s in diagnostics[0].status if s.name == 'decel_drag: inputs')
     found = re.findall(r'(/drop/[a-z_/0-9]+): stale, no message for ([0-9.]+) s', inputs.message)
-    assert {topic for topic, _ in found} == {'/drop/airspeed', '/drop/riser_load/r0'}, inputs.message
+    assert {topic for topic, _ in found} == {
+        '/drop/airspeed', '/drop/riser_load/r0'}, inputs.message
     for _, silent in found:
         assert 0.7 <= float(silent) <= 5.0, inputs.message
 
@@ -257,7 +270,8 @@ def _published(node, action):
     original = {t: p.publish for t, p in node._publishers_by_topic.items()}
 
     def record(msg, topic, msg_type):
-        published.append((topic, deserialize_message(msg, msg_type) if isinstance(msg, bytes) else msg))
+        published.append((topic, deserialize_message(msg, msg_type)
+                         if isinstance(msg, bytes) else msg))
     for topic_name, publisher in node._publishers_by_topic.items():
         publisher.publish = lambda msg, t=topic_name, c=publisher.msg_type: record(msg, t, c)
     try:
@@ -269,7 +283,8 @@ def _published(node, action):
 
 
 def _feed(node, topic, raw):
-    """Call the subscription callback of ``topic`` as the executor would; returns what it published."""
+    """Call the subscription callback of ``topic`` as the executor would; returns what it
+    published."""
     return _published(node, lambda: node._inputs[topic].callback(raw))
 
 
@@ -281,16 +296,19 @@ def test_callbacks_never_raise_and_never_publish_non_finite(node):
         ns = int(t * 1e9)
         if i % 2 == 0:
             value = math.nan if i == 700 else (1e9 if i == 702 else load)
-            outputs += _feed(node, '/drop/riser_load/r0', encode_stamped6(ns, 'p', (0, 0, value, 0, 0, 0)))
+            outputs += _feed(node, '/drop/riser_load/r0',
+                             encode_stamped6(ns, 'p', (0, 0, value, 0, 0, 0)))
         if i % 20 == 0:
             vx = math.inf if i == 800 else v * math.sin(theta)
-            outputs += _feed(node, '/drop/airspeed', encode_stamped6(ns, 'l', (vx, 0, -v * math.cos(theta), 0, 0, 0)))
+            outputs += _feed(node, '/drop/airspeed', encode_stamped6(ns,
+                             'l', (vx, 0, -v * math.cos(theta), 0, 0, 0)))
     outputs += _feed(node, '/drop/airspeed', b'\x00\x01\x00\x00garbage')
     outputs += _published(node, lambda: node.pipeline.diagnostics(200.0))
     drags = [m for t, m in outputs if t == '/decel_drag/drag']
     assert drags
     for msg in drags:
-        assert all(math.isfinite(c) for c in (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z))
+        assert all(math.isfinite(c)
+                   for c in (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z))
     for t, msg in outputs:
         if t == '/decel_drag/forecast':
             assert all(math.isfinite(x) for x in msg.data)
@@ -346,23 +364,27 @@ def test_runtime_topic_parameter_naming_a_topic_of_another_type_is_refused(node)
     other.create_publisher(TwistStamped, '/test/twist', 10)
     try:
         deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and not (node.get_publishers_info_by_topic('/test/wrench')
-                                                   and node.get_publishers_info_by_topic('/test/twist')):
+        while time.monotonic() < deadline and not (
+                node.get_publishers_info_by_topic('/test/wrench')
+                and node.get_publishers_info_by_topic('/test/twist')):
             time.sleep(0.1)
         estimator = node.pipeline.estimator
         result = node.set_parameters([Parameter('airspeed_topic', value='/test/wrench')])[0]
         assert not result.successful
         assert result.reason == ('airspeed_topic: topic /test/wrench has type '
-                                 'geometry_msgs/msg/WrenchStamped, expected geometry_msgs/msg/TwistStamped')
+                                 'geometry_msgs/msg/WrenchStamped, expected '
+                                 'geometry_msgs/msg/TwistStamped')
         result = node.set_parameters([Parameter('riser_load_topics', value=['/test/twist'])])[0]
         assert not result.successful
         assert result.reason == ('riser_load_topics: topic /test/twist has type '
-                                 'geometry_msgs/msg/TwistStamped, expected geometry_msgs/msg/WrenchStamped')
+                                 'geometry_msgs/msg/TwistStamped, expected '
+                                 'geometry_msgs/msg/WrenchStamped')
         assert node.get_parameter('airspeed_topic').value == 'drop/airspeed'
         assert node.settings.airspeed_topic == '/drop/airspeed'
         assert node.pipeline.estimator is estimator
         # a topic of the right type is taken
-        assert node.set_parameters([Parameter('airspeed_topic', value='/test/twist')])[0].successful
+        assert node.set_parameters(
+            [Parameter('airspeed_topic', value='/test/twist')])[0].successful
         assert '/test/twist' in node._inputs
     finally:
         other.destroy_node()

@@ -11,11 +11,13 @@ from decel_drag_ros.bench_offline import looped_recording
 from decel_drag_ros.bench_publisher import load_input_stream
 from decel_drag_ros.cdr import decode_stamped6
 from decel_drag_ros.events import ERROR, DragOutput, ForecastOutput
-from decel_drag_ros.parameters import metadata_values, resolve
+from decel_drag_ros.parameters import resolve
 from decel_drag_ros.replay import replay_recording
 from decel_drag_ros.ros_messages import (BOUND_COUNT_KEY, BOUND_KEY, DIAGNOSTICS_TOPIC, DRAG_TOPIC,
                                          INPUTS_STATUS, OUTPUT_LOAD_FACTOR, TelemetryPipeline)
 from synthetic_drop import DROP, write_recording
+
+pytestmark = pytest.mark.unit
 
 
 def _bag(tmp_path):
@@ -95,7 +97,8 @@ def test_the_bound_is_at_most_the_drag_at_max_airspeed_with_ten_canopy_areas(pip
     pipeline._observe(1.0, 1e9, 40.0)   # an absurd measured load does not lift the bound
     bound, basis = pipeline.output_bound()
     max_airspeed = pipeline.settings.config.max_airspeed
-    assert bound == pytest.approx(0.5 * DROP.air_density * 10 * DROP.canopy_area * max_airspeed ** 2)
+    assert bound == pytest.approx(0.5 * DROP.air_density * 10 * DROP.canopy_area
+                                  * max_airspeed ** 2)
     assert 'max_airspeed' in basis
     # before any load is measured, the bound is a few times the weight
     fresh = TelemetryPipeline(pipeline.settings, build_messages=False)

@@ -9,6 +9,8 @@ import xml.etree.ElementTree as ET
 import pytest
 from conftest import REPO
 
+pytestmark = pytest.mark.system
+
 PURE_CORE = ['drop', 'events', 'cdr', 'model', 'inflation', 'forecast', 'trajectory', 'estimator',
              'simulate', 'presets', 'bag']
 
@@ -27,7 +29,8 @@ def test_code_says_what_it_does_not_its_history(name):
 
 
 def test_help_texts_cite_no_issues():
-    commands = [[], ['demo'], ['replay'], ['play'], ['record'], ['simulate'], ['report'], ['bench']]
+    commands = [[], ['demo'], ['replay'], ['play'], ['record'], ['simulate'], ['report'],
+                ['bench']]
     for args in commands:
         out = subprocess.run([sys.executable, '-m', 'decel_drag_ros.cli', *args, '--help'],
                              capture_output=True, text=True, timeout=60)
@@ -47,7 +50,8 @@ def test_package_xml_declares_format3_and_dependencies():
 
 
 def test_every_requirement_is_pinned():
-    lines = [ln.split('#')[0].strip() for ln in (REPO / 'requirements.txt').read_text().splitlines()]
+    lines = [ln.split('#')[0].strip()
+             for ln in (REPO / 'requirements.txt').read_text().splitlines()]
     reqs = [ln for ln in lines if ln]
     assert any(r.startswith('ros-jazzy-rclpy[fastrtps]==') for r in reqs)
     assert any(r.startswith('ros-jazzy-common-interfaces==') for r in reqs)
@@ -93,7 +97,8 @@ def test_colcon_build_installs_an_ament_python_package(tmp_path):
         path = prefix / 'lib' / 'decel_drag_ros' / script
         assert path.is_file() and os.access(path, os.X_OK), script
     configs = sorted(p.name for p in (REPO / 'config').glob('*.yaml'))
-    assert sorted(p.name for p in (prefix / 'share/decel_drag_ros/config').glob('*.yaml')) == configs
+    installed = (prefix / 'share/decel_drag_ros/config').glob('*.yaml')
+    assert sorted(p.name for p in installed) == configs
     assert (prefix / 'share/decel_drag_ros/launch/decel_drag.launch.py').is_file()
     assert (prefix / 'share/decel_drag_ros/layouts/decel_drag.foxglove.json').is_file()
     # the forecast's compiled step loop (optional: built where there is a C compiler)

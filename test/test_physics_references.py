@@ -29,6 +29,8 @@ from decel_drag_ros.forecast import forecast
 from decel_drag_ros.inflation import integrate_inflation
 from decel_drag_ros.replay import replay_recording
 
+pytestmark = pytest.mark.unit
+
 G = STANDARD_GRAVITY
 FOOT = 0.3048
 POUND = 0.45359237
@@ -182,8 +184,9 @@ def test_momentum_balance_with_the_added_mass(v0, theta0):
 
 # ------------------------------------------------------------------------------ Eqs. 19-20
 
-@pytest.mark.parametrize('v0, theta0, beta', [(8.9, 0.3, None), (25.0, 1.2, None), (2.0, 0.0, None),
-                                              (9.0, 2.4, None), (12.0, 0.8, 2.0)],
+@pytest.mark.parametrize('v0, theta0, beta', [(8.9, 0.3, None), (25.0, 1.2, None),
+                                              (2.0, 0.0, None), (9.0, 2.4, None),
+                                              (12.0, 0.8, 2.0)],
                          ids=['end_of_inflation', 'fast_shallow', 'accelerating', 'climbing',
                               'constant_c'])
 def test_forecast_agrees_with_an_independent_integration_of_eqs_19_20(v0, theta0, beta):
@@ -218,7 +221,7 @@ def test_beta_exponent_reproduces_table3(row):
     assert min(corners) <= beta <= max(corners)
     # the law of Eq. 9 with that beta reaches C_D^steady at V_f = V_T
     assert model.drag_function(v_t, c_ratio * cd, v_ratio * v_t, beta) == pytest.approx(cd,
-                                                                                       rel=1e-9)
+                                                                                        rel=1e-9)
 
 
 @pytest.mark.parametrize('row', sorted(TABLE3))
@@ -270,7 +273,7 @@ def _eq17_19_reference(drop, b0, b1, t_fill, v0, theta0, tau, gravity=G):
     (0.5, 52.0, 1.0, 35.0, 1.2), (0.4, 3.12 * 1.02 * 16.4, 0.915, 40.0, 0.6),
     (1.2, 30.0, 2.4, 30.0, 0.0)])
 def test_inflation_agrees_with_an_independent_integration_of_eqs_17_19(b0, sc_f, t_fill, v0,
-                                                                      theta0):
+                                                                       theta0):
     b1 = (sc_f - b0) / t_fill ** 6
     tau = np.linspace(0.0, 1.5 * t_fill, 301)
     run = integrate_inflation(C9, b0, b1, t_fill, v0, theta0, tau)

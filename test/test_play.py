@@ -9,6 +9,8 @@ import ros_helpers
 from decel_drag_ros.bag import Recording
 from synthetic_drop import write_recording
 
+pytestmark = pytest.mark.system
+
 
 class RawCounter:
     """Raw subscriptions (own context) to /clock and the recording's topics."""
@@ -27,7 +29,8 @@ class RawCounter:
         topics = {'/clock': Clock, **{t: message_class(m) for t, m in recording.channels.items()}}
         for topic, msgtype in topics.items():
             self.received[topic] = []
-            self.node.create_subscription(msgtype, topic, self.received[topic].append, qos, raw=True)
+            self.node.create_subscription(
+                msgtype, topic, self.received[topic].append, qos, raw=True)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self._spin, daemon=True)
@@ -159,5 +162,6 @@ def test_damaged_recording_is_refused_before_publishing(short_bag, tmp_path):
     result = ros_helpers.run('decel-drag', 'play', path, timeout=30)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith('decel-drag play: error: ') and 'corrupt' in lines[0]
+    assert (len(lines) == 1 and lines[0].startswith('decel-drag play: error: ')
+            and 'corrupt' in lines[0])
     assert time.monotonic() - started < 8   # no wait for subscribers

@@ -10,6 +10,8 @@ from decel_drag_ros.parameters import PARAMETERS
 from decel_drag_ros.replay import SUMMARY_KEYS
 from decel_drag_ros.ros_messages import OUTPUT_TYPES
 
+pytestmark = pytest.mark.unit
+
 README_PATH = REPO / 'README.md'
 README = README_PATH.read_text()
 DOCS = REPO / 'docs'

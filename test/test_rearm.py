@@ -5,7 +5,6 @@ first drop's drag law to it, and ``replay --json`` of a multi-drop recording rep
 """
 import math
 import os
-import time
 
 import numpy as np
 import pytest
@@ -19,6 +18,8 @@ from decel_drag_ros.estimator import DropEstimator, EstimatorConfig
 from decel_drag_ros.events import AirspeedSample, RiserLoadSample
 from decel_drag_ros.replay import replay_recording
 from synthetic_drop import DROP, motion
+
+pytestmark = pytest.mark.integration
 
 BAG = REPO / 'bags' / 'half_scale_c9.mcap'
 #: what the diagnostics and the service answer say
@@ -82,7 +83,8 @@ def test_each_drop_of_a_two_drop_recording_gets_its_own_estimate(two_drops):
                 assert s[key] == pytest.approx(single.summary[key], rel=1e-6), key
             else:
                 assert s[key] == single.summary[key], key
-    assert s['messages_in'] == 2 * single.summary['messages_in'] == sum(d['messages_in'] for d in drops)
+    assert (s['messages_in'] == 2 * single.summary['messages_in']
+            == sum(d['messages_in'] for d in drops))
     # the second drop: its own estimate, as good against its (shifted) truth as the single one
     second = drops[1]
     assert second['t_line_stretch'] == pytest.approx(truth['t_line_stretch'] + shift, abs=0.005)
@@ -94,8 +96,10 @@ def test_each_drop_of_a_two_drop_recording_gets_its_own_estimate(two_drops):
         for key, tolerance in TOLERANCES.items():
             assert mine[key] == pytest.approx(theirs[key], rel=0.01), (name, key)
             if _within(theirs[key], truth[key], tolerance):
-                assert _within(mine[key], truth[key], tolerance), (name, key, mine[key], truth[key])
-    assert second['forecast_rms_error'] == pytest.approx(single.summary['forecast_rms_error'], rel=0.1)
+                assert _within(mine[key], truth[key], tolerance), (name, key, mine[key],
+                                                                   truth[key])
+    assert second['forecast_rms_error'] == pytest.approx(
+        single.summary['forecast_rms_error'], rel=0.1)
     assert second['peak_riser_load'] == pytest.approx(single.summary['peak_riser_load'], rel=1e-9)
 
 
@@ -160,7 +164,8 @@ def test_quiet_loads_re_arm_after_rearm_timeout(hang):
     assert status.level == 0 and REARMED in status.message and status.values['rearms'] == '1'
     # nothing of the first drop's drag law after the re-arm
     assert est.drops[0].t_end < est.loads_time
-    drags = [o for o in outputs if type(o).__name__ == 'DragOutput' and o.stamp > est.drops[0].t_end]
+    drags = [o for o in outputs
+             if type(o).__name__ == 'DragOutput' and o.stamp > est.drops[0].t_end]
     assert not drags
 
 
@@ -177,6 +182,7 @@ def test_terminal_descent_re_arms_and_the_level_is_learned_anew():
     assert est.estimate.phase == 'waiting' and est.estimate.t_line_stretch is None
 
 
+@pytest.mark.system
 def test_reset_service_re_arms_over_dds():
     """``~/reset`` (std_srvs/srv/Trigger) of a running node answers success and re-arms."""
     import rclpy

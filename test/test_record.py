@@ -18,6 +18,8 @@ from decel_drag_ros import cli
 from decel_drag_ros.bag import AIRSPEED_TOPIC, RISER_TOPIC_PREFIX, Recording
 from decel_drag_ros.parameters import load_params_file
 
+pytestmark = pytest.mark.system
+
 STORE = get_typestore(Stores.ROS2_JAZZY)
 DROP = 'half_scale_c9'          # 4.2 s, 8600 contract messages
 RATE = 2.0                      # played twice as fast: 4100 messages/s

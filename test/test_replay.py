@@ -1,4 +1,4 @@
-"""``decel-drag replay`` (issue 4 item 3) and its answers to damaged recordings (issue 6 item 3)."""
+"""``decel-drag replay`` and its answers to damaged recordings."""
 import json
 import math
 
@@ -12,6 +12,8 @@ from decel_drag_ros.cdr import decode_stamped6
 from decel_drag_ros.replay import FIRST_PUBLISHED_KEYS, replay_recording, rms_error
 from synthetic_drop import (DROP, bundled_or_synthetic, chunk_spans, write_params_file,
                             write_recording)
+
+pytestmark = pytest.mark.integration
 
 #: issue 4 item 3, verbatim
 JSON_KEYS = ['c_init', 'cd_steady', 'beta', 'v_i', 'v_terminal', 'delta_i', 't_line_stretch',
@@ -162,7 +164,8 @@ def test_corrupted_bytes(synthetic, tmp_path, capsys):
 def test_wrong_type_on_a_contract_topic(tmp_path, capsys):
     path = tmp_path / 'wrong.mcap'
     write_recording(path, duration=0.5, airspeed_type='geometry_msgs/msg/WrenchStamped')
-    _one_line_error(*replay_cli(capsys, path)[::2], '/drop/airspeed', 'geometry_msgs/msg/TwistStamped')
+    _one_line_error(*replay_cli(capsys, path)[::2],
+                    '/drop/airspeed', 'geometry_msgs/msg/TwistStamped')
 
 
 def test_missing_drop_metadata_needs_parameters(tmp_path, capsys):
@@ -194,7 +197,7 @@ def test_bad_params_file(synthetic, tmp_path, capsys):
     ([45.3], 'payload_mass=[45.3] is not a number'),
 ])
 def test_params_file_value_of_the_wrong_type_is_refused(synthetic, tmp_path, capsys, value,
-                                                         fragment):
+                                                        fragment):
     params = write_params_file(tmp_path / 'typed.yaml', payload_mass=value)
     _one_line_error(*replay_cli(capsys, synthetic[0], '--params-file', params)[::2], fragment)
     with pytest.raises(ValueError, match='payload_mass'):
@@ -387,7 +390,8 @@ def test_the_drag_output_waits_for_no_later_input_and_precedes_the_forecasts(syn
     from decel_drag_ros.ros_messages import DRAG_TOPIC, FORECAST_TOPIC, TelemetryPipeline
     path, _ = synthetic
     recording = Recording(path)
-    pipeline = TelemetryPipeline(resolve(metadata_values(recording.metadata['drop'])), build_messages=False)
+    settings = resolve(metadata_values(recording.metadata['drop']))
+    pipeline = TelemetryPipeline(settings, build_messages=False)
     for topic in recording.riser_topics():
         pipeline.add_riser_topic(topic)
     own = later = 0
@@ -406,7 +410,8 @@ def test_the_drag_output_waits_for_no_later_input_and_precedes_the_forecasts(syn
 
     def compute():
         sent.append('integrated')
-        return pipeline.estimator.first_forecast.points, pipeline.estimator.first_forecast.downrange
+        first = pipeline.estimator.first_forecast
+        return first.points, first.downrange
 
     pipeline.sink = lambda topic, msg: sent.append(topic)
     pipeline.build_messages = True
@@ -443,7 +448,8 @@ def test_drag_outputs_resume_at_once_after_a_looped_replay_resets_the_estimator(
     from decel_drag_ros.ros_messages import DRAG_TOPIC, TelemetryPipeline
     path, _ = synthetic
     recording = Recording(path)
-    pipeline = TelemetryPipeline(resolve(metadata_values(recording.metadata['drop'])), build_messages=False)
+    settings = resolve(metadata_values(recording.metadata['drop']))
+    pipeline = TelemetryPipeline(settings, build_messages=False)
     for topic in recording.riser_topics():
         pipeline.add_riser_topic(topic)
     messages = list(recording.messages())
@@ -457,7 +463,8 @@ def test_drag_outputs_resume_at_once_after_a_looped_replay_resets_the_estimator(
     laps = []
     for lap in range(2):   # the same stamps again, arriving on (time jumps back: a reset)
         drags = [out.stamp for m in messages
-                 for t, out in pipeline.handle(m.topic, m.data, (m.log_time_ns + lap * lap_ns) * 1e-9)
+                 for t, out in pipeline.handle(m.topic, m.data,
+                                               (m.log_time_ns + lap * lap_ns) * 1e-9)
                  if t == DRAG_TOPIC]
         laps.append(drags)
     assert pipeline.estimator.resets == 1

@@ -12,6 +12,8 @@ from decel_drag_ros.bench_publisher import load_input_stream
 from decel_drag_ros.cdr import encode_stamped6
 from synthetic_drop import DROP, chunk_spans, write_recording
 
+pytestmark = pytest.mark.integration
+
 #: the requirement: peak RSS of a replay of a 10-minute recording with overlapping chunks, MB
 TEN_MINUTE_LIMIT_MB = 200.0
 #: log-time lag of the airspeed messages behind the loads written beside them: every chunk
@@ -64,14 +66,16 @@ sys.exit(main(sys.argv[2:]))
 def peak_rss_mb(tmp_path, *args):
     """Peak RSS (MB) and exit status of ``decel-drag ARGS`` run as a child process."""
     report = tmp_path / 'vmhwm.txt'
-    result = subprocess.run([sys.executable, '-c', _MEASURED, str(report)] + [str(a) for a in args],
-                            env=ros_helpers.env(), capture_output=True, text=True, timeout=300)
+    result = subprocess.run([sys.executable, '-c', _MEASURED, str(report)]
+                            + [str(a) for a in args], env=ros_helpers.env(), capture_output=True,
+                            text=True, timeout=300)
     return int(report.read_text()) / 1024.0, result.returncode
 
 
 def test_overlapping_chunks_keep_replay_memory_bounded(source, tmp_path):
     short, long = tmp_path / 'short.mcap', tmp_path / 'long.mcap'
-    short_s, long_s = write_overlapping(short, 30.0, source), write_overlapping(long, 150.0, source)
+    short_s = write_overlapping(short, 30.0, source)
+    long_s = write_overlapping(long, 150.0, source)
     for path in (short, long):
         chunks = Recording(path)._chunks
         assert sum(b.start_ns < a.end_ns for a, b in zip(chunks, chunks[1:])) > len(chunks) // 2
@@ -134,8 +138,8 @@ def test_out_of_order_chunks_without_a_chunk_index_are_merged(tmp_path):
         stamps = [t for block in range(10) for t in range(block * 10 + 9, block * 10 - 1, -1)]
         stamps = stamps[50:] + stamps[:50]   # the later half of the recording written first
         for t in stamps:
-            writer.add_message(channel, t * 1_000_000, encode_stamped6(t * 1_000_000, '', (1,) * 6),
-                               t * 1_000_000)
+            writer.add_message(channel, t * 1_000_000,
+                               encode_stamped6(t * 1_000_000, '', (1,) * 6), t * 1_000_000)
         writer.finish()
     recording = Recording(path)
     assert len(recording._chunks) > 2

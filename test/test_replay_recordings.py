@@ -12,6 +12,8 @@ from decel_drag_ros.ros_messages import DRAG_TOPIC
 from decel_drag_ros.cdr import decode_stamped6
 from synthetic_drop import DROP, write_params_file, write_recording
 
+pytestmark = pytest.mark.integration
+
 AIRSPEED = '/drop/airspeed'
 
 
@@ -75,7 +77,8 @@ def test_some_undecodable_payloads_are_a_warning_naming_the_topic_and_count(synt
     warnings = [line for line in result.stderr.splitlines() if 'undecodable' in line]
     assert len(warnings) == 1, result.stderr
     assert '/drop/riser_load/r1' in warnings[0] and f'{bad} of {total}' in warnings[0]
-    assert json.loads(result.stdout)['messages_in'] == sum(Recording(bag).message_counts().values())
+    assert json.loads(result.stdout)['messages_in'] == sum(
+        Recording(bag).message_counts().values())
 
 
 def _drag_stamps(result_path):
@@ -92,7 +95,8 @@ def test_a_duplicated_airspeed_message_makes_one_drag_output(synthetic, tmp_path
     assert counts[AIRSPEED] == 2 * Recording(synthetic).message_counts()[AIRSPEED]
     replay_recording(synthetic, output=tmp_path / 'once_out.mcap')
     replay_recording(bag, output=tmp_path / 'twice_out.mcap')
-    once, twice = _drag_stamps(tmp_path / 'once_out.mcap'), _drag_stamps(tmp_path / 'twice_out.mcap')
+    once = _drag_stamps(tmp_path / 'once_out.mcap')
+    twice = _drag_stamps(tmp_path / 'twice_out.mcap')
     assert len(once) > 100
     assert len(twice) == len(set(twice)), 'a drag output published twice for one airspeed stamp'
     assert abs(len(twice) - len(once)) <= 2
@@ -113,6 +117,7 @@ def test_a_truncated_file_that_lost_its_drop_metadata_says_it_is_truncated(synth
     assert 'truncated' in lines[0] and 'drop' in lines[0] and '--params-file' in lines[0], lines[0]
     # with the parameters given it is replayed up to the damage, with the truncation warning
     params = write_params_file(tmp_path / 'drop.yaml', DROP)
-    result = ros_helpers.run('decel-drag', 'replay', cut, '--json', '--params-file', params, timeout=60)
+    result = ros_helpers.run('decel-drag', 'replay', cut, '--json',
+                             '--params-file', params, timeout=60)
     assert result.returncode == 0, result.stderr
     assert any('truncated' in line for line in result.stderr.splitlines())

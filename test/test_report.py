@@ -1,4 +1,4 @@
-"""decel-drag report (issue 7): figures, Table 3 campaign table, parallel runs, failed recordings."""
+"""decel-drag report: figures, Table 3 campaign table, parallel runs, failed recordings."""
 import csv
 import dataclasses
 import json
@@ -17,6 +17,8 @@ from decel_drag_ros.events import Estimate
 from decel_drag_ros.figures import FIGURES, render_figures
 from decel_drag_ros.presets import PRESETS
 from decel_drag_ros.replay import replay_recording
+
+pytestmark = pytest.mark.integration
 
 NAMES = ('half_scale_c9', 'full_scale_navy')
 
@@ -49,8 +51,9 @@ def rendered(tmp_path_factory):
 @pytest.fixture(scope='module')
 def replay_json():
     """``decel-drag replay --json`` of each bag, in its own process (run concurrently)."""
-    procs = {name: subprocess.Popen(_command('replay', BAGS / f'{name}.mcap', '--json'), env=_env(),
-                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    procs = {name: subprocess.Popen(_command('replay', BAGS / f'{name}.mcap', '--json'),
+                                    env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                    text=True)
              for name in NAMES}
     result = {}
     for name, proc in procs.items():
@@ -85,7 +88,8 @@ def test_progress_and_failure_on_stderr(rendered):
     proc, _, _ = rendered
     lines = proc.stderr.splitlines()
     progress = [line for line in lines if line.startswith('report [')]
-    assert len(progress) == 3 and progress[-1].startswith('report [' + '#' * report.Progress.WIDTH + '] 3/3')
+    assert len(progress) == 3
+    assert progress[-1].startswith('report [' + '#' * report.Progress.WIDTH + '] 3/3')
     assert any('not_a_recording: failed' in line and 'not an MCAP file' in line for line in lines)
     assert 'Traceback' not in proc.stderr
 
@@ -115,22 +119,29 @@ def test_table_equals_replay_json(rendered, replay_json):
         row = rows[name]
         assert row['status'] == 'ok' and row['reason'] == ''
         for key in report.SUMMARY_COLUMNS + ('beta', 'delta_i'):
-            assert _float(row[key]) == summary[key], key  # full precision: exactly the same numbers
-        assert _float(row['c_init_ratio']) == pytest.approx(summary['c_init'] / summary['cd_steady'], rel=1e-15)
-        assert _float(row['speed_ratio']) == pytest.approx(summary['v_i'] / summary['v_terminal'], rel=1e-15)
-        assert _float(row['t_f']) == pytest.approx(summary['t_inflation_end'] - summary['t_line_stretch'],
-                                                   rel=1e-12)
+            # full precision: exactly the same numbers
+            assert _float(row[key]) == summary[key], key
+        assert _float(row['c_init_ratio']) == pytest.approx(
+            summary['c_init'] / summary['cd_steady'], rel=1e-15)
+        assert _float(row['speed_ratio']) == pytest.approx(
+            summary['v_i'] / summary['v_terminal'], rel=1e-15)
+        assert _float(row['t_f']) == pytest.approx(
+            summary['t_inflation_end'] - summary['t_line_stretch'], rel=1e-12)
         # the paper's Table 3 row and the recording's truth beside the estimate
         paper = PRESETS[name].paper
         for key in ('c_init_ratio', 'speed_ratio', 'beta', 'delta_i'):
             assert _float(row[f'paper_{key}']) == paper[key]
         truth = Recording(BAGS / f'{name}.mcap').truth()
         assert _float(row['truth_beta']) == truth['beta']
-        assert _float(row['truth_c_init_ratio']) == pytest.approx(truth['c_init'] / truth['cd_steady'], rel=1e-15)
-        assert _float(row['beta_error']) == pytest.approx((summary['beta'] - truth['beta']) / truth['beta'])
+        assert _float(row['truth_c_init_ratio']) == pytest.approx(
+            truth['c_init'] / truth['cd_steady'], rel=1e-15)
+        assert _float(row['beta_error']) == pytest.approx(
+            (summary['beta'] - truth['beta']) / truth['beta'])
         # the Markdown row shows the same numbers, rounded: estimate / truth / paper
-        line = next(line for line in markdown.splitlines() if line.startswith(f'| {name} | {row["parachute"]}'))
-        expected = ' / '.join(report.number(v) for v in (summary['beta'], truth['beta'], paper['beta']))
+        line = next(line for line in markdown.splitlines()
+                    if line.startswith(f'| {name} | {row["parachute"]}'))
+        expected = ' / '.join(report.number(v)
+                              for v in (summary['beta'], truth['beta'], paper['beta']))
         assert f'| {expected} |' in line
         assert f'| {report.number(summary["forecast_rms_error"])} |' in markdown
 
@@ -151,7 +162,8 @@ def test_all_failed_exits_1_and_usage_errors_2(tmp_path, capsys):
     bad.write_text('garbage')
     index = report.write_report([bad, tmp_path / 'missing.mcap'], tmp_path / 'out', progress=False)
     assert index == tmp_path / 'out' / 'report.md'
-    assert '0 estimated, 0 without a post-inflation estimate, 2 failed' in index.read_text(encoding='utf-8')
+    assert '0 estimated, 0 without a post-inflation estimate, 2 failed' in index.read_text(
+        encoding='utf-8')
     capsys.readouterr()
     assert cli.main(['report', str(bad), '-o', str(tmp_path / 'out2'), '-q']) == 1
     err = capsys.readouterr().err
@@ -164,9 +176,12 @@ def test_all_failed_exits_1_and_usage_errors_2(tmp_path, capsys):
 def test_figures_without_an_estimate(tmp_path):
     """A replay that never left inflation still gets its four figures, with a note."""
     result = replay_recording(BAGS / 'half_scale_c9.mcap')
-    unknown = ('c_init', 'beta', 'v_i', 'delta_i', 't_line_stretch', 't_inflation_end', 'estimate_stamp',
-               'forecast_rms_error', 'baseline_steady_rms_error', 'baseline_cinit_rms_error')
-    stuck = dataclasses.replace(result, estimate=Estimate(phase='inflation', cd_steady=result.drop.cd_steady),
+    unknown = ('c_init', 'beta', 'v_i', 'delta_i', 't_line_stretch', 't_inflation_end',
+               'estimate_stamp', 'forecast_rms_error', 'baseline_steady_rms_error',
+               'baseline_cinit_rms_error')
+    stuck = dataclasses.replace(result,
+                                estimate=Estimate(phase='inflation',
+                                                  cd_steady=result.drop.cd_steady),
                                 summary=dict(result.summary, **dict.fromkeys(unknown)),
                                 first_forecast=None, baselines={})
     paths, notes = render_figures(stuck, tmp_path, 'stuck')
@@ -182,12 +197,13 @@ def test_figures_without_an_estimate(tmp_path):
 def test_formatting_and_helpers(tmp_path):
     assert [report.number(v) for v in (None, 5.2523, 1.0, 0.06399, 102.7, 5518.95)] == \
         ['–', '5.25', '1.00', '0.0640', '103', '5519']
-    assert report._unique_stems([tmp_path / 'a.mcap', tmp_path / 'x' / 'a.mcap', tmp_path / 'b.mcap']) == \
-        ['a', 'a-2', 'b']
+    paths = [tmp_path / 'a.mcap', tmp_path / 'x' / 'a.mcap', tmp_path / 'b.mcap']
+    assert report._unique_stems(paths) == ['a', 'a-2', 'b']
     (tmp_path / 'd').mkdir()
     for n in ('z.mcap', 'y.mcap', 'notes.txt'):
         (tmp_path / 'd' / n).write_text('')
-    assert report.recording_paths([tmp_path / 'd']) == [tmp_path / 'd' / 'y.mcap', tmp_path / 'd' / 'z.mcap']
+    assert report.recording_paths([tmp_path / 'd']) == [tmp_path / 'd' / 'y.mcap',
+                                                        tmp_path / 'd' / 'z.mcap']
 
     class Stream(list):
         def write(self, text):

@@ -15,6 +15,8 @@ from decel_drag_ros.presets import (ALL_PRESETS, PRESETS, calibrate, cross_area,
                                     load_scenario, write_params_file)
 from decel_drag_ros.simulate import simulate_drop
 
+pytestmark = pytest.mark.unit
+
 #: rows whose delta(t_i) no physical v_chute reaches (README, "Recordings"): the value the
 #: presets produce instead
 DELTA_OUT_OF_REACH = {'half_scale_cross': 0.98, 'full_scale_navy': 2.00}
@@ -39,7 +41,8 @@ def cell_totals(events):
 @pytest.mark.parametrize('name', [n for n in PRESETS if PRESETS[n].paper])
 def test_truth_reproduces_table_3(drops, name):
     truth, row = drops[name].truth, PRESETS[name].paper
-    target_ratio = 1.046 if name == 'full_scale_navy' else row['c_init_ratio']   # beta 2.13 variant
+    # beta 2.13 variant
+    target_ratio = 1.046 if name == 'full_scale_navy' else row['c_init_ratio']
     assert truth['c_init'] / truth['cd_steady'] == pytest.approx(target_ratio, rel=0.03)
     # the presets are calibrated on the payload's speed (what the paper measured); the truth's
     # v_i and beta are the canopy's, within 2 % and 4 % of them on these stiff risers
@@ -57,11 +60,14 @@ def test_truth_reproduces_table_3(drops, name):
 
 def test_paper_inputs():
     c9, navy = PRESETS['half_scale_c9'].drop, PRESETS['full_scale_navy'].drop
-    assert c9.weight == pytest.approx(444.8, abs=0.1) and navy.weight == pytest.approx(533.7, abs=0.1)
+    assert c9.weight == pytest.approx(444.8, abs=0.1)
+    assert navy.weight == pytest.approx(533.7, abs=0.1)
     assert c9.canopy_diameter == pytest.approx(15 * 0.3048)
-    # cross chutes: the full-scale one carries 100 lb at 17.8 ft/s, the half-scale 128 lb at 32 ft/s
+    # cross chutes: the full-scale one carries 100 lb at 17.8 ft/s, the half-scale 128 lb at
+    # 32 ft/s
     full, half = PRESETS['full_scale_cross'].drop, PRESETS['half_scale_cross'].drop
-    assert full.weight == pytest.approx(444.8, abs=0.1) and half.weight == pytest.approx(569.4, abs=0.2)
+    assert full.weight == pytest.approx(444.8, abs=0.1)
+    assert half.weight == pytest.approx(569.4, abs=0.2)
     assert full.canopy_area == pytest.approx(2 * 2.804 * 7.315 - 2.804 ** 2, rel=1e-3)
     assert cross_area(1.0, 3.0) == 5.0
     for p in PRESETS.values():
@@ -88,7 +94,8 @@ def test_truth_definitions(drops, name):
     beta = 2 + math.log(truth['c_init'] / p.cd_steady) / math.log(truth['v_i'] / v_t)
     assert truth['beta'] == pytest.approx(beta)
     assert truth['c_init'] == pytest.approx((s.b0 + s.b1 * s.fill_time ** 6) / area)
-    assert truth['t_inflation_end'] - truth['t_line_stretch'] == pytest.approx(s.fill_time, abs=1e-6)
+    fill = truth['t_inflation_end'] - truth['t_line_stretch']
+    assert fill == pytest.approx(s.fill_time, abs=1e-6)
     t_f = truth['t_inflation_end']
     speed = np.hypot(series['vx'], series['vz'])
     # v_i: the canopy's speed where the drag law takes over (first grid time at or after t_f)
@@ -151,11 +158,13 @@ def test_sensor_streams(drops, name):
     assert min(pre_cells) < 0 < max(pre_cells)
     # steady descent: the cells carry the payload body's weight (the canopy's own is above them)
     end = total[t > t[-1] - 0.5]
-    assert end.mean() == pytest.approx((p.payload_mass - s.canopy_mass) * STANDARD_GRAVITY, rel=0.01)
+    assert end.mean() == pytest.approx((p.payload_mass - s.canopy_mass) * STANDARD_GRAVITY,
+                                       rel=0.01)
     assert 0.002 < end.std() / end.mean() < 0.03       # cell noise and flutter
     assert total.max() == pytest.approx(truth['peak_riser_load'], rel=0.05)
     # unequal shares
-    last = [np.mean([e.tension for e in cells[-400:] if e.cell == c]) for c in ('r0', 'r1', 'r2', 'r3')]
+    last = [np.mean([e.tension for e in cells[-400:] if e.cell == c])
+            for c in ('r0', 'r1', 'r2', 'r3')]
     assert max(last) / min(last) > 1.1
     # the airspeed sensor lags: just after t_f it still reads well above the true V_i
     speed = np.array([(e.stamp, math.hypot(e.vx, e.vz)) for e in air])
@@ -213,8 +222,8 @@ def test_yaml_scenarios(tmp_path):
     assert scenario.c_init == pytest.approx(2 * scenario.drop.cd_steady)
     assert scenario.fill_time == pytest.approx(8 * 4.572 / scenario.release_speed)
     flat = tmp_path / 'mine.yaml'
-    flat.write_text(yaml.safe_dump({**{k: float(v) for k, v in scenario.drop.to_metadata().items()},
-                                    'c_init': 2.5, 'fill_time': 1.0, 'name': 'mine'}))
+    drop = {k: float(v) for k, v in scenario.drop.to_metadata().items()}
+    flat.write_text(yaml.safe_dump({**drop, 'c_init': 2.5, 'fill_time': 1.0, 'name': 'mine'}))
     mine = load_scenario(str(flat))
     assert (mine.name, mine.c_init, mine.fill_time) == ('mine', 2.5, 1.0)
     assert simulate_drop(str(flat)).truth['c_init'] == 2.5
@@ -271,7 +280,8 @@ def test_fault_injection_drop(drops):
                                   'airspeed_clock_jump'}
     by_topic = {}
     for log_ns, stamp_ns, topic, values, _ in faulty.messages:
-        by_topic.setdefault(topic, []).append((log_ns * 1e-9, stamp_ns * 1e-9, values[0], values[2]))
+        by_topic.setdefault(topic, []).append(
+            (log_ns * 1e-9, stamp_ns * 1e-9, values[0], values[2]))
     # the dead cell reads one constant from t_f + 1 s on, the others keep varying
     dead = np.array([z for log, _, _, z in by_topic['/drop/riser_load/r2'] if log >= t_f + 1.0])
     alive = np.array([z for log, _, _, z in by_topic['/drop/riser_load/r1'] if log >= t_f + 1.0])

@@ -8,6 +8,8 @@ from decel_drag_ros import model
 from decel_drag_ros.drop import DropParameters
 from decel_drag_ros.trajectory import paper_drop
 
+pytestmark = pytest.mark.unit
+
 C9 = DropParameters(payload_mass=45.36, canopy_area=16.4, canopy_diameter=4.57,
                     chute_air_volume=8.6, cd_steady=1.02, air_density=1.186)
 
