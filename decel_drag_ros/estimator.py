@@ -11,23 +11,26 @@ Pipeline (all times are input times, i.e. message stamps in s; all quantities SI
    as robot_localization does); an airspeed clock jump is re-based on the loads' clock.
 2. :class:`~decel_drag_ros.fusion.RiserSum` adds the cells at matching sample times (single-
    sample spikes replaced, dead cells restored from their learned share);
-   :class:`~decel_drag_ros.fusion.SpeedFusion` integrates a = g cos(theta) - F_r/m (Eq. 17) and
-   Eq. 19 from the loads and fits the lagged airspeed with it (sensor lag, load scale and offset
-   by least squares), so the fused speed leads the sensor instead of inheriting its lag.
+   :class:`~decel_drag_ros.fusion.SpeedFusion` integrates the payload's a = g cos(theta) -
+   s F_r/m (Eq. 17) and Eq. 19 from the loads and fits the lagged airspeed with it (sensor lag
+   and model, load scale, offset, pre-line-stretch drag, by least squares), so the fused speed
+   leads the sensor instead of inheriting its lag.
 3. Phases: ``waiting`` until line stretch (the total load leaves the pre-deployment noise by
    ``line_stretch_threshold`` W); ``inflation`` until t_f. After the opening-force peak (which
-   comes before full inflation), t_f is the hinge of ln F_r where its slope drops
-   (:func:`locate_inflation_end`): there the drag area stops growing as b0 + b1 tau^6
-   (Eq. 18) and turns to C_init (V/V_i)^(beta-2) S (Eq. 9), and the added air mass joins the
-   canopy (Eq. 20). It is accepted when it ends the drag area's growth, stands out of the
-   noise and is found twice in a row. Then ``deceleration``: V_i = V(t_f) (fused), C_init =
-   2 F(t_f)/(rho S V_i^2) with F(t_f) the hinge fit's load (Eq. 1; during inflation the riser
-   carries the drag), V_T from C_D^steady, beta by Eq. 10, delta(t_i) by Eq. 6 with Eq. 20's
-   a(t_i), b0 and b1 by least squares of Eq. 18 on the measured drag area, and the paper's
-   validity checks; ``estimate_stamp`` is the input time of this first publication. After
-   ``refine_delay`` s the lagged airspeed has seen the whole inflation deceleration and the
-   drag law is refined once (same t_f and F(t_f), refitted speed). ``terminal`` once the fused
-   speed is within 1 % of V_T.
+   comes before full inflation), once the measured drag area F_r / V^2 stops growing at the
+   t^6 rate, :func:`~decel_drag_ros.identification.identify_inflation_end` fits the whole
+   inflation history (Eq. 18 with the riser's compliance identified: on an elastic riser the
+   canopy's speed is the payload's less the stretch rate) every ``inflation_check_period``.
+   Two identifications in a row that agree on t_f, with data after it, where the drag area
+   stops growing, publish the estimate (``deceleration``): C_init = S C(t_f) / S, V_i the
+   canopy's speed at t_f, V_T from C_D^steady, beta by Eq. 10, delta(t_i) by Eq. 6 with
+   Eq. 20's a(t_i), b0, b1 and the paper's validity checks; ``estimate_stamp`` is the input
+   time of this first publication (kept in :attr:`DropEstimator.first_estimate`). A t_f the
+   identifications keep agreeing on without that confirmation, or none by
+   ``max_inflation_time``, is published with the WARN check ``inflation_end``; a speed near
+   V_T with no t_f withholds the estimate at ERROR. After ``refine_delay`` s the lagged
+   airspeed has seen the whole deceleration and the identification is repeated once at the
+   same t_f with the refitted speed. ``terminal`` once the fused speed is within 1 % of V_T.
 4. Re-arming (:meth:`DropEstimator.rearm`): after terminal descent (phase ``terminal`` held for
    :data:`TERMINAL_HOLD` s of input time, the refinement done), or after ``rearm_timeout`` s of
    total riser loads within :data:`QUIET_BAND` W of the weight or of zero (a payload hanging or
@@ -369,7 +372,6 @@ class DropEstimator:
         self._prev_t_f = []             # t_f of the last identifications in a row that agree, s
         self._refine_at = None          # input time of the drag-law refinement, s
         self._refined_stamp = None
-        self._inflation_end: Optional[InflationEnd] = None
         # the last identification, published or not
         self._last_found: Optional[InflationEnd] = None
         self._t_f_unconfirmed = False   # published at max_inflation_time without confirmation
@@ -887,7 +889,6 @@ class DropEstimator:
         """
         drop = self.drop
         est = self._estimate
-        self._inflation_end = found
         t, _, _, th = self._fusion.arrays(found.t_inflation_end - 0.05)
         theta_f = float(np.interp(found.t_inflation_end, t, th)) if len(t) else self._fusion.theta
         v_i, c_init = found.v_i, found.c_init

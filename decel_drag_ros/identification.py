@@ -97,8 +97,9 @@ def _window(t: np.ndarray, width: float) -> int:
     return min(window, n if n % 2 else n - 1)
 
 
-def smoothed_load(t: np.ndarray, load: np.ndarray, width: float = SMOOTHING_WIDTH):
-    """Savitzky-Golay smoothed load and its time derivative (N, N/s) on a near-uniform grid.
+def smoothed_load(t: np.ndarray, load: np.ndarray,
+                  width: float = SMOOTHING_WIDTH) -> np.ndarray:
+    """Savitzky-Golay smoothed load (quadratic, about ``width`` s), N, on a near-uniform grid.
 
     Parameters
     ----------
@@ -111,11 +112,8 @@ def smoothed_load(t: np.ndarray, load: np.ndarray, width: float = SMOOTHING_WIDT
     """
     window = _window(t, width)
     if window < 3:
-        return load.copy(), np.gradient(load, t) if len(t) > 1 else np.zeros(len(t))
-    dt = max(float(t[-1] - t[0]) / (len(t) - 1), 1e-9)
-    order = min(2, window - 1)
-    return (savgol_filter(load, window, order),
-            savgol_filter(load, window, order, deriv=1, delta=dt))
+        return load.copy()
+    return savgol_filter(load, window, min(2, window - 1))
 
 
 def causal_load_rate(t: np.ndarray, load: np.ndarray, width: float = SMOOTHING_WIDTH):
@@ -164,7 +162,7 @@ def identify_inflation_end(*, t: np.ndarray, load: np.ndarray, payload_speed: np
     n = len(t)
     if n < 20 or not np.all(np.isfinite(v_p)) or not np.all(np.isfinite(load)):
         return None
-    smooth, _ = smoothed_load(t, load)
+    smooth = smoothed_load(t, load)
     rate = causal_load_rate(t, load)
     tau = t - t_line_stretch
     i_peak = int(np.argmax(smooth))

@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from decel_drag_ros.identification import identify_inflation_end, smoothed_load
+from decel_drag_ros.identification import (causal_load_rate, identify_inflation_end,
+                                           smoothed_load)
 from decel_drag_ros.presets import ALL_PRESETS
 from decel_drag_ros.simulate import simulate_drop
 
@@ -69,12 +70,17 @@ def test_no_end_of_inflation_in_the_line_stretch_snatch():
     assert found is None or found.t_inflation_end > truth['t_line_stretch'] + 0.5 * fill
 
 
-def test_smoothed_load_derivative_of_a_quadratic_is_exact():
+def test_smoothing_and_causal_rate_of_a_quadratic_are_exact():
     t = np.arange(0.0, 0.2, 0.002)
     load = 100.0 + 50.0 * t + 400.0 * t * t
-    smooth, slope = smoothed_load(t, load)
-    np.testing.assert_allclose(smooth, load, rtol=1e-9)
-    np.testing.assert_allclose(slope, 50.0 + 800.0 * t, rtol=1e-7, atol=1e-6)
+    np.testing.assert_allclose(smoothed_load(t, load), load, rtol=1e-9)
+    rate = causal_load_rate(t, load)
+    window = 11                                   # 20 ms at 2 ms
+    np.testing.assert_allclose(rate[window - 1:], 50.0 + 800.0 * t[window - 1:], rtol=1e-7)
+    # causal: a kink after a sample does not change the rate there
+    kinked = np.where(t > 0.1, load - 3000.0 * (t - 0.1), load)
+    before = t <= 0.1
+    np.testing.assert_allclose(causal_load_rate(t, kinked)[before], rate[before], rtol=1e-9)
 
 
 def test_a_field_log_rate_drop_gets_an_estimate_that_names_its_rate_limit():
