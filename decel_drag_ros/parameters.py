@@ -80,9 +80,10 @@ PARAMETERS: Dict[str, Spec] = {
                               'best_effort'),
     'input_queue_depth': Spec('int', 1000, '', (1, 100000),
                               'KEEP_LAST depth of each input subscription'),
-    'input_order_window': Spec('double', 0.25, 's', (0.0, 5.0),
-                               'inputs are re-sequenced into stamp order across topics over '
-                               'this much input time (0 = arrival order, lowest latency)'),
+    'input_order_window': Spec('double', 1.0, 's', (0.0, 5.0),
+                               'inputs are re-sequenced into stamp order across topics; a '
+                               'topic the others pass by this much arrival time is silent '
+                               '(0 = arrival order, lowest latency)'),
     'airspeed_merge_delay': Spec('double', 0.03, 's', (0.0, 0.1),
                                  'the airspeed joins that order this much behind its stamp, so '
                                  'the riser loads never wait for it (at least one airspeed '
@@ -170,7 +171,7 @@ class Settings:
     input_reliability: str = 'reliable'
     input_queue_depth: int = 1000
     topic_poll_period: float = 0.5
-    input_order_window: float = 0.25
+    input_order_window: float = 1.0
     airspeed_merge_delay: float = 0.03
     riser_load_prefix: str = RISER_LOAD_PREFIX
 

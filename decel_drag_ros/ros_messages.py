@@ -167,9 +167,13 @@ class StampOrder:
     every input topic has reached its stamp; ties are broken by topic name. Since each topic
     arrives in order, the release order is exactly the stamp order, so the node and the replay
     feed the estimator the same sequence and the live estimate equals the replay's. A topic
-    holds nothing back once nothing arrived on it for ``hold`` s (a silent or dead sensor;
-    arrival time is wall time live, log time in a replay), or once its stamps lag the newest
-    by more than ``max_lag`` s (a sensor on another clock). Cost: a sample waits for the other
+    holds nothing back once the other inputs kept arriving for ``hold`` s without it (a silent
+    or dead sensor; arrival time is wall time live, log time in a replay), or once its stamps
+    lag the newest by more than ``max_lag`` s (a sensor on another clock). That time is
+    counted on an *input clock* that advances with the arrivals, each gap between two
+    arrivals counting at most :attr:`MAX_GAP_SHARE` of ``hold``: a pause of every input at
+    once (the node or the sender stalled, then a burst of the backlog in any topic order)
+    never makes a topic silent. Cost: a sample waits for the other
     topics' next samples: a cell sample <= one airspeed period, an airspeed sample <= one cell
     period, 2 ms at 500 Hz, unless the topics have ``delays``.
 
@@ -199,6 +203,9 @@ class StampOrder:
 
     #: bound on the samples held (memory stays bounded whatever the stamps)
     MAX_PENDING = 10000
+    #: share of ``hold`` one gap between two arrivals (of any topics) counts at most on the
+    #: input clock: below 1, so that one pause of all inputs never silences a topic
+    MAX_GAP_SHARE = 0.5
 
     def __init__(self, hold: float, jump: float, max_lag: float = 2.0,
                  delays: Optional[Dict[str, float]] = None):
@@ -213,6 +220,12 @@ class StampOrder:
         self._start = None
         self._newest = -math.inf
         self._seq = 0
+        self._clock = 0.0              # the input clock (see the class docstring), s
+        self._last_arrival = None      # the previous push's arrival, s
+        self._released = -math.inf     # the newest key released, s
+        #: topic -> [samples that came after a newer key had been released (out of order for
+        #: the estimator), of which since :meth:`take_late`, their largest lateness (s)]
+        self.late: Dict[str, list] = {}
 
     def expect(self, topic: str) -> None:
         """At the start, hold samples back until ``topic`` too is heard from (for <= ``hold``)."""
@@ -236,38 +249,65 @@ class StampOrder:
             if self._epoch is None or topic in self._epoch:   # a new time jump
                 released = self.flush()
                 self._epoch = set()
+                self._released = -math.inf
             self._epoch.add(topic)
         elif self._epoch is not None and topic not in self._epoch \
                 and -math.inf < self._newest < stamp - self.jump:
             return [sample]   # a straggler of the previous epoch
+        if stamp < self._released:
+            entry = self.late.setdefault(topic, [0, 0, 0.0])
+            entry[0] += 1
+            entry[1] += 1
+            entry[2] = max(entry[2], self._released - stamp)
         if stamp > latest.get(topic, -math.inf):
             latest[topic] = stamp
-        self._arrived[topic] = arrival
+        if self._last_arrival is not None:
+            self._clock += min(max(arrival - self._last_arrival, 0.0),
+                               self.MAX_GAP_SHARE * self.hold)
+        self._last_arrival = arrival
+        clock = self._clock
+        self._arrived[topic] = clock
         if stamp > self._newest:
             self._newest = stamp
         if self._start is None:
-            self._start = arrival
+            self._start = clock
         heap = self._heap
         self._seq += 1
         heapq.heappush(heap, (stamp, topic, self._seq, sample))
         if self._waiting:
             self._waiting.discard(topic)
-            if self._waiting and arrival - self._start < self.hold:
+            if self._waiting and clock - self._start < self.hold:
                 return released   # the first samples of every expected topic are not all in
             self._waiting.clear()
         watermark = self._newest
-        quiet, behind = arrival - self.hold, self._newest - self.max_lag
+        quiet, behind = clock - self.hold, self._newest - self.max_lag
         arrived = self._arrived
         for name, last in latest.items():
             if last < watermark and last >= behind and arrived[name] >= quiet:
                 watermark = last
         while heap and (heap[0][0] <= watermark or len(heap) > self.MAX_PENDING):
-            released.append(heapq.heappop(heap)[3])
+            key, _, _, due = heapq.heappop(heap)
+            released.append(due)
+            if key > self._released:
+                self._released = key
         return released
+
+    def take_late(self) -> Dict[str, Tuple[int, float]]:
+        """Topic -> (samples that arrived too late for the order, largest lateness in s)
+        since the last call; counting starts over."""
+        late = {}
+        for topic, entry in self.late.items():
+            if entry[1]:
+                late[topic] = (entry[1], entry[2])
+                entry[1], entry[2] = 0, 0.0
+        return late
 
     def flush(self) -> list:
         """Release every pending sample (end of input, or a time jump); start the order over."""
-        released = [item[3] for item in sorted(self._heap)]
+        items = sorted(self._heap)
+        released = [item[3] for item in items]
+        if items and items[-1][0] > self._released:
+            self._released = items[-1][0]
         self._heap.clear()
         self._waiting |= set(self._latest)
         self._latest.clear()
@@ -613,6 +653,14 @@ class TelemetryPipeline:
         if any(self.counts.values()):
             problems.update({topic: (WARN, 'no message received') for topic, count
                              in self.counts.items() if count == 0 and topic not in problems})
+        window = self.settings.input_order_window
+        for topic, (count, lateness) in sorted(self._order.take_late().items()):
+            if topic not in problems:
+                problems[topic] = (WARN, f'{count} sample(s) up to {lateness:.3f} s behind the '
+                                   f'other inputs (input_order_window {window:g} s): the '
+                                   f'estimate may differ from a replay of the same data')
+        for topic, entry in sorted(self._order.late.items()):
+            values[f'{topic} late for the order'] = str(entry[0])
         for topic, entry in sorted(self._undecodable.items()):
             values[f'{topic} undecodable'] = str(entry[0])
             if entry[1] and topic not in problems:

@@ -41,10 +41,13 @@ NAMESPACES = ['/', '/t1', '/t2', '/t1/sub']
 #: machine must not starve each other (the live estimate equals the replay's only when every
 #: input is taken in its time)
 PLAY_RATE = 0.5
-#: the live estimates against the replay's: alone, a node gives the replay's numbers; with two
-#: drops played at once on a loaded machine, the arrival order of the inputs differs from the
-#: recording's (measured: up to 2.6 % on c_init), while the two drops' estimates differ by 40 %
+#: the live estimates against the replay's: the node re-sequences the inputs into stamp order,
+#: so its estimate is the replay's unless a topic arrives later than input_order_window (then a
+#: WARN says so); the two drops' estimates differ by 40 %
 LIVE_TOLERANCE = 0.05
+#: on a loaded 2-core machine Fast DDS drops shared-memory samples of a starved reader and its
+#: reliable repair delivers them up to ~3 s late: the nodes here wait that long for a late topic
+ORDER_WINDOW = 5.0
 
 
 def rclpy_overrides(path, namespace):
@@ -204,7 +207,8 @@ def test_two_namespaced_nodes_estimate_two_drops_at_once():
     listener = NamespacedListener(list(drops))
     nodes = {ns: ros_helpers.start('decel-drag-node', '--ros-args', '-r', f'__ns:={ns}',
                                    '--params-file', CONFIG / f'{name}.yaml',
-                                   '-p', 'input_queue_depth:=20000')
+                                   '-p', 'input_queue_depth:=20000',
+                                   '-p', f'input_order_window:={ORDER_WINDOW}')
              for ns, name in drops.items()}
     try:
         for ns in drops:

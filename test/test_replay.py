@@ -353,6 +353,43 @@ def test_stamp_order_time_jump_with_stragglers():
     assert push('/r0', 10.0) == [('/r0', 10.012), ('/r0', 11.0)]
 
 
+def test_stamp_order_survives_a_stall_and_counts_late_samples():
+    """A pause of every input (the node stalled) followed by the backlog one topic after the
+    other keeps the stamp order; a topic held up while the others flow for ``hold`` is passed
+    by them, and its samples then count as late."""
+    from decel_drag_ros.events import RiserLoadSample
+    from decel_drag_ros.ros_messages import StampOrder
+    order = StampOrder(hold=0.25, jump=0.5)
+    released = []
+
+    def push(topic, stamp, arrival):
+        released.extend((s.topic, s.stamp) for s in order.push(
+            RiserLoadSample(topic, stamp, topic[1:], 1.0), arrival=arrival))
+
+    stamps = [10.0 + 0.002 * k for k in range(500)]
+    for stamp in stamps[:250]:
+        push('/r0', stamp, stamp)
+        push('/r1', stamp, stamp)
+    # 0.5 s stall, then the backlog: all of /r0 first, then all of /r1
+    for i, stamp in enumerate(stamps[250:]):
+        push('/r0', stamp, 11.5 + 1e-5 * i)
+    for i, stamp in enumerate(stamps[250:]):
+        push('/r1', stamp, 11.6 + 1e-5 * i)
+    assert released == sorted(released, key=lambda x: (x[1], x[0]))
+    assert len(released) == 1000 and order.take_late() == {}
+    # /r1 held up (a transport repair) while /r0 flows on for 0.4 s: /r0 goes on after 0.25 s
+    # (/r1 silent), and /r1's samples come up to 0.398 s behind what was released
+    stamps = [11.0 + 0.002 * k for k in range(200)]
+    for stamp in stamps:
+        push('/r0', stamp, stamp + 1.0)
+    assert released[-1][1] > 11.2
+    for stamp in stamps:
+        push('/r1', stamp, 12.4)
+    count, lateness = order.take_late()['/r1']
+    assert count > 100 and lateness == pytest.approx(0.398, abs=0.003)
+    assert order.take_late() == {} and order.late['/r1'][0] == count
+
+
 def test_stamp_order_delay_lets_the_loads_pass_a_slow_topic():
     """With the airspeed merged 30 ms behind its stamps, the 500 Hz cells go on as they arrive
     instead of waiting for the next 50 Hz airspeed sample; the airspeed follows in key order."""
