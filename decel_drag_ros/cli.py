@@ -21,6 +21,7 @@ SUBCOMMANDS = {
                  'replay a campaign of simulated drops and print the accuracy distribution'),
     'play': ('decel_drag_ros.play', 'publish an MCAP recording over DDS'),
     'record': ('decel_drag_ros.record', 'record live topics into an MCAP recording'),
+    'import': ('decel_drag_ros.import_log', 'turn a CSV field log into an MCAP recording'),
     'report': ('decel_drag_ros.report', "render the paper's figures and Table 3 from recordings"),
     'bench': ('decel_drag_ros.bench', 'measure the node and the replay against rclpy and mcap'),
 }

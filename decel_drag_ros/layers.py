@@ -12,12 +12,12 @@ LAYERS = {
     'core': ('__init__', 'errors', 'drop', 'events', 'layers'),
     'physics': ('model', 'inflation_law', 'trajectory', 'inflation', 'forecast', '_dopri'),
     'estimation': ('input_monitor', 'fusion', 'identification', 'estimator'),
-    'recording': ('cdr', 'bag'),
+    'recording': ('cdr', 'bag', 'field_log'),
     'simulation': ('simulator', 'presets'),
     'ros': ('parameters', 'ros_messages', 'node', 'play', 'record', 'bench_publisher',
             'bench_live', 'bench_counter'),
     'commands': ('replay', 'figures', 'report', 'demo', 'campaign', 'simulate', 'bench_offline',
-                 'bench', 'cli'),
+                 'bench', 'import_log', 'cli'),
 }
 
 #: layers whose modules import neither rclpy, mcap nor a module of the ``commands`` layer
