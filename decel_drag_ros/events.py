@@ -2,7 +2,8 @@
 
 Data flows one way: messages -> :class:`AirspeedSample` / :class:`RiserLoadSample` ->
 ``estimator.DropEstimator`` -> :class:`DragOutput` / :class:`ForecastOutput` /
-:class:`DiagnosticsOutput` -> ROS messages (node) or MCAP records (replay).
+:class:`DiagnosticsOutput` (and :class:`EstimateOutput`, made by the pipeline from the estimate)
+-> ROS messages (node) or MCAP records (replay).
 All quantities are SI; stamps are seconds on the inputs' clock (``header.stamp``).
 Inputs are ``NamedTuple`` so that building one per message costs as little as possible.
 """
@@ -16,6 +17,10 @@ OK, WARN, ERROR, STALE = 0, 1, 2, 3
 
 #: column order of :attr:`ForecastOutput.points` and of ``/decel_drag/forecast``
 FORECAST_COLUMNS = ('t', 'speed', 'riser_load', 'drag', 'theta', 'altitude')
+#: value order of :attr:`EstimateOutput.values` and of ``/decel_drag/estimate``: fields of
+#: :class:`Estimate`
+ESTIMATE_FIELDS = ('c_init', 'beta', 'v_i', 't_inflation_end', 'v_terminal', 'cd_steady',
+                   'delta_i', 't_line_stretch', 'estimate_stamp', 'b0', 'b1', 'fill_time')
 
 
 class AirspeedSample(NamedTuple):
@@ -138,6 +143,22 @@ class ForecastOutput:
     def __repr__(self) -> str:
         state = 'pending' if self._compute is not None else f'{len(self._points)} points'
         return f'ForecastOutput(stamp={self.stamp!r}, {state}, frame_id={self.frame_id!r})'
+
+
+class EstimateOutput(NamedTuple):
+    """The drag law as numbers, made when an estimate is first published and whenever it
+    changes (refined, or the next drop's).
+
+    Attributes
+    ----------
+    stamp : float
+        Input time it was made at, s.
+    values : tuple of float
+        The :data:`ESTIMATE_FIELDS` of the :class:`Estimate`, SI units.
+    """
+
+    stamp: float
+    values: Tuple[float, ...]
 
 
 @dataclass

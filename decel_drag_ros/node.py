@@ -42,7 +42,8 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_policy_name_from_kind)
 from rclpy.task import Future
 
 from diagnostic_msgs.msg import DiagnosticStatus as DiagnosticStatusMsg
@@ -55,8 +56,8 @@ from .events import ERROR, WARN
 from .parameters import (AIRSPEED_TYPE, NODE_NAME, PARAMETERS, REPORTING_ONLY,
                          RISER_LOAD_TYPE, Settings, applies_to, check_params_file, check_value,
                          input_type, node_sections, read_params_document, resolve, split_known)
-from .ros_messages import (DIAGNOSTICS_TOPIC, FORECAST_TOPIC, OUTPUT_TYPES, TRAJECTORY_TOPIC,
-                           TelemetryPipeline)
+from .ros_messages import (DIAGNOSTICS_TOPIC, ESTIMATE_TOPIC, FORECAST_TOPIC, OUTPUT_TYPES,
+                           TRAJECTORY_TOPIC, TelemetryPipeline)
 
 #: a contract topic of the wrong type seen within this many wall-clock seconds of start-up
 #: stops the node (DDS discovery may take one 3 s announcement period); later it is a
@@ -68,6 +69,10 @@ OUTPUT_DEPTH = 100
 #: every sample kept in the DDS writer history holds its payload, so a deep queue grows the RSS)
 LARGE_OUTPUT_DEPTH = 5
 LARGE_OUTPUTS = (FORECAST_TOPIC, TRAJECTORY_TOPIC)
+#: the estimate is latched: a subscriber joining later gets the latest one
+LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: further messages an input callback takes straight from its subscription's queue (bounded,
 #: so the other inputs and the timers still get their turn)
 DRAIN = 64
@@ -132,6 +137,7 @@ class DecelDragNode(Node):
         self._publishers_by_topic = {
             topic: self.create_publisher(
                 _output_class(msgtype), topic.lstrip('/'),
+                LATCHED if topic == ESTIMATE_TOPIC else
                 LARGE_OUTPUT_DEPTH if topic in LARGE_OUTPUTS else OUTPUT_DEPTH,
                 event_callbacks=quiet)
             for topic, msgtype in OUTPUT_TYPES.items()}

@@ -39,20 +39,23 @@ from diagnostic_msgs.msg import DiagnosticStatus as DiagnosticStatusMsg
 from .cdr import (CdrError, decode_stamped6, encode_float64_array, encode_path,
                   encode_stamped6)
 from .estimator import DropEstimator
-from .events import (ERROR, FORECAST_COLUMNS, OK, WARN, AirspeedSample, DiagnosticsOutput,
-                     DiagnosticStatus, DragOutput, ForecastOutput, RiserLoadSample)
+from .events import (ERROR, ESTIMATE_FIELDS, FORECAST_COLUMNS, OK, WARN, AirspeedSample,
+                     DiagnosticsOutput, DiagnosticStatus, DragOutput, EstimateOutput,
+                     ForecastOutput, RiserLoadSample)
 from .parameters import REPORTING_ONLY, Settings
 
 DRAG_TOPIC = '/decel_drag/drag'
 FORECAST_TOPIC = '/decel_drag/forecast'
 TRAJECTORY_TOPIC = '/decel_drag/trajectory'
 DIAGNOSTICS_TOPIC = '/diagnostics'
+ESTIMATE_TOPIC = '/decel_drag/estimate'
 #: output topic -> message type, as the node publishes and the replay records them
 OUTPUT_TYPES = {
     DRAG_TOPIC: 'geometry_msgs/msg/WrenchStamped',
     FORECAST_TOPIC: 'std_msgs/msg/Float64MultiArray',
     TRAJECTORY_TOPIC: 'nav_msgs/msg/Path',
     DIAGNOSTICS_TOPIC: 'diagnostic_msgs/msg/DiagnosticArray',
+    ESTIMATE_TOPIC: 'std_msgs/msg/Float64MultiArray',
 }
 #: a drag output is made once the riser loads have reached its airspeed sample's stamp within
 #: this many s (extrapolated over the rest; a total of the staggered 500 Hz cells is complete
@@ -74,6 +77,7 @@ OUTPUT_AREA_FACTOR = 10.0
 #: keys of the inputs status for the outputs withheld above the physical bound
 BOUND_KEY, BOUND_COUNT_KEY = 'output bound', 'outputs above the physical bound withheld'
 _FORECAST_LABEL = ','.join(FORECAST_COLUMNS)
+_ESTIMATE_LABEL = ','.join(ESTIMATE_FIELDS)
 
 Message = object
 Outgoing = List[Tuple[str, Message]]
@@ -102,6 +106,14 @@ def forecast_message(output: ForecastOutput) -> bytes:
     ``layout.dim`` = [points (N, stride 6N), columns (6, stride 6)], ``data_offset`` 0."""
     n = output.points.shape[0]
     return encode_float64_array((('points', n, 6 * n), (_FORECAST_LABEL, 6, 6)), output.points)
+
+
+def estimate_message(output: EstimateOutput) -> bytes:
+    """``/decel_drag/estimate`` (``Float64MultiArray`` CDR): one value per estimate field,
+    ``layout.dim`` = [(the :data:`~decel_drag_ros.events.ESTIMATE_FIELDS` comma-separated,
+    N, N)], SI units (stamps in s on the inputs' clock)."""
+    n = len(output.values)
+    return encode_float64_array(((_ESTIMATE_LABEL, n, n),), output.values)
 
 
 def trajectory_message(output: ForecastOutput) -> bytes:
@@ -151,6 +163,8 @@ def _finite_output(output) -> bool:
     if isinstance(output, DragOutput):
         return math.isfinite(output.fx) and math.isfinite(output.fy) and math.isfinite(output.fz) \
             and math.isfinite(output.stamp)
+    if type(output) is EstimateOutput:
+        return all(math.isfinite(value) for value in output.values)
     if isinstance(output, ForecastOutput):
         return (output.points.ndim == 2 and output.points.shape[1] == 6 and len(output.points) > 0
                 and bool(np.isfinite(output.points).all())
@@ -395,6 +409,7 @@ class TelemetryPipeline:
         self._nowcasts: deque = deque()          # airspeed samples not yet nowcast
         self._load_arrival = -math.inf           # arrival of the last riser-load message
         self._resets = 0                         # estimator resets seen by _due_nowcasts
+        self._estimate_values: tuple = ()        # the estimate last made an output
         self._airspeed_stamps: Dict[float, None] = {}   # the latest airspeed stamps, in order
         self._order.expect(settings.airspeed_topic)
         self._kinds = {settings.airspeed_topic: None}
@@ -591,11 +606,21 @@ class TelemetryPipeline:
         return self._convert(events)
 
     def _feed(self, samples) -> list:
-        """The estimator's output events for ``samples`` (in order)."""
+        """The estimator's output events for ``samples`` (in order), and an
+        :class:`~decel_drag_ros.events.EstimateOutput` when they changed the estimate."""
         push = self.estimator.push
         events = []
         for sample in samples:
             events += push(sample)
+        if samples:
+            estimate = self.estimator.estimate
+            if estimate.estimate_stamp is not None:
+                values = tuple(getattr(estimate, name) for name in ESTIMATE_FIELDS)
+                if values != self._estimate_values:
+                    self._estimate_values = values
+                    events.append(EstimateOutput(
+                        self.estimator.loads_time,
+                        tuple(math.nan if value is None else float(value) for value in values)))
         return events
 
     def counts_total(self) -> int:
@@ -627,6 +652,8 @@ class TelemetryPipeline:
             elif isinstance(output, ForecastOutput):
                 emit(FORECAST_TOPIC, forecast_message(output) if build else output)
                 emit(TRAJECTORY_TOPIC, trajectory_message(output) if build else output)
+            elif type(output) is EstimateOutput:
+                emit(ESTIMATE_TOPIC, estimate_message(output) if build else output)
             elif isinstance(output, DiagnosticsOutput):
                 self.last_diagnostics = self._with_inputs(output)
                 emit(DIAGNOSTICS_TOPIC, diagnostics_message(self.last_diagnostics)

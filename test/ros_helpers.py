@@ -94,7 +94,8 @@ class Listener:
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node('decel_drag_test_listener', context=self.context)
         self.lock = threading.Lock()
-        self.messages = {'drag': [], 'forecast': [], 'trajectory': [], 'diagnostics': []}
+        self.messages = {'drag': [], 'forecast': [], 'trajectory': [], 'diagnostics': [],
+                         'estimate': []}
         for key, msgtype, topic in (('drag', WrenchStamped, '/decel_drag/drag'),
                                     ('forecast', Float64MultiArray, '/decel_drag/forecast'),
                                     ('trajectory', PathMsg, '/decel_drag/trajectory'),
@@ -104,6 +105,14 @@ class Listener:
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
+
+    def subscribe_latched_estimate(self, topic='/decel_drag/estimate'):
+        """Subscribe now, transient-local, to the latched estimate (into ``messages``)."""
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import Float64MultiArray
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node.create_subscription(Float64MultiArray, topic, self._keep('estimate'), qos)
 
     def _keep(self, key):
         def callback(msg):

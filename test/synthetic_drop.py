@@ -123,7 +123,7 @@ FAULTS = (('/drop/airspeed', 'non-finite / zero / upward airspeed, zero stamp, 1
 
 
 def write_faulty_recording(path, duration=4.0):
-    """The synthetic drop with the faults of issue 6 item 1, then the clean drop again with the
+    """The synthetic drop with every injected fault, then the clean drop again with the
     stamps jumping back to the start (log times keep increasing, as in a looped replay).
 
     Returns {topic: message count}.

@@ -204,7 +204,7 @@ def test_preset_forecasts_at_20_hz_to_terminal_speed(preset_runs, name):
 
 @pytest.mark.parametrize('name', list(ALL_PRESETS))
 def test_preset_drag_law_targets(preset_runs, name):
-    """C_init within 5 %, V_i within 3 %, beta within 5 % (issue 4 targets), refined estimate."""
+    """C_init within 5 %, V_i within 3 %, beta within 5 % (the targets), refined estimate."""
     sim, est, _ = preset_runs[name]
     truth, e = sim.truth, est.estimate
     assert e.c_init == pytest.approx(truth['c_init'], rel=0.05)

@@ -1,4 +1,4 @@
-"""End to end over real DDS (issue 4 item 5): ``decel-drag-node`` as its own process under
+"""End to end over real DDS: ``decel-drag-node`` as its own process under
 ``use_sim_time``, a drop played into it by ``decel-drag play --clock``, its outputs received by a
 separate subscriber; no input lost, and the live estimate equal to ``decel-drag replay``'s."""
 import json
@@ -49,6 +49,9 @@ def live_session(bag, params, domain=None):
             values = status[0] if status else {}
             return all(values.get(f'{t} received') == str(n) for t, n in counts.items())
         listener.wait_for(all_received, 30.0)
+        # a subscriber joining after the drop still gets the (latched) latest estimate
+        listener.subscribe_latched_estimate()
+        listener.wait_for(lambda: listener.messages['estimate'], 10.0)
         inputs = listener.status('decel_drag: inputs')
         estimate = listener.status('decel_drag: estimate')
         with listener.lock:
@@ -74,7 +77,7 @@ def live_run(tmp_path_factory, domain):
 
 @pytest.fixture(scope='module')
 def faulty_run(tmp_path_factory, domain):
-    """The synthetic drop with every fault of issue 6 item 1, then clean after a clock jump."""
+    """The synthetic drop with every fault it injects, then clean after a clock jump."""
     tmp_path = tmp_path_factory.mktemp('faulty')
     bag = tmp_path / 'faulty.mcap'
     write_faulty_recording(bag)
@@ -95,6 +98,20 @@ def test_live_estimate_agrees_with_replay(live_run):
         assert expected[key] is not None, key
         assert float(values[key]) == pytest.approx(expected[key], rel=0.005), key
     assert abs(float(values['t_inflation_end']) - expected['t_inflation_end']) <= 0.005
+
+
+def test_a_late_subscriber_gets_the_latest_estimate(live_run):
+    from decel_drag_ros.events import ESTIMATE_FIELDS
+    latched = live_run['messages']['estimate']
+    assert len(latched) == 1
+    (dim,) = latched[0].layout.dim
+    assert dim.label.split(',') == list(ESTIMATE_FIELDS) and dim.size == dim.stride == 12
+    values = dict(zip(ESTIMATE_FIELDS, latched[0].data))
+    expected = live_run['expected']
+    for key in ('c_init', 'beta', 'v_i'):
+        assert values[key] == pytest.approx(expected[key], rel=0.005), key
+    assert abs(values['t_inflation_end'] - expected['t_inflation_end']) <= 0.005
+    assert all(math.isfinite(v) for v in latched[0].data)
 
 
 def test_outputs_follow_the_contract(live_run):

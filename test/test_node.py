@@ -1,4 +1,4 @@
-"""The ``decel_drag`` node's configuration (issue 4 item 2, issue 6 item 2) and its callbacks.
+"""The ``decel_drag`` node's configuration and its callbacks.
 
 Start-up errors run ``decel-drag-node`` as a process (exit status, one line on stderr); runtime
 ``set_parameters`` and the callbacks use a node in this process, in its own rclpy context.

@@ -1,4 +1,4 @@
-"""``decel-drag play`` (issue 4 item 4): raw messages of their recorded types, paced by log time,
+"""``decel-drag play``: raw messages of their recorded types, paced by log time,
 ``/clock`` at each message's log time; one-line errors for bad input and damaged recordings."""
 import threading
 import time

@@ -1,4 +1,4 @@
-"""``decel-drag record`` over real DDS (issue 3 item 4): a drop played with ``decel-drag play`` and
+"""``decel-drag record`` over real DDS: a drop played with ``decel-drag play`` and
 recorded live reads back, with the project's reader and with rosbags, as the played contract
 topics byte for byte; the node's outputs are recorded when present; SIGINT, SIGTERM and
 ``--duration`` each close the file cleanly with exit status 0."""

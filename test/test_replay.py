@@ -15,7 +15,7 @@ from synthetic_drop import (DROP, bundled_or_synthetic, chunk_spans, write_param
 
 pytestmark = pytest.mark.integration
 
-#: issue 4 item 3, verbatim
+#: the replay's JSON keys: an external contract, verbatim
 JSON_KEYS = ['c_init', 'cd_steady', 'beta', 'v_i', 'v_terminal', 'delta_i', 't_line_stretch',
              't_inflation_end', 'estimate_stamp', 'peak_riser_load', 'forecast_rms_error',
              'baseline_steady_rms_error', 'baseline_cinit_rms_error', 'checks', 'messages_in',
@@ -92,10 +92,11 @@ def test_output_mcap_holds_every_output_at_its_input_time(synthetic, tmp_path):
         '/decel_drag/drag': 'geometry_msgs/msg/WrenchStamped',
         '/decel_drag/forecast': 'std_msgs/msg/Float64MultiArray',
         '/decel_drag/trajectory': 'nav_msgs/msg/Path',
-        '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
+        '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+        '/decel_drag/estimate': 'std_msgs/msg/Float64MultiArray'}
     assert sum(recording.message_counts().values()) == result.summary['messages_out']
     input_times = {m.log_time_ns for m in Recording(path).messages()}
-    drags = 0
+    drags, estimates = 0, []
     for message in recording.messages():
         assert message.log_time_ns in input_times
         if message.topic == '/decel_drag/drag':
@@ -106,7 +107,17 @@ def test_output_mcap_holds_every_output_at_its_input_time(synthetic, tmp_path):
         elif message.topic == '/decel_drag/forecast':
             msg = deserialize_message(bytes(message.data), Float64MultiArray)
             assert msg.layout.dim[0].stride == len(msg.data) == 6 * msg.layout.dim[0].size
+        elif message.topic == '/decel_drag/estimate':
+            msg = deserialize_message(bytes(message.data), Float64MultiArray)
+            (dim,) = msg.layout.dim
+            estimates.append(dict(zip(dim.label.split(','), msg.data)))
     assert drags > 0
+    # the estimate topic: the first published estimate, then each change (the refinement)
+    assert len(estimates) == 2
+    for values, summary in ((estimates[0], vars(result.first_estimate)),
+                            (estimates[-1], result.summary)):
+        for key in ('c_init', 'beta', 'v_i', 't_inflation_end', 'estimate_stamp', 'delta_i'):
+            assert values[key] == summary[key], key
 
 
 def test_explicit_parameters_win_over_the_metadata(synthetic, tmp_path):
@@ -126,7 +137,7 @@ def test_rms_error_against_an_independent_computation():
     assert rms_error([0.0], [1.0], t, measured, t0=10.0) is None
 
 
-# -- damaged recordings (issue 6 item 3): one line, non-zero status, no traceback --------------
+# -- damaged recordings: one line, non-zero status, no traceback --------------
 
 def _one_line_error(status, err, *fragments):
     assert status != 0
