@@ -6,9 +6,12 @@ Pipeline (all times are input times, i.e. message stamps in s; all quantities SI
    rejects and names topic and reason in ``/diagnostics``): zero or non-finite stamps,
    duplicate and out-of-order stamps per topic, non-finite, zero, upward-pointing or spiking
    airspeed, non-finite, strongly negative (< -0.1 W; small negative cell noise is kept) and
-   absurd (> 1e7 N) loads. The riser loads are the input clock: a riser stamp more than
-   ``time_jump_threshold`` behind the latest input time resets the estimator (a looped replay,
-   as robot_localization does); an airspeed clock jump is re-based on the loads' clock.
+   absurd (> 1e7 N) loads. A stamp more than ``time_jump_threshold`` behind its topic's
+   clock, or ahead of the latest input time, is held: :data:`JUMP_SAMPLES` samples in a row of
+   that topic on one new clock make the jump real (a riser clock jumping back resets the
+   estimator, a looped replay, as robot_localization does; an airspeed clock jump is re-based
+   on the loads' clock; every input jumping ahead is a gap); a sample on the old clock first
+   makes the held ones stamp outliers, rejected and counted per topic.
 2. :class:`~decel_drag_ros.fusion.RiserSum` adds the cells at matching sample times (single-
    sample spikes replaced, dead cells restored from their learned share);
    :class:`~decel_drag_ros.fusion.SpeedFusion` integrates the payload's a = g cos(theta) -
@@ -116,6 +119,13 @@ NOWCAST_SPEED_LIMIT = 1.25
 MAX_DROPS = 1000
 #: what the diagnostics say once the estimator has re-armed
 REARMED = 're-armed for the next drop'
+#: samples in a row of one topic on a new clock (each more than ``time_jump_threshold`` off the
+#: topic's clock, within it of the one before) that make a clock jump real; fewer, followed by a
+#: sample on the old clock, are stamp outliers (rejected)
+JUMP_SAMPLES = 5
+#: why a stamp outlier is rejected, by the sign of its offset from the topic's clock
+STAMP_AHEAD = 'stamp far ahead of the input clock: sample rejected'
+STAMP_BEHIND = 'stamp far behind the topic\'s clock: sample rejected'
 
 
 @dataclass
@@ -342,6 +352,9 @@ class DropEstimator:
         self._drops: list = []          # DropRecord of each drop re-armed after (bounded)
         self._drops_not_kept = 0
         self._rearm_note: Optional[Tuple[int, str]] = None   # (level, text) since the re-arm
+        self._held: list = []           # samples off their topic's clock, in arrival order
+        self._chains: dict = {}         # topic -> [held samples, last stamp s, first offset s]
+        self._released = None           # the held sample that starts a confirmed forward jump
         self._init_state()
 
     # ------------------------------------------------------------------ state
@@ -402,6 +415,7 @@ class DropEstimator:
         self._rearm_note = None
         self.monitor.clear()
         self.monitor.fault('estimator', f'reset: {reason}', WARN, stamp)
+        self._held, self._chains = [], {}
         self._init_state()
 
     def rearm(self, reason: str) -> None:
@@ -479,10 +493,8 @@ class DropEstimator:
         out = self._out = []
         try:
             kind = type(sample)
-            if kind is RiserLoadSample:
-                self._push_riser(sample)
-            elif kind is AirspeedSample:
-                self._push_airspeed(sample)
+            if kind is RiserLoadSample or kind is AirspeedSample:
+                self._dispatch(sample)
             else:
                 self.monitor.fault('estimator', f'unknown input {type(sample).__name__}', WARN,
                                    self._now if math.isfinite(self._now) else 0.0)
@@ -494,40 +506,96 @@ class DropEstimator:
                                ERROR, self._now if math.isfinite(self._now) else 0.0)
         return out
 
-    def _check_stamp(self, ts, topic: str, stamp, airspeed: bool = False) -> Optional[float]:
-        """The accepted stamp of a sample of ``topic`` (stats ``ts``), or None (counted) to drop
-        it.
+    def _dispatch(self, sample) -> None:
+        if type(sample) is RiserLoadSample:
+            self._push_riser(sample)
+        else:
+            self._push_airspeed(sample)
 
-        Jumps are judged on each topic's own clock, so topics delivered with different
-        latencies never trigger them. A riser stamp more than ``time_jump_threshold`` behind
-        its topic's last one resets the estimator (a looped replay). An airspeed stamp that
-        jumps back while the loads keep streaming is a sensor clock fault: its stamps are
-        re-based to continue its own sequence (and the fault reported) instead.
+    def _check_stamp(self, ts, topic: str, sample, airspeed: bool = False) -> Optional[float]:
+        """The accepted stamp of ``sample`` of ``topic`` (stats ``ts``), or None to drop it
+        (counted) or hold it.
+
+        A stamp more than ``time_jump_threshold`` behind its topic's last one, or ahead of the
+        latest input time, is held (:meth:`_hold`): behind is judged on each topic's own clock,
+        ahead on every input's, so topics delivered with different latencies, or one resuming
+        after a dropout, are never held. A sample on the topic's clock makes its held ones
+        stamp outliers (rejected).
         """
+        stamp = sample.stamp
         if not (stamp > 0.0 and stamp < math.inf):
             reason = 'zero stamp' if stamp == 0.0 else f'invalid stamp {stamp!r}'
             self._reject(ts, topic, reason, self._now if math.isfinite(self._now) else 0.0)
             return None
-        cfg = self.config
-        jumped = ts.count > 0 and stamp + (self._airspeed_offset if airspeed else 0.0) < \
-            ts.last_stamp - cfg.time_jump_threshold
         if airspeed:
-            if jumped and self._loads_since_airspeed > 0:
-                offset = ts.last_stamp + self._airspeed_period - stamp
-                self.monitor.fault(topic, f'sensor clock jumped by '
-                                   f'{self._airspeed_offset - offset:+.3f} s: stamps re-based',
-                                   WARN, ts.last_stamp)
-                self._airspeed_offset = offset
-                jumped = False
             stamp += self._airspeed_offset
-        if jumped:
-            self.reset(f'time jumped backwards from {ts.last_stamp:.3f} s to {stamp:.3f} s on '
-                       f'{topic}')
-        elif stamp <= ts.last_stamp:
+        if ts.count > 0:
+            threshold = self.config.time_jump_threshold
+            if (stamp < ts.last_stamp - threshold or stamp > self._now + threshold) and \
+                    sample is not self._released:
+                self._hold(ts, topic, stamp, sample)
+                return None
+            if self._chains and topic in self._chains:
+                self._drop_held(ts, topic)
+        if stamp <= ts.last_stamp:
             self._reject(ts, topic, 'duplicate stamp' if stamp == ts.last_stamp
                          else 'out-of-order stamp', stamp)
             return None
         return stamp
+
+    def _hold(self, ts, topic: str, stamp: float, sample) -> None:
+        """Hold ``sample`` of ``topic`` (at ``stamp`` s, off the topic's clock); the
+        :data:`JUMP_SAMPLES`-th in a row on one new clock makes the jump real
+        (:meth:`_clock_jump`)."""
+        chain = self._chains.get(topic)
+        if chain is not None and not chain[1] < stamp <= chain[1] + \
+                self.config.time_jump_threshold:
+            self._drop_held(ts, topic)      # not one new clock: the held ones were outliers
+            chain = None
+        if chain is None:
+            chain = self._chains[topic] = [0, stamp, stamp - ts.last_stamp]
+        chain[0] += 1
+        chain[1] = stamp
+        self._held.append(sample)
+        if chain[0] >= JUMP_SAMPLES:
+            self._clock_jump(ts, topic, ahead=chain[2] > 0.0)
+
+    def _drop_held(self, ts, topic: str) -> None:
+        """Reject the held samples of ``topic``: stamp outliers, counted on the topic."""
+        count, _, offset = self._chains.pop(topic)
+        self._held = [h for h in self._held if h.topic != topic]
+        ts.invalid += count
+        ts.stamp_outliers += count
+        for _ in range(count):
+            self.monitor.fault(topic, STAMP_AHEAD if offset > 0.0 else STAMP_BEHIND, WARN,
+                               self._now)
+
+    def _clock_jump(self, ts, topic: str, ahead: bool) -> None:
+        """The clock of ``topic`` jumped for good: ahead, its held samples are taken as they
+        are (a gap); behind, an airspeed clock is re-based on the loads' (while they stream),
+        any other resets the estimator. Then every held sample is pushed again, in arrival
+        order (the jump's first one first)."""
+        held = self._held
+        self._held, self._chains = [], {}
+        first = next(h for h in held if h.topic == topic)
+        if ahead:
+            self._released = first
+            held.remove(first)
+            held.insert(0, first)
+        elif type(first) is AirspeedSample and self._loads_since_airspeed > 0:
+            offset = ts.last_stamp + self._airspeed_period - first.stamp
+            self.monitor.fault(topic, f'sensor clock jumped by '
+                               f'{self._airspeed_offset - offset:+.3f} s: stamps re-based',
+                               WARN, ts.last_stamp)
+            self._airspeed_offset = offset
+        else:
+            stamp = first.stamp + (self._airspeed_offset if type(first) is AirspeedSample
+                                   else 0.0)
+            self.reset(f'time jumped backwards from {ts.last_stamp:.3f} s to {stamp:.3f} s on '
+                       f'{topic}')
+        for sample in held:
+            self._dispatch(sample)
+        self._released = None
 
     def _reject(self, ts, topic: str, reason: str, stamp: float) -> None:
         if ts is not None:
@@ -539,7 +607,7 @@ class DropEstimator:
         ts = self.monitor.topics.get(s.topic) or self.monitor.stats(s.topic)
         if ts is None:
             return
-        if self._check_stamp(ts, s.topic, stamp) is None:
+        if self._check_stamp(ts, s.topic, s) is None:
             return
         ts = self.monitor.topics.get(s.topic) or self.monitor.stats(s.topic)
         x = s.tension
@@ -581,7 +649,7 @@ class DropEstimator:
         ts = self.monitor.stats(s.topic)
         if ts is None:
             return
-        stamp = self._check_stamp(ts, s.topic, s.stamp, airspeed=True)
+        stamp = self._check_stamp(ts, s.topic, s, airspeed=True)
         if stamp is None:
             return
         ts = self.monitor.stats(s.topic)

@@ -289,3 +289,78 @@ def test_an_airspeed_believed_again_after_its_spike_limit_gets_a_drag_output(sim
     limit = EstimatorConfig().airspeed_spike_samples
     assert not drags & set(stepped[:limit])
     assert stepped[limit] in drags
+
+
+def _clean(sim):
+    est, _ = _run(sim.drop, sim.events())
+    return est.estimate
+
+
+def _outliers(est, topic):
+    values = est.diagnostics(est._now).statuses[1].values
+    return int(values.get(f'{topic} stamp outliers', '0'))
+
+
+@pytest.mark.parametrize('shift', [0.6, -0.8, 3.0, -1.7e9])
+def test_an_isolated_stamp_outlier_is_rejected_and_never_resets(sim, shift):
+    """One riser sample 0.3 s after t_f stamped far ahead, far behind or in 1970: rejected,
+    counted on its topic, no reset, the estimate as on the clean drop."""
+    events = sim.events()
+    k = next(i for i, e in enumerate(events) if isinstance(e, RiserLoadSample)
+             and e.stamp > sim.truth['t_inflation_end'] + 0.3)
+    topic = events[k].topic
+    events[k] = events[k]._replace(stamp=events[k].stamp + shift)
+    est, outputs = _run(sim.drop, events)
+    assert est.resets == 0
+    assert _outliers(est, topic) == 1
+    assert 'stamp far' in _inputs_message(est, outputs).message
+    clean = _clean(sim)
+    assert est.estimate.c_init == pytest.approx(clean.c_init, rel=1e-3)
+    assert est.estimate.t_inflation_end == pytest.approx(clean.t_inflation_end, abs=1e-3)
+    assert est.estimate.phase == 'terminal'
+
+
+def test_one_percent_of_stamps_in_1970(sim):
+    """Every 100th sample of every topic stamped in 1970 (the epoch lost): each one rejected and
+    counted on its topic, no reset, the estimate as on the clean drop."""
+    events = sim.events()
+    injected = {}
+    for i in range(50, len(events), 100):
+        events[i] = events[i]._replace(stamp=events[i].stamp - 1.75e9 + 1.0)
+        injected[events[i].topic] = injected.get(events[i].topic, 0) + 1
+    est, outputs = _run(sim.drop, events)
+    assert est.resets == 0
+    for topic, count in injected.items():
+        assert _outliers(est, topic) == count
+    clean = _clean(sim)
+    assert est.estimate.c_init == pytest.approx(clean.c_init, rel=0.01)
+    assert est.estimate.beta == pytest.approx(clean.beta, rel=0.01)
+
+
+def test_a_sustained_forward_jump_of_every_input_is_a_gap_not_a_reset(sim):
+    """Every input 1 s ahead from 2 s after t_f on (the node paused): no reset, the estimate
+    kept, the gap reported."""
+    t_jump = sim.truth['t_inflation_end'] + 2.0
+    events = [e._replace(stamp=e.stamp + 1.0) if e.stamp >= t_jump else e for e in sim.events()]
+    est, outputs = _run(sim.drop, events)
+    assert est.resets == 0 and est.rearms == 0
+    clean = _clean(sim)
+    assert est.estimate.c_init == pytest.approx(clean.c_init, rel=1e-3)
+    assert est.estimate.phase == 'terminal'
+    assert re.search(r'gap of 100\d ms', _inputs_message(est, outputs).message)
+
+
+def test_a_sustained_backward_jump_of_one_cell_resets_with_a_warning(sim):
+    """A riser clock that jumps 1 s back for good: after a few samples on the new clock the
+    estimator resets, at WARN, naming the jump."""
+    t_jump = sim.truth['t_inflation_end'] + 1.0
+    events = sim.events()
+    events = [e._replace(stamp=e.stamp - 1.0) if e.stamp >= t_jump and e.topic.endswith('r1')
+              else e for e in events]
+    est, outputs = _run(sim.drop, events)
+    assert est.resets == 1
+    reasons = [r for (topic, r), entry in est.monitor.faults.items()
+               if topic == 'estimator' and entry[0] == WARN]
+    assert any(r.startswith('reset: time jumped backwards') and r.endswith('/drop/riser_load/r1')
+               for r in reasons)
+    assert 'estimator: reset: time jumped backwards' in _inputs_message(est, outputs).message
