@@ -364,3 +364,52 @@ def test_a_sustained_backward_jump_of_one_cell_resets_with_a_warning(sim):
     assert any(r.startswith('reset: time jumped backwards') and r.endswith('/drop/riser_load/r1')
                for r in reasons)
     assert 'estimator: reset: time jumped backwards' in _inputs_message(est, outputs).message
+
+
+def _rewrite_stamps(source, target, shift):
+    """Copy the recording ``source`` to ``target`` with the header stamp of message number i of
+    the input topics moved by ``shift(i, message, stamp)`` s."""
+    from decel_drag_ros.bag import Recording, RecordingWriter
+    from decel_drag_ros.cdr import decode_stamped6, encode_stamped6
+    recording = Recording(source)
+    with RecordingWriter(target, chunk_size=1 << 16) as writer:
+        for topic, msgtype in sorted(recording.channels.items()):
+            writer.add_channel(topic, msgtype)
+        writer.add_metadata('drop', recording.metadata['drop'])
+        for i, message in enumerate(recording.messages()):
+            data = bytes(message.data)
+            if message.topic.startswith('/drop/'):
+                stamp, frame_id, *values = decode_stamped6(data)
+                data = encode_stamped6(round((stamp + shift(i, message, stamp)) * 1e9),
+                                       frame_id, values)
+            writer.write(message.topic, message.log_time_ns, data)
+
+
+@pytest.mark.integration
+def test_a_replay_with_one_percent_of_stamps_in_1970(tmp_path):
+    """A bundled drop with every 100th message stamped in 1970, replayed: the estimate within
+    0.2 % of the clean replay's, each outlier counted on its topic, no reset."""
+    from pathlib import Path
+    from decel_drag_ros.parameters import load_params_file
+    from decel_drag_ros.replay import replay_recording
+    root = Path(__file__).resolve().parents[1]
+    source = root / 'bags' / 'half_scale_cross.mcap'
+    params = load_params_file(root / 'config' / 'half_scale_cross.yaml')
+    clean = replay_recording(source, overrides=params).summary
+    injected = {}
+
+    def epoch(i, message, stamp):
+        if i % 100 != 50:
+            return 0.0
+        injected[message.topic] = injected.get(message.topic, 0) + 1
+        return 1.0 - 1.75e9
+
+    _rewrite_stamps(source, tmp_path / 'epoch.mcap', epoch)
+    result = replay_recording(tmp_path / 'epoch.mcap', overrides=params)
+    for key in ('c_init', 'beta', 'v_i'):
+        assert result.summary[key] == pytest.approx(clean[key], rel=2e-3)
+    values = result.diagnostics.statuses[1].values
+    assert sum(injected.values()) > 80
+    for topic, count in injected.items():
+        assert values[f'{topic} stamp outliers'] == str(count)
+    assert 'reset' not in result.diagnostics.statuses[1].message
