@@ -17,16 +17,25 @@ generic one: it is several
 times faster, and it is what lets a damaged file be answered precisely. Every record length
 is checked against the file size before anything is allocated, so a corrupt length field
 cannot make memory grow; a file truncated mid-chunk is read up to the damage, with a warning.
+
+A rosbag2 bag is read as well: a directory whose ``metadata.yaml`` lists one or more ``.mcap``
+files (``ros2 bag record --max-bag-size`` splits a recording so), or rosbag2's ``sqlite3``
+storage (``.db3``, read with the standard library's ``sqlite3``). Several files are merged in
+log-time order; a directory holding a single ``.mcap`` is read with the reader above.
 """
 import heapq
+import itertools
 import json
 import math
 import os
 import re
+import sqlite3
 import struct
 import sys
 import zlib
-from pathlib import Path
+from contextlib import closing
+from operator import itemgetter
+from pathlib import Path, PurePosixPath
 from typing import Dict, Iterator, List, NamedTuple, Optional, Tuple, Union
 
 import lz4.frame
@@ -60,6 +69,16 @@ _FIELD_TYPE = re.compile(r'(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+')
 _PRIMITIVES = frozenset(('bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16',
                          'uint16', 'int32', 'uint32', 'int64', 'uint64', 'string'))
 _INFINITE = '    sec: 9223372036\n    nsec: 854775807\n'
+#: rosbag2's bag directory index file
+BAG_METADATA_FILE = 'metadata.yaml'
+#: name of the MCAP metadata record rosbag2 (Jazzy) writes its bag metadata into
+ROSBAG2_RECORD = 'rosbag2'
+#: rosbag2 metadata version of the records written (Jazzy: 9)
+ROSBAG2_VERSION = 9
+#: rosbag2 storage ids read, and the file suffix of each
+STORAGE_SUFFIXES = {'mcap': '.mcap', 'sqlite3': '.db3'}
+#: messages per block read from a sqlite3 storage file or merged across files
+_BLOCK = 4096
 
 
 class RecordingError(Exception):
@@ -161,6 +180,44 @@ def offered_qos_profiles(reliability: str = 'reliable', durability: str = 'volat
 
 # ----------------------------------------------------------------------------- writing
 
+def rosbag2_metadata(file_name: str, topics: List[tuple], start_ns: int, end_ns: int,
+                     ros_distro: str) -> str:
+    """The bag metadata of one MCAP file as rosbag2 (Jazzy) serializes it into its ``rosbag2``
+    record (the ``rosbag2_bagfile_information`` of a ``metadata.yaml``, version 9): YAML text.
+
+    Parameters
+    ----------
+    file_name : str
+        The file's name (its ``relative_file_paths`` entry).
+    topics : list of tuple
+        ``(topic, type, offered_qos_profiles YAML, type hash or None, message count)``.
+    start_ns, end_ns : int
+        Log times of the first and last message, ns since the epoch.
+    ros_distro : str
+        The ROS distribution recorded (``$ROS_DISTRO`` of the recorder).
+    """
+    import yaml
+    count = sum(t[4] for t in topics)
+
+    def span() -> dict:   # a new mapping at each use: no YAML anchors in the text
+        return {'duration': {'nanoseconds': end_ns - start_ns},
+                'starting_time': {'nanoseconds_since_epoch': start_ns}}
+    information = {
+        'version': ROSBAG2_VERSION, 'storage_identifier': 'mcap', **span(),
+        'message_count': count,
+        'topics_with_message_count': [
+            {'topic_metadata': {'name': topic, 'type': msgtype, 'serialization_format': 'cdr',
+                                'offered_qos_profiles': yaml.safe_load(qos),
+                                'type_description_hash': rihs or ''},
+             'message_count': n}
+            for topic, msgtype, qos, rihs, n in topics],
+        'compression_format': '', 'compression_mode': '',
+        'relative_file_paths': [file_name],
+        'files': [{'path': file_name, **span(), 'message_count': count}],
+        'custom_data': {}, 'ros_distro': ros_distro}
+    return yaml.safe_dump(information, sort_keys=False, default_flow_style=False)
+
+
 class RecordingWriter:
     """Write an MCAP recording in the contract (deterministic: same calls, same bytes).
 
@@ -172,14 +229,22 @@ class RecordingWriter:
         Chunk compression.
     chunk_size : int
         Uncompressed chunk size target, bytes.
+    ros_distro : str, optional
+        When given, :meth:`close` writes rosbag2's ``rosbag2`` metadata record as rosbag2
+        (Jazzy) does: key ``serialized_metadata``, the bag's metadata (:func:`rosbag2_metadata`)
+        naming this ROS distribution.
     """
 
-    def __init__(self, path, compression: str = 'zstd', chunk_size: int = 1 << 20):
+    def __init__(self, path, compression: str = 'zstd', chunk_size: int = 1 << 20,
+                 ros_distro: Optional[str] = None):
         kinds = {'zstd': CompressionType.ZSTD,
                  'lz4': CompressionType.LZ4, 'none': CompressionType.NONE}
         if compression not in kinds:
             raise ValueError(f'compression={compression!r} must be one of {", ".join(kinds)}')
         self.path = Path(path)
+        self.ros_distro = ros_distro
+        self._topics: Dict[str, Tuple[str, str, Optional[str]]] = {}
+        self._span: List[int] = []   # [first, last] log time written, ns
         self._file = open(self.path, 'wb')
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=kinds[compression])
         self._writer.start(profile='ros2', library='decel_drag_ros')
@@ -198,6 +263,7 @@ class RecordingWriter:
         rihs = type_hash(msgtype)
         if rihs:
             metadata['topic_type_hash'] = rihs
+        self._topics[topic] = (msgtype, metadata['offered_qos_profiles'], rihs)
         self._channels[topic] = self._writer.register_channel(
             topic=topic, message_encoding='cdr', schema_id=self._schemas[msgtype],
             metadata=metadata)
@@ -211,7 +277,15 @@ class RecordingWriter:
         except KeyError:
             raise ValueError(f'channel {topic} was not added') from None
         self._sequence[topic] += 1
-        self._writer.add_message(channel, int(log_time_ns), data,
+        log_time_ns = int(log_time_ns)
+        span = self._span
+        if not span:
+            span += [log_time_ns, log_time_ns]
+        elif log_time_ns < span[0]:
+            span[0] = log_time_ns
+        elif log_time_ns > span[1]:
+            span[1] = log_time_ns
+        self._writer.add_message(channel, log_time_ns, data,
                                  int(log_time_ns if publish_time_ns is None else publish_time_ns),
                                  self._sequence[topic])
 
@@ -223,6 +297,13 @@ class RecordingWriter:
         """Write the summary and close the file."""
         if self._file.closed:
             return
+        if self.ros_distro is not None:
+            start, end = self._span or (0, 0)
+            topics = [(topic, msgtype, qos, rihs, self._sequence[topic])
+                      for topic, (msgtype, qos, rihs) in self._topics.items()]
+            self._writer.add_metadata(ROSBAG2_RECORD, {'serialized_metadata': rosbag2_metadata(
+                file_name=self.path.name, topics=topics, start_ns=start, end_ns=end,
+                ros_distro=self.ros_distro)})
         self._writer.finish()
         self._file.close()
 
@@ -262,17 +343,144 @@ class _Chunk(NamedTuple):
     end_ns: int
 
 
+def is_bag_directory(path) -> bool:
+    """True when ``path`` is a directory holding a rosbag2 bag: a ``metadata.yaml`` or a
+    ``.db3`` file (one recording; a directory of ``.mcap`` files alone may hold several)."""
+    path = Path(path)
+    return path.is_dir() and ((path / BAG_METADATA_FILE).is_file()
+                              or any(path.glob('*' + STORAGE_SUFFIXES['sqlite3'])))
+
+
+def bag_files(path) -> Tuple[str, List[Path]]:
+    """The storage id (``mcap`` or ``sqlite3``) and the storage files of the recording ``path``.
+
+    ``path`` is a ``.mcap`` or ``.db3`` file, a rosbag2 bag directory (its ``metadata.yaml``
+    lists the files, in order) or a directory holding a single ``.mcap`` or ``.db3`` file.
+
+    Raises
+    ------
+    RecordingError
+        No bag in the directory, a bad ``metadata.yaml``, a listed file missing, an unknown
+        storage id.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        return ('sqlite3' if path.suffix == STORAGE_SUFFIXES['sqlite3'] else 'mcap'), [path]
+    if (path / BAG_METADATA_FILE).is_file():
+        return _listed_files(path / BAG_METADATA_FILE)
+    found = {storage: sorted(path.glob('*' + suffix))
+             for storage, suffix in STORAGE_SUFFIXES.items()}
+    kinds = [(storage, files) for storage, files in found.items() if files]
+    if len(kinds) == 1 and len(kinds[0][1]) == 1:
+        return kinds[0]
+    counts = ', '.join(f'{len(files)} {STORAGE_SUFFIXES[storage]}'
+                       for storage, files in found.items())
+    raise RecordingError(f'{path} is a directory with no {BAG_METADATA_FILE} and {counts} '
+                         f'files: give one recording file or a rosbag2 bag directory')
+
+
+def _listed_files(metadata_file: Path) -> Tuple[str, List[Path]]:
+    """(storage id, files) from a rosbag2 ``metadata.yaml``."""
+    import yaml
+    try:
+        document = yaml.safe_load(metadata_file.read_text(encoding='utf-8'))
+        information = document['rosbag2_bagfile_information']
+        storage = information['storage_identifier']
+        listed = information['relative_file_paths']
+        compression = information.get('compression_mode') or ''
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise RecordingError(f'cannot read {metadata_file}: {exc}') from None
+    except (KeyError, TypeError) as exc:
+        raise RecordingError(f'{metadata_file}: not a rosbag2 bag metadata file '
+                             f'(no rosbag2_bagfile_information {exc})') from None
+    if storage not in STORAGE_SUFFIXES:
+        raise RecordingError(f'{metadata_file}: storage_identifier {storage!r} is not read '
+                             f'(known: {", ".join(STORAGE_SUFFIXES)})')
+    if compression:
+        raise RecordingError(f'{metadata_file}: compression_mode {compression!r} is not read '
+                             f'(decompress the bag with ros2 bag convert)')
+    if not isinstance(listed, list) or not listed or \
+            not all(isinstance(name, str) and name for name in listed):
+        raise RecordingError(f'{metadata_file}: relative_file_paths lists no files')
+    # the files are in the bag directory (older versions prefix the directory's name)
+    files = [metadata_file.parent / PurePosixPath(name).name for name in listed]
+    for name, file in zip(listed, files):
+        if not file.is_file():
+            raise RecordingError(f'{metadata_file}: lists {name}, which is not in '
+                                 f'{metadata_file.parent}')
+    return storage, files
+
+
+class _Sqlite3File:
+    """One file of rosbag2's ``sqlite3`` storage (tables ``topics`` and ``messages``), with the
+    message interface :class:`Recording` merges (``channels``, ``_channel_ids``, ``_counts``,
+    ``_blocks``). Publish times are the log times (the storage keeps one time stamp)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.warnings: List[str] = []
+        self.truncated: Optional[str] = None
+        self.metadata: Dict[str, Dict[str, str]] = {}
+        self._channel_ids: Dict[int, Tuple[str, str]] = {}
+        if not path.is_file():
+            raise RecordingError(f'cannot read {path}: No such file')
+        with closing(self._connect()) as db:
+            try:
+                for tid, topic, msgtype in db.execute('SELECT id, name, type FROM topics'):
+                    self._channel_ids[tid] = (topic, msgtype)
+                self._counts = dict(db.execute(
+                    'SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id'))
+                tables = {name for (name,) in db.execute(
+                    "SELECT name FROM sqlite_master WHERE type = 'table'")}
+                if 'metadata' in tables:
+                    for (text,) in db.execute('SELECT metadata FROM metadata ORDER BY id'):
+                        self.metadata[ROSBAG2_RECORD] = {'serialized_metadata': text}
+            except sqlite3.Error as exc:
+                raise RecordingError(f'{path}: not rosbag2 sqlite3 storage ({exc})') from None
+        self.channels = {topic: msgtype for topic, msgtype in self._channel_ids.values()}
+
+    def _connect(self):
+        try:
+            return sqlite3.connect(self.path.resolve().as_uri() + '?mode=ro', uri=True)
+        except sqlite3.Error as exc:
+            raise RecordingError(f'cannot read {self.path}: {exc}') from None
+
+    def _blocks(self, wanted, ordered: bool = True) -> Iterator[list]:
+        """Lists of (log_ns, topic_id, publish_ns, data) on the topics ``wanted``, in log-time
+        order (ties in storage order, as rosbag2 plays them), or storage order."""
+        ids = sorted(wanted)
+        if not ids:
+            return
+        query = (f'SELECT timestamp, topic_id, data FROM messages WHERE topic_id IN '
+                 f'({", ".join("?" * len(ids))}) ORDER BY {"timestamp, " if ordered else ""}id')
+        with closing(self._connect()) as db:
+            try:
+                cursor = db.execute(query, ids)
+                while True:
+                    rows = cursor.fetchmany(_BLOCK)
+                    if not rows:
+                        return
+                    yield [(t, tid, t, data) for t, tid, data in rows]
+            except sqlite3.Error as exc:
+                raise RecordingError(f'{self.path}: corrupted sqlite3 storage ({exc})') from None
+
+
 class Recording:
-    """An MCAP drop recording, opened and indexed.
+    """A drop recording, opened and indexed: an MCAP file or a rosbag2 bag.
 
     Parameters
     ----------
     path : str or Path
-        The ``.mcap`` file, or a rosbag2 bag directory holding exactly one.
+        A ``.mcap`` file (read by this module's MCAP reader); a rosbag2 bag directory: its
+        ``metadata.yaml`` lists one or more ``.mcap`` or ``.db3`` files, merged in log-time
+        order (a directory with a single ``.mcap`` or ``.db3`` file needs no
+        ``metadata.yaml``); or a ``.db3`` file.
 
     Attributes
     ----------
     path : Path
+        The ``.mcap`` file read (also when given its directory), else the bag directory or
+        ``.db3`` file.
     channels : dict
         Topic -> message type (``'geometry_msgs/msg/WrenchStamped'``).
     metadata : dict
@@ -288,12 +496,7 @@ class Recording:
 
     def __init__(self, path):
         self.path = Path(path)
-        if self.path.is_dir():   # a rosbag2 bag directory: its single .mcap file
-            files = sorted(self.path.glob('*.mcap'))
-            if len(files) != 1:
-                raise RecordingError(f'{self.path} is a directory with {len(files)} .mcap files; '
-                                     f'give one file')
-            self.path = files[0]
+        storage, files = bag_files(self.path)
         self.channels: Dict[str, str] = {}
         self.metadata: Dict[str, Dict[str, str]] = {}
         self.warnings: List[str] = []
@@ -305,6 +508,16 @@ class Recording:
         self._chunks: List[_Chunk] = []
         self._data_end: Optional[int] = None   # where sequential reading stops
         self._truncated_at: Optional[int] = None
+        #: the storage files merged (None: this object reads its one MCAP file itself)
+        self._parts: Optional[list] = None
+        if storage == 'mcap' and len(files) == 1:
+            self.path = files[0]
+            self._open_file()
+        else:
+            self._open_parts([Recording(file) if storage == 'mcap' else _Sqlite3File(file)
+                              for file in files])
+
+    def _open_file(self) -> None:
         try:
             self._size = self.path.stat().st_size
             with open(self.path, 'rb') as f:
@@ -315,6 +528,54 @@ class Recording:
             raise RecordingError(f'{self.path}: corrupted MCAP structure ({exc})') from None
 
     # -- opening
+    def _open_parts(self, parts: list) -> None:
+        """Unify the channels and metadata of several storage files (a topic is one channel;
+        a later file's metadata record wins over an earlier one of the same name)."""
+        self._parts, self._part_ids, self._counts = parts, [], {}
+        ids: Dict[str, int] = {}
+        for part in parts:
+            to_global = {}
+            for cid, (topic, msgtype) in sorted(part._channel_ids.items()):
+                known = self.channels.setdefault(topic, msgtype)
+                if known != msgtype:
+                    raise RecordingError(f'{self.path}: topic {topic} has type {known} in one '
+                                         f'file and {msgtype} in {part.path.name}')
+                to_global[cid] = ids.setdefault(topic, len(ids))
+                self._channel_ids[to_global[cid]] = (topic, msgtype)
+            for cid, n in (part._counts or {}).items():
+                if cid in to_global:
+                    self._counts[to_global[cid]] = self._counts.get(to_global[cid], 0) + n
+            self._part_ids.append(to_global)
+            self.metadata.update(part.metadata)
+            self.warnings += [f'{part.path.name}: {w}' for w in part.warnings]
+            if part.truncated is not None and self.truncated is None:
+                self.truncated = f'{part.truncated} ({part.path.name})'
+
+    def _part_blocks(self, wanted, ordered: bool) -> List[Iterator[list]]:
+        """Per storage file, its blocks on the channels ``wanted`` with the unified ids."""
+        streams = []
+        for part, to_global in zip(self._parts, self._part_ids):
+            local = {cid for cid, gid in to_global.items() if gid in wanted}
+            streams.append(
+                [(t, to_global[cid], p, d) for t, cid, p, d in block]
+                for block in part._blocks(local, ordered))
+        return streams
+
+    def _merged_parts(self, wanted, ordered: bool) -> Iterator[list]:
+        """The messages of every storage file (each in log-time order) merged in log-time order
+        (ties in file order), in blocks; file after file when not ``ordered``."""
+        streams = self._part_blocks(wanted, ordered)
+        if not ordered or len(streams) == 1:
+            for stream in streams:
+                yield from stream
+            return
+        merged = heapq.merge(*map(itertools.chain.from_iterable, streams), key=itemgetter(0))
+        while True:
+            block = list(itertools.islice(merged, _BLOCK))
+            if not block:
+                return
+            yield block
+
     def _open(self, f) -> None:
         head = f.read(len(_MAGIC))
         if head != _MAGIC:
@@ -577,6 +838,8 @@ class Recording:
         overlap in log time (or come out of log-time order in the file) are merged by
         :meth:`_merged`, which holds only the chunks overlapping the current log time.
         """
+        if self._parts is not None:
+            return self._merged_parts(wanted, ordered)
         chunks = self._chunks
         if ordered and any(b.start_ns < a.end_ns for a, b in zip(chunks, chunks[1:])):
             return self._merged(wanted)

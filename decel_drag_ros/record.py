@@ -18,9 +18,11 @@ Ctrl-C, SIGTERM or ``--duration`` stop the recording: the executor goes on takin
 already received before the stop (at most :data:`DRAIN_TIMEOUT` s; later messages are not
 written; a second Ctrl-C cuts this short), then the file is closed with its summary and the
 exit status is 0. ``--drop-params`` writes the ``drop`` metadata record from a ROS 2 parameters
-file such as ``config/<drop>.yaml``.
+file such as ``config/<drop>.yaml``. The file carries rosbag2's ``rosbag2`` metadata record
+naming ``$ROS_DISTRO`` (:data:`DEFAULT_ROS_DISTRO` when unset).
 """
 import math
+import os
 import signal
 import sys
 import threading
@@ -46,6 +48,8 @@ DRAIN_TIMEOUT = 10.0
 OUTPUT_PREFIX = '/decel_drag/'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 _FOREVER = (1 << 63) - 1
+#: the ROS distribution written into the rosbag2 record when ``$ROS_DISTRO`` is unset
+DEFAULT_ROS_DISTRO = 'jazzy'
 
 
 def contract_type(topic: str) -> Optional[str]:
@@ -265,7 +269,8 @@ def run(args) -> int:
         lines = str(exc).splitlines() + ['']
         raise CliError(f'--topics: {lines[0]} {lines[1].strip()}') from None
     try:
-        writer = RecordingWriter(output)
+        writer = RecordingWriter(output,
+                                 ros_distro=os.environ.get('ROS_DISTRO') or DEFAULT_ROS_DISTRO)
     except OSError as exc:
         raise CliError(f'cannot write {output}: {exc.strerror or exc}') from None
     # Ctrl-C and SIGTERM request the stop (also when a shell started us in the background with

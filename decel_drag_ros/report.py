@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
-from .bag import RecordingError
+from .bag import RecordingError, is_bag_directory
 from .figures import PARACHUTE_NAMES, render_figures
 from .presets import PRESETS
 from .replay import SCORE_WINDOW, ReplayResult, replay_recording
@@ -169,11 +169,13 @@ class Progress:
 
 
 def recording_paths(bags: Sequence) -> List[Path]:
-    """The recordings named by ``bags``: files as given, folders expanded to their ``*.mcap``."""
+    """The recordings named by ``bags``: files and rosbag2 bag directories as given, other
+    folders expanded to their ``*.mcap``."""
     paths = []
     for bag in bags:
         bag = Path(bag)
-        paths.extend(sorted(bag.glob('*.mcap')) if bag.is_dir() else [bag])
+        paths.extend(sorted(bag.glob('*.mcap')) if bag.is_dir() and not is_bag_directory(bag)
+                     else [bag])
     return paths
 
 
