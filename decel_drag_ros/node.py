@@ -23,7 +23,9 @@ with another type, is refused with the reason and nothing changes; a good change
 parameters only (``parameters.REPORTING_ONLY``) keeps the estimate, any other rebuilds the
 estimator. The service ``~/reset`` (``std_srvs/srv/Trigger``) re-arms the estimator for the
 next drop on demand (it re-arms by itself after terminal descent or ``rearm_timeout`` s of
-quiet loads); it answers success with what it did.
+quiet loads); it answers success with what it did. ``decel-drag-node --lifecycle`` runs the
+same node as a managed lifecycle node (configure validates the parameters, activate subscribes
+and publishes), for stacks driven by a lifecycle manager.
 """
 import gc
 import math
@@ -40,6 +42,7 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
                               ParameterUninitializedException)
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
@@ -73,6 +76,8 @@ LARGE_OUTPUTS = (FORECAST_TOPIC, TRAJECTORY_TOPIC)
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: command-line flag: run as a managed lifecycle node
+LIFECYCLE_FLAG = '--lifecycle'
 #: further messages an input callback takes straight from its subscription's queue (bounded,
 #: so the other inputs and the timers still get their turn)
 DRAIN = 64
@@ -104,31 +109,45 @@ _KINDS = {'int': Parameter.Type.INTEGER, 'string': Parameter.Type.STRING,
           'string_array': Parameter.Type.STRING_ARRAY}
 
 
-class DecelDragNode(Node):
-    """Node ``decel_drag``: telemetry in, drag law, forecast and diagnostics out.
+class _DecelDrag:
+    """What the plain and the managed (lifecycle) node share: parameters, inputs, outputs,
+    timers and the reset service, set up in three steps (:meth:`_declare`, :meth:`_configure`,
+    :meth:`_activate`) and torn down by :meth:`_deactivate`."""
 
-    Raises
-    ------
-    ValueError
-        At construction, naming the first missing or non-physical parameter and its range.
-    """
-
-    def __init__(self, **kwargs):
-        super().__init__(NODE_NAME, **kwargs)
+    def _declare(self) -> None:
+        """Declare the parameters (warning about unknown ones); nothing runs yet."""
         self._declare_parameters()
         _, unknown = split_known({name: None for name in self._parameter_overrides})
         unknown = [name for name in unknown if name != 'use_sim_time']
         if unknown:
             self.get_logger().warning(f'unknown parameter(s) ignored: {", ".join(unknown)}')
+        #: completed (with a one-line message) when a start-up check fails
+        self.fatal = Future()
+        self._inputs: Dict[str, object] = {}
+        self._timers = []
+        self._publishers_by_topic = {}
+        self._parameters_callback = None
+        self._reset_service = None
+
+    def _configure(self) -> None:
+        """Validate the parameters and build the pipeline.
+
+        Raises
+        ------
+        ValueError
+            Naming the first missing or non-physical parameter and its range.
+        """
         try:
             self.settings: Settings = self._resolve(self._values())
         except ValueError as exc:
             raise ValueError(f'{exc}{self._params_file_hint(str(exc))}') from None
         self._check_topic_types(self.settings)
-        #: completed (with a one-line message) when a start-up check fails
-        self.fatal = Future()
-        self._started = time.monotonic()
         self.pipeline = TelemetryPipeline(self.settings)
+
+    def _activate(self) -> None:
+        """Create the publishers, subscriptions, timers, parameter callback and the
+        ``~/reset`` service."""
+        self._started = time.monotonic()
         # no QoS event handlers on the outputs: every handler is one more entity the executor
         # rebuilds its wait set with for every input message
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
@@ -142,14 +161,31 @@ class DecelDragNode(Node):
                 event_callbacks=quiet)
             for topic, msgtype in OUTPUT_TYPES.items()}
         self.pipeline.sink = self._publish
-        self._inputs: Dict[str, object] = {}
         self._wrong_types = set()   # topics flagged by the graph poll
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._subscribe_all()
-        self._timers = []
         self._start_timers()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._parameters_callback = self.add_on_set_parameters_callback(self._on_set_parameters)
         self._reset_service = self.create_service(Trigger, '~/reset', self._on_reset)
+
+    def _deactivate(self) -> None:
+        """Undo :meth:`_activate`: no input is taken, nothing is published (the pipeline and
+        its estimate are kept)."""
+        for subscription in self._inputs.values():
+            self.destroy_subscription(subscription)
+        self._inputs = {}
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        self._timers = []
+        for publisher in self._publishers_by_topic.values():
+            self.destroy_publisher(publisher)
+        self._publishers_by_topic = {}
+        if self._parameters_callback is not None:
+            self.remove_on_set_parameters_callback(self._parameters_callback)
+            self._parameters_callback = None
+        if self._reset_service is not None:
+            self.destroy_service(self._reset_service)
+            self._reset_service = None
 
     # -- parameters ----------------------------------------------------------------------
     def _resolve(self, values) -> Settings:
@@ -419,6 +455,61 @@ class DecelDragNode(Node):
         return now if now > 0 else 0.0
 
 
+class DecelDragNode(_DecelDrag, Node):
+    """Node ``decel_drag``: telemetry in, drag law, forecast and diagnostics out; running from
+    construction.
+
+    Raises
+    ------
+    ValueError
+        At construction, naming the first missing or non-physical parameter and its range.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self._declare()
+        self._configure()
+        self._activate()
+
+
+class DecelDragLifecycleNode(_DecelDrag, LifecycleNode):
+    """The same node as a managed lifecycle node (``decel-drag-node --lifecycle``).
+
+    Unconfigured at start (parameters declared, nothing subscribed); *configure* validates
+    the parameters and builds the estimator (a bad value fails the transition with its reason
+    logged, the node stays unconfigured); *activate* subscribes and publishes; *deactivate*
+    stops both, keeping the estimate; *cleanup* drops the estimator.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self._declare()
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            self._configure()
+        except ValueError as exc:
+            self.get_logger().error(f'configure failed: {exc}')
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._activate()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._deactivate()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.pipeline = None
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._deactivate()
+        return TransitionCallbackReturn.SUCCESS
+
+
 def _params_files(argv) -> list:
     """The ``--params-file`` arguments among the ``--ros-args`` of ``argv``."""
     files, ros_args = [], False
@@ -461,7 +552,10 @@ def _one_line(exc: Exception) -> str:
 
 
 def main(args=None) -> int:
-    """Run the node until Ctrl-C / shutdown; returns the exit status (2: bad configuration)."""
+    """Run the node until Ctrl-C / shutdown; returns the exit status (2: bad configuration).
+
+    With ``--lifecycle`` (before any ``--ros-args``) it is a managed lifecycle node
+    (:class:`DecelDragLifecycleNode`), waiting unconfigured for its transitions."""
     argv = sys.argv if args is None else args
     try:
         for path in _params_files(argv):
@@ -476,8 +570,10 @@ def main(args=None) -> int:
     node = None
     status = 0
     try:
-        DecelDragNode._argv = argv
-        node = DecelDragNode()
+        _DecelDrag._argv = argv
+        managed = LIFECYCLE_FLAG in argv[:argv.index('--ros-args')] if '--ros-args' in argv \
+            else LIFECYCLE_FLAG in argv
+        node = DecelDragLifecycleNode() if managed else DecelDragNode()
         # SingleThreadedExecutor: rclpy 7.1.6's EventsExecutor does not return on SIGINT.
         # Not spin_until_future_complete: it adds a done-callback to the (normally never
         # completed) fatal future on every iteration, a steady memory leak.
