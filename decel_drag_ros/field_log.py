@@ -118,12 +118,14 @@ def _preset(name) -> LogMap:
     return MAP_PRESETS[_choice('map preset', name, tuple(MAP_PRESETS))]
 
 
-def _string_mapping(what: str, value, allowed) -> Dict[str, str]:
+def _string_mapping(what: str, value, allowed, optional=()) -> Dict[str, Optional[str]]:
+    """A map's ``columns`` or ``units``: keys from ``allowed`` to names (None: an ``optional``
+    key removed)."""
     if not isinstance(value, dict):
         raise FieldLogError(f'map {what}: expected a mapping of {" / ".join(allowed)} to names')
     for key, text in value.items():
         _choice(f'map {what} key', key, allowed)
-        if not isinstance(text, str) or not text:
+        if not (isinstance(text, str) and text) and not (text is None and key in optional):
             raise FieldLogError(f'map {what}.{key}: {text!r} is not a name')
     return dict(value)
 
@@ -142,10 +144,12 @@ def map_from_mapping(values: Mapping, where: str = 'map') -> LogMap:
     if not isinstance(values, Mapping):
         raise FieldLogError(f'{where}: expected a mapping of {", ".join(MAP_KEYS)}')
     for key in values:
-        _choice(f'{where} key', key, MAP_KEYS)
+        if key not in MAP_KEYS:
+            raise FieldLogError(f'{where}: unknown key {key!r} (known: {", ".join(MAP_KEYS)})')
     base = _preset(values['preset']) if 'preset' in values else LogMap()
     columns = {**base.columns, **_string_mapping('columns', values.get('columns', {}),
-                                                 QUANTITIES)}
+                                                 QUANTITIES, optional=QUANTITIES[6:])}
+    columns = {quantity: name for quantity, name in columns.items() if name is not None}
     units = {**base.units, **_string_mapping('units', values.get('units', {}), tuple(UNITS))}
     header_line = values.get('header_line', base.header_line)
     if isinstance(header_line, bool) or not isinstance(header_line, int) or header_line < 1:
@@ -308,14 +312,16 @@ def _group(fields: Dict[str, str], names: Tuple[str, ...], log_map: LogMap):
     return tuple(_number(fields[q], log_map.decimal, log_map.columns[q]) for q in names)
 
 
-def _column_indices(header: List[str], log_map: LogMap, source: str) -> Dict[str, int]:
-    """Quantity -> index of its column in ``header`` (FieldLogError for a missing column)."""
+def _column_indices(header: List[str], line: int, log_map: LogMap,
+                    source: str) -> Dict[str, int]:
+    """Quantity -> index of its column in ``header`` (the file's ``line``; FieldLogError for
+    a missing column)."""
     indices = {}
     for quantity, name in log_map.columns.items():
         if name not in header:
             listed = ', '.join(header[:20]) + (', ...' if len(header) > 20 else '')
             raise FieldLogError(f'{source}: unknown column {name!r} ({quantity}): not in the '
-                                f'header line {log_map.header_line} ({listed})')
+                                f'header line {line} ({listed})')
         indices[quantity] = header.index(name)
     return indices
 
@@ -409,13 +415,13 @@ def parse_log(lines: Iterable[str], log_map: LogMap, source: str = 'log') -> Fie
     """
     rows = _split_rows(lines, log_map)
     header = None
-    for number, cells in rows:
-        if number >= log_map.header_line:
+    for header_number, cells in rows:
+        if header_number >= log_map.header_line:
             header = cells
             break
     if header is None:
         raise FieldLogError(f'{source}: no header line (line {log_map.header_line} or later)')
-    indices = _column_indices(header, log_map, source)
+    indices = _column_indices(header, header_number, log_map, source)
     parser = _Parser(log_map)
     count, unparsable = 0, []
     for number, cells in rows:
