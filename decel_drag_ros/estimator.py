@@ -693,7 +693,8 @@ class DropEstimator:
         ``airspeed_spike_samples`` rejected in a row (then the sensor is believed again)."""
         cfg = self.config
         fusion = self._fusion
-        if not (fusion.ready and self._t_total is not None and stamp - self._t_total < cfg.max_gap
+        if not (fusion.ready and self._riser.n_live and self._t_total is not None
+                and stamp - self._t_total < cfg.max_gap
                 and abs(fusion.accel) * max(fusion.lag, 0.2) < 0.1 * fusion.speed
                 and self._airspeed_rejects < cfg.airspeed_spike_samples):
             return False
@@ -726,9 +727,10 @@ class DropEstimator:
 
     # ------------------------------------------------------------------ per total load
 
-    def _on_total(self, t: float, f: float) -> None:
+    def _on_total(self, t: float, measured: float) -> None:
         cfg = self.config
         fusion = self._fusion
+        f = measured if self._riser.n_live else self._unmeasured_load()
         if self._t_total is not None:
             gap = t - self._t_total
             # a gap is judged against the cells' own period (a 20 Hz field log is no gap)
@@ -745,7 +747,7 @@ class DropEstimator:
         if t >= self._next_forecast:
             self._periodic(t)
         if self.observer is not None:
-            self.observer(t, f, fusion.speed if fusion.ready else math.nan)
+            self.observer(t, measured, fusion.speed if fusion.ready else math.nan)
         phase = self._phase
         if phase != 'waiting':
             w = self.weight
@@ -763,6 +765,18 @@ class DropEstimator:
                 abs(fusion.speed - self.v_terminal) <= 0.01 * self.v_terminal:
             self._phase = 'terminal'
             self._t_terminal = t
+
+    def _unmeasured_load(self) -> float:
+        """The riser load while every cell is dead (frozen or silent), N: the model drag at the
+        fused speed once a drag law is known (Eq. 17: the riser carries the drag), else the last
+        measured total."""
+        fusion = self._fusion
+        if self._model is None or not fusion.ready or not fusion.speed > 0.0:
+            return self._riser.total
+        c_init, v_i, beta = self._model
+        drop = self.drop
+        return model.model_drag_force(min(fusion.speed, NOWCAST_SPEED_LIMIT * v_i),
+                                      drop.air_density, drop.canopy_area, c_init, v_i, beta)
 
     def _watch_line_stretch(self, t: float, f: float) -> None:
         """Line stretch: the total load leaves the pre-deployment noise for good."""
@@ -1139,6 +1153,11 @@ class DropEstimator:
             if lvl != 'ok':
                 level = max(level, WARN if lvl == 'warn' else ERROR)
                 messages.append(self._check_messages.get(name, name))
+        if not self._riser.n_live and self._riser.order:
+            level = max(level, WARN if self._model is not None else ERROR)
+            messages.insert(0, 'no riser load measured (every cell dead): ' + (
+                'drag and forecasts from the model at the fused speed' if self._model is not None
+                else 'the end of inflation cannot be identified'))
         if self._withheld:      # degraded (an estimate exists) or withheld (none)
             level = max(level, WARN if est.c_init is not None else ERROR)
             messages.insert(0, f'estimate {"degraded" if est.c_init is not None else "withheld"}'
@@ -1159,9 +1178,12 @@ class DropEstimator:
             if not self._riser.order:
                 mon.fault('riser_load', 'no riser load sample received', ERROR, stamp)
         dead = self._riser.dead_cells()
-        if dead:
+        if dead and self._riser.n_live:
             mon.fault(RISER_TOTAL, f'dead cell(s) {", ".join(dead)}: total restored from the '
                       'live cells\' shares', ERROR, stamp)
+        elif dead:
+            mon.fault(RISER_TOTAL, f'every cell dead ({", ".join(dead)}): no riser load '
+                      'measured, the model drag at the fused speed used instead', ERROR, stamp)
         if self._t_start is not None and stamp - self._t_start > self.config.stale_timeout:
             for cell in self._riser.order:
                 if not cell.seen:

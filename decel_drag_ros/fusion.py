@@ -72,7 +72,9 @@ class RiserSum:
     A group collects the samples whose stamps are within ``tolerance`` of the group's first
     stamp; it is complete when every live cell has arrived, or when a sample of a newer time (or
     a second sample of a cell) arrives, a missing cell then contributing its last value. The
-    total is passed to ``on_total(stamp, total)`` with the group's mean stamp.
+    total is passed to ``on_total(stamp, total)`` with the group's mean stamp; with every cell
+    dead (frozen or silent: :attr:`n_live` 0) nothing is measured and the last measured total
+    is passed on.
 
     Parameters
     ----------
@@ -87,8 +89,9 @@ class RiserSum:
         the next sample returns, the held one was a spike and is replaced by the last value.
     dead_samples : int
         A cell repeating the identical value this many times while the total changes by more
-        than ``dead_change * W`` (or four times as many times in any case: a live cell's noise
-        exceeds its quantum), or missing from this many groups, is dead.
+        than ``dead_change * W``, or while every other cell repeats too (all frozen: the total
+        of live cells' noise never stays constant), or four times as many times in any case (a
+        live cell's noise exceeds its quantum), or missing from this many groups, is dead.
     dead_change : float
         See ``dead_samples``.
     on_total : callable
@@ -172,7 +175,8 @@ class RiserSum:
                 c.run_total = self.total
             elif c.run >= self.dead_samples and not c.dead and \
                     (abs(self.total - c.run_total) > self.dead_change
-                     or c.run >= 4 * self.dead_samples):   # a live cell's noise never repeats
+                     or c.run >= 4 * self.dead_samples    # a live cell's noise never repeats
+                     or all(o.run >= self.dead_samples for o in self.order)):
                 self._set_dead(c, f'dead cell: stuck at {tension:.6g} N for {c.run} samples',
                                stamp)
         else:
@@ -223,7 +227,7 @@ class RiserSum:
         self.vsum = 0.0
         if stamp <= self.t_done:
             return
-        total = vsum * self.scale if self.n_live else 0.0
+        total = vsum * self.scale if self.n_live else self.total
         self._share_tick += 1
         if self._share_tick >= 8 and self.n_live == len(self.order) and \
                 total > 0.5 * self.weight and all(c.run < 3 for c in self.order):

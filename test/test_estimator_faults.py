@@ -413,3 +413,59 @@ def test_a_replay_with_one_percent_of_stamps_in_1970(tmp_path):
     for topic, count in injected.items():
         assert values[f'{topic} stamp outliers'] == str(count)
     assert 'reset' not in result.diagnostics.statuses[1].message
+
+
+def _frozen(sim, cells, start, seconds=1.0):
+    """The drop's events with ``cells`` stuck at their reading from ``start`` s after t_f on,
+    for ``seconds``; and that span."""
+    t0 = sim.truth['t_inflation_end'] + start
+    t1 = t0 + seconds
+    stuck, events = {}, []
+    for e in sim.events():
+        if isinstance(e, RiserLoadSample) and e.cell in cells and t0 <= e.stamp < t1:
+            e = e._replace(tension=stuck.setdefault(e.cell, e.tension))
+        events.append(e)
+    return events, (t0, t1)
+
+
+def _drag_magnitudes(outputs):
+    return {o.stamp: math.sqrt(o.fx * o.fx + o.fy * o.fy + o.fz * o.fz)
+            for o in outputs if isinstance(o, DragOutput)}
+
+
+@pytest.mark.parametrize('start', [0.1, 0.3])
+def test_every_cell_frozen_falls_back_to_the_model_drag(sim, start):
+    """All four cells stuck for 1 s after the estimate: named at ERROR, the estimate degraded
+    (WARN), every drag output there within 20 % of the clean drop's (the model at the fused
+    speed), no airspeed sample rejected, the final estimate within 3 % (the refinement fits
+    a history whose frozen part carries no information)."""
+    events, (t0, t1) = _frozen(sim, ('r0', 'r1', 'r2', 'r3'), start)
+    clean, clean_out = _run(sim.drop, sim.events())
+    est, outputs = _run(sim.drop, events)
+    clean_drag, drag = _drag_magnitudes(clean_out), _drag_magnitudes(outputs)
+    span = [t for t in clean_drag if t0 <= t < t1 + 0.5]
+    assert len(span) > 50 and all(t in drag for t in span)
+    assert max(abs(drag[t] / clean_drag[t] - 1.0) for t in span) < 0.2
+    assert est.monitor.topics[AIR].invalid == 0
+    inputs = _inputs_message(est, outputs)
+    assert inputs.level == ERROR and 'every cell dead (r0, r1, r2, r3)' in inputs.message
+    during = [o.statuses[0] for o in outputs
+              if isinstance(o, DiagnosticsOutput) and t0 + 0.1 < o.stamp < t1]
+    assert during and all(s.level == WARN and 'no riser load measured' in s.message
+                          for s in during)
+    assert est.estimate.c_init == pytest.approx(clean.estimate.c_init, rel=0.03)
+    assert est.estimate.beta == pytest.approx(clean.estimate.beta, rel=0.03)
+
+
+def test_one_frozen_cell_is_excluded_and_the_drag_kept(sim):
+    """One cell stuck for 1 s after t_f while the load changes: named dead at ERROR, its share
+    restored, the drag within 5 % of the clean drop's."""
+    events, (t0, t1) = _frozen(sim, ('r1',), 0.3)
+    clean, clean_out = _run(sim.drop, sim.events())
+    est, outputs = _run(sim.drop, events)
+    clean_drag, drag = _drag_magnitudes(clean_out), _drag_magnitudes(outputs)
+    span = [t for t in clean_drag if t0 <= t < t1 + 0.5]
+    assert max(abs(drag[t] / clean_drag[t] - 1.0) for t in span) < 0.05
+    inputs = _inputs_message(est, outputs)
+    assert inputs.level == ERROR and 'riser cell r1: dead cell: stuck' in inputs.message
+    assert est.monitor.topics[AIR].invalid == 0
