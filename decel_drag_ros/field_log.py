@@ -27,7 +27,8 @@ from .drop import STANDARD_GRAVITY, DropParameters
 QUANTITIES = ('time', 'acc_x', 'acc_y', 'acc_z', 'ground_speed', 'vertical_speed',
               'time_fraction', 'heading')
 REQUIRED = QUANTITIES[:6]
-#: unit groups of the map's ``units`` -> {unit name: factor to SI (time: to ns)}
+#: unit groups of the map's ``units`` -> {unit name: factor to SI (time: to ns)}; the fraction
+#: unit ``1/N`` stands for ``1/20``, ``1/50``...: a count of 1/N s within the second
 UNITS = {
     'time': {'s': 1_000_000_000, 'ms': 1_000_000, 'hh:mm:ss': 1_000_000_000,
              'gps': 1_000_000_000},
@@ -39,10 +40,6 @@ UNITS = {
                        'cm/s': 0.01},
     'heading': {'deg': 1.0, 'deg/10': 0.1},
 }
-#: the unit group of each quantity
-UNIT_OF = {'time': 'time', 'time_fraction': 'time_fraction', 'acc_x': 'acceleration',
-           'acc_y': 'acceleration', 'acc_z': 'acceleration', 'ground_speed': 'ground_speed',
-           'vertical_speed': 'vertical_speed', 'heading': 'heading'}
 #: separators by name (``whitespace``: any run of blanks)
 SEPARATORS = {',': ',', ';': ';', 'tab': '\t', '\t': '\t', '|': '|', 'whitespace': None}
 DECIMAL_MARKS = ('.', ',')
@@ -170,7 +167,10 @@ def check_map(log_map: LogMap, where: str = 'map') -> LogMap:
     """``log_map`` if its units are known, its required columns named and its separator and
     decimal mark distinct (FieldLogError naming the first problem)."""
     for group, unit in log_map.units.items():
-        _choice(f'{group} unit', unit, tuple(UNITS[group]))
+        if unit not in UNITS[group] and not (group == 'time_fraction' and _count_unit(unit)):
+            known = (*UNITS[group], *(('1/N (N a count, e.g. 1/20)',)
+                                      if group == 'time_fraction' else ()))
+            raise FieldLogError(f'unknown {group} unit {unit!r} (known: {", ".join(known)})')
     missing = [q for q in REQUIRED if q not in log_map.columns]
     if missing:
         raise FieldLogError(f'{where}: no column named for {", ".join(missing)} (map columns)')
@@ -178,6 +178,18 @@ def check_map(log_map: LogMap, where: str = 'map') -> LogMap:
         raise FieldLogError(f'{where}: decimal mark "," needs another separator (;, tab, |, '
                             f'whitespace)')
     return log_map
+
+
+def _count_unit(unit: str) -> Optional[int]:
+    """N of a fraction unit ``1/N`` (N a whole number >= 2), else None."""
+    head, _, count = unit.partition('/')
+    return int(count) if head == '1' and count.isdigit() and int(count) >= 2 else None
+
+
+def _fraction_ns(unit: str) -> Decimal:
+    """ns per unit of the time fraction column."""
+    count = _count_unit(unit)
+    return Decimal(_NS) / count if count else Decimal(UNITS['time_fraction'][unit])
 
 
 def load_map(spec: Optional[str]) -> LogMap:
@@ -292,7 +304,7 @@ def _time_ns(fields: Dict[str, str], log_map: LogMap) -> int:
         name = log_map.columns['time_fraction']
         fraction = _decimal(fields['time_fraction'], log_map.decimal, name) \
             if fields['time_fraction'] else Decimal(0)
-        ns_part = int(fraction * UNITS['time_fraction'][unit])
+        ns_part = int(fraction * _fraction_ns(unit))
         if not 0 <= ns_part < _NS:
             raise _RowError(f'{name} {fields["time_fraction"]!r} is not within one second '
                             f'(unit {unit})')

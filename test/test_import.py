@@ -5,6 +5,7 @@ import csv
 import io
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -352,6 +353,17 @@ def test_a_map_leaves_an_optional_column_out_and_names_the_header_line():
         parse_log(lines, load_map('preset:sensbox'), source='f.csv')
     with pytest.raises(FieldLogError, match="map columns.time: None is not a name"):
         map_from_mapping({'preset': 'sensbox', 'columns': {'time': None}})
+
+
+def test_a_fraction_may_count_the_samples_of_the_second():
+    lines = ['t,f,ax,ay,az,vg,vv', '7,0,0,0,1,5,-5', '7,19,0,0,1,5,-5', '8,20,0,0,1,5,-5']
+    counted = _map(units={'time_fraction': '1/20'})
+    log = parse_log(lines, replace(counted, columns={**counted.columns, 'time_fraction': 'f'}))
+    assert log.load_time_ns.tolist() == [7_000_000_000, 7_950_000_000]
+    assert log.unparsable == [(4, "f '20' is not within one second (unit 1/20)")]
+    with pytest.raises(FieldLogError, match=r"unknown time_fraction unit '1/1' \(known: "
+                                            r"fraction, ms, 1/N \(N a count, e.g. 1/20\)\)"):
+        _map(units={'time_fraction': '1/1'})
 
 
 def test_every_unusable_row_is_counted_with_its_line():
