@@ -373,10 +373,10 @@ def bag_files(path) -> Tuple[str, List[Path]]:
     kinds = [(storage, files) for storage, files in found.items() if files]
     if len(kinds) == 1 and len(kinds[0][1]) == 1:
         return kinds[0]
-    counts = ', '.join(f'{len(files)} {STORAGE_SUFFIXES[storage]}'
-                       for storage, files in found.items())
-    raise RecordingError(f'{path} is a directory with no {BAG_METADATA_FILE} and {counts} '
-                         f'files: give one recording file or a rosbag2 bag directory')
+    counts = ' and '.join(f'{len(files)} {STORAGE_SUFFIXES[storage]} files'
+                          for storage, files in found.items())
+    raise RecordingError(f'{path} is a directory with {counts} and no {BAG_METADATA_FILE}: '
+                         f'give one recording file or a rosbag2 bag directory')
 
 
 def _listed_files(metadata_file: Path) -> Tuple[str, List[Path]]:

@@ -106,6 +106,8 @@ def test_split_directory_reads_as_the_single_file(bags, single):
     assert rec.riser_topics() == single.riser_topics()
     assert 'drop' not in rec.metadata and ROSBAG2_RECORD in rec.metadata
     assert rec.warnings == [] and rec.truncated is None
+    with AnyReader([split], default_typestore=STORE) as reader:   # rosbags reads it alike
+        assert {c.topic: c.msgcount for c in reader.connections} == rec.message_counts()
 
 
 @pytest.mark.parametrize('form', ['directory', 'file'])
@@ -136,11 +138,6 @@ def test_files_overlapping_in_log_time_are_merged(tmp_path, single):
     times = [t for _, t, _ in merged]
     assert times == sorted(times) and len(merged) == len(messages) == 9860
     assert sorted(merged) == sorted(messages)
-
-
-def test_rosbags_reads_the_split_directory_alike(bags, single):
-    with AnyReader([bags['split']], default_typestore=STORE) as reader:
-        assert {c.topic: c.msgcount for c in reader.connections} == single.message_counts()
 
 
 # ----------------------------------------------------------------------------- commands
@@ -226,8 +223,9 @@ def _metadata(bag, **information):
 
 
 @pytest.mark.parametrize('case, message', [
-    ('empty', r'is a directory with no metadata.yaml and 0 .mcap, 0 .db3 files'),
-    ('two_mcap', r'is a directory with no metadata.yaml and 2 .mcap, 0 .db3 files'),
+    ('empty', r'is a directory with 0 .mcap files and 0 .db3 files and no metadata.yaml: '
+              r'give one recording file or a rosbag2 bag directory'),
+    ('two_mcap', r'is a directory with 2 .mcap files and 0 .db3 files and no metadata.yaml'),
     ('missing_file', r'metadata.yaml: lists a_1.mcap, which is not in '),
     ('unknown_storage', r"metadata.yaml: storage_identifier 'rosbag1' is not read "
                         r'\(known: mcap, sqlite3\)'),

@@ -180,7 +180,7 @@ def test_topics_option_records_exactly_those(recorded):
     picked, played = Recording(recorded['picked']), recorded['played']
     assert picked.channels == {t: 'geometry_msgs/msg/WrenchStamped' for t in PICKED}
     assert picked.message_counts() == {t: played.message_counts()[t] for t in PICKED}
-    assert picked.metadata == {}
+    assert list(picked.metadata) == ['rosbag2']   # no drop metadata without --drop-params
     for topic in PICKED:
         assert [bytes(m.data) for m in picked.messages([topic])] == \
             [bytes(m.data) for m in played.messages([topic])]
