@@ -49,6 +49,11 @@ GPS_LEAP_SECONDS = 18
 #: keys of a YAML map
 MAP_KEYS = ('preset', 'separator', 'decimal', 'header_line', 'columns', 'units',
             'vertical_positive', 'repeated_speeds')
+#: largest magnitude of a measured value (the map's unit), digits before the decimal mark of a
+#: time field, largest magnitude of a time (ns)
+MAX_VALUE = 1.0e9
+MAX_TIME_DIGITS = 16
+MAX_TIME_NS = 1 << 62
 _NS = 1_000_000_000
 
 
@@ -256,22 +261,28 @@ class _RowError(ValueError):
 
 
 def _number(text: str, decimal: str, name: str) -> float:
+    """A measured value: finite, at most :data:`MAX_VALUE` in magnitude."""
     try:
         value = float(text.replace(decimal, '.') if decimal != '.' else text)
     except ValueError:
         raise _RowError(f'{name} {text!r} is not a number') from None
     if not math.isfinite(value):
         raise _RowError(f'{name} {text!r} is not finite')
+    if abs(value) > MAX_VALUE:
+        raise _RowError(f'{name} {text!r} is out of range (|value| <= {MAX_VALUE:g})')
     return value
 
 
 def _decimal(text: str, decimal: str, name: str) -> Decimal:
+    """A time field, exact: finite, below 10^:data:`MAX_TIME_DIGITS` in magnitude."""
     try:
         value = Decimal(text.replace(decimal, '.') if decimal != '.' else text)
     except InvalidOperation:
         raise _RowError(f'{name} {text!r} is not a number') from None
     if not value.is_finite():
         raise _RowError(f'{name} {text!r} is not finite')
+    if value and value.adjusted() >= MAX_TIME_DIGITS:
+        raise _RowError(f'{name} {text!r} is out of range (|value| < 1e{MAX_TIME_DIGITS})')
     return value
 
 
@@ -282,8 +293,8 @@ def _clock_seconds(text: str, decimal: str, name: str) -> Decimal:
         raise _RowError(f'{name} {text!r} is not hh:mm:ss')
     hours, minutes = (_decimal(p, decimal, name) for p in parts[:2])
     seconds = _decimal(parts[2], decimal, name)
-    if hours != int(hours) or minutes != int(minutes) or not (
-            0 <= hours < 24 and 0 <= minutes < 60 and 0 <= seconds < 60):
+    if not (0 <= hours < 24 and 0 <= minutes < 60 and 0 <= seconds < 60) or \
+            hours != int(hours) or minutes != int(minutes):
         raise _RowError(f'{name} {text!r} is not a time of day hh:mm:ss')
     return hours * 3600 + minutes * 60 + seconds
 
@@ -296,7 +307,10 @@ def _time_ns(fields: Dict[str, str], log_map: LogMap) -> int:
         raise _RowError(f'{name} is empty')
     seconds = _clock_seconds(text, log_map.decimal, name) if unit == 'hh:mm:ss' else \
         _decimal(text, log_map.decimal, name)
-    ns = int(seconds * UNITS['time'][unit])
+    ns = seconds * UNITS['time'][unit]
+    if abs(ns) > MAX_TIME_NS:
+        raise _RowError(f'{name} {text!r} is out of range (|time| <= {MAX_TIME_NS // _NS} s)')
+    ns = int(ns)
     if unit == 'gps':
         ns += (GPS_EPOCH_UNIX - GPS_LEAP_SECONDS) * _NS
     if 'time_fraction' in fields:
@@ -339,7 +353,8 @@ def _column_indices(header: List[str], line: int, log_map: LogMap,
 
 
 def _split_rows(lines: Iterable[str], log_map: LogMap):
-    """(line number, fields) of every non-blank line; whitespace around fields stripped."""
+    """(line number, fields or the reason the line cannot be split) of every non-blank line;
+    whitespace around fields stripped."""
     separator = SEPARATORS[log_map.separator]
     if separator is None:
         for number, line in enumerate(lines, 1):
@@ -347,7 +362,14 @@ def _split_rows(lines: Iterable[str], log_map: LogMap):
                 yield number, line.split()
         return
     reader = csv.reader(lines, delimiter=separator)
-    for row in reader:
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as exc:
+            yield reader.line_num, str(exc)
+            continue
         if any(cell.strip() for cell in row):
             yield reader.line_num, [cell.strip() for cell in row]
 
@@ -415,15 +437,16 @@ def parse_log(lines: Iterable[str], log_map: LogMap, source: str = 'log') -> Fie
     Returns
     -------
     FieldLog
-        A data row is left out (counted, with the reason) when it has another number of
-        fields than the header, an unparsable or non-finite number, a time that does not
-        increase on the previous usable row's, part of a group (acceleration x/y/z; ground
-        and vertical speed) empty, or neither group. A group left entirely empty is no sample.
+        A data row is left out (counted, with the reason) when the CSV reader cannot split
+        it, it has another number of fields than the header, an unparsable, non-finite or
+        out-of-range number, a time that does not increase on the previous usable row's,
+        part of a group (acceleration x/y/z; ground and vertical speed) empty, or neither
+        group. A group left entirely empty is no sample.
 
     Raises
     ------
     FieldLogError
-        No header line, or a column the map names missing from it.
+        No header line, an unreadable one, or a column the map names missing from it.
     """
     rows = _split_rows(lines, log_map)
     header = None
@@ -433,12 +456,16 @@ def parse_log(lines: Iterable[str], log_map: LogMap, source: str = 'log') -> Fie
             break
     if header is None:
         raise FieldLogError(f'{source}: no header line (line {log_map.header_line} or later)')
+    if isinstance(header, str):
+        raise FieldLogError(f'{source}: header line {header_number}: {header}')
     indices = _column_indices(header, header_number, log_map, source)
     parser = _Parser(log_map)
     count, unparsable = 0, []
     for number, cells in rows:
         count += 1
         try:
+            if isinstance(cells, str):
+                raise _RowError(cells)
             if len(cells) != len(header):
                 raise _RowError(f'{len(cells)} fields, the header has {len(header)}')
             parser.row({q: cells[i] for q, i in indices.items()})

@@ -383,6 +383,18 @@ def test_every_unusable_row_is_counted_with_its_line():
                                            '(line 3: ')
 
 
+def test_huge_values_and_lines_the_csv_reader_refuses_are_counted_not_raised():
+    lines = ['t,ax,ay,az,vg,vv', '1e999999999,0,0,1,5,-5', '1.0,1e300,0,1,5,-5',
+             '1.1,0,0,1,' + '9' * 200_000 + ',-5', '9e12,0,0,1,5,-5', '1.2,0,0,1,5,-5']
+    log = parse_log(lines, _map())
+    assert [why for _, why in log.unparsable] == [
+        "t '1e999999999' is out of range (|value| < 1e16)",
+        "ax '1e300' is out of range (|value| <= 1e+09)",
+        'field larger than field limit (131072)',
+        "t '9e12' is out of range (|time| <= 4611686018 s)"]
+    assert log.load_time_ns.tolist() == [1_200_000_000]
+
+
 def test_the_payload_drag_is_taken_off_the_load():
     lines = ['t,ax,ay,az,vg,vv', '0.0,0,0,2,0,-10', '1.0,0,0,2,0,-20']
     log = parse_log(lines, _map(units={'acceleration': 'g'}))
