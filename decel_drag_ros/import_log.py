@@ -115,7 +115,38 @@ def _stamps(times_ns: np.ndarray, start_ns: int) -> np.ndarray:
 
 def write_recording(path, log: FieldLog, drop: DropParameters, loads, airspeed,
                     start_ns: int, cell: str, metadata: Dict[str, str]) -> Path:
-    """Write the riser loads and airspeeds (log-time order; loads first at equal times)."""
+    """Write an imported field log as a recording in the contract.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.mcap`` file (overwritten).
+    log : field_log.FieldLog
+        Its sample times (ns on the log's origin).
+    drop : DropParameters
+        Written as the ``drop`` metadata.
+    loads : numpy.ndarray
+        Riser tension at each acceleration sample, N (``force.z`` on
+        ``/drop/riser_load/<cell>``).
+    airspeed : numpy.ndarray, shape (M, 3)
+        Airspeed at each speed sample, m/s (``twist.linear`` on ``/drop/airspeed``).
+    start_ns : int
+        UNIX time of the log's origin, ns: stamp = log time = ``start_ns`` + the sample's time.
+    cell : str
+        The load cell's name.
+    metadata : dict
+        The ``field_log`` metadata record.
+
+    Returns
+    -------
+    Path
+        ``path``; messages in log-time order, a load before an airspeed of the same time.
+
+    Raises
+    ------
+    CliError
+        Stamps outside 0 .. 2^31 s (nothing is written).
+    """
     riser_topic = RISER_TOPIC_PREFIX + cell
     events = [(int(t), 0, float(v)) for t, v in zip(_stamps(log.load_time_ns, start_ns), loads)]
     events += [(int(t), 1, tuple(v)) for t, v in
