@@ -491,7 +491,9 @@ class Recording:
     Raises
     ------
     RecordingError
-        Missing file, not MCAP, corrupted summary or records, a length field beyond the file.
+        Missing file, not MCAP, corrupted summary or records, a length field beyond the file;
+        for a bag: see :func:`bag_files`, a file that is not rosbag2 sqlite3 storage, a topic
+        whose type differs between the files.
     """
 
     def __init__(self, path):

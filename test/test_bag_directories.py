@@ -140,6 +140,33 @@ def test_files_overlapping_in_log_time_are_merged(tmp_path, single):
     assert sorted(merged) == sorted(messages)
 
 
+def test_a_truncated_file_of_a_split_bag_is_read_up_to_the_damage(tmp_path, single):
+    messages = _stored(single)
+    half = len(messages) // 2
+    bag = _split_bag(tmp_path, 'cut', [messages[:half], messages[half:]], single.channels)
+    data = (bag / 'cut_1.mcap').read_bytes()
+    (bag / 'cut_1.mcap').write_bytes(data[:len(data) // 2])
+    rec = Recording(bag)
+    read = _stored(rec)
+    assert read[:half] == messages[:half] and half < len(read) < len(messages)
+    assert sum(rec.message_counts().values()) == len(read)
+    assert len(rec.warnings) == 1 and rec.warnings[0].startswith('cut_1.mcap: truncated: ')
+    assert rec.truncated.endswith('(cut_1.mcap)')
+
+
+def test_a_topic_whose_type_differs_between_files_is_an_error(tmp_path, single):
+    messages = [m for m in _stored(single) if m[0] == AIRSPEED_TOPIC]
+    retyped = dict(single.channels, **{AIRSPEED_TOPIC: 'geometry_msgs/msg/WrenchStamped'})
+    first = _split_bag(tmp_path, 'typed', [messages[:10]], single.channels)
+    second = _split_bag(tmp_path, 'retyped', [messages[10:]], retyped)
+    shutil.move(second / 'retyped_0.mcap', first / 'typed_1.mcap')
+    _metadata(first, relative_file_paths=['typed_0.mcap', 'typed_1.mcap'])
+    with pytest.raises(RecordingError, match=r'typed: topic /drop/airspeed has type '
+                       r'geometry_msgs/msg/TwistStamped in one file and '
+                       r'geometry_msgs/msg/WrenchStamped in typed_1.mcap'):
+        Recording(first)
+
+
 # ----------------------------------------------------------------------------- commands
 
 @pytest.fixture(scope='module')
