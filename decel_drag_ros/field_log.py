@@ -197,16 +197,14 @@ def _fraction_ns(unit: str) -> Decimal:
     return Decimal(_NS) / count if count else Decimal(UNITS['time_fraction'][unit])
 
 
-def load_map(spec: Optional[str]) -> LogMap:
-    """The map ``preset:NAME`` (``None``: ``preset:sensbox``) or the YAML map file ``spec``.
+def load_map(spec: str) -> LogMap:
+    """The map ``preset:NAME`` or the YAML map file ``spec``.
 
     Raises
     ------
     FieldLogError
         An unknown preset, an unreadable file or a bad map (named).
     """
-    if spec is None:
-        return MAP_PRESETS['sensbox']
     if spec.startswith('preset:'):
         return _preset(spec[len('preset:'):])
     import yaml
