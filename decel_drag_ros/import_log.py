@@ -35,6 +35,8 @@ from .parameters import load_params_file, resolve, split_known
 FRAME_ID = 'drop_level'
 #: largest payload drag area accepted, m^2
 MAX_PAYLOAD_DRAG_AREA = 1.0e3
+#: largest --start-time magnitude, s
+MAX_START_TIME = 2 ** 32
 #: stamps must fit ``builtin_interfaces/Time`` (int32 s)
 MAX_STAMP_NS = (2 ** 31 - 1) * 1_000_000_000
 _NS = 1_000_000_000
@@ -78,8 +80,10 @@ def _start_ns(text: str) -> int:
         value = Decimal(text)
     except InvalidOperation:
         value = Decimal('nan')
-    if not value.is_finite():
-        raise CliError(f'--start-time {text!r} is not a UNIX time in s')
+    if not value.is_finite() or (value and value.adjusted() >= 10) or \
+            not -MAX_START_TIME <= value <= MAX_START_TIME:
+        raise CliError(f'--start-time {text!r} is not a UNIX time in s (|time| <= '
+                       f'{MAX_START_TIME} s)')
     return int(value * _NS)
 
 
@@ -97,7 +101,8 @@ def _parameters(path) -> Tuple[DropParameters, float]:
         drop = resolve(known).drop
     except ValueError as exc:
         raise CliError(str(exc)) from None
-    area = values.get('payload_drag_area', 0.0)
+    area = values.get('payload_drag_area')
+    area = 0.0 if area is None else area
     if isinstance(area, bool) or not isinstance(area, (int, float)) or not (
             0.0 <= area <= MAX_PAYLOAD_DRAG_AREA):
         raise CliError(f'payload_drag_area={area!r} is outside the allowed range 0 <= '

@@ -277,6 +277,8 @@ def test_a_bad_map_is_one_line_and_exit_2(drop, capsys, map_text, message):
     (('--wind', 'north'), "--wind 'north': give WX or WX,WY in m/s"),
     (('--start-time', 'noon'), "--start-time 'noon' is not a UNIX time in s"),
     (('--start-time', '3e9'), 'outside 0 .. 2^31 s (UNIX time): give --start-time'),
+    (('--start-time', '1e999999999'), "--start-time '1e999999999' is not a UNIX time in s"),
+    (('--start-time=-5e9',), "--start-time '-5e9' is not a UNIX time in s"),
     (('--cell', 'a/b'), "--cell 'a/b' is not a topic name token"),
 ])
 def test_bad_options_are_one_line_and_exit_2(drop, capsys, args, message):
