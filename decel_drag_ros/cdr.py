@@ -76,6 +76,78 @@ def encode_stamped6(stamp_ns: int, frame_id: str, values) -> bytes:
     return head + pad + _LE_6D.pack(*values)
 
 
+#: ``sensor_msgs/msg/Imu`` after its header: orientation (4), its covariance (9), angular
+#: velocity (3), its covariance (9), linear acceleration (3), its covariance (9): float64 each
+_IMU_DOUBLES = 37
+#: index of ``linear_acceleration.x`` among them
+_IMU_ACCELERATION = 25
+_LE_3D = struct.Struct('<3d')
+_BE_3D = struct.Struct('>3d')
+
+
+def decode_imu(raw):
+    """Decode the stamp and specific force of a ``sensor_msgs/msg/Imu`` CDR buffer.
+
+    Parameters
+    ----------
+    raw : bytes or memoryview
+        Serialized message, encapsulation header included.
+
+    Returns
+    -------
+    tuple
+        ``(stamp_s, frame_id, ax, ay, az)``: stamp in s, the header's frame_id, and
+        ``linear_acceleration`` (the specific force in the IMU's frame, m/s^2).
+
+    Raises
+    ------
+    CdrError
+        When the buffer is too short or its string length is inconsistent.
+    """
+    try:
+        little = raw[1] & 1
+        sec, nsec, n = (_LE_HDR if little else _BE_HDR).unpack_from(raw, 4)
+        end = 16 + n
+        body = 4 + ((end - 4 + 7) & ~7)
+        if len(raw) < body + 8 * _IMU_DOUBLES:
+            raise struct.error(f'needs {body + 8 * _IMU_DOUBLES} bytes')
+        values = (_LE_3D if little else _BE_3D).unpack_from(raw, body + 8 * _IMU_ACCELERATION)
+        frame_id = bytes(raw[16:end - 1]).decode('utf-8', 'replace') if n > 1 else ''
+    except (struct.error, IndexError) as exc:
+        raise CdrError(f'not an Imu CDR message ({len(raw)} bytes): {exc}') from None
+    return (sec + nsec * 1e-9, frame_id) + values
+
+
+def encode_imu(stamp_ns: int, frame_id: str, acceleration, orientation=(0.0, 0.0, 0.0, 1.0),
+               angular_velocity=(0.0, 0.0, 0.0)) -> bytes:
+    """Encode a ``sensor_msgs/msg/Imu`` (little-endian CDR); covariances are zero except
+    ``orientation_covariance[0] = -1`` when no orientation is given (REP 145: "no estimate").
+
+    Parameters
+    ----------
+    stamp_ns : int
+        ``header.stamp`` in integer nanoseconds.
+    frame_id : str
+        ``header.frame_id``.
+    acceleration : sequence of 3 float
+        ``linear_acceleration``, the specific force, m/s^2.
+    orientation : sequence of 4 float, optional
+        ``orientation`` quaternion (x, y, z, w).
+    angular_velocity : sequence of 3 float, optional
+        rad/s.
+    """
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    name = frame_id.encode('utf-8') + b'\x00'
+    head = CDR_LE_HEADER + _LE_HDR.pack(sec, nsec, len(name)) + name
+    pad = b'\x00' * ((-(len(head) - 4)) % 8)
+    orientation_covariance = [0.0] * 9
+    if tuple(orientation) == (0.0, 0.0, 0.0, 1.0):
+        orientation_covariance[0] = -1.0
+    values = [*orientation, *orientation_covariance, *angular_velocity, *[0.0] * 9,
+              *acceleration, *[0.0] * 9]
+    return head + pad + struct.pack(f'<{_IMU_DOUBLES}d', *values)
+
+
 def encode_clock(stamp_ns: int) -> bytes:
     """Encode a ``rosgraph_msgs/msg/Clock`` at ``stamp_ns`` (integer ns)."""
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)

@@ -9,7 +9,7 @@ the same table (``test/test_layers.py`` keeps the two in step). This module impo
 
 #: layer -> its modules (``decel_drag_ros.<name>``), lowest layer first
 LAYERS = {
-    'core': ('__init__', 'errors', 'drop', 'events', 'layers'),
+    'core': ('__init__', 'errors', 'contract', 'drop', 'events', 'layers'),
     'physics': ('model', 'inflation_law', 'trajectory', 'inflation', 'forecast', '_dopri'),
     'estimation': ('input_monitor', 'fusion', 'identification', 'estimator'),
     'recording': ('cdr', 'bag', 'field_log'),

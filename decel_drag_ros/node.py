@@ -52,13 +52,14 @@ from rclpy.task import Future
 from diagnostic_msgs.msg import DiagnosticStatus as DiagnosticStatusMsg
 from diagnostic_msgs.msg import KeyValue
 from geometry_msgs.msg import TwistStamped, WrenchStamped
+from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
 from .estimator import REARMED
 from .events import ERROR, WARN
-from .parameters import (AIRSPEED_TYPE, NODE_NAME, PARAMETERS, REPORTING_ONLY,
+from .parameters import (AIRSPEED_TYPE, IMU_TYPE, NODE_NAME, PARAMETERS, REPORTING_ONLY,
                          RISER_LOAD_TYPE, Settings, applies_to, check_params_file, check_value,
-                         input_type, node_sections, read_params_document, resolve, split_known)
+                         node_sections, read_params_document, resolve, split_known)
 from .ros_messages import (DIAGNOSTICS_TOPIC, ESTIMATE_TOPIC, FORECAST_TOPIC, OUTPUT_TYPES,
                            TRAJECTORY_TOPIC, TelemetryPipeline)
 
@@ -81,7 +82,7 @@ LIFECYCLE_FLAG = '--lifecycle'
 #: further messages an input callback takes straight from its subscription's queue (bounded,
 #: so the other inputs and the timers still get their turn)
 DRAIN = 64
-_MESSAGE_CLASSES = {AIRSPEED_TYPE: TwistStamped, RISER_LOAD_TYPE: WrenchStamped}
+_MESSAGE_CLASSES = {AIRSPEED_TYPE: TwistStamped, RISER_LOAD_TYPE: WrenchStamped, IMU_TYPE: Imu}
 _SUBSCRIPTION_KEYS = ('airspeed_topic', 'riser_load_topics', 'input_reliability',
                       'input_queue_depth')
 
@@ -102,11 +103,14 @@ def _descriptor(name: str) -> ParameterDescriptor:
     elif spec.kind == 'int':
         low, high = spec.limits
         descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high))]
+    elif spec.kind == 'double_array':
+        descriptor.dynamic_typing = True   # accept [4, 0, 0] as well as [4.0, 0.0, 0.0]
     return descriptor
 
 
 _KINDS = {'int': Parameter.Type.INTEGER, 'string': Parameter.Type.STRING,
-          'string_array': Parameter.Type.STRING_ARRAY}
+          'string_array': Parameter.Type.STRING_ARRAY,
+          'double_array': Parameter.Type.DOUBLE_ARRAY}
 
 
 class _DecelDrag:
@@ -213,7 +217,7 @@ class _DecelDrag:
         for name, spec in PARAMETERS.items():
             descriptor = _descriptor(name)
             try:
-                if spec.default is None and spec.kind == 'double':
+                if spec.default is None and spec.kind in ('double', 'double_array'):
                     self.declare_parameter(name, descriptor=descriptor)
                 elif spec.default is None:
                     self.declare_parameter(name, _KINDS[spec.kind], descriptor)
@@ -243,7 +247,7 @@ class _DecelDrag:
         another type (only topics not named by ``previous``, when given)."""
         def inputs(s: Settings):
             return [('airspeed_topic', s.airspeed_topic, AIRSPEED_TYPE)] + [
-                ('riser_load_topics', topic, RISER_LOAD_TYPE) for topic in s.riser_load_topics]
+                ('riser_load_topics', topic, s.input_type(topic)) for topic in s.riser_load_topics]
         before = set() if previous is None else {inp[1:] for inp in inputs(previous)}
         for name, topic, expected in inputs(settings):
             if (topic, expected) in before:
@@ -318,8 +322,8 @@ class _DecelDrag:
             self._subscribe(topic)
 
     def _subscribe(self, topic: str) -> None:
-        msgtype = input_type(self.settings.airspeed_topic, topic)
-        if msgtype == RISER_LOAD_TYPE:
+        msgtype = self.settings.input_type(topic)
+        if msgtype != AIRSPEED_TYPE:
             self.pipeline.add_riser_topic(topic)
         handle = self.pipeline.handle
         monotonic = time.monotonic
@@ -404,7 +408,7 @@ class _DecelDrag:
                     {info.topic_type for info in self.get_publishers_info_by_topic(topic)})
                 if not types:
                     continue
-                expected = input_type(self.settings.airspeed_topic, topic)
+                expected = self.settings.input_type(topic)
                 if types != [expected]:
                     self._wrong_type(topic, [t for t in types if t != expected], expected)
                     continue

@@ -24,18 +24,11 @@ from .drop import PARAMETER_RANGES, DropParameters, check_parameter, describe_ra
 from .estimator import EstimatorConfig
 from .model import ISA_ALTITUDE_RANGE, isa_density
 
+from .contract import (AIRSPEED_NAME, AIRSPEED_TOPIC, AIRSPEED_TYPE,  # noqa: F401 (re-exported)
+                       GNSS_VELOCITY_NAME, IMU_NAME, IMU_TYPE, LOAD_SOURCES,
+                       RISER_LOAD_NAMESPACE, RISER_LOAD_PREFIX, RISER_LOAD_TYPE, SPEED_SOURCES)
+
 RELIABILITIES = ('reliable', 'best_effort')
-#: the contract's input types (as ``bag.TWIST_STAMPED`` and ``bag.WRENCH_STAMPED``; not
-#: imported from there, so that the node does not load the MCAP stack)
-AIRSPEED_TYPE = 'geometry_msgs/msg/TwistStamped'
-RISER_LOAD_TYPE = 'geometry_msgs/msg/WrenchStamped'
-#: default airspeed topic, relative to the node's namespace
-AIRSPEED_NAME = 'drop/airspeed'
-#: namespace of the riser-load topics, relative to the node's namespace
-RISER_LOAD_NAMESPACE = 'drop/riser_load'
-#: the inputs at the root namespace
-AIRSPEED_TOPIC = '/' + AIRSPEED_NAME
-RISER_LOAD_PREFIX = f'/{RISER_LOAD_NAMESPACE}/'
 #: the node's name (parameters files are matched against ``<namespace>/decel_drag``)
 NODE_NAME = 'decel_drag'
 
@@ -89,6 +82,31 @@ PARAMETERS: Dict[str, Spec] = {
                                  'the riser loads never wait for it (at least one airspeed '
                                  'period; its drag output is made on arrival, waiting for '
                                  'nothing)'),
+    'load_source': Spec('string', 'cells', '', None,
+                        'where the riser load comes from: cells (the riser_load_topics) or imu '
+                        '(payload_mass x |specific force| of imu_topic, less the payload\'s '
+                        'drag when payload_drag_area is given)'),
+    'imu_topic': Spec('string', IMU_NAME, '', None,
+                      'sensor_msgs/Imu payload IMU input with load_source imu '
+                      '(linear_acceleration: the specific force in the payload\'s frame)'),
+    'imu_range': Spec('double', None, 'm/s^2', (1.0, 10000.0),
+                      'the IMU\'s measuring range: a sample with a component at it is '
+                      'saturated, rejected and counted (not set: not checked)'),
+    'payload_drag_area': Spec('double', None, 'm^2', (0.0, 1000.0),
+                              'drag area of the payload alone, subtracted from the IMU-derived '
+                              'riser load (not set: 0)'),
+    'speed_source': Spec('string', 'airspeed', '', None,
+                         'where the speed comes from: airspeed (airspeed_topic) or gnss '
+                         '(gnss_velocity_topic less the wind)'),
+    'gnss_velocity_topic': Spec('string', GNSS_VELOCITY_NAME, '', None,
+                                'geometry_msgs/TwistStamped GNSS ground velocity input with '
+                                'speed_source gnss (twist.linear in a local ENU frame, m/s)'),
+    'wind_velocity': Spec('double_array', None, 'm/s', (-100.0, 100.0),
+                          'wind [east, north, up] subtracted from the GNSS velocity (not set: '
+                          'zero until estimated from the horizontal drift in steady descent)'),
+    'gnss_latency': Spec('double', None, 's', (0.0, 2.0),
+                         'how late the GNSS velocity is stamped after the motion it measures '
+                         '(not set: 0, the sensor lag fit absorbs it)'),
     'forecast_rate': Spec('double', 20.0, 'Hz', (20.0, 1000.0),
                           'forecasts per second of input time (forecast_period = 1 / rate)'),
     'topic_poll_period': Spec('double', 0.5, 's', (0.05, 60.0),
@@ -128,7 +146,8 @@ PARAMETERS.update(_knob_specs())
 REPORTING_ONLY = frozenset({'diagnostics_period', 'stale_timeout', 'forecast_rate',
                             'forecast_output_dt', 'forecast_horizon', 'topic_poll_period',
                             'fault_hold'})
-_CHOICES = {'input_reliability': RELIABILITIES}
+_CHOICES = {'input_reliability': RELIABILITIES, 'load_source': LOAD_SOURCES,
+            'speed_source': SPEED_SOURCES}
 _DROP_NAMES = tuple(f.name for f in fields(DropParameters))
 #: estimator knobs that map 1:1 onto EstimatorConfig fields
 _CONFIG_NAMES = tuple(f.name for f in fields(EstimatorConfig) if f.name in PARAMETERS)
@@ -162,6 +181,17 @@ class Settings:
     riser_load_prefix : str
         Fully qualified namespace of the discovered riser-load topics, with its trailing ``/``
         (``/drop/riser_load/`` at the root namespace).
+    load_source, speed_source : str
+        'cells' or 'imu'; 'airspeed' or 'gnss'. With 'imu', ``riser_load_topics`` is the IMU
+        topic alone; with 'gnss', ``airspeed_topic`` is the GNSS velocity topic.
+    imu_range : float or None
+        Saturation level of an IMU component, m/s^2 (None: not checked).
+    payload_drag_area : float
+        Drag area of the payload alone, m^2.
+    wind_velocity : tuple of 3 float or None
+        Wind, east, north, up, m/s (None: estimated in steady descent, zero before).
+    gnss_latency : float
+        Stamp delay of the GNSS velocity, s.
     """
 
     drop: DropParameters
@@ -174,11 +204,19 @@ class Settings:
     input_order_window: float = 1.0
     airspeed_merge_delay: float = 0.03
     riser_load_prefix: str = RISER_LOAD_PREFIX
+    load_source: str = 'cells'
+    speed_source: str = 'airspeed'
+    imu_range: Optional[float] = None
+    payload_drag_area: float = 0.0
+    wind_velocity: Optional[Tuple[float, float, float]] = None
+    gnss_latency: float = 0.0
 
-
-def input_type(airspeed_topic: str, topic: str) -> str:
-    """The contract's message type of input ``topic`` (airspeed or a riser load cell)."""
-    return AIRSPEED_TYPE if topic == airspeed_topic else RISER_LOAD_TYPE
+    def input_type(self, topic: str) -> str:
+        """The contract's message type of input ``topic``: the speed input, an IMU or a riser
+        load cell."""
+        if topic == self.airspeed_topic:
+            return AIRSPEED_TYPE
+        return IMU_TYPE if self.load_source == 'imu' else RISER_LOAD_TYPE
 
 
 def describe(name: str) -> str:
@@ -240,6 +278,16 @@ def check_value(name: str, value) -> object:
         if name.endswith('_topic'):
             _check_topic(name, value)
         return value
+    if spec.kind == 'double_array':
+        if isinstance(value, str) or not hasattr(value, '__len__') or len(value) != 3:
+            raise ValueError(f'{name}={value!r} must be three numbers [east, north, up] '
+                             f'{spec.unit}')
+        vector = tuple(_number(name, v) for v in value)
+        low, high = spec.limits
+        if not all(low <= v <= high for v in vector):
+            raise ValueError(f'{name}={value!r} is outside the allowed range {low:g} ... '
+                             f'{high:g} {spec.unit} per component')
+        return vector
     if isinstance(value, str) or not all(isinstance(v, str) for v in value):
         raise ValueError(f'{name}={value!r} must be a list of topic names')
     topics = tuple(v for v in value if v)
@@ -307,6 +355,11 @@ def resolve(values: Mapping[str, object],
         checked['riser_load_topics'] = tuple(dict.fromkeys(
             resolve_topic(topic) for topic in checked['riser_load_topics']))
     checked['riser_load_prefix'] = resolve_topic(RISER_LOAD_NAMESPACE).rstrip('/') + '/'
+    if checked.get('speed_source') == 'gnss':
+        checked['airspeed_topic'] = resolve_topic(
+            checked.get('gnss_velocity_topic', GNSS_VELOCITY_NAME))
+    if checked.get('load_source') == 'imu':
+        checked['riser_load_topics'] = (resolve_topic(checked.get('imu_topic', IMU_NAME)),)
     _check_inputs_apart(checked, checked['riser_load_prefix'])
     if 'air_density' not in checked and 'altitude' in checked:
         checked['air_density'] = float(isa_density(checked['altitude']))
@@ -326,9 +379,28 @@ def resolve(values: Mapping[str, object],
     extra = {name: checked[name] for name in ('airspeed_topic', 'riser_load_topics',
                                               'input_reliability', 'input_queue_depth',
                                               'topic_poll_period', 'input_order_window',
-                                              'airspeed_merge_delay', 'riser_load_prefix')
+                                              'airspeed_merge_delay', 'riser_load_prefix',
+                                              'load_source', 'speed_source', 'imu_range',
+                                              'payload_drag_area', 'wind_velocity',
+                                              'gnss_latency')
              if name in checked}
     return Settings(drop=drop, config=config, **extra)
+
+
+def parameter_table() -> List[str]:
+    """The parameter table of ``docs/parameters.md`` (Markdown rows, header included), made
+    from :data:`PARAMETERS`."""
+    rows = ['| parameter | type | default | range | meaning |', '|---|---|---|---|---|']
+    for name, spec in PARAMETERS.items():
+        if spec.default is not None:
+            default = f'`{spec.default}`'
+        else:
+            default = '(required)' if name in _DROP_NAMES and name != 'air_density' else ''
+        limits = '' if spec.limits is None or name in _CHOICES else \
+            f'{spec.limits[0]:g} … {spec.limits[1]:g} {spec.unit}'.rstrip()
+        meaning = spec.description.replace('``', '`').replace('|', '\\|')
+        rows.append(f'| `{name}` | {spec.kind} | {default} | {limits} | {meaning} |')
+    return rows
 
 
 def metadata_values(record: Mapping[str, str]) -> Dict[str, object]:

@@ -32,7 +32,7 @@ from .drop import DropParameters
 from .estimator import DropRecord
 from .events import DiagnosticsOutput, Estimate, ForecastOutput
 from .forecast import Forecast, forecast
-from .parameters import (input_type, load_params_file, merge, metadata_values, resolve,
+from .parameters import (load_params_file, merge, metadata_values, resolve,
                          split_known)
 from .ros_messages import OUTPUT_TYPES, TelemetryPipeline, serialize
 
@@ -206,7 +206,7 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
     inputs = [settings.airspeed_topic] + risers
     for topic in inputs:
         msgtype = recording.channels.get(topic)
-        expected = input_type(settings.airspeed_topic, topic)
+        expected = settings.input_type(topic)
         if msgtype is not None and msgtype != expected:
             raise RecordingError(f'{recording.path}: topic {topic} has type {msgtype}, '
                                  f'expected {expected}')

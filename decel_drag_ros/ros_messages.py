@@ -36,12 +36,13 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from diagnostic_msgs.msg import DiagnosticStatus as DiagnosticStatusMsg
 
-from .cdr import (CdrError, decode_stamped6, encode_float64_array, encode_path,
+from .cdr import (CdrError, decode_imu, decode_stamped6, encode_float64_array, encode_path,
                   encode_stamped6)
 from .estimator import DropEstimator
 from .events import (ERROR, ESTIMATE_FIELDS, FORECAST_COLUMNS, OK, WARN, AirspeedSample,
                      DiagnosticsOutput, DiagnosticStatus, DragOutput, EstimateOutput,
                      ForecastOutput, RiserLoadSample)
+from .contract import tension
 from .parameters import REPORTING_ONLY, Settings
 
 DRAG_TOPIC = '/decel_drag/drag'
@@ -330,6 +331,93 @@ class StampOrder:
         return released
 
 
+class FieldInputs:
+    """Riser load and airspeed from field telemetry: a payload IMU and a GNSS velocity.
+
+    Riser load = payload mass x |specific force| less the payload's own drag,
+    1/2 rho (payload_drag_area) V^2 at the latest speed (the IMU measures what the risers and
+    the air exert on the payload, gravity excluded). A sample with a component at
+    ``imu_range`` is saturated: rejected and counted. Airspeed = GNSS ground velocity (ENU)
+    less the wind, stamped ``gnss_latency`` earlier. Without a given ``wind_velocity`` the
+    wind is zero until the terminal descent, where it is the horizontal ground velocity
+    averaged over :attr:`WIND_TIME` s of input time (the canopy drifts with the air).
+
+    Parameters
+    ----------
+    settings : parameters.Settings
+        ``load_source`` / ``speed_source`` say which inputs are field ones.
+
+    Attributes
+    ----------
+    imu_topic : str or None
+        The IMU topic (None: riser loads from cells).
+    gnss : bool
+        The speed topic is a GNSS velocity.
+    saturated : list
+        [samples rejected as saturated, of which since the last diagnostics].
+    wind : tuple of 3 float
+        Wind in use, east, north, up, m/s.
+    """
+
+    #: averaging time of the wind estimate in terminal descent, s of input time
+    WIND_TIME = 5.0
+
+    def __init__(self, settings: Settings):
+        drop = settings.drop
+        self.imu_topic = settings.riser_load_topics[0] if settings.load_source == 'imu' else None
+        self.gnss = settings.speed_source == 'gnss'
+        self.saturated = [0, 0]
+        self._mass = drop.payload_mass
+        self._half_rho_area = 0.5 * drop.air_density * settings.payload_drag_area
+        self._range = settings.imu_range if settings.imu_range is not None else math.inf
+        self._latency = settings.gnss_latency
+        self.wind_given = settings.wind_velocity is not None
+        self.wind = tuple(settings.wind_velocity) if self.wind_given else (0.0, 0.0, 0.0)
+        self._speed = 0.0
+        self._last_gnss = None
+
+    def riser_load(self, ax: float, ay: float, az: float) -> Optional[float]:
+        """Riser load (N) of one IMU sample (specific force, m/s^2), or None if saturated."""
+        limit = self._range
+        if not (abs(ax) < limit and abs(ay) < limit and abs(az) < limit):
+            if ax == ax and ay == ay and az == az:   # (a NaN goes on, the estimator rejects it)
+                self.saturated[0] += 1
+                self.saturated[1] += 1
+                return None
+        return self._mass * math.sqrt(ax * ax + ay * ay + az * az) \
+            - self._half_rho_area * self._speed * self._speed
+
+    def airspeed(self, stamp: float, ve: float, vn: float, vu: float, phase: str):
+        """(stamp, vx, vy, vz) of the airspeed from one GNSS ground velocity (ENU, m/s) at
+        ``stamp`` s; ``phase`` is the estimator's (the wind is learned in terminal descent)."""
+        if not self.wind_given and phase == 'terminal' and self._last_gnss is not None:
+            weight = min(max(stamp - self._last_gnss, 0.0) / self.WIND_TIME, 1.0)
+            we, wn, _ = self.wind
+            self.wind = (we + weight * (ve - we), wn + weight * (vn - wn), 0.0)
+        self._last_gnss = stamp
+        we, wn, wu = self.wind
+        return stamp - self._latency, ve - we, vn - wn, vu - wu
+
+    def note_speed(self, vx: float, vy: float, vz: float) -> None:
+        """Keep the latest airspeed (m/s) for the payload's drag."""
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if speed == speed and speed < math.inf:
+            self._speed = speed
+
+    def report(self, values: Dict[str, str], problems: Dict[str, Tuple[int, str]]) -> None:
+        """Add the saturated-sample count and the wind to an inputs status's ``values``; a
+        WARN to ``problems`` for samples saturated since the last call."""
+        if self.imu_topic is not None:
+            values[f'{self.imu_topic} saturated'] = str(self.saturated[0])
+            if self.saturated[1] and self.imu_topic not in problems:
+                problems[self.imu_topic] = (WARN, f'{self.saturated[1]} sample(s) saturated '
+                                            f'(a component at imu_range): rejected')
+            self.saturated[1] = 0
+        if self.gnss:
+            values['wind (east, north, up)'] = '{:.2f}, {:.2f}, {:.2f} m/s ({})'.format(
+                *self.wind, 'given' if self.wind_given else 'from the terminal drift')
+
+
 class TelemetryPipeline:
     """Raw input messages in, ROS output messages out; owns the estimator.
 
@@ -416,6 +504,8 @@ class TelemetryPipeline:
         self.counts.setdefault(settings.airspeed_topic, 0)
         for topic in settings.riser_load_topics:
             self.add_riser_topic(topic)
+        self._field = FieldInputs(settings) \
+            if settings.load_source == 'imu' or settings.speed_source == 'gnss' else None
 
     def retune(self, settings: Settings) -> None:
         """Apply ``settings`` that differ from the current ones only in reporting parameters
@@ -542,8 +632,12 @@ class TelemetryPipeline:
         stamps (a duplicated message) makes no drag output.
         """
         self.counts[topic] = self.counts.get(topic, 0) + 1
+        field = self._field
         try:
-            stamp, frame_id, x, y, z, _, _, _ = decode_stamped6(raw)
+            if field is not None and topic == field.imu_topic:
+                stamp, frame_id, x, y, z = decode_imu(raw)
+            else:
+                stamp, frame_id, x, y, z, _, _, _ = decode_stamped6(raw)
         except CdrError as exc:
             entry = self._undecodable.setdefault(topic, [0, 0, ''])
             entry[0] += 1
@@ -553,6 +647,11 @@ class TelemetryPipeline:
         cell = self._kinds.get(topic, False)
         duplicate = False
         if cell is None:
+            if field is not None:
+                if field.gnss:
+                    stamp, x, y, z = field.airspeed(stamp, x, y, z,
+                                                    self.estimator.estimate.phase)
+                field.note_speed(x, y, z)
             sample = AirspeedSample(topic, stamp, x, y, z, frame_id)
             recent = self._airspeed_stamps
             duplicate = stamp in recent
@@ -562,9 +661,13 @@ class TelemetryPipeline:
                 recent[stamp] = None
         elif cell is False:
             return []
+        elif field is not None and topic == field.imu_topic:
+            load = field.riser_load(x, y, z)
+            if load is None:
+                return []
+            sample = RiserLoadSample(topic, stamp, cell, load)
         else:
-            tension = math.sqrt(x * x + y * y + z * z)
-            sample = RiserLoadSample(topic, stamp, cell, -tension if z < 0.0 else tension)
+            sample = RiserLoadSample(topic, stamp, cell, tension(x, y, z))
         self.last_stamp = stamp
         arrival = stamp if arrival is None else arrival
         self.last_arrival = arrival
@@ -680,6 +783,8 @@ class TelemetryPipeline:
         if any(self.counts.values()):
             problems.update({topic: (WARN, 'no message received') for topic, count
                              in self.counts.items() if count == 0 and topic not in problems})
+        if self._field is not None:
+            self._field.report(values, problems)
         window = self.settings.input_order_window
         for topic, (count, lateness) in sorted(self._order.take_late().items()):
             if topic not in problems:

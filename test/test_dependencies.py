@@ -27,7 +27,8 @@ MODULE_KEYS = {
     'hypothesis': 'python3-hypothesis',
     **{name: name for name in (
         'rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'geometry_msgs', 'nav_msgs',
-        'diagnostic_msgs', 'rosgraph_msgs', 'std_srvs', 'lifecycle_msgs', 'ament_index_python',
+        'diagnostic_msgs', 'rosgraph_msgs', 'std_srvs', 'lifecycle_msgs', 'sensor_msgs',
+        'ament_index_python',
         'launch', 'launch_ros', 'ament_flake8')},
 }
 #: PyPI distribution of each pip-only module (as pinned in requirements.txt)

@@ -55,6 +55,15 @@ def test_every_parameter_is_in_the_parameter_table():
     assert set(PARAMETERS) <= table, sorted(set(PARAMETERS) - table)
 
 
+def test_the_parameter_table_is_the_one_made_from_the_parameters():
+    from decel_drag_ros.parameters import parameter_table
+    rows = [line for line in PARAMETERS_DOC.splitlines() if line.startswith('|')]
+    table = parameter_table()
+    start = rows.index(table[0])
+    assert rows[start:start + len(table)] == table, \
+        'docs/parameters.md: regenerate the table from parameters.parameter_table()'
+
+
 def test_the_parameter_table_names_no_parameter_the_node_lacks():
     table = set(re.findall(r'^\| `([a-z_]+)` \|', PARAMETERS_DOC, flags=re.M))
     assert table <= set(PARAMETERS), sorted(table - set(PARAMETERS))
