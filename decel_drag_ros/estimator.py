@@ -19,8 +19,10 @@ Pipeline (all times are input times, i.e. message stamps in s; all quantities SI
    and model, load scale, offset, pre-line-stretch drag, by least squares), so the fused speed
    leads the sensor instead of inheriting its lag.
 3. Phases: ``waiting`` until line stretch (the total load leaves the pre-deployment noise by
-   ``line_stretch_threshold`` W); ``inflation`` until t_f. After the opening-force peak (which
-   comes before full inflation), once the measured drag area F_r / V^2 stops growing at the
+   ``line_stretch_threshold`` W; first loads above :data:`JOINED_LOAD` W, or a descent near V_T
+   while waiting, are a drop joined after its line stretch: the WARN check ``line_stretch``,
+   and no drag law is fitted to part of an inflation); ``inflation`` until t_f. After the
+   opening-force peak (which comes before full inflation), once the measured drag area F_r / V^2 stops growing at the
    t^6 rate, :func:`~decel_drag_ros.identification.identify_inflation_end` fits the whole
    inflation history (Eq. 18 with the riser's compliance identified: on an elastic riser the
    canopy's speed is the payload's less the stretch rate) every ``inflation_check_period``.
@@ -119,6 +121,20 @@ NOWCAST_SPEED_LIMIT = 1.25
 MAX_DROPS = 1000
 #: what the diagnostics say once the estimator has re-armed
 REARMED = 're-armed for the next drop'
+#: the first three total riser loads above this many W: the estimator joined a drop after its
+#: line stretch (a hanging payload reads W, a free-falling one about 0)
+JOINED_LOAD = 1.5
+#: the WARN check of an estimator that joined a drop after line stretch
+JOINED = ('joined mid-drop: line stretch not seen (t_line_stretch is the first riser-load '
+          'sample): no drag law is identified without the whole inflation; the drag output is '
+          'the measured riser load')
+#: the WARN check of an estimator that joined a drop in its terminal descent: input time
+#: over which, waiting with no drop seen, the loads' level stayed near the weight and the fused
+#: speed near V_T (within this share, at most this angle from the vertical: no hanging
+#: payload), s
+JOINED_DESCENT = ('joined mid-drop: line stretch not seen (descending near V_T: no drag law can '
+                  'be identified without the inflation)')
+JOINED_DESCENT_TIME, JOINED_DESCENT_SPEED, JOINED_DESCENT_ANGLE = 1.0, 0.1, 0.5
 #: samples in a row of one topic on a new clock (each more than ``time_jump_threshold`` off the
 #: topic's clock, within it of the one before) that make a clock jump real; fewer, followed by a
 #: sample on the old clock, are stamp outliers (rejected)
@@ -406,6 +422,9 @@ class DropEstimator:
         self._below = 0                 # totals in a row well below the pre-deployment level
         self._t_terminal = None         # input time the phase became 'terminal', s
         self._t_unquiet = None          # last input time the total was not quiet, s
+        self._joined = False            # the first loads were past line stretch
+        self._descent_open = True       # a terminal descent may be joined (no drop seen yet)
+        self._t_descent = None          # input time the joined-descent test started to hold, s
 
     def reset(self, reason: str) -> None:
         """Forget the drop (estimate, fusion, phase) and start over; ``reason`` is diagnosed."""
@@ -444,6 +463,7 @@ class DropEstimator:
         offset, period = self._airspeed_offset, self._airspeed_period
         riser, load_period = self._riser, self._load_period
         self._init_state()
+        self._descent_open = False      # (the descent after the re-arm is the last drop's)
         # the inputs' own properties outlive the drop: learned cells, sensor clock, rates
         self._riser, self._load_period = riser, load_period
         self._airspeed_offset, self._airspeed_period = offset, period
@@ -782,7 +802,14 @@ class DropEstimator:
         """Line stretch: the total load leaves the pre-deployment noise for good."""
         w = self.weight
         if self._base is None:
-            self._base, self._t_quiet = f, t
+            if f > JOINED_LOAD * w:
+                self._above += 1
+                if self._above == 1:
+                    self._t_quiet = t
+                elif self._above >= 3:
+                    self._join_mid_drop(t)
+                return
+            self._base, self._t_quiet, self._above = f, t, 0
             return
         sigma = math.sqrt(self._base_var)
         if self._base - f > max(8.0 * sigma, self.config.line_stretch_threshold * w):
@@ -804,12 +831,45 @@ class DropEstimator:
         if f - self._base > max(8.0 * sigma, self.config.line_stretch_threshold * w):
             self._above += 1
             if self._above >= 3:
-                self._estimate.t_line_stretch = self._t_quiet
-                self._rearm_note = None
-                self._t_unquiet = t
-                self._phase = 'inflation'
-                self._next_check = t
-                self._next_anchor = -math.inf
+                self._start_inflation(t)
+
+    def _joined_descent(self, now: float) -> bool:
+        """True (once) when, waiting with no drop seen since the start, the inputs have said
+        terminal descent for :data:`JOINED_DESCENT_TIME` s: the loads' level near the weight,
+        the fused speed near V_T and steep."""
+        fusion, w, v_t = self._fusion, self.weight, self.v_terminal
+        if not self._descent_open or self._base is None or not fusion.ready:
+            return False
+        if abs(self._base - w) > QUIET_BAND * w or \
+                abs(fusion.speed - v_t) > JOINED_DESCENT_SPEED * v_t or \
+                abs(fusion.theta) > JOINED_DESCENT_ANGLE:
+            self._t_descent = None
+            return False
+        if self._t_descent is None:
+            self._t_descent = now
+        if now - self._t_descent < JOINED_DESCENT_TIME:
+            return False
+        self._descent_open = False
+        return True
+
+    def _start_inflation(self, t: float) -> None:
+        """Line stretch at the last quiet total; the phase ``inflation`` from the total at
+        ``t`` s on."""
+        self._estimate.checks.pop('line_stretch', None)
+        self._estimate.t_line_stretch = self._t_quiet
+        self._rearm_note = None
+        self._t_unquiet = t
+        self._phase = 'inflation'
+        self._next_check = t
+        self._next_anchor = -math.inf
+
+    def _join_mid_drop(self, t: float) -> None:
+        """The first totals were already past line stretch: the phase ``inflation`` from the
+        first one on, with no identification (check ``line_stretch`` WARN: :data:`JOINED`)."""
+        self._joined = True
+        self._start_inflation(t)
+        self._estimate.checks['line_stretch'] = 'warn'
+        self._check_messages['line_stretch'] = JOINED
 
     def _check_inflation_end(self, now: float) -> None:
         """Identify t_f from the inflation history so far and publish the estimate once found.
@@ -829,6 +889,8 @@ class DropEstimator:
             return
         if self._withheld == NO_AIRSPEED:
             self._withheld = ''
+        if self._joined:
+            return      # (an inflation seen from part-way fits a wrong drag law: none is fitted)
         if now - t_ls > cfg.max_inflation_time or len(self._prev_t_f) >= UNCONFIRMED_REPEATS:
             self._inflation_timeout(now)
             return
@@ -1020,6 +1082,9 @@ class DropEstimator:
             if now >= self._next_anchor:
                 self._next_anchor = now + BATCH_ANCHOR_PERIOD
                 fusion.anchor(now - cfg.anchor_window, fit_lag=False, fit_scale=False, t_knee=now)
+                if self._joined_descent(now):
+                    self._estimate.checks['line_stretch'] = 'warn'
+                    self._check_messages['line_stretch'] = JOINED_DESCENT
         elif self._phase == 'inflation':
             if now >= self._next_anchor:
                 self._next_anchor = now + BATCH_ANCHOR_PERIOD

@@ -154,6 +154,7 @@ class RiserSum:
             self._complete()
         if not c.seen:
             c.seen = True
+            c.last = tension       # (no earlier reading to judge a jump against)
             self._update_scale()
         c.missing = 0
         # single-sample spike guard

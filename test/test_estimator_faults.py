@@ -469,3 +469,62 @@ def test_one_frozen_cell_is_excluded_and_the_drag_kept(sim):
     inputs = _inputs_message(est, outputs)
     assert inputs.level == ERROR and 'riser cell r1: dead cell: stuck' in inputs.message
     assert est.monitor.topics[AIR].invalid == 0
+
+
+def _estimate_statuses(outputs):
+    return [o.statuses[0] for o in outputs if isinstance(o, DiagnosticsOutput)]
+
+
+@pytest.mark.parametrize('start', [-0.3, -0.1, 0.05])
+def test_joined_past_line_stretch_says_so_and_fits_no_drag_law(sim, start):
+    """A node started ``start`` s from t_f (the first loads far above the weight): WARN
+    'joined mid-drop: line stretch not seen', no drag law fitted to part of an inflation (it
+    would be tens of % off), the measured riser load as the drag output."""
+    t0 = sim.truth['t_inflation_end'] + start
+    est, outputs = _run(sim.drop, [e for e in sim.events() if e.stamp >= t0])
+    status = est.diagnostics(est._now).statuses[0]
+    assert status.level == WARN and 'joined mid-drop: line stretch not seen' in status.message
+    assert est.estimate.c_init is None and est.estimate.phase == 'inflation'
+    assert est.estimate.t_line_stretch == pytest.approx(t0, abs=0.003)
+    assert all(s.level == WARN for s in _estimate_statuses(outputs))
+    loads = {}
+    est_loads = DropEstimator(sim.drop, observer=lambda t, f, v: loads.setdefault(t, f))
+    for e in sim.events():
+        if e.stamp >= t0:
+            est_loads.push(e)
+    drags = [o for o in outputs if isinstance(o, DragOutput)]
+    assert len(drags) > 100
+    t, f = np.array(sorted(loads)), np.array([loads[t] for t in sorted(loads)])
+    for o in drags:
+        assert math.sqrt(o.fx ** 2 + o.fy ** 2 + o.fz ** 2) == pytest.approx(
+            np.interp(o.stamp, t, f), rel=0.05, abs=0.05 * sim.drop.weight)
+
+
+def test_joined_in_the_terminal_descent_says_so(sim):
+    """A node started 0.5 s after t_f (loads near the weight, speed near V_T): within 2 s the
+    estimate status is WARN 'joined mid-drop: line stretch not seen', not OK 'waiting'."""
+    t0 = sim.truth['t_inflation_end'] + 0.5
+    est, outputs = _run(sim.drop, [e for e in sim.events() if e.stamp >= t0])
+    status = est.diagnostics(est._now).statuses[0]
+    assert status.level == WARN and 'joined mid-drop: line stretch not seen' in status.message
+    assert est.estimate.phase == 'waiting' and est.estimate.c_init is None
+    late = [s for o, s in zip([o for o in outputs if isinstance(o, DiagnosticsOutput)],
+                              _estimate_statuses(outputs)) if o.stamp > t0 + 2.0]
+    assert late and all('joined mid-drop' in s.message for s in late)
+
+
+def test_a_whole_drop_and_its_re_arm_never_say_joined(sim):
+    """The clean drop, then 8 s of terminal descent (a re-arm after 5 s): never 'joined'."""
+    events = sim.events()
+    t_end, w = events[-1].stamp, sim.drop.weight / 4.0
+    est, outputs = _run(sim.drop, events)
+    for k in range(4000):
+        t = t_end + 0.002 * (k + 1)
+        for cell in ('r0', 'r1', 'r2', 'r3'):
+            outputs += est.push(RiserLoadSample(f'/drop/riser_load/{cell}', t, cell,
+                                                w + 0.1 * (k % 7)))
+        if k % 10 == 0:
+            outputs += est.push(AirspeedSample(AIR, t, 0.5, 0.0, -est.v_terminal, 'f'))
+    assert est.rearms == 1
+    assert not any('joined' in s.message for s in _estimate_statuses(outputs))
+    assert 'joined' not in est.diagnostics(est._now).statuses[0].message
