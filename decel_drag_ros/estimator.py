@@ -22,10 +22,11 @@ Pipeline (all times are input times, i.e. message stamps in s; all quantities SI
    ``line_stretch_threshold`` W; first loads above :data:`JOINED_LOAD` W, or a descent near V_T
    while waiting, are a drop joined after its line stretch: the WARN check ``line_stretch``,
    and no drag law is fitted to part of an inflation); ``inflation`` until t_f. After the
-   opening-force peak (which comes before full inflation), once the measured drag area F_r / V^2 stops growing at the
-   t^6 rate, :func:`~decel_drag_ros.identification.identify_inflation_end` fits the whole
-   inflation history (Eq. 18 with the riser's compliance identified: on an elastic riser the
-   canopy's speed is the payload's less the stretch rate) every ``inflation_check_period``.
+   opening-force peak (which comes before full inflation), once the measured drag area
+   F_r / V^2 stops growing at the t^6 rate,
+   :func:`~decel_drag_ros.identification.identify_inflation_end` fits the whole inflation
+   history (Eq. 18 with the riser's compliance identified: on an elastic riser the canopy's
+   speed is the payload's less the stretch rate) every ``inflation_check_period``.
    Two identifications in a row that agree on t_f, with data after it, where the drag area
    stops growing, publish the estimate (``deceleration``): C_init = S C(t_f) / S, V_i the
    canopy's speed at t_f, V_T from C_D^steady, beta by Eq. 10, delta(t_i) by Eq. 6 with
