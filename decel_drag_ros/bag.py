@@ -43,14 +43,15 @@ import zstandard
 from mcap.writer import CompressionType, Writer
 
 from .cdr import CdrError, decode_stamped6
+from .contract import (AIRSPEED_TOPIC, AIRSPEED_TYPE, IMU_TOPIC, RISER_LOAD_PREFIX,
+                       RISER_LOAD_TYPE, recording_type, tension)
 from .drop import DropParameters
 from .events import AirspeedSample, RiserLoadSample
 
-#: the contract's topics and types
-AIRSPEED_TOPIC = '/drop/airspeed'
-RISER_TOPIC_PREFIX = '/drop/riser_load/'
-TWIST_STAMPED = 'geometry_msgs/msg/TwistStamped'
-WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
+#: the contract's topics and types (``contract``)
+RISER_TOPIC_PREFIX = RISER_LOAD_PREFIX
+TWIST_STAMPED = AIRSPEED_TYPE
+WRENCH_STAMPED = RISER_LOAD_TYPE
 
 _MAGIC = b'\x89MCAP0\r\n'
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
@@ -982,16 +983,15 @@ class Recording:
 
     def check_contract(self) -> None:
         """Raise :class:`RecordingError` unless the contract topics have the contract's types and
-        at least one riser load topic exists."""
+        a riser load topic or the payload IMU topic exists."""
         for topic, msgtype in sorted(self.channels.items()):
-            required = TWIST_STAMPED if topic == AIRSPEED_TOPIC else \
-                WRENCH_STAMPED if topic.startswith(RISER_TOPIC_PREFIX) else None
+            required = recording_type(topic)
             if required and msgtype != required:
                 raise RecordingError(f'{self.path}: topic {topic} has type {msgtype or "(none)"}, '
                                      f'the recording contract requires {required}')
-        if not self.riser_topics():
+        if not self.riser_topics() and IMU_TOPIC not in self.channels:
             raise RecordingError(f'{self.path}: no riser load topics ({RISER_TOPIC_PREFIX}<cell>) '
-                                 f'in the recording')
+                                 f'nor {IMU_TOPIC} in the recording')
 
     def events(self) -> Iterator[Union[AirspeedSample, RiserLoadSample]]:
         """The contract topics' messages as core input events, in log-time order.
@@ -1013,7 +1013,7 @@ class Recording:
                 dispatch[cid] = (True, topic, '')
             elif topic.startswith(RISER_TOPIC_PREFIX):
                 dispatch[cid] = (False, topic, topic[len(RISER_TOPIC_PREFIX):])
-        sqrt, decode = math.sqrt, decode_stamped6
+        decode = decode_stamped6
         for block in self._blocks(set(dispatch)):
             for log_ns, cid, _, data in block:
                 is_airspeed, topic, cell = dispatch[cid]
@@ -1025,8 +1025,7 @@ class Recording:
                 if is_airspeed:
                     yield AirspeedSample(topic, stamp, x, y, z, frame_id)
                 else:
-                    tension = sqrt(x * x + y * y + z * z)
-                    yield RiserLoadSample(topic, stamp, cell, -tension if z < 0.0 else tension)
+                    yield RiserLoadSample(topic, stamp, cell, tension(x, y, z))
 
     def message_counts(self) -> Dict[str, int]:
         """Topic -> number of messages (for a truncated file: those recovered)."""
