@@ -30,8 +30,8 @@ import time
 from pathlib import Path
 from typing import Dict, Optional, Sequence
 
-from .bag import (AIRSPEED_TOPIC, RISER_TOPIC_PREFIX, TWIST_STAMPED, WRENCH_STAMPED,
-                  RecordingError, RecordingWriter)
+from .bag import RecordingError, RecordingWriter
+from .contract import recording_type
 from .parameters import load_params_file, resolve, split_known
 from .play import message_class
 
@@ -52,19 +52,10 @@ _FOREVER = (1 << 63) - 1
 DEFAULT_ROS_DISTRO = 'jazzy'
 
 
-def contract_type(topic: str) -> Optional[str]:
-    """The type the recording contract fixes for ``topic`` (an input topic), else None."""
-    if topic == AIRSPEED_TOPIC:
-        return TWIST_STAMPED
-    if topic.startswith(RISER_TOPIC_PREFIX):
-        return WRENCH_STAMPED
-    return None
-
-
 def recorded_by_default(topic: str) -> bool:
     """True for the topics recorded without ``--topics``: the contract's inputs and the node's
     outputs."""
-    return (contract_type(topic) is not None or topic.startswith(OUTPUT_PREFIX)
+    return (recording_type(topic) is not None or topic.startswith(OUTPUT_PREFIX)
             or topic == DIAGNOSTICS_TOPIC)
 
 
@@ -123,7 +114,7 @@ def _make_node_class():
             if len(types) != 1:
                 return f'it has several types ({", ".join(types)})'
             (msgtype,) = types
-            expected = contract_type(topic)
+            expected = recording_type(topic)
             if expected and msgtype != expected:
                 return f'it has type {msgtype}, the recording contract\'s is {expected}'
             best_effort = any(p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT

@@ -27,7 +27,8 @@ PICKED = ('/drop/riser_load/r0', '/drop/riser_load/r1')
 NODE_OUTPUTS = {'/decel_drag/drag': 'geometry_msgs/msg/WrenchStamped',
                 '/decel_drag/forecast': 'std_msgs/msg/Float64MultiArray',
                 '/decel_drag/trajectory': 'nav_msgs/msg/Path',
-                '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray'}
+                '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+                '/decel_drag/estimate': 'std_msgs/msg/Float64MultiArray'}
 
 
 class Recorder:
