@@ -136,6 +136,8 @@ JOINED = ('joined mid-drop: line stretch not seen (t_line_stretch is the first r
 JOINED_DESCENT = ('joined mid-drop: line stretch not seen (descending near V_T: no drag law can '
                   'be identified without the inflation)')
 JOINED_DESCENT_TIME, JOINED_DESCENT_SPEED, JOINED_DESCENT_ANGLE = 1.0, 0.1, 0.5
+#: a topic's stamp interval above this many of its running mean period means lost messages
+LOSS_GAP = 1.6
 #: samples in a row of one topic on a new clock (each more than ``time_jump_threshold`` off the
 #: topic's clock, within it of the one before) that make a clock jump real; fewer, followed by a
 #: sample on the old clock, are stamp outliers (rejected)
@@ -425,6 +427,8 @@ class DropEstimator:
         self._t_unquiet = None          # last input time the total was not quiet, s
         self._joined = False            # the first loads were past line stretch
         self._descent_open = True       # a terminal descent may be joined (no drop seen yet)
+        self._lost_in_inflation = 0     # input messages inferred lost during the inflation
+        self._late_cells = {}           # cell -> first stamp, of the cells first heard inflating
         self._t_descent = None          # input time the joined-descent test started to hold, s
 
     def reset(self, reason: str) -> None:
@@ -645,6 +649,11 @@ class DropEstimator:
             reason = self._rearm_due(stamp)
             if reason:
                 self.rearm(reason)
+        if ts.first_stamp is None:
+            ts.first_stamp = stamp
+            if self._phase == 'inflation':
+                self._late_cells[s.cell] = stamp
+        self._count_loss(ts, stamp)
         ts.count += 1
         ts.last_stamp = stamp
         self._loads_since_airspeed += 1
@@ -653,6 +662,24 @@ class DropEstimator:
             if self._t_start is None:
                 self._start(stamp)
         self._riser.add(s.cell, stamp, x)
+
+    def _count_loss(self, ts, stamp: float) -> None:
+        """Count the messages of a topic (stats ``ts``) lost before its accepted sample at
+        ``stamp`` s: a stamp interval above :data:`LOSS_GAP` times the topic's running mean
+        period (which it does not update)."""
+        if not ts.count:
+            return
+        dt = stamp - ts.last_stamp
+        period = ts.period
+        if period <= 0.0:
+            ts.period = dt
+        elif dt > LOSS_GAP * period:
+            lost = max(1, round(dt / period) - 1)
+            ts.lost += lost
+            if self._phase == 'inflation':
+                self._lost_in_inflation += lost
+        else:
+            ts.period = period + 0.05 * (dt - period)
 
     def _rearm_due(self, stamp: float) -> str:
         """Why the estimator re-arms before a riser sample at ``stamp`` s ('' = it does not):
@@ -690,6 +717,7 @@ class DropEstimator:
             self._airspeed_period += 0.1 * (min(stamp - ts.last_stamp, 1.0)
                                             - self._airspeed_period)
         self._loads_since_airspeed = 0
+        self._count_loss(ts, stamp)
         ts.count += 1
         ts.last_stamp = stamp
         self._airspeed_topics.add(s.topic)
@@ -1048,6 +1076,7 @@ class DropEstimator:
         self._check_messages = {c.name: c.message for c in checks}
         if self._withheld.startswith('riser-load gap'):
             est.checks['inputs'] = 'warn'
+        self._input_checks()
         if self._t_f_unconfirmed:
             est.checks['inflation_end'] = 'warn'
             self._check_messages['inflation_end'] = (
@@ -1070,6 +1099,24 @@ class DropEstimator:
             return False
         self._model = (c_init, v_i, est.beta)
         return True
+
+    def _input_checks(self) -> None:
+        """The estimate's WARN checks of inputs missing during the inflation: messages lost
+        (``input_loss``; not when a riser-load gap already degraded it) and cells first heard
+        after line stretch (``late_cell``)."""
+        est = self._estimate
+        lost = self._lost_in_inflation
+        if lost and not self._withheld.startswith('riser-load gap'):
+            est.checks['input_loss'] = 'warn'
+            self._check_messages['input_loss'] = (
+                f'{lost} input message(s) lost during the inflation (inferred from the stamps '
+                'against each topic\'s rate): the estimate may be off')
+        if self._late_cells:
+            est.checks['late_cell'] = 'warn'
+            delay = min(self._late_cells.values()) - est.t_line_stretch
+            self._check_messages['late_cell'] = (
+                f'riser cell(s) {", ".join(sorted(self._late_cells))} first published '
+                f'{delay:.2f} s after line stretch: the load before lacks its share')
 
     # ------------------------------------------------------------------ outputs
 

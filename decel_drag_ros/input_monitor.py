@@ -31,13 +31,15 @@ class TopicStats:
     """Counters of one input topic (mutable, updated per message by the estimator)."""
 
     __slots__ = ('topic', 'count', 'last_stamp', 'first_stamp', 'rate_count', 'rate', 'invalid',
-                 'stamp_outliers')
+                 'stamp_outliers', 'period', 'lost')
 
     def __init__(self, topic: str):
         self.topic = topic
         self.count = 0            # accepted messages
         self.invalid = 0          # rejected messages
         self.stamp_outliers = 0   # of those, rejected for a stamp far off the topic's clock
+        self.period = 0.0         # running mean stamp interval, s (0: not known yet)
+        self.lost = 0             # messages inferred lost from the stamps against the period
         self.last_stamp = -1.0    # stamp of the last accepted message, s
         self.first_stamp = None   # stamp of the first accepted message, s
         self.rate_count = 0       # ``count`` at the previous rate evaluation
@@ -122,6 +124,7 @@ class InputMonitor:
             values[f'{topic} messages'] = str(ts.count)
             values[f'{topic} rejected'] = str(ts.invalid)
             values[f'{topic} stamp outliers'] = str(ts.stamp_outliers)
+            values[f'{topic} lost'] = str(ts.lost)
             silent = now - ts.last_stamp
             if silent > self.stale_timeout:
                 problems.append((WARN, f'{topic}: stale, no message for {silent:.2f} s'))
@@ -159,6 +162,7 @@ class InputMonitor:
                 values.update(rate=f'{ts.rate:.1f}', messages=str(ts.count),
                               rejected=str(ts.invalid), silent=f'{max(silent, 0.0):.3f}')
                 values['stamp outliers'] = str(ts.stamp_outliers)
+                values['lost'] = str(ts.lost)
                 if silent > self.stale_timeout:
                     level, texts = STALE, [f'stale, no message for {silent:.2f} s']
                 else:

@@ -528,3 +528,48 @@ def test_a_whole_drop_and_its_re_arm_never_say_joined(sim):
     assert est.rearms == 1
     assert not any('joined' in s.message for s in _estimate_statuses(outputs))
     assert 'joined' not in est.diagnostics(est._now).statuses[0].message
+
+
+def test_messages_lost_during_inflation_degrade_the_estimate_with_their_count(sim):
+    """Every 20th riser message lost during the inflation (as DDS loses them under load): the
+    estimate is published with the WARN check ``input_loss`` saying how many were lost; each
+    topic counts its own."""
+    t_ls, t_f = sim.truth['t_line_stretch'], sim.truth['t_inflation_end']
+    events, lost = [], {}
+    for i, e in enumerate(sim.events()):
+        if isinstance(e, RiserLoadSample) and t_ls + 0.1 < e.stamp < t_f and i % 20 == 7:
+            lost[e.topic] = lost.get(e.topic, 0) + 1
+            continue
+        events.append(e)
+    est, outputs = _run(sim.drop, events)
+    assert est.first_estimate is not None
+    assert est.first_estimate.checks.get('input_loss') == 'warn'
+    status = est.diagnostics(est._now).statuses[0]
+    assert status.level == WARN
+    count = int(re.search(r'(\d+) input message\(s\) lost during the inflation',
+                          status.message).group(1))
+    assert count == sum(lost.values())
+    values = est.diagnostics(est._now).statuses[1].values
+    for topic, n in lost.items():
+        assert int(values[f'{topic} lost']) == n
+
+
+def test_a_clean_drop_loses_no_message(sim):
+    est, _ = _run(sim.drop, sim.events())
+    assert 'input_loss' not in est.estimate.checks and 'late_cell' not in est.estimate.checks
+    values = est.diagnostics(est._now).statuses[1].values
+    assert all(values[k] == '0' for k in values if k.endswith(' lost'))
+
+
+def test_a_cell_joining_mid_inflation_flags_the_estimate(sim):
+    """Cell r3 silent until 0.3 s before t_f: the estimate carries the WARN check
+    ``late_cell`` naming it."""
+    t_join = sim.truth['t_inflation_end'] - 0.3
+    events = [e for e in sim.events() if not (isinstance(e, RiserLoadSample) and e.cell == 'r3'
+                                              and e.stamp < t_join)]
+    est, outputs = _run(sim.drop, events)
+    assert est.first_estimate is not None
+    assert est.first_estimate.checks.get('late_cell') == 'warn'
+    status = est.diagnostics(est._now).statuses[0]
+    assert status.level == WARN and re.search(r'riser cell\(s\) r3 first published 0\.[78]\d s '
+                                              r'after line stretch', status.message)
