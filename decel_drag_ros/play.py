@@ -1,4 +1,4 @@
-"""``decel-drag play``: publish an MCAP recording over DDS, paced by its log times.
+"""``decel-drag play``: publish a recording over DDS, paced by its log times.
 
 Messages go out raw (their stored CDR bytes, on publishers of their recorded types), so a
 subscriber receives exactly what was recorded. With ``--clock``, ``rosgraph_msgs/Clock`` at the
@@ -173,7 +173,7 @@ def _play_once(recording, publishers, clock_publisher, rate, start_offset) -> in
 def add_arguments(parser) -> None:
     """``decel-drag play BAG [--rate R] [--clock] [--loop] [--start-offset S] [--topics T...]
     [--namespace NS]``."""
-    parser.add_argument('bag', help='MCAP recording')
+    parser.add_argument('bag', help='recording: an .mcap file or a rosbag2 bag directory')
     parser.add_argument('--rate', type=float, default=1.0,
                         help='playback speed factor, finite and > 0 (default 1)')
     parser.add_argument('--clock', action='store_true',

@@ -1,4 +1,4 @@
-"""``decel-drag replay``: the node's estimator run offline over an MCAP recording, without DDS.
+"""``decel-drag replay``: the node's estimator run offline over a recording, without DDS.
 
 Each contract input message goes, in log-time order, through the same
 :class:`ros_messages.TelemetryPipeline` the live node uses (raw CDR decode, estimator, ROS
@@ -166,7 +166,7 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
     Parameters
     ----------
     path : str or Path
-        The MCAP recording.
+        The recording: an .mcap file or a rosbag2 bag directory (.mcap files or .db3).
     overrides : dict, optional
         Explicit parameters (node parameter names; e.g. from a params file); they win over the
         recording's ``drop`` metadata.
@@ -407,7 +407,7 @@ def format_summary(result: ReplayResult) -> str:
 
 def add_arguments(parser) -> None:
     """``decel-drag replay BAG [--params-file F] [-o OUT.mcap] [--json]``."""
-    parser.add_argument('bag', help='MCAP drop recording')
+    parser.add_argument('bag', help='drop recording: an .mcap file or a rosbag2 bag directory')
     parser.add_argument('--params-file',
                         help='ROS 2 parameters YAML (wins over the drop metadata)')
     parser.add_argument('-o', '--output', help='record every output message into this MCAP file')
