@@ -129,14 +129,9 @@ FAULT_PRESETS = {'fault_injection': replace(PRESETS['full_scale_cross'], name='f
 ALL_PRESETS = {**PRESETS, **FAULT_PRESETS}
 
 
-def _field_log_presets():
-    """Low-rate field-log-class drops (not in ``bags/``): accelerometer-class telemetry.
-
-    ``field_log_20hz``: a reserve-parachute drop test of the EN 12491 kind logged as one riser
-    load channel at 20 Hz (a payload accelerometer converted to load) and a GNSS speed at 5 Hz
-    lagging 0.2 s: a 100 kg dummy released at 40 m/s under a 6.5 m round canopy
-    (V_T 5.5 m/s), a 25 Hz riser.
-    """
+def _field_drop(name: str, sensors: SensorModel) -> DropScenario:
+    """The field-log-class drop with ``sensors``: a 100 kg dummy released at 40 m/s under a
+    6.5 m round canopy (V_T 5.5 m/s), a 25 Hz riser."""
     mass, diameter, v_t = 100.0, 6.5, 5.5
     area = disk_area(diameter)
     drop = DropParameters(payload_mass=mass, canopy_area=area, canopy_diameter=diameter,
@@ -144,16 +139,40 @@ def _field_log_presets():
                           cd_steady=cd_for_terminal_speed(mass, area, v_t),
                           air_density=AIR_DENSITY)
     release_kias = 40.0 / KNOT / math.sqrt(RHO_SEA_LEVEL / AIR_DENSITY)
-    sensors = SensorModel(cells=('r0',), cell_shares=(1.0,), cell_rate=20.0, share_variation=0.0,
-                          cell_noise_fraction=0.01, cell_noise_floor=5.0, cell_offset_sigma=5.0,
-                          cell_quantum=1.0, airspeed_rate=5.0, airspeed_lag=0.2,
-                          airspeed_noise=0.2, airspeed_quantum=0.01, airspeed_jitter=5e-3)
-    scenario = DropScenario(name='field_log_20hz', drop=drop, c_init=1.6 * drop.cd_steady,
-                            fill_time=8.0 * diameter / 38.0, b0=0.03 * area, canopy_mass=3.0,
-                            release_kias=release_kias, deployment_time=0.6, riser_length=5.0,
-                            riser_frequency=25.0, riser_damping=0.3, added_mass_ramp=0.02,
-                            sensors=sensors)
-    return {scenario.name: scenario}
+    return DropScenario(name=name, drop=drop, c_init=1.6 * drop.cd_steady,
+                        fill_time=8.0 * diameter / 38.0, b0=0.03 * area, canopy_mass=3.0,
+                        release_kias=release_kias, deployment_time=0.6, riser_length=5.0,
+                        riser_frequency=25.0, riser_damping=0.3, added_mass_ramp=0.02,
+                        sensors=sensors)
+
+
+def _field_log_presets():
+    """Field-log-class drops (not in ``bags/``), all of :func:`_field_drop`:
+
+    * ``field_log_20hz``: a reserve-parachute drop test of the EN 12491 kind logged as one riser
+      load channel at 20 Hz (a payload accelerometer converted to load) and a GNSS speed at 5 Hz
+      lagging 0.2 s;
+    * ``imu_gnss_200hz``: no cells and no airspeed sensor; a payload IMU at 200 Hz (16 g range)
+      and a GNSS velocity at 5 Hz stamped 0.1 s late, in a 4 m/s wind (2.4 m/s east, 3.2 m/s
+      south) across a track heading 060;
+    * ``imu_gnss_20hz``: the same drop logged by a low-rate field logger: IMU at 20 Hz, GNSS at
+      2 Hz stamped 0.2 s late, same wind.
+    """
+    log_sensors = SensorModel(cells=('r0',), cell_shares=(1.0,), cell_rate=20.0,
+                              share_variation=0.0, cell_noise_fraction=0.01,
+                              cell_noise_floor=5.0, cell_offset_sigma=5.0, cell_quantum=1.0,
+                              airspeed_rate=5.0, airspeed_lag=0.2, airspeed_noise=0.2,
+                              airspeed_quantum=0.01, airspeed_jitter=5e-3)
+    field = {'topics': ('imu', 'gnss'), 'imu_range': 16.0 * STANDARD_GRAVITY,
+             'imu_noise': 0.08, 'gnss_noise': 0.05, 'wind': (2.4, -3.2), 'track_heading': 60.0}
+    scenarios = [
+        _field_drop('field_log_20hz', log_sensors),
+        _field_drop('imu_gnss_200hz', SensorModel(imu_rate=200.0, gnss_rate=5.0,
+                                                  gnss_latency=0.1, **field)),
+        _field_drop('imu_gnss_20hz', SensorModel(imu_rate=20.0, gnss_rate=2.0,
+                                                 gnss_latency=0.2, **field)),
+    ]
+    return {scenario.name: scenario for scenario in scenarios}
 
 
 #: presets kept out of ``bags/`` (``decel-drag simulate NAME -o FILE.mcap`` writes them)

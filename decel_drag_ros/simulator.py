@@ -30,7 +30,8 @@ from scipy.signal import lfilter
 
 from . import model
 from .bag import AIRSPEED_TOPIC, RISER_TOPIC_PREFIX, TWIST_STAMPED, WRENCH_STAMPED, RecordingWriter
-from .cdr import encode_stamped6
+from .cdr import encode_imu, encode_stamped6
+from .contract import GNSS_VELOCITY_TOPIC, IMU_TOPIC, IMU_TYPE
 from .drop import STANDARD_GRAVITY, DropParameters
 from .events import AirspeedSample, RiserLoadSample
 
@@ -56,6 +57,11 @@ LEVEL_FRAME = 'drop_level'
 TRUTH_DRAG_TOPIC = '/truth/drag'
 TRUTH_AIRSPEED_TOPIC = '/truth/airspeed'
 TRUTH_RISER_TOPIC = '/truth/riser_load'
+#: the sensor streams a recording may carry (``SensorModel.topics``)
+SENSOR_STREAMS = ('cells', 'airspeed', 'imu', 'gnss')
+#: frames of the IMU (body axes: z up the riser line, x in the swing's main plane) and GNSS
+IMU_FRAME = 'payload_imu'
+ENU_FRAME = 'enu'
 
 
 @dataclass(frozen=True)
@@ -96,6 +102,35 @@ class SensorModel:
         Airspeed resolution, m/s.
     airspeed_jitter : float
         Airspeed stamp jitter standard deviation, s (clipped at 2.5 sigma).
+    topics : tuple of str
+        The sensor streams the recording carries, from :data:`SENSOR_STREAMS`: ``cells``
+        (``/drop/riser_load/<cell>``), ``airspeed`` (``/drop/airspeed``), ``imu``
+        (``/drop/imu``) and ``gnss`` (``/drop/gnss/velocity``); at least one riser-load
+        stream (cells or imu) and one speed stream (airspeed or gnss).
+    imu_rate : float
+        Payload IMU sample rate, Hz (20-1000 is the tested range; samples from release on).
+    imu_range : float
+        IMU measuring range, m/s^2: a specific-force component beyond it reads +-imu_range.
+    imu_noise, imu_bias_sigma : float
+        Per-component noise standard deviation and bias (drawn once per drop), m/s^2.
+    imu_swing : float
+        Amplitude of the payload's swing about the riser line, rad (two seeded pendulum
+        motions of 0.3-0.9 Hz, the second at a third of the amplitude).
+    imu_lever : float
+        Distance of the IMU from the swing's pivot (the riser attachment), m: the swing adds
+        its tangential and centripetal accelerations to the specific force.
+    gnss_rate : float
+        GNSS velocity rate, Hz (1-20 is the tested range).
+    gnss_latency : float
+        The GNSS velocity at time t is stamped (and logged) at t + gnss_latency, s.
+    gnss_noise : float
+        Per-component noise standard deviation of the GNSS velocity, m/s.
+    wind : tuple of 2 float
+        Wind (east, north), m/s: the air mass's ground velocity. The dynamics are air-relative,
+        so the wind shows only in the GNSS ground velocity.
+    track_heading : float
+        Azimuth of the release track (the horizontal air velocity), degrees clockwise from
+        north.
     """
 
     cells: tuple = ('r0', 'r1', 'r2', 'r3')
@@ -115,21 +150,49 @@ class SensorModel:
     airspeed_offset: float = 0.05
     airspeed_quantum: float = 0.01
     airspeed_jitter: float = 1e-3
+    topics: tuple = ('cells', 'airspeed')
+    imu_rate: float = 200.0
+    imu_range: float = 160.0
+    imu_noise: float = 0.05
+    imu_bias_sigma: float = 0.03
+    imu_swing: float = 0.1
+    imu_lever: float = 0.2
+    gnss_rate: float = 5.0
+    gnss_latency: float = 0.1
+    gnss_noise: float = 0.05
+    wind: tuple = (0.0, 0.0)
+    track_heading: float = 90.0
 
     def __post_init__(self):
+        topics = tuple(self.topics)
+        if (not set(topics) <= set(SENSOR_STREAMS) or len(set(topics)) != len(topics)
+                or not {'cells', 'imu'} & set(topics) or not {'airspeed', 'gnss'} & set(topics)):
+            raise ValueError(f'topics={self.topics!r}: give distinct streams of '
+                             f'{", ".join(SENSOR_STREAMS)}, at least one of cells and imu and '
+                             f'one of airspeed and gnss')
+        if len(self.wind) != 2 or not all(isinstance(w, (int, float)) and math.isfinite(w)
+                                          for w in self.wind):
+            raise ValueError(f'wind={self.wind!r} must be two numbers (east, north) in m/s')
+        if not isinstance(self.imu_range, (int, float)) or not 0 < self.imu_range < math.inf:
+            raise ValueError(f'imu_range={self.imu_range!r} must be a positive number of m/s^2')
+        if not isinstance(self.track_heading, (int, float)) or not math.isfinite(
+                self.track_heading):
+            raise ValueError(f'track_heading={self.track_heading!r} must be a number of degrees')
         if not 1 <= len(self.cells) <= 8 or len(set(self.cells)) != len(self.cells):
             raise ValueError(f'cells={self.cells!r}: give 1 to 8 distinct cell names')
         if len(self.cell_shares) != len(self.cells) or min(self.cell_shares) <= 0:
             raise ValueError(f'cell_shares={self.cell_shares!r}: one positive share per cell '
                              f'({len(self.cells)})')
-        for name in ('cell_rate', 'airspeed_rate'):
+        for name in ('cell_rate', 'airspeed_rate', 'imu_rate', 'gnss_rate'):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
                 raise ValueError(f'{name}={value!r} must be a positive rate in Hz')
             if value > 1.0 / DT:
                 raise ValueError(
                     f'{name}={value!r} Hz is above the integration rate {1.0 / DT:g} Hz')
-        for name in ('airspeed_lag', 'airspeed_noise', 'share_variation', 'cell_gain_sigma'):
+        for name in ('airspeed_lag', 'airspeed_noise', 'share_variation', 'cell_gain_sigma',
+                     'imu_noise', 'imu_bias_sigma', 'imu_swing', 'imu_lever', 'gnss_latency',
+                     'gnss_noise'):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ValueError(f'{name}={value!r} must be a non-negative number')
@@ -137,6 +200,9 @@ class SensorModel:
             raise ValueError(f'share_variation={self.share_variation!r} must be below 1')
 
 
+#: sensor fields recorded in the ``simulation`` metadata of a recording with an IMU or GNSS
+FIELD_SETTINGS_FIELDS = {'imu': ('imu_rate', 'imu_range', 'imu_noise', 'imu_swing'),
+                         'gnss': ('gnss_rate', 'gnss_latency', 'gnss_noise', 'track_heading')}
 #: scenario fields recorded in the ``simulation`` metadata
 SETTINGS_FIELDS = ('c_init', 'fill_time', 'b0', 'canopy_mass', 'release_kias', 'deployment_time',
                    'riser_length', 'riser_frequency', 'riser_damping', 'flutter_amplitude',
@@ -323,20 +389,56 @@ class SimulatedDrop:
         """Write the recording (the contract; deterministic bytes) and return its path."""
         sensors = self.scenario.sensors
         with RecordingWriter(path, compression=compression) as writer:
-            writer.add_channel(AIRSPEED_TOPIC, TWIST_STAMPED)
-            for cell in sensors.cells:
-                writer.add_channel(RISER_TOPIC_PREFIX + cell, WRENCH_STAMPED)
+            if 'airspeed' in sensors.topics:
+                writer.add_channel(AIRSPEED_TOPIC, TWIST_STAMPED)
+            if 'cells' in sensors.topics:
+                for cell in sensors.cells:
+                    writer.add_channel(RISER_TOPIC_PREFIX + cell, WRENCH_STAMPED)
+            if 'imu' in sensors.topics:
+                writer.add_channel(IMU_TOPIC, IMU_TYPE)
+            if 'gnss' in sensors.topics:
+                writer.add_channel(GNSS_VELOCITY_TOPIC, TWIST_STAMPED)
             writer.add_channel(TRUTH_DRAG_TOPIC, WRENCH_STAMPED)
             writer.add_channel(TRUTH_RISER_TOPIC, WRENCH_STAMPED)
             writer.add_channel(TRUTH_AIRSPEED_TOPIC, TWIST_STAMPED)
-            writer.add_metadata('drop', self.drop.to_metadata())
+            writer.add_metadata('drop', self.drop_metadata())
             writer.add_metadata('truth', {k: repr(float(v)) for k, v in self.truth.items()})
             writer.add_metadata('simulation', self.settings())
             if self.faults:
                 writer.add_metadata('faults', self.faults)
             for log_ns, stamp_ns, topic, values, frame_id in self.messages:
-                writer.write(topic, log_ns, encode_stamped6(stamp_ns, frame_id, values))
+                if topic == IMU_TOPIC:
+                    data = encode_imu(stamp_ns, frame_id, values[:3], angular_velocity=values[3:])
+                else:
+                    data = encode_stamped6(stamp_ns, frame_id, values)
+                writer.write(topic, log_ns, data)
         return Path(path)
+
+    def drop_metadata(self) -> Dict[str, str]:
+        """The ``drop`` metadata: the drop parameters, and the input parameters a replay needs
+        when the recording carries no cells (``load_source: imu``, ``imu_range``) or no
+        airspeed (``speed_source: gnss``, ``gnss_latency``)."""
+        values = self.drop.to_metadata()
+        sensors = self.scenario.sensors
+        if 'cells' not in sensors.topics:
+            values.update(load_source='imu', imu_range=repr(float(sensors.imu_range)))
+        if 'airspeed' not in sensors.topics:
+            values.update(speed_source='gnss', gnss_latency=repr(float(sensors.gnss_latency)))
+        return values
+
+    def field_parameters(self, wind: bool = True) -> Dict[str, object]:
+        """Node parameters for the IMU and GNSS inputs of this drop (empty without them):
+        ``load_source: imu`` and ``imu_range`` with an IMU, ``speed_source: gnss``,
+        ``gnss_latency`` and (``wind``) the true ``wind_velocity`` with a GNSS."""
+        sensors = self.scenario.sensors
+        values: Dict[str, object] = {}
+        if 'imu' in sensors.topics:
+            values.update(load_source='imu', imu_range=float(sensors.imu_range))
+        if 'gnss' in sensors.topics:
+            values.update(speed_source='gnss', gnss_latency=float(sensors.gnss_latency))
+            if wind:
+                values['wind_velocity'] = [float(sensors.wind[0]), float(sensors.wind[1]), 0.0]
+        return values
 
     def settings(self) -> Dict[str, str]:
         """The ``simulation`` metadata: scenario name, seed and the simulator's own inputs."""
@@ -350,6 +452,13 @@ class SimulatedDrop:
         values['cells'] = str(len(sen.cells))
         for name in SENSOR_SETTINGS_FIELDS:
             values[name] = repr(float(getattr(sen, name)))
+        if sen.topics != SensorModel.topics:
+            values['topics'] = ' '.join(sen.topics)
+        for stream, names in FIELD_SETTINGS_FIELDS.items():
+            if stream in sen.topics:
+                values.update({name: repr(float(getattr(sen, name))) for name in names})
+        if 'gnss' in sen.topics:
+            values['wind'] = ' '.join(repr(float(w)) for w in sen.wind)
         return values
 
 
@@ -691,6 +800,69 @@ def _sensors(s: DropScenario, series, rng) -> Dict[str, list]:
     return streams
 
 
+def _specific_force(s: DropScenario, series):
+    """The payload's specific force magnitude on the grid, m/s^2: the riser tension over the
+    payload body's mass (the tension acts along the flight path, so gravity's normal component
+    turns the path and leaves no normal specific force). The payload body has no drag of its
+    own in this model and the pack's drag during deployment is not passed on by the slack
+    riser, so the IMU reads free fall until line stretch, as the cells read zero.
+    """
+    return series['tension'] / (s.drop.payload_mass - s.canopy_mass)
+
+
+def _swing(rng, amplitude: float, times):
+    """Seeded payload swing at ``times``: (angle, angular rate, angular acceleration) of the
+    main (x) and the lateral (y) swing, rad, rad/s, rad/s^2."""
+    omega = 2.0 * math.pi * rng.uniform(0.3, 0.9, 2)
+    phase = rng.uniform(0.0, 2.0 * math.pi, 2)
+    amp = amplitude * np.array([1.0, 1.0 / 3.0])
+    arg = omega[:, None] * times + phase[:, None]
+    return (amp[:, None] * np.sin(arg), (amp * omega)[:, None] * np.cos(arg),
+            -(amp * omega ** 2)[:, None] * np.sin(arg))
+
+
+def _field_sensors(s: DropScenario, series, rng) -> Dict[str, list]:
+    """The payload IMU and GNSS streams ``s.sensors.topics`` asks for: topic -> [log_ns,
+    stamp_ns, values (N, 6), frame_id].
+
+    IMU: the specific force along the riser line, turned into the body frame by the swing
+    (angles phi about y, chi about x), plus the swing's tangential and centripetal
+    accelerations at ``imu_lever`` from the pivot, bias and noise per component, each
+    component clipped at +-imu_range; the angular rate in columns 3-5. GNSS: the payload's air
+    velocity in ENU (the track along ``track_heading``) plus the wind and noise, stamped and
+    logged ``gnss_latency`` late.
+    """
+    sen = s.sensors
+    t = series['t']
+    streams = {}
+    if 'imu' in sen.topics:
+        times, idx = _sample_times(t, sen.imu_rate, 0.0)
+        force = _sample(_specific_force(s, series), t, times, idx)
+        (phi, chi), (phi_rate, chi_rate), (phi_acc, chi_acc) = _swing(rng, sen.imu_swing, times)
+        lever = sen.imu_lever
+        body = np.column_stack([force * np.sin(phi) - lever * phi_acc,
+                                force * np.cos(phi) * np.sin(chi) - lever * chi_acc,
+                                force * np.cos(phi) * np.cos(chi)
+                                + lever * (phi_rate ** 2 + chi_rate ** 2)])
+        body += rng.normal(0.0, sen.imu_bias_sigma, 3) \
+            + sen.imu_noise * rng.standard_normal(body.shape)
+        values = np.column_stack([np.clip(body, -sen.imu_range, sen.imu_range),
+                                  -chi_rate, phi_rate, np.zeros(len(times))])
+        log = T0_NS + np.round(times * 1e9).astype(np.int64)
+        streams[IMU_TOPIC] = [log, log.copy(), values, IMU_FRAME]
+    if 'gnss' in sen.topics:
+        times, idx = _sample_times(t, sen.gnss_rate, 0.0)
+        heading = math.radians(sen.track_heading)
+        along, up = _sample(series['vx'], t, times, idx), _sample(series['vz'], t, times, idx)
+        ground = np.column_stack([along * math.sin(heading) + sen.wind[0],
+                                  along * math.cos(heading) + sen.wind[1], up])
+        ground += sen.gnss_noise * rng.standard_normal(ground.shape)
+        values = np.column_stack([ground, np.zeros((len(times), 3))])
+        stamps = T0_NS + np.round((times + sen.gnss_latency) * 1e9).astype(np.int64)
+        streams[GNSS_VELOCITY_TOPIC] = [stamps, stamps.copy(), values, ENU_FRAME]
+    return streams
+
+
 def _inject_faults(s: DropScenario, streams, truth, rng) -> Dict[str, str]:
     """Apply ``s.faults`` to the sensor streams in place; returns the ``faults`` metadata."""
     f, sen = s.faults, s.sensors
@@ -769,6 +941,13 @@ def simulate_scenario(scenario: DropScenario, seed: int = 0) -> SimulatedDrop:
     truth = _truth(scenario, series, law)
     streams = _sensors(scenario, series, rng)
     faults = _inject_faults(scenario, streams, truth, np.random.default_rng([seed, 0xfa17]))
+    topics = scenario.sensors.topics
+    if 'airspeed' not in topics:
+        del streams[AIRSPEED_TOPIC]
+    if 'cells' not in topics:
+        for cell in scenario.sensors.cells:
+            del streams[RISER_TOPIC_PREFIX + cell]
+    streams.update(_field_sensors(scenario, series, np.random.default_rng([seed, 0x1a5])))
     messages = _messages(streams)
     series['t'] = series['t'] + T0_NS * 1e-9
     return SimulatedDrop(scenario, seed, truth, series, messages, faults)
