@@ -142,6 +142,9 @@ LOSS_GAP = 1.6
 #: topic's clock, within it of the one before) that make a clock jump real; fewer, followed by a
 #: sample on the old clock, are stamp outliers (rejected)
 JUMP_SAMPLES = 5
+#: a stamp this many of its topic's periods (at least :data:`AHEAD_MIN` s, at most
+#: ``time_jump_threshold``) ahead of the latest input time is held as a possible outlier
+AHEAD_PERIODS, AHEAD_MIN = 5.0, 0.05
 #: why a stamp outlier is rejected, by the sign of its offset from the topic's clock
 STAMP_AHEAD = 'stamp far ahead of the input clock: sample rejected'
 STAMP_BEHIND = 'stamp far behind the topic\'s clock: sample rejected'
@@ -191,8 +194,10 @@ class EstimatorConfig:
     min_airspeed, max_airspeed : float
         Accepted speed range of an airspeed sample, m/s.
     time_jump_threshold : float
-        A riser-load stamp this far behind the latest input time resets the estimator; an
-        airspeed stamp this far off the loads' clock is re-based on it (sensor clock jump), s.
+        A stamp this far behind its topic's clock (or at most this far ahead of the latest
+        input time) is held: 5 samples in a row on one new clock are a clock jump (a riser clock
+        behind resets the estimator, the airspeed's is re-based on the loads'), fewer are stamp
+        outliers (rejected, counted), s.
     fault_hold : float
         A fault stays in the diagnostics this long after its last occurrence, s.
     inflation_check_period : float
@@ -556,7 +561,8 @@ class DropEstimator:
             stamp += self._airspeed_offset
         if ts.count > 0:
             threshold = self.config.time_jump_threshold
-            if (stamp < ts.last_stamp - threshold or stamp > self._now + threshold) and \
+            if (stamp < ts.last_stamp - threshold or stamp > self._now + AHEAD_MIN
+                    and stamp > self._now + self._ahead_limit(ts)) and \
                     sample is not self._released:
                 self._hold(ts, topic, stamp, sample)
                 return None
@@ -567,6 +573,15 @@ class DropEstimator:
                          else 'out-of-order stamp', stamp)
             return None
         return stamp
+
+    def _ahead_limit(self, ts) -> float:
+        """How far ahead of the latest input time a stamp of the topic (stats ``ts``) may be
+        before it is held, s: :data:`AHEAD_PERIODS` of its periods, within :data:`AHEAD_MIN`
+        and ``time_jump_threshold`` (the threshold while its period is not known)."""
+        threshold = self.config.time_jump_threshold
+        if ts.period <= 0.0:
+            return threshold
+        return min(max(AHEAD_PERIODS * ts.period, AHEAD_MIN), threshold)
 
     def _hold(self, ts, topic: str, stamp: float, sample) -> None:
         """Hold ``sample`` of ``topic`` (at ``stamp`` s, off the topic's clock); the

@@ -301,10 +301,11 @@ def _outliers(est, topic):
     return int(values.get(f'{topic} stamp outliers', '0'))
 
 
-@pytest.mark.parametrize('shift', [0.6, -0.8, 3.0, -1.7e9])
+@pytest.mark.parametrize('shift', [0.06, 0.3, 0.6, -0.8, 3.0, -1.7e9])
 def test_an_isolated_stamp_outlier_is_rejected_and_never_resets(sim, shift):
-    """One riser sample 0.3 s after t_f stamped far ahead, far behind or in 1970: rejected,
-    counted on its topic, no reset, the estimate as on the clean drop."""
+    """One riser sample 0.3 s after t_f stamped ahead (by 30 or more of its periods), far
+    behind or in 1970: rejected, counted on its topic, no reset, the estimate as on the clean
+    drop."""
     events = sim.events()
     k = next(i for i, e in enumerate(events) if isinstance(e, RiserLoadSample)
              and e.stamp > sim.truth['t_inflation_end'] + 0.3)
@@ -573,3 +574,19 @@ def test_a_cell_joining_mid_inflation_flags_the_estimate(sim):
     status = est.diagnostics(est._now).statuses[0]
     assert status.level == WARN and re.search(r'riser cell\(s\) r3 first published 0\.[78]\d s '
                                               r'after line stretch', status.message)
+
+
+@pytest.mark.parametrize('shift', [0.06, 0.3, 0.45])
+def test_one_sample_ahead_during_inflation_costs_no_good_sample(sim, shift):
+    """One riser sample stamped ``shift`` s ahead in mid-inflation: only it is rejected (not
+    the good samples after it, as out of order), and the estimate is the clean drop's."""
+    events = sim.events()
+    k = next(i for i, e in enumerate(events) if isinstance(e, RiserLoadSample)
+             and e.stamp > sim.truth['t_line_stretch'] + 0.5)
+    topic = events[k].topic
+    events[k] = events[k]._replace(stamp=events[k].stamp + shift)
+    est, _ = _run(sim.drop, events)
+    assert est.monitor.topics[topic].invalid == 1 and _outliers(est, topic) == 1
+    clean = _clean(sim)
+    assert est.estimate.c_init == pytest.approx(clean.c_init, rel=2e-3)
+    assert est.estimate.t_inflation_end == pytest.approx(clean.t_inflation_end, abs=2e-3)
