@@ -147,16 +147,17 @@ def _field_drop(name: str, sensors: SensorModel) -> DropScenario:
 
 
 def _field_log_presets():
-    """Field-log-class drops (not in ``bags/``), all of :func:`_field_drop`:
+    """Field-log-class drops (not in ``bags/``):
 
-    * ``field_log_20hz``: a reserve-parachute drop test of the EN 12491 kind logged as one riser
-      load channel at 20 Hz (a payload accelerometer converted to load) and a GNSS speed at 5 Hz
-      lagging 0.2 s;
-    * ``imu_gnss_200hz``: no cells and no airspeed sensor; a payload IMU at 200 Hz (16 g range)
-      and a GNSS velocity at 5 Hz stamped 0.1 s late, in a 4 m/s wind (2.4 m/s east, 3.2 m/s
-      south) across a track heading 060;
-    * ``imu_gnss_20hz``: the same drop logged by a low-rate field logger: IMU at 20 Hz, GNSS at
-      2 Hz stamped 0.2 s late, same wind.
+    * ``field_log_20hz`` (:func:`_field_drop`): a reserve-parachute drop test of the EN 12491
+      kind logged as one riser load channel at 20 Hz (a payload accelerometer converted to
+      load) and a GNSS speed at 5 Hz lagging 0.2 s;
+    * ``imu_gnss_20hz`` (:func:`_field_drop`): no cells and no airspeed sensor; a low-rate field
+      logger's payload IMU at 20 Hz (16 g range) and GNSS velocity at 2 Hz stamped 0.2 s late,
+      in a 4 m/s wind (2.4 m/s east, 3.2 m/s south) across a track heading 060.
+
+    ``imu_gnss_200hz`` is the ``full_scale_cross`` drop with the instrumentation of a cargo
+    drop: a payload IMU at 200 Hz and a GNSS velocity at 5 Hz stamped 0.1 s late, same wind.
     """
     log_sensors = SensorModel(cells=('r0',), cell_shares=(1.0,), cell_rate=20.0,
                               share_variation=0.0, cell_noise_fraction=0.01,
@@ -167,8 +168,8 @@ def _field_log_presets():
              'imu_noise': 0.08, 'gnss_noise': 0.05, 'wind': (2.4, -3.2), 'track_heading': 60.0}
     scenarios = [
         _field_drop('field_log_20hz', log_sensors),
-        _field_drop('imu_gnss_200hz', SensorModel(imu_rate=200.0, gnss_rate=5.0,
-                                                  gnss_latency=0.1, **field)),
+        replace(PRESETS['full_scale_cross'], name='imu_gnss_200hz', paper={},
+                sensors=SensorModel(imu_rate=200.0, gnss_rate=5.0, gnss_latency=0.1, **field)),
         _field_drop('imu_gnss_20hz', SensorModel(imu_rate=20.0, gnss_rate=2.0,
                                                  gnss_latency=0.2, **field)),
     ]

@@ -6,6 +6,7 @@ The simulator itself (the two-body drop, its sensors and faults, :class:`DropSce
 :mod:`decel_drag_ros.simulator`; its names are re-exported here.
 """
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from .errors import CliError
@@ -79,6 +80,74 @@ def add_arguments(parser) -> None:
     parser.add_argument('--config-dir', default='config',
                         help='directory for --all-presets params files')
     parser.add_argument('--list', action='store_true', help='list the presets and exit')
+    field = parser.add_argument_group(
+        'payload IMU and GNSS (one scenario; each option adds its stream to the recording)')
+    field.add_argument('--imu-rate', type=float, metavar='HZ',
+                       help='write /drop/imu (sensor_msgs/Imu, specific force in the payload\'s '
+                            'body frame) at this rate (20-1000 Hz)')
+    field.add_argument('--imu-range', type=float, metavar='M_S2',
+                       help='IMU measuring range: components beyond it saturate (default 160)')
+    field.add_argument('--gnss-rate', type=float, metavar='HZ',
+                       help='write /drop/gnss/velocity (ENU ground velocity) at this rate '
+                            '(1-20 Hz)')
+    field.add_argument('--gnss-latency', type=float, metavar='S',
+                       help='the GNSS velocity is stamped this late (default 0.1 s)')
+    field.add_argument('--wind', metavar='E,N',
+                       help='wind (east, north), m/s, in the GNSS ground velocity (default 0,0)')
+    field.add_argument('--no-cells', action='store_true',
+                       help='leave the riser load cells out (needs --imu-rate)')
+    field.add_argument('--no-airspeed', action='store_true',
+                       help='leave /drop/airspeed out (needs --gnss-rate)')
+
+
+#: ``decel-drag simulate`` options that set a field of the scenario's SensorModel
+_SENSOR_OPTIONS = {'imu_rate': 'imu_rate', 'imu_range': 'imu_range', 'gnss_rate': 'gnss_rate',
+                   'gnss_latency': 'gnss_latency'}
+
+
+def _wind(text: str):
+    """``--wind E,N`` as (east, north) m/s."""
+    try:
+        east, north = (float(part) for part in text.split(','))
+    except ValueError:
+        raise CliError(f'--wind {text!r}: give E,N in m/s, e.g. --wind 4,0') from None
+    return east, north
+
+
+def with_sensor_options(scenario: DropScenario, args) -> DropScenario:
+    """``scenario`` with the sensor options of ``decel-drag simulate`` applied (IMU and GNSS
+    streams added, the cells or the airspeed left out).
+
+    Raises
+    ------
+    CliError
+        An unreadable ``--wind`` or a sensor model the options make invalid (named).
+    """
+    changes = {field: getattr(args, option) for option, field in _SENSOR_OPTIONS.items()
+               if getattr(args, option) is not None}
+    if args.wind is not None:
+        changes['wind'] = _wind(args.wind)
+    topics = list(scenario.sensors.topics)
+    for stream, rate in (('imu', args.imu_rate), ('gnss', args.gnss_rate)):
+        if rate is not None and stream not in topics:
+            topics.append(stream)
+    for stream, left_out, other, option in (('cells', args.no_cells, 'imu', '--imu-rate'),
+                                            ('airspeed', args.no_airspeed, 'gnss', '--gnss-rate')):
+        if left_out and other not in topics:
+            raise CliError(f'--no-{stream} leaves the recording without a '
+                           f'{"riser load" if stream == "cells" else "speed"}: add {option} HZ')
+        if left_out and stream in topics:
+            topics.remove(stream)
+    changes['topics'] = tuple(topics)
+    try:
+        return replace(scenario, sensors=replace(scenario.sensors, **changes))
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+
+
+def _sensor_options_given(args) -> bool:
+    return any(getattr(args, option) is not None for option in (*_SENSOR_OPTIONS, 'wind')) \
+        or args.no_cells or args.no_airspeed
 
 
 def _summary(sim: SimulatedDrop, path) -> str:
@@ -97,6 +166,9 @@ def run(args) -> int:
         for name, preset in EXTRA_PRESETS.items():
             print(f'{name} (not in bags/): {preset.drop}')
         return 0
+    if (args.all_presets or args.campaign is not None) and _sensor_options_given(args):
+        raise CliError('the IMU and GNSS options apply to one scenario, not to --all-presets or '
+                       '--campaign')
     if args.campaign is not None:
         from .campaign import write_campaign
         if args.campaign < 1 or not args.output or args.scenario or args.all_presets:
@@ -123,7 +195,8 @@ def run(args) -> int:
             return 0
         if not args.scenario or not args.output:
             raise CliError('give a preset or YAML file and -o FILE.mcap (or --all-presets)')
-        sim = simulate_drop(args.scenario, seed=args.seed)
+        scenario = with_sensor_options(load_scenario(args.scenario), args)
+        sim = simulate_drop(scenario, seed=args.seed)
         print(_summary(sim, sim.write(args.output)))
     except (ValueError, OSError) as exc:
         raise CliError(str(exc)) from None
