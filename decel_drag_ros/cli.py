@@ -17,6 +17,9 @@ SUBCOMMANDS = {
              'replay a bundled drop and print its estimate beside the truth'),
     'simulate': ('decel_drag_ros.simulate', 'simulate a drop and record it as MCAP'),
     'replay': ('decel_drag_ros.replay', 'run the estimator offline over a recording'),
+    'fit': ('decel_drag_ros.fit',
+            'fit the whole recording of a drop (inflation, drag law, sensor lag, riser) with '
+            'standard errors'),
     'campaign': ('decel_drag_ros.campaign',
                  'replay a campaign of simulated drops and print the accuracy distribution'),
     'play': ('decel_drag_ros.play', 'publish a recording over DDS'),

@@ -11,13 +11,14 @@ the same table (``test/test_layers.py`` keeps the two in step). This module impo
 LAYERS = {
     'core': ('__init__', 'errors', 'contract', 'drop', 'events', 'layers'),
     'physics': ('model', 'inflation_law', 'trajectory', 'inflation', 'forecast', '_dopri'),
-    'estimation': ('input_monitor', 'fusion', 'identification', 'estimator'),
+    'estimation': ('input_monitor', 'fusion', 'identification', 'estimator',
+                   'record_fit'),
     'recording': ('cdr', 'bag', 'field_log'),
     'simulation': ('simulator', 'presets'),
     'ros': ('parameters', 'ros_messages', 'node', 'play', 'record', 'bench_publisher',
             'bench_live', 'bench_counter'),
     'commands': ('replay', 'figures', 'report', 'demo', 'campaign', 'simulate', 'bench_offline',
-                 'bench', 'import_log', 'cli'),
+                 'bench', 'import_log', 'fit', 'cli'),
 }
 
 #: layers whose modules import neither rclpy, mcap nor a module of the ``commands`` layer

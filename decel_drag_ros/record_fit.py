@@ -1,0 +1,399 @@
+"""The whole-record fit of a drop: inflation, drag law, sensor lag and riser, with standard errors.
+
+Offline the whole recording is known, so nothing has to be decided from the data so far:
+
+1. **Speed.** The payload's speed V(t) = V_off + int g cos(theta) dt - s int T/m dt (Eq. 17 with
+   the measured riser load T) is fitted by least squares to every airspeed sample from
+   :data:`ANCHOR_BEFORE` s before line stretch to the end of the record through the sensor's
+   first-order lag (:class:`fusion.SpeedFusion`: offset, load scale s, lag, the pack's drag
+   before line stretch). After the event the lagged sensor has seen the whole deceleration, so
+   the lag, the load scale and the initial speed are all observable.
+2. **Inflation.** :func:`identification.identify_inflation_end` (b0 + b1 tau^6 up to t_f, a
+   straight line after it, a grid of riser compliances) searches t_f in the load history up to
+   :data:`REFINE_POST` s after the end of inflation found online, with the whole-record
+   speed; the drag law is then fitted once more at that t_f with :data:`REFINE_POST` s after
+   it: C_init = A(t_f)/S, V_i the canopy's speed at t_f, b0, b1, the riser compliance; beta by
+   Eq. 10 and delta(t_i) by Eq. 6 with Eq. 20's deceleration.
+3. **Standard errors.** A moving-block bootstrap: the airspeed residuals of step 1 (blocks of
+   :data:`AIRSPEED_BLOCK` s) are resampled onto the fitted sensor model and the load's
+   residuals from its smoothed curve (blocks of :data:`LOAD_BLOCK` s) onto that curve, and
+   steps 1-2 are repeated; each value's 1-sigma error is the spread (scaled median absolute
+   deviation) of its replicates.
+
+All quantities SI. Nothing here knows about ROS, messages, files or the command line.
+"""
+import math
+from dataclasses import dataclass, field
+from typing import Dict, Optional, Sequence
+
+import numpy as np
+from scipy.signal import lfilter
+
+from . import model
+from .drop import DropParameters
+from .fusion import SpeedFusion
+from .identification import identify_inflation_end, smoothed_load
+
+#: airspeed samples from this long before line stretch enter the speed fit, s
+ANCHOR_BEFORE = 1.0
+#: while the samples are fed, the speed is anchored every this long to the airspeed of the
+#: last FEED_ANCHOR_WINDOW, s
+FEED_ANCHOR_PERIOD, FEED_ANCHOR_WINDOW = 0.1, 1.0
+#: data after t_f of the final fit of the drag law (the riser load's transition after t_f is
+#: a straight line only near t_f), s
+REFINE_POST = 0.03
+#: data after a candidate t_f needed to score it, s
+MIN_POST = 0.012
+#: load samples after t_f needed to score it
+MIN_POST_SAMPLES = 3
+#: bootstrap block lengths of the airspeed and load residuals, s
+AIRSPEED_BLOCK, LOAD_BLOCK = 0.2, 0.02
+#: bootstrap replicates by default
+REPLICATES = 24
+#: the fitted values that get a standard error
+STD_KEYS = ('c_init', 'beta', 'v_i', 't_inflation_end', 'b0', 'b1', 'delta_i',
+            'riser_compliance', 'airspeed_lag', 'load_scale')
+#: median absolute deviation to standard deviation of a normal distribution
+MAD_TO_SIGMA = 1.4826
+
+
+class RecordFitError(ValueError):
+    """The record holds no fittable drop (no inflation, no airspeed): the message says why."""
+
+
+@dataclass(frozen=True)
+class RecordFit:
+    """The whole-record fit of one drop (SI units).
+
+    Attributes
+    ----------
+    c_init, v_i, v_i_payload, beta, delta_i : float
+        C_init, the canopy's and the payload's speed at t_f (m/s), Eq. 10's beta, Eq. 6's
+        delta(t_i).
+    v_terminal : float
+        V_T from C_D^steady (a parameter, not fitted), m/s.
+    t_inflation_end : float
+        t_f on the inputs' clock, s.
+    b0, b1 : float
+        Eq. 18's coefficients, m^2 and m^2/s^6 (tau from line stretch).
+    riser_compliance : float
+        Identified 1/k of the riser, m/N.
+    airspeed_lag, load_scale : float
+        The airspeed sensor's first-order lag (s) and the load scale s of the speed fit.
+    rms : float
+        RMS residual of the airspeed against the lagged fitted speed, m/s.
+    area_rms : float
+        RMS residual of the drag-area fit of the inflation history, m^2.
+    std : dict
+        :data:`STD_KEYS` -> 1-sigma standard error (same unit as the value).
+    replicates : int
+        Bootstrap replicates that gave a fit.
+    """
+
+    c_init: float
+    v_i: float
+    v_i_payload: float
+    beta: float
+    delta_i: float
+    v_terminal: float
+    t_inflation_end: float
+    b0: float
+    b1: float
+    riser_compliance: float
+    airspeed_lag: float
+    load_scale: float
+    rms: float
+    area_rms: float
+    std: Dict[str, float] = field(default_factory=dict)
+    replicates: int = 0
+
+
+@dataclass(frozen=True)
+class _Speed:
+    """A fitted speed model: load times t (s), payload speed v (m/s), flight-path angle theta
+    (rad), sensor lag (s), load scale, airspeed residuals (m/s) and the sensor model at the
+    airspeed times (m/s)."""
+
+    t: np.ndarray
+    v: np.ndarray
+    theta: np.ndarray
+    lag: float
+    scale: float
+    residual: np.ndarray
+    sensor: np.ndarray
+
+
+def fit_record(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
+               air_speed: np.ndarray, air_theta: np.ndarray, t_line_stretch: float,
+               t_inflation_end: float, drop: DropParameters, lags: Optional[Sequence[float]] = None,
+               replicates: int = REPLICATES, seed: int = 0) -> RecordFit:
+    """Fit the whole record of one drop (see the module docstring).
+
+    Parameters
+    ----------
+    load_t, load : numpy.ndarray
+        Total riser load samples: stamps (s, increasing) and load (N).
+    air_t, air_speed, air_theta : numpy.ndarray
+        Airspeed samples: stamps (s, increasing), |velocity| (m/s) and flight-path angle from
+        the vertical (rad).
+    t_line_stretch : float
+        Line stretch, s.
+    t_inflation_end : float
+        The end of inflation found online, s: t_f is searched up to :data:`REFINE_POST` s after
+        it.
+    drop : DropParameters
+    lags : sequence of float, optional
+        Candidate sensor lags, s (one: the known lag); None: SpeedFusion's grid.
+    replicates : int
+        Bootstrap replicates for the standard errors (0: no standard errors).
+    seed : int
+        Seed of the bootstrap's random numbers.
+
+    Returns
+    -------
+    RecordFit
+
+    Raises
+    ------
+    RecordFitError
+        No airspeed or loads around line stretch, or no inflation identified.
+    """
+    load_t, load = np.asarray(load_t, float), np.asarray(load, float)
+    air_t, air_speed = np.asarray(air_t, float), np.asarray(air_speed, float)
+    air_theta = np.asarray(air_theta, float)
+    if not math.isfinite(t_line_stretch):
+        raise RecordFitError('no line stretch in the record')
+    if not (math.isfinite(t_inflation_end) and t_inflation_end > t_line_stretch):
+        raise RecordFitError('no end of inflation found in the record')
+    keep = load_t >= t_line_stretch - ANCHOR_BEFORE - 0.1
+    load_t, load = load_t[keep], load[keep]
+    keep = air_t >= t_line_stretch - ANCHOR_BEFORE
+    air_t, air_speed, air_theta = air_t[keep], air_speed[keep], air_theta[keep]
+    if len(load_t) < 20 or len(air_t) < 4:
+        raise RecordFitError(f'too few samples around line stretch ({len(load_t)} riser loads, '
+                             f'{len(air_t)} airspeed samples)')
+    fit = _fit_once(load_t=load_t, load=load, air_t=air_t, air_speed=air_speed,
+                    air_theta=air_theta, t_ls=t_line_stretch, drop=drop, lags=lags,
+                    near=t_inflation_end)
+    if fit is None:
+        raise RecordFitError('no end of inflation identified in the record')
+    values, speed = fit
+    std, n = _bootstrap(values=values, speed=speed, load_t=load_t, load=load, air_t=air_t,
+                        air_theta=air_theta, t_ls=t_line_stretch, drop=drop, lags=lags,
+                        replicates=replicates, seed=seed, near=t_inflation_end)
+    return RecordFit(**values, std=std, replicates=n)
+
+
+def _fit_once(*, load_t, load, air_t, air_speed, air_theta, t_ls, drop, lags, near):
+    """Steps 1-2 of the module docstring (t_f searched up to ``near`` + REFINE_POST s): (dict of
+    RecordFit's values, the speed model), or None when no inflation end is identified."""
+    speed = fit_speed(load_t=load_t, load=load, air_t=air_t, air_speed=air_speed,
+                      air_theta=air_theta, t_line_stretch=t_ls, mass=drop.payload_mass,
+                      lags=lags)
+    if speed is None:
+        return None
+    found = identify_record(t=speed.t, load=load, payload_speed=speed.v, t_line_stretch=t_ls,
+                            drop=drop, near=near)
+    if found is None:
+        return None
+    values = _drag_law(found=found, speed=speed, drop=drop)
+    if values is None:
+        return None
+    values.update(airspeed_lag=speed.lag, load_scale=speed.scale,
+                  rms=float(np.sqrt(np.mean(speed.residual ** 2))))
+    return values, speed
+
+
+def fit_speed(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
+              air_speed: np.ndarray, air_theta: np.ndarray, t_line_stretch: float,
+              mass: float, lags: Optional[Sequence[float]] = None) -> Optional[_Speed]:
+    """The payload speed fitted to all the airspeed samples through the sensor's lag.
+
+    Parameters
+    ----------
+    load_t, load, air_t, air_speed, air_theta : numpy.ndarray
+        See :func:`fit_record`.
+    t_line_stretch : float
+        Line stretch, s (the pack's drag acts before it).
+    mass : float
+        Suspended mass m, kg.
+    lags : sequence of float, optional
+        Candidate sensor lags, s.
+
+    Returns
+    -------
+    _Speed or None
+        None when the airspeed cannot anchor the speed.
+    """
+    fusion = _fed_fusion(load_t=load_t, load=load, air_t=air_t, air_speed=air_speed,
+                         air_theta=air_theta, t_line_stretch=t_line_stretch, mass=mass,
+                         lags=lags)
+    if fusion is None:
+        return None
+    if lags is None or len(lags) > 1:
+        # the integrals follow the flight path, which depends on the speed they give: once
+        # more, anchored along the way with the sensor lag found
+        fusion = _fed_fusion(load_t=load_t, load=load, air_t=air_t, air_speed=air_speed,
+                             air_theta=air_theta, t_line_stretch=t_line_stretch, mass=mass,
+                             lags=(fusion.lag,))
+        if fusion is None:
+            return None
+    n_load = len(load_t)
+    t, v, _, theta = fusion.arrays(float(load_t[0]))
+    if len(t) != n_load or not np.all(np.isfinite(v)):
+        return None
+    sensor = np.interp(air_t, t, lag_filter(values=v, tau=fusion.lag, t=t))
+    return _Speed(t=t, v=v, theta=theta, lag=float(fusion.lag), scale=float(fusion.scale),
+                  residual=air_speed - sensor, sensor=sensor)
+
+
+def _fed_fusion(*, load_t, load, air_t, air_speed, air_theta, t_line_stretch, mass, lags):
+    """A :class:`fusion.SpeedFusion` fed every sample in stamp order, anchored to the airspeed
+    every :data:`FEED_ANCHOR_PERIOD` s on the way (as the estimator does: the flight-path angle,
+    and with it the gravity integral, follows the anchored speed), then fitted to every airspeed
+    sample from :data:`ANCHOR_BEFORE` s before line stretch on; None when that fit fails."""
+    history = 8 * (len(load_t) + len(air_t)) + 64
+    fusion = SpeedFusion(mass, history=history) if lags is None else \
+        SpeedFusion(mass, history=history, lags=tuple(lags))
+    order = np.argsort(np.concatenate([load_t, air_t]), kind='stable')
+    n_load = len(load_t)
+    t_from = t_line_stretch - ANCHOR_BEFORE
+    next_anchor = float(load_t[0]) + FEED_ANCHOR_PERIOD
+    for i in order:
+        if i < n_load:
+            now = float(load_t[i])
+            fusion.load(now, float(load[i]))
+            if now >= next_anchor and fusion.ready:
+                next_anchor = now + FEED_ANCHOR_PERIOD
+                _anchor(fusion, t_from=max(t_from, now - FEED_ANCHOR_WINDOW), fit_lag=False,
+                        fit_scale=False, t_knee=min(now, t_line_stretch), thorough=False)
+        else:
+            j = i - n_load
+            fusion.airspeed(float(air_t[j]), float(air_speed[j]), float(air_theta[j]))
+    rms = _anchor(fusion, t_from=t_from, fit_lag=len(fusion.lags) > 1, fit_scale=True,
+                  t_knee=t_line_stretch, thorough=True)
+    return None if rms is None else fusion
+
+
+def _anchor(fusion: SpeedFusion, **fit) -> Optional[float]:
+    """:meth:`fusion.SpeedFusion.anchor` with ``fit``'s arguments: its airspeed RMS residual
+    (m/s), or None when the window's airspeed samples cannot determine the sensor model."""
+    t_from = fit.pop('t_from')
+    try:
+        return fusion.anchor(t_from, **fit)
+    except np.linalg.LinAlgError:
+        return None
+
+
+def lag_filter(*, values: np.ndarray, tau: float, t: np.ndarray) -> np.ndarray:
+    """First-order lag y' = (x - y)/tau of ``values`` on the near-uniform grid ``t`` (s), at
+    rest at the first value; tau in s (0: no lag)."""
+    if tau <= 0.0 or len(values) < 2:
+        return values.copy()
+    dt = float(t[-1] - t[0]) / (len(t) - 1)
+    r = math.exp(-dt / tau)
+    return lfilter([1.0 - r], [1.0, -r], values, zi=[r * values[0]])[0]
+
+
+def identify_record(*, t: np.ndarray, load: np.ndarray, payload_speed: np.ndarray,
+                    t_line_stretch: float, drop: DropParameters, near: float):
+    """t_f searched by :func:`identification.identify_inflation_end` in the load history up to
+    ``near`` + :data:`REFINE_POST` s, and the drag law fitted at it on the history up to t_f +
+    :data:`REFINE_POST` s (an :class:`identification.InflationEnd`, or None).
+
+    Parameters
+    ----------
+    t, load, payload_speed : numpy.ndarray
+        Load stamps (s), total riser load (N), payload speed (m/s).
+    t_line_stretch : float
+        Line stretch, s.
+    drop : DropParameters
+    near : float
+        The end of inflation found so far (the online estimate's), s.
+    """
+    after = t >= t_line_stretch
+    if after.sum() < 20:
+        return None
+    period = float(np.median(np.diff(t[after])))
+    post = max(MIN_POST, MIN_POST_SAMPLES * period)
+    window = max(REFINE_POST, post)
+    found = _identify(t=t, load=load, payload_speed=payload_speed, t_ls=t_line_stretch,
+                      drop=drop, end=near + window, post=post)
+    if found is None:
+        return None
+    return _identify(t=t, load=load, payload_speed=payload_speed, t_ls=t_line_stretch,
+                     drop=drop, end=found.t_inflation_end + window, post=post,
+                     fixed_t_f=found.t_inflation_end)
+
+
+def _identify(*, t, load, payload_speed, t_ls, drop, end, post, fixed_t_f=None):
+    """:func:`identification.identify_inflation_end` on the samples up to ``end`` s."""
+    n = int(np.searchsorted(t, end, side='right'))
+    return identify_inflation_end(t=t[:n], load=load[:n], payload_speed=payload_speed[:n],
+                                  t_line_stretch=t_ls, air_density=drop.air_density,
+                                  canopy_area=drop.canopy_area, min_post=post,
+                                  fixed_t_f=fixed_t_f)
+
+
+def _drag_law(*, found, speed: _Speed, drop: DropParameters) -> Optional[dict]:
+    """RecordFit's drag-law values from an identification (None when Eq. 10 has no
+    solution)."""
+    v_t = model.terminal_speed(drop.payload_mass, drop.air_density, drop.canopy_area,
+                               drop.cd_steady)
+    c_init, v_i = found.c_init, found.v_i
+    try:
+        beta = float(model.beta_exponent(c_init, drop.cd_steady, v_i, v_t))
+    except ValueError:
+        return None
+    theta_f = float(np.interp(found.t_inflation_end, speed.t, speed.theta))
+    load_f = 0.5 * drop.air_density * drop.canopy_area * c_init * v_i * v_i
+    # Eq. 20 at t_i: (m + rho v_chute) a = W cos(theta) - 1/2 rho S C_init V_i^2
+    a_i = (drop.weight * math.cos(theta_f) - load_f) / \
+        (drop.payload_mass + drop.air_density * drop.chute_air_volume)
+    return dict(c_init=float(c_init), v_i=float(v_i), v_i_payload=float(found.v_i_payload),
+                beta=beta, v_terminal=float(v_t),
+                delta_i=float(model.acceleration_modulus(drop.canopy_diameter, a_i, v_i)),
+                t_inflation_end=float(found.t_inflation_end), b0=float(found.b0),
+                b1=float(found.b1), riser_compliance=float(found.riser_compliance),
+                area_rms=float(found.rms))
+
+
+def _blocks(residual: np.ndarray, block: int, rng: np.random.Generator) -> np.ndarray:
+    """A moving-block bootstrap resample of ``residual`` (blocks of ``block`` samples)."""
+    n = len(residual)
+    block = int(min(max(block, 1), n))
+    starts = rng.integers(0, n - block + 1, size=-(-n // block))
+    index = (starts[:, None] + np.arange(block)[None, :]).ravel()[:n]
+    return residual[index]
+
+
+def _bootstrap(*, values, speed: _Speed, load_t, load, air_t, air_theta, t_ls, drop, lags,
+               replicates: int, seed: int, near: float):
+    """(:data:`STD_KEYS` -> bootstrap standard error, replicates that gave a fit); NaN-free:
+    a value without two replicates gets no entry."""
+    if replicates <= 0:
+        return {}, 0
+    rng = np.random.default_rng(seed)
+    smooth = smoothed_load(load_t, load)
+    load_residual = load - smooth
+    load_block = max(int(round(LOAD_BLOCK / max(float(np.median(np.diff(load_t))), 1e-9))), 1)
+    air_block = max(int(round(AIRSPEED_BLOCK / max(float(np.median(np.diff(air_t))), 1e-9))), 1)
+    samples = {key: [] for key in STD_KEYS}
+    for _ in range(replicates):
+        fit = _fit_once(load_t=load_t, load=smooth + _blocks(load_residual, load_block, rng),
+                        air_t=air_t,
+                        air_speed=speed.sensor + _blocks(speed.residual, air_block, rng),
+                        air_theta=air_theta, t_ls=t_ls, drop=drop, lags=lags,
+                        near=near)
+        if fit is None:
+            continue
+        for key in STD_KEYS:
+            samples[key].append(fit[0][key])
+    n = len(samples['c_init'])
+    std = {}
+    for key, xs in samples.items():
+        if len(xs) >= 2:
+            xs = np.asarray(xs)
+            spread = MAD_TO_SIGMA * float(np.median(np.abs(xs - np.median(xs))))
+            std[key] = spread if spread > 0.0 else float(np.std(xs))
+    return std, n
