@@ -434,6 +434,8 @@ class DropEstimator:
         self._descent_open = True       # a terminal descent may be joined (no drop seen yet)
         self._lost_in_inflation = 0     # input messages inferred lost during the inflation
         self._late_cells = {}           # cell -> first stamp, of the cells first heard inflating
+        self._unmeasured_since = None   # first total with every cell dead during inflation, s
+        self._unmeasured_time = 0.0     # inflation time since then with every cell dead, s
         self._t_descent = None          # input time the joined-descent test started to hold, s
 
     def reset(self, reason: str) -> None:
@@ -754,11 +756,13 @@ class DropEstimator:
     def _is_spike(self, stamp: float, speed: float) -> bool:
         """True if an airspeed of ``speed`` m/s at ``stamp`` s is a spike: far off the fused
         speed while the lagged sensor can agree with it, and fewer than
-        ``airspeed_spike_samples`` rejected in a row (then the sensor is believed again)."""
+        ``airspeed_spike_samples`` rejected in a row (then the sensor is believed again). Never
+        while no riser load is measured, nor after the inflation went unmeasured (the fused
+        speed is then no judge of the sensor)."""
         cfg = self.config
         fusion = self._fusion
-        if not (fusion.ready and self._riser.n_live and self._t_total is not None
-                and stamp - self._t_total < cfg.max_gap
+        if not (fusion.ready and self._riser.n_live and self._unmeasured_since is None
+                and self._t_total is not None and stamp - self._t_total < cfg.max_gap
                 and abs(fusion.accel) * max(fusion.lag, 0.2) < 0.1 * fusion.speed
                 and self._airspeed_rejects < cfg.airspeed_spike_samples):
             return False
@@ -794,7 +798,7 @@ class DropEstimator:
     def _on_total(self, t: float, measured: float) -> None:
         cfg = self.config
         fusion = self._fusion
-        f = measured if self._riser.n_live else self._unmeasured_load()
+        f = measured if self._riser.n_live else self._unmeasured_load(t)
         if self._t_total is not None:
             gap = t - self._t_total
             # a gap is judged against the cells' own period (a 20 Hz field log is no gap)
@@ -830,11 +834,15 @@ class DropEstimator:
             self._phase = 'terminal'
             self._t_terminal = t
 
-    def _unmeasured_load(self) -> float:
-        """The riser load while every cell is dead (frozen or silent), N: the model drag at the
-        fused speed once a drag law is known (Eq. 17: the riser carries the drag), else the last
-        measured total."""
+    def _unmeasured_load(self, t: float) -> float:
+        """The riser load at ``t`` s while every cell is dead (frozen or silent), N: the model
+        drag at the fused speed once a drag law is known (Eq. 17: the riser carries the drag),
+        else the last measured total (the time is counted during the inflation)."""
         fusion = self._fusion
+        if self._phase == 'inflation':
+            if self._unmeasured_since is None:
+                self._unmeasured_since = t
+            self._unmeasured_time = t - self._unmeasured_since
         if self._model is None or not fusion.ready or not fusion.speed > 0.0:
             return self._riser.total
         c_init, v_i, beta = self._model
@@ -933,8 +941,8 @@ class DropEstimator:
             return
         if self._withheld == NO_AIRSPEED:
             self._withheld = ''
-        if self._joined:
-            return      # (an inflation seen from part-way fits a wrong drag law: none is fitted)
+        if self._joined or not self._riser.n_live:
+            return      # (part of an inflation, or no load measured: no drag law is fitted)
         if now - t_ls > cfg.max_inflation_time or len(self._prev_t_f) >= UNCONFIRMED_REPEATS:
             self._inflation_timeout(now)
             return
@@ -1116,9 +1124,10 @@ class DropEstimator:
         return True
 
     def _input_checks(self) -> None:
-        """The estimate's WARN checks of inputs missing during the inflation: messages lost
-        (``input_loss``; not when a riser-load gap already degraded it) and cells first heard
-        after line stretch (``late_cell``)."""
+        """The estimate's checks of inputs missing during the inflation: messages lost
+        (``input_loss`` WARN; not when a riser-load gap already degraded it), every cell dead
+        for a while (``riser_dead`` ERROR) and cells first heard after line stretch
+        (``late_cell`` WARN)."""
         est = self._estimate
         lost = self._lost_in_inflation
         if lost and not self._withheld.startswith('riser-load gap'):
@@ -1126,6 +1135,12 @@ class DropEstimator:
             self._check_messages['input_loss'] = (
                 f'{lost} input message(s) lost during the inflation (inferred from the stamps '
                 'against each topic\'s rate): the estimate may be off')
+        if self._unmeasured_since is not None:
+            est.checks['riser_dead'] = 'error'
+            self._check_messages['riser_dead'] = (
+                f'no riser load measured (every cell dead) from '
+                f'{self._unmeasured_since - est.t_line_stretch:.2f} s after line stretch on, '
+                f'for {self._unmeasured_time:.2f} s of the inflation: the drag law is unreliable')
         if self._late_cells:
             est.checks['late_cell'] = 'warn'
             delay = min(self._late_cells.values()) - est.t_line_stretch
@@ -1311,7 +1326,9 @@ class DropEstimator:
                       'live cells\' shares', ERROR, stamp)
         elif dead:
             mon.fault(RISER_TOTAL, f'every cell dead ({", ".join(dead)}): no riser load '
-                      'measured, the model drag at the fused speed used instead', ERROR, stamp)
+                      'measured, ' + ('the model drag at the fused speed used instead'
+                                      if self._model is not None else
+                                      'the last measured total held'), ERROR, stamp)
         if self._t_start is not None and stamp - self._t_start > self.config.stale_timeout:
             for cell in self._riser.order:
                 if not cell.seen:

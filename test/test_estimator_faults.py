@@ -590,3 +590,23 @@ def test_one_sample_ahead_during_inflation_costs_no_good_sample(sim, shift):
     clean = _clean(sim)
     assert est.estimate.c_init == pytest.approx(clean.c_init, rel=2e-3)
     assert est.estimate.t_inflation_end == pytest.approx(clean.t_inflation_end, abs=2e-3)
+
+
+def test_every_cell_frozen_during_the_inflation_flags_the_estimate(sim):
+    """All four cells stuck for 1 s from 0.5 s before t_f: ERROR while nothing is measured (no
+    identification then), no airspeed sample rejected against the unmeasured speed, and the
+    estimate published afterwards carries the ERROR check ``riser_dead`` (its fit spans the
+    unmeasured part)."""
+    events, (t0, t1) = _frozen(sim, ('r0', 'r1', 'r2', 'r3'), -0.5)
+    est, outputs = _run(sim.drop, events)
+    assert est.monitor.topics[AIR].invalid == 0
+    during = [o.statuses[0] for o in outputs
+              if isinstance(o, DiagnosticsOutput) and t0 + 0.1 < o.stamp < t1]
+    assert during and all(s.level == ERROR and 'the end of inflation cannot be identified'
+                          in s.message for s in during)
+    assert est.first_estimate is not None
+    assert est.first_estimate.checks.get('riser_dead') == 'error'
+    status = est.diagnostics(est._now).statuses[0]
+    assert status.level == ERROR and re.search(
+        r'no riser load measured \(every cell dead\) from 0\.\d\d s after line stretch on, for '
+        r'0\.9\d s of the inflation: the drag law is unreliable', status.message)
