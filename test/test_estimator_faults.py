@@ -610,3 +610,19 @@ def test_every_cell_frozen_during_the_inflation_flags_the_estimate(sim):
     assert status.level == ERROR and re.search(
         r'no riser load measured \(every cell dead\) from 0\.\d\d s after line stretch on, for '
         r'0\.9\d s of the inflation: the drag law is unreliable', status.message)
+
+
+def test_a_sample_far_ahead_advances_no_clock(sim):
+    """A riser sample 0.6 s ahead after t_f is held: the input time, the loads' time and the
+    phase stay as they were until the next sample on the old clock rejects it."""
+    events = sim.events()
+    k = next(i for i, e in enumerate(events) if isinstance(e, RiserLoadSample)
+             and e.stamp > sim.truth['t_inflation_end'] + 0.3)
+    est, _ = _run(sim.drop, events[:k])
+    now, loads, phase = est._now, est.loads_time, est.estimate.phase
+    assert est.push(events[k]._replace(stamp=events[k].stamp + 0.6)) == []
+    assert (est._now, est.loads_time, est.estimate.phase) == (now, loads, phase)
+    for e in events[k + 1:k + 20]:
+        est.push(e)
+    assert est._now == max(e.stamp for e in events[:k + 20] if e is not events[k])
+    assert _outliers(est, events[k].topic) == 1
