@@ -43,6 +43,7 @@ from .events import (ERROR, ESTIMATE_FIELDS, FORECAST_COLUMNS, OK, WARN, Airspee
                      DiagnosticsOutput, DiagnosticStatus, DragOutput, EstimateOutput,
                      ForecastOutput, RiserLoadSample)
 from .contract import tension
+from .model import terminal_speed
 from .parameters import REPORTING_ONLY, Settings
 
 DRAG_TOPIC = '/decel_drag/drag'
@@ -339,8 +340,10 @@ class FieldInputs:
     the air exert on the payload, gravity excluded). A sample with a component at
     ``imu_range`` is saturated: rejected and counted. Airspeed = GNSS ground velocity (ENU)
     less the wind, stamped ``gnss_latency`` earlier. Without a given ``wind_velocity`` the
-    wind is zero until the terminal descent, where it is the horizontal ground velocity
-    averaged over :attr:`WIND_TIME` s of input time (the canopy drifts with the air).
+    wind is zero until the steady descent (after the inflation, the GNSS vertical speed within
+    :attr:`STEADY_BAND` of V_T: the air velocity is then vertical and the canopy drifts with
+    the air), where it is the horizontal ground velocity averaged over the steady samples, the
+    latest :attr:`WIND_TIME` s of input time once there are that many.
 
     Parameters
     ----------
@@ -361,6 +364,8 @@ class FieldInputs:
 
     #: averaging time of the wind estimate in terminal descent, s of input time
     WIND_TIME = 5.0
+    #: steady descent: the GNSS vertical speed within this fraction of V_T
+    STEADY_BAND = 0.03
 
     def __init__(self, settings: Settings):
         drop = settings.drop
@@ -375,6 +380,9 @@ class FieldInputs:
         self.wind = tuple(settings.wind_velocity) if self.wind_given else (0.0, 0.0, 0.0)
         self._speed = 0.0
         self._last_gnss = None
+        self._v_terminal = terminal_speed(drop.payload_mass, drop.air_density, drop.canopy_area,
+                                          drop.cd_steady)
+        self._steady_time = 0.0
 
     def riser_load(self, ax: float, ay: float, az: float) -> Optional[float]:
         """Riser load (N) of one IMU sample (specific force, m/s^2), or None if saturated."""
@@ -389,12 +397,16 @@ class FieldInputs:
 
     def airspeed(self, stamp: float, ve: float, vn: float, vu: float, phase: str):
         """(stamp, vx, vy, vz) of the airspeed from one GNSS ground velocity (ENU, m/s) at
-        ``stamp`` s; ``phase`` is the estimator's (the wind is learned in terminal descent)."""
-        if not self.wind_given and phase == 'terminal' and self._last_gnss is not None:
-            weight = min(max(stamp - self._last_gnss, 0.0) / self.WIND_TIME, 1.0)
+        ``stamp`` s; ``phase`` is the estimator's (the wind is learned after the inflation)."""
+        last, self._last_gnss = self._last_gnss, stamp
+        steady = phase in ('deceleration', 'terminal') and \
+            abs(vu + self._v_terminal) <= self.STEADY_BAND * self._v_terminal
+        if not self.wind_given and steady and last is not None and stamp > last:
+            dt = stamp - last
+            self._steady_time += dt
+            weight = dt / min(self._steady_time, self.WIND_TIME)
             we, wn, _ = self.wind
             self.wind = (we + weight * (ve - we), wn + weight * (vn - wn), 0.0)
-        self._last_gnss = stamp
         we, wn, wu = self.wind
         return stamp - self._latency, ve - we, vn - wn, vu - wu
 
@@ -415,7 +427,8 @@ class FieldInputs:
             self.saturated[1] = 0
         if self.gnss:
             values['wind (east, north, up)'] = '{:.2f}, {:.2f}, {:.2f} m/s ({})'.format(
-                *self.wind, 'given' if self.wind_given else 'from the terminal drift')
+                *self.wind, 'given' if self.wind_given else
+                f'from the terminal drift, {self._steady_time:.1f} s')
 
 
 class TelemetryPipeline:
