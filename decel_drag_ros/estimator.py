@@ -1283,8 +1283,9 @@ class DropEstimator:
             'b0': text(est.b0), 'b1': text(est.b1), 'fill_time': text(est.fill_time),
             'airspeed_lag': text(self._fusion.lag), 'load_scale': text(self._fusion.scale),
             'refined_stamp': text(self._refined_stamp, '.6f'),
-            'rearms': str(self.rearms), 'drops': str(len(self._drops) + self._drops_not_kept
-                                                     + (est.t_line_stretch is not None)),
+            'rearms': str(self.rearms), 'resets': str(self.resets),
+            'drops': str(len(self._drops) + self._drops_not_kept
+                         + (est.t_line_stretch is not None)),
         }
         level = OK
         messages = []

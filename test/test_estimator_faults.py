@@ -365,6 +365,7 @@ def test_a_sustained_backward_jump_of_one_cell_resets_with_a_warning(sim):
     assert any(r.startswith('reset: time jumped backwards') and r.endswith('/drop/riser_load/r1')
                for r in reasons)
     assert 'estimator: reset: time jumped backwards' in _inputs_message(est, outputs).message
+    assert est.diagnostics(est._now).statuses[0].values['resets'] == '1'
 
 
 def _rewrite_stamps(source, target, shift):
