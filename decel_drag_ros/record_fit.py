@@ -9,11 +9,11 @@ Offline the whole recording is known, so nothing has to be decided from the data
    before line stretch). After the event the lagged sensor has seen the whole deceleration, so
    the lag, the load scale and the initial speed are all observable.
 2. **Inflation.** :func:`identification.identify_inflation_end` (b0 + b1 tau^6 up to t_f, a
-   straight line after it, a grid of riser compliances) searches t_f in the load history up to
-   :data:`REFINE_POST` s after the end of inflation found online, with the whole-record
-   speed; the drag law is then fitted once more at that t_f with :data:`REFINE_POST` s after
-   it: C_init = A(t_f)/S, V_i the canopy's speed at t_f, b0, b1, the riser compliance; beta by
-   Eq. 10 and delta(t_i) by Eq. 6 with Eq. 20's deceleration.
+   straight line after it, a grid of riser compliances) is fitted with the whole-record
+   speed at candidate t_f around the end of inflation found online (:func:`identify_record`);
+   the best is fitted once more with :data:`REFINE_POST` s after it: C_init = A(t_f)/S, V_i
+   the canopy's speed at t_f, b0, b1, the riser compliance; beta by Eq. 10 and delta(t_i) by
+   Eq. 6 with Eq. 20's deceleration.
 3. **Standard errors.** A moving-block bootstrap: the airspeed residuals of step 1 (blocks of
    :data:`AIRSPEED_BLOCK` s) are resampled onto the fitted sensor model and the load's
    residuals from its smoothed curve (blocks of :data:`LOAD_BLOCK` s) onto that curve, and
@@ -42,6 +42,9 @@ FEED_ANCHOR_PERIOD, FEED_ANCHOR_WINDOW = 0.1, 1.0
 #: data after t_f of the final fit of the drag law (the riser load's transition after t_f is
 #: a straight line only near t_f), s
 REFINE_POST = 0.03
+#: t_f is searched within NEAR_SPAN s (or NEAR_PERIODS load periods) of the online one, in
+#: steps of NEAR_STEP s (or half a load period)
+NEAR_SPAN, NEAR_PERIODS, NEAR_STEP = 0.015, 3.0, 0.001
 #: data after a candidate t_f needed to score it, s
 MIN_POST = 0.012
 #: load samples after t_f needed to score it
@@ -53,6 +56,12 @@ REPLICATES = 24
 #: the fitted values that get a standard error
 STD_KEYS = ('c_init', 'beta', 'v_i', 't_inflation_end', 'b0', 'b1', 'delta_i',
             'riser_compliance', 'airspeed_lag', 'load_scale')
+#: most speed fits, each fed with the sensor lag of the one before, until the lag changes by at
+#: most LAG_TOLERANCE s
+LAG_PASSES, LAG_TOLERANCE = 4, 0.002
+#: airspeed samples off the first speed fit by more than this many standard deviations (and
+#: OUTLIER_FLOOR m/s) are left out of the second
+OUTLIER_MADS, OUTLIER_FLOOR = 6.0, 1.0
 #: median absolute deviation to standard deviation of a normal distribution
 MAD_TO_SIGMA = 1.4826
 
@@ -111,8 +120,8 @@ class RecordFit:
 @dataclass(frozen=True)
 class _Speed:
     """A fitted speed model: load times t (s), payload speed v (m/s), flight-path angle theta
-    (rad), sensor lag (s), load scale, airspeed residuals (m/s) and the sensor model at the
-    airspeed times (m/s)."""
+    (rad), sensor lag (s), load scale, airspeed residuals (m/s), the sensor model at the
+    airspeed times (m/s) and the airspeed samples the fit kept (bool)."""
 
     t: np.ndarray
     v: np.ndarray
@@ -121,11 +130,13 @@ class _Speed:
     scale: float
     residual: np.ndarray
     sensor: np.ndarray
+    keep: np.ndarray
 
 
 def fit_record(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
                air_speed: np.ndarray, air_theta: np.ndarray, t_line_stretch: float,
-               t_inflation_end: float, drop: DropParameters, lags: Optional[Sequence[float]] = None,
+               t_inflation_end: float, drop: DropParameters,
+               lags: Optional[Sequence[float]] = None,
                replicates: int = REPLICATES, seed: int = 0) -> RecordFit:
     """Fit the whole record of one drop (see the module docstring).
 
@@ -178,9 +189,14 @@ def fit_record(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
     if fit is None:
         raise RecordFitError('no end of inflation identified in the record')
     values, speed = fit
-    std, n = _bootstrap(values=values, speed=speed, load_t=load_t, load=load, air_t=air_t,
+    std, n = _bootstrap(speed=speed, load_t=load_t, load=load, air_t=air_t,
                         air_theta=air_theta, t_ls=t_line_stretch, drop=drop, lags=lags,
                         replicates=replicates, seed=seed, near=t_inflation_end)
+    if 't_inflation_end' in std:
+        # t_f is searched on a grid: its error is at least the grid's rounding error
+        after = load_t >= t_line_stretch
+        step = max(NEAR_STEP, 0.5 * float(np.median(np.diff(load_t[after]))))
+        std['t_inflation_end'] = max(std['t_inflation_end'], step / math.sqrt(12.0))
     return RecordFit(**values, std=std, replicates=n)
 
 
@@ -200,7 +216,7 @@ def _fit_once(*, load_t, load, air_t, air_speed, air_theta, t_ls, drop, lags, ne
     if values is None:
         return None
     values.update(airspeed_lag=speed.lag, load_scale=speed.scale,
-                  rms=float(np.sqrt(np.mean(speed.residual ** 2))))
+                  rms=float(np.sqrt(np.mean(speed.residual[speed.keep] ** 2))))
     return values, speed
 
 
@@ -225,36 +241,65 @@ def fit_speed(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
     _Speed or None
         None when the airspeed cannot anchor the speed.
     """
-    fusion = _fed_fusion(load_t=load_t, load=load, air_t=air_t, air_speed=air_speed,
-                         air_theta=air_theta, t_line_stretch=t_line_stretch, mass=mass,
-                         lags=lags)
-    if fusion is None:
-        return None
-    if lags is None or len(lags) > 1:
-        # the integrals follow the flight path, which depends on the speed they give: once
-        # more, anchored along the way with the sensor lag found
-        fusion = _fed_fusion(load_t=load_t, load=load, air_t=air_t, air_speed=air_speed,
-                             air_theta=air_theta, t_line_stretch=t_line_stretch, mass=mass,
-                             lags=(fusion.lag,))
+    keep = np.ones(len(air_t), bool)
+    lag, fusion = 0.0, None
+    for _ in range(LAG_PASSES):
+        # the integrals follow the flight path, which follows the speed anchored with the lag:
+        # fit again from the lag found, without the outlying airspeed samples
+        fusion = _fed_fusion(load_t=load_t, load=load, air_t=air_t[keep],
+                             air_speed=air_speed[keep], air_theta=air_theta[keep],
+                             t_line_stretch=t_line_stretch, mass=mass, lags=lags,
+                             lag_guess=lag)
         if fusion is None:
             return None
-    n_load = len(load_t)
-    t, v, _, theta = fusion.arrays(float(load_t[0]))
-    if len(t) != n_load or not np.all(np.isfinite(v)):
+        keep = _inliers(air_speed - _sensor(fusion, t0=float(load_t[0]), air_t=air_t)[1])
+        converged = abs(fusion.lag - lag) <= LAG_TOLERANCE
+        lag = fusion.lag
+        if converged:
+            break
+    if lags is None or len(lags) > 1:
+        # the final fit at the lag found (the sensor model and the load scale refitted)
+        fusion = _fed_fusion(load_t=load_t, load=load, air_t=air_t[keep],
+                             air_speed=air_speed[keep], air_theta=air_theta[keep],
+                             t_line_stretch=t_line_stretch, mass=mass, lags=(lag,))
+        if fusion is None:
+            return None
+    (t, v, theta), sensor = _sensor(fusion, t0=float(load_t[0]), air_t=air_t)
+    if len(t) != len(load_t) or not np.all(np.isfinite(v)):
         return None
-    sensor = np.interp(air_t, t, lag_filter(values=v, tau=fusion.lag, t=t))
     return _Speed(t=t, v=v, theta=theta, lag=float(fusion.lag), scale=float(fusion.scale),
-                  residual=air_speed - sensor, sensor=sensor)
+                  residual=air_speed - sensor, sensor=sensor, keep=keep)
 
 
-def _fed_fusion(*, load_t, load, air_t, air_speed, air_theta, t_line_stretch, mass, lags):
+def _sensor(fusion: SpeedFusion, *, t0: float, air_t: np.ndarray):
+    """((load times s, payload speed m/s, flight-path angle rad) since ``t0`` s, what the
+    lagged sensor reads at ``air_t`` s in m/s) of a fitted speed model."""
+    t, v, _, theta = fusion.arrays(t0)
+    return (t, v, theta), np.interp(air_t, t, lag_filter(values=v, tau=fusion.lag, t=t))
+
+
+def _inliers(residual: np.ndarray) -> np.ndarray:
+    """The samples whose residual is within :data:`OUTLIER_MADS` scaled median absolute
+    deviations (and at least :data:`OUTLIER_FLOOR` m/s) of the median: faults and spikes
+    out."""
+    centre = float(np.median(residual))
+    mad = MAD_TO_SIGMA * float(np.median(np.abs(residual - centre)))
+    return np.abs(residual - centre) <= max(OUTLIER_MADS * mad, OUTLIER_FLOOR)
+
+
+def _fed_fusion(*, load_t, load, air_t, air_speed, air_theta, t_line_stretch, mass, lags,
+                lag_guess=0.0):
     """A :class:`fusion.SpeedFusion` fed every sample in stamp order, anchored to the airspeed
-    every :data:`FEED_ANCHOR_PERIOD` s on the way (as the estimator does: the flight-path angle,
-    and with it the gravity integral, follows the anchored speed), then fitted to every airspeed
-    sample from :data:`ANCHOR_BEFORE` s before line stretch on; None when that fit fails."""
+    every :data:`FEED_ANCHOR_PERIOD` s on the way with the sensor lag ``lag_guess`` s (as the
+    estimator does: the flight-path angle, and with it the gravity integral, follows the
+    anchored speed), then fitted to every airspeed sample from :data:`ANCHOR_BEFORE` s before
+    line stretch on (the lag among ``lags``, SpeedFusion's grid if None); None when that fit
+    fails."""
     history = 8 * (len(load_t) + len(air_t)) + 64
     fusion = SpeedFusion(mass, history=history) if lags is None else \
         SpeedFusion(mass, history=history, lags=tuple(lags))
+    if len(fusion.lags) > 1:
+        fusion.lag = float(lag_guess)
     order = np.argsort(np.concatenate([load_t, air_t]), kind='stable')
     n_load = len(load_t)
     t_from = t_line_stretch - ANCHOR_BEFORE
@@ -297,9 +342,13 @@ def lag_filter(*, values: np.ndarray, tau: float, t: np.ndarray) -> np.ndarray:
 
 def identify_record(*, t: np.ndarray, load: np.ndarray, payload_speed: np.ndarray,
                     t_line_stretch: float, drop: DropParameters, near: float):
-    """t_f searched by :func:`identification.identify_inflation_end` in the load history up to
-    ``near`` + :data:`REFINE_POST` s, and the drag law fitted at it on the history up to t_f +
-    :data:`REFINE_POST` s (an :class:`identification.InflationEnd`, or None).
+    """t_f searched around ``near``, and the drag law fitted at it on the load history up to
+    t_f + :data:`REFINE_POST` s (an :class:`identification.InflationEnd`, or None).
+
+    The candidates are ``near`` +/- :data:`NEAR_SPAN` s (or :data:`NEAR_PERIODS` load
+    periods) in steps of :data:`NEAR_STEP` s (or half a load period), each fitted by
+    :func:`identification.identify_inflation_end` at that t_f on the same load history (up to
+    the last candidate + :data:`REFINE_POST` s), the smallest drag-area residual wins.
 
     Parameters
     ----------
@@ -317,13 +366,24 @@ def identify_record(*, t: np.ndarray, load: np.ndarray, payload_speed: np.ndarra
     period = float(np.median(np.diff(t[after])))
     post = max(MIN_POST, MIN_POST_SAMPLES * period)
     window = max(REFINE_POST, post)
-    found = _identify(t=t, load=load, payload_speed=payload_speed, t_ls=t_line_stretch,
-                      drop=drop, end=near + window, post=post)
-    if found is None:
+    half = max(NEAR_SPAN, NEAR_PERIODS * period)
+    step = max(NEAR_STEP, 0.5 * period)
+    candidates = near + np.arange(-half, half + 0.5 * step, step)
+    candidates = candidates[candidates > t_line_stretch]
+    if not len(candidates):
+        return None
+    best = None
+    for t_f in candidates:
+        one = _identify(t=t, load=load, payload_speed=payload_speed, t_ls=t_line_stretch,
+                        drop=drop, end=float(candidates[-1]) + window, post=post,
+                        fixed_t_f=float(t_f))
+        if one is not None and (best is None or one.rms < best.rms):
+            best = one
+    if best is None:
         return None
     return _identify(t=t, load=load, payload_speed=payload_speed, t_ls=t_line_stretch,
-                     drop=drop, end=found.t_inflation_end + window, post=post,
-                     fixed_t_f=found.t_inflation_end)
+                     drop=drop, end=best.t_inflation_end + window, post=post,
+                     fixed_t_f=best.t_inflation_end)
 
 
 def _identify(*, t, load, payload_speed, t_ls, drop, end, post, fixed_t_f=None):
@@ -367,7 +427,7 @@ def _blocks(residual: np.ndarray, block: int, rng: np.random.Generator) -> np.nd
     return residual[index]
 
 
-def _bootstrap(*, values, speed: _Speed, load_t, load, air_t, air_theta, t_ls, drop, lags,
+def _bootstrap(*, speed: _Speed, load_t, load, air_t, air_theta, t_ls, drop, lags,
                replicates: int, seed: int, near: float):
     """(:data:`STD_KEYS` -> bootstrap standard error, replicates that gave a fit); NaN-free:
     a value without two replicates gets no entry."""
@@ -377,13 +437,14 @@ def _bootstrap(*, values, speed: _Speed, load_t, load, air_t, air_theta, t_ls, d
     smooth = smoothed_load(load_t, load)
     load_residual = load - smooth
     load_block = max(int(round(LOAD_BLOCK / max(float(np.median(np.diff(load_t))), 1e-9))), 1)
+    keep = speed.keep
+    sensor, residual = speed.sensor[keep], speed.residual[keep]
     air_block = max(int(round(AIRSPEED_BLOCK / max(float(np.median(np.diff(air_t))), 1e-9))), 1)
     samples = {key: [] for key in STD_KEYS}
     for _ in range(replicates):
         fit = _fit_once(load_t=load_t, load=smooth + _blocks(load_residual, load_block, rng),
-                        air_t=air_t,
-                        air_speed=speed.sensor + _blocks(speed.residual, air_block, rng),
-                        air_theta=air_theta, t_ls=t_ls, drop=drop, lags=lags,
+                        air_t=air_t[keep], air_speed=sensor + _blocks(residual, air_block, rng),
+                        air_theta=air_theta[keep], t_ls=t_ls, drop=drop, lags=lags,
                         near=near)
         if fit is None:
             continue

@@ -1,0 +1,96 @@
+"""``decel-drag fit``: the whole-record fit against the bundled recordings' truth."""
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from decel_drag_ros import cli
+from decel_drag_ros.fit import FIT_KEYS, STD_SUMMARY_KEYS, fit_recording
+from decel_drag_ros.replay import SUMMARY_KEYS
+
+pytestmark = pytest.mark.integration
+
+BAGS = Path(__file__).resolve().parent.parent / 'bags'
+#: bundled drops fitted here: a fast opening on a stiff riser, a slow one with cell faults
+FITTED = ('half_scale_c9', 'fault_injection')
+#: tolerances against the truth: on the six bundled drops the fit's C_init is 2-6 % low and
+#: V_i 0-2 % high (the whole-record payload speed at t_f is 0.5-2 % high), t_f within 5 ms
+C_INIT_TOLERANCE, V_I_TOLERANCE, T_F_TOLERANCE = 0.07, 0.03, 0.005
+
+
+def fit_cli(capsys, *args):
+    """(status, stdout, stderr) of ``decel-drag fit ARGS`` run in this process."""
+    status = cli.main(['fit', *[str(a) for a in args]])
+    captured = capsys.readouterr()
+    return status, captured.out, captured.err
+
+
+@pytest.fixture(scope='module', params=FITTED)
+def fitted(request):
+    summary, fit, result = fit_recording(BAGS / f'{request.param}.mcap', replicates=6)
+    return summary, fit, result.truth
+
+
+def test_fit_meets_the_truth(fitted):
+    summary, _, truth = fitted
+    assert abs(summary['c_init'] / truth['c_init'] - 1) <= C_INIT_TOLERANCE
+    assert abs(summary['v_i'] / truth['v_i'] - 1) <= V_I_TOLERANCE
+    assert abs(summary['t_inflation_end'] - truth['t_inflation_end']) <= T_F_TOLERANCE
+    # beta follows from C_init and V_i by Eq. 10 with the given C_D^steady
+    assert summary['v_terminal'] == pytest.approx(truth['v_terminal'], rel=1e-9)
+    assert abs(summary['beta'] / truth['beta'] - 1) <= 2 * C_INIT_TOLERANCE
+    # the sensor model the bundled drops were recorded with: 0.15 s lag
+    assert summary['airspeed_lag'] == pytest.approx(0.15, abs=0.02)
+
+
+def test_standard_errors_are_finite_and_positive(fitted):
+    summary, fit, _ = fitted
+    assert fit.replicates >= 4
+    for key in STD_SUMMARY_KEYS:
+        std = summary[f'{key}_std']
+        if key == 'v_terminal':
+            assert std == 0.0          # C_D^steady is a parameter, V_T is not fitted
+        elif key == 'riser_compliance' and summary[key] == 0.0:
+            assert std is not None and std >= 0.0
+        else:
+            assert std is not None and math.isfinite(std) and std > 0.0, key
+    # a standard error is a fraction of its value, not a random number
+    assert summary['c_init_std'] < 0.2 * summary['c_init']
+    assert summary['t_inflation_end_std'] < 0.05
+    assert 0.0 < summary['rms'] < 1.0        # m/s: the sensor's noise, not a model error
+
+
+def test_json_has_the_replay_keys_then_the_fit(capsys):
+    status, out, err = fit_cli(capsys, BAGS / 'half_scale_cross.mcap', '--json',
+                               '--replicates', '2')
+    assert status == 0, err
+    summary = json.loads(out)
+    assert list(summary) == list(FIT_KEYS)
+    assert list(summary)[:len(SUMMARY_KEYS)] == list(SUMMARY_KEYS)
+    assert set(summary['online']) >= {'c_init', 'v_i', 'beta', 't_inflation_end'}
+    for key in ('c_init', 'beta', 'v_i', 'b0', 'b1', 'rms', 'c_init_std', 'v_i_std'):
+        assert isinstance(summary[key], float) and math.isfinite(summary[key]), key
+
+
+def test_text_output_shows_the_fit_beside_the_online_estimate_and_truth(capsys):
+    status, out, err = fit_cli(capsys, BAGS / 'half_scale_cross.mcap', '--replicates', '2')
+    assert status == 0, err
+    c_init = next(line for line in out.splitlines() if line.strip().startswith('C_init'))
+    assert '+/-' in c_init and len(c_init.split()) == 6     # label, fit +/- std, online, truth
+
+
+@pytest.mark.parametrize('content', [None, b'not an mcap file at all'])
+def test_bad_or_absent_recording_is_one_line_exit_2(tmp_path, capsys, content):
+    path = tmp_path / 'drop.mcap'
+    if content is not None:
+        path.write_bytes(content)
+    status, out, err = fit_cli(capsys, path, '--json')
+    assert status == 2
+    assert out == ''
+    assert len(err.strip().splitlines()) == 1 and err.startswith('decel-drag fit: error: ')
+
+
+def test_negative_replicates_is_a_usage_error(capsys):
+    status, _, err = fit_cli(capsys, BAGS / 'half_scale_cross.mcap', '--replicates', '-1')
+    assert status == 2 and '--replicates' in err
