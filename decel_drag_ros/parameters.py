@@ -84,8 +84,8 @@ PARAMETERS: Dict[str, Spec] = {
                                  'nothing)'),
     'load_source': Spec('string', 'cells', '', None,
                         'where the riser load comes from: cells (the riser_load_topics) or imu '
-                        '(payload_mass x |specific force| of imu_topic, less the payload\'s '
-                        'drag when payload_drag_area is given)'),
+                        '(payload_body_mass x |specific force| of imu_topic, less the '
+                        'payload\'s drag when payload_drag_area is given)'),
     'imu_topic': Spec('string', IMU_NAME, '', None,
                       'sensor_msgs/Imu payload IMU input with load_source imu '
                       '(linear_acceleration: the specific force in the payload\'s frame)'),
@@ -95,6 +95,11 @@ PARAMETERS: Dict[str, Spec] = {
     'payload_drag_area': Spec('double', None, 'm^2', (0.0, 1000.0),
                               'drag area of the payload alone, subtracted from the IMU-derived '
                               'riser load (not set: 0)'),
+    'payload_body_mass': Spec('double', None, 'kg', (0.0, 1.0e5),
+                              'mass of the payload body the IMU rides on (payload_mass less the '
+                              'canopy and its lines): the IMU-derived riser load is this mass x '
+                              '|specific force| (not set: payload_mass, which overstates the '
+                              'load by the canopy\'s share)'),
     'speed_source': Spec('string', 'airspeed', '', None,
                          'where the speed comes from: airspeed (airspeed_topic) or gnss '
                          '(gnss_velocity_topic less the wind)'),
@@ -188,6 +193,8 @@ class Settings:
         Saturation level of an IMU component, m/s^2 (None: not checked).
     payload_drag_area : float
         Drag area of the payload alone, m^2.
+    payload_body_mass : float or None
+        Mass of the payload body carrying the IMU, kg (None: ``drop.payload_mass``).
     wind_velocity : tuple of 3 float or None
         Wind, east, north, up, m/s (None: estimated in steady descent, zero before).
     gnss_latency : float
@@ -208,6 +215,7 @@ class Settings:
     speed_source: str = 'airspeed'
     imu_range: Optional[float] = None
     payload_drag_area: float = 0.0
+    payload_body_mass: Optional[float] = None
     wind_velocity: Optional[Tuple[float, float, float]] = None
     gnss_latency: float = 0.0
 
@@ -382,8 +390,11 @@ def resolve(values: Mapping[str, object],
                                               'airspeed_merge_delay', 'riser_load_prefix',
                                               'load_source', 'speed_source', 'imu_range',
                                               'payload_drag_area', 'wind_velocity',
-                                              'gnss_latency')
+                                              'gnss_latency', 'payload_body_mass')
              if name in checked}
+    if extra.get('payload_body_mass', 0.0) > drop.payload_mass:
+        raise ValueError(f'payload_body_mass={extra["payload_body_mass"]!r} kg must not exceed '
+                         f'payload_mass={drop.payload_mass!r} kg (it is part of it)')
     return Settings(drop=drop, config=config, **extra)
 
 

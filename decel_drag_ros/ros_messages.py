@@ -335,9 +335,10 @@ class StampOrder:
 class FieldInputs:
     """Riser load and airspeed from field telemetry: a payload IMU and a GNSS velocity.
 
-    Riser load = payload mass x |specific force| less the payload's own drag,
-    1/2 rho (payload_drag_area) V^2 at the latest speed (the IMU measures what the risers and
-    the air exert on the payload, gravity excluded). A sample with a component at
+    Riser load = payload body mass (``payload_body_mass``, else ``payload_mass``) x
+    |specific force| less the payload's own drag, 1/2 rho (payload_drag_area) V^2 at the
+    latest speed (the IMU measures what the risers and the air exert on the payload body,
+    gravity excluded). A sample with a component at
     ``imu_range`` is saturated: rejected and counted. Airspeed = GNSS ground velocity (ENU)
     less the wind, stamped ``gnss_latency`` earlier. Without a given ``wind_velocity`` the
     wind is zero until the steady descent (after the inflation, the GNSS vertical speed within
@@ -372,7 +373,8 @@ class FieldInputs:
         self.imu_topic = settings.riser_load_topics[0] if settings.load_source == 'imu' else None
         self.gnss = settings.speed_source == 'gnss'
         self.saturated = [0, 0]
-        self._mass = drop.payload_mass
+        self._mass = settings.payload_body_mass if settings.payload_body_mass is not None \
+            else drop.payload_mass
         self._half_rho_area = 0.5 * drop.air_density * settings.payload_drag_area
         self._range = settings.imu_range if settings.imu_range is not None else math.inf
         self._latency = settings.gnss_latency

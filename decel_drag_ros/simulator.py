@@ -414,26 +414,33 @@ class SimulatedDrop:
                 writer.write(topic, log_ns, data)
         return Path(path)
 
+    def _body_mass(self) -> float:
+        """Mass of the payload body (the IMU's), kg: the suspended mass less the canopy's."""
+        return float(self.drop.payload_mass - self.scenario.canopy_mass)
+
     def drop_metadata(self) -> Dict[str, str]:
         """The ``drop`` metadata: the drop parameters, and the input parameters a replay needs
-        when the recording carries no cells (``load_source: imu``, ``imu_range``) or no
-        airspeed (``speed_source: gnss``, ``gnss_latency``)."""
+        when the recording carries no cells (``load_source: imu``, ``imu_range``,
+        ``payload_body_mass``) or no airspeed (``speed_source: gnss``, ``gnss_latency``)."""
         values = self.drop.to_metadata()
         sensors = self.scenario.sensors
         if 'cells' not in sensors.topics:
-            values.update(load_source='imu', imu_range=repr(float(sensors.imu_range)))
+            values.update(load_source='imu', imu_range=repr(float(sensors.imu_range)),
+                          payload_body_mass=repr(self._body_mass()))
         if 'airspeed' not in sensors.topics:
             values.update(speed_source='gnss', gnss_latency=repr(float(sensors.gnss_latency)))
         return values
 
     def field_parameters(self, wind: bool = True) -> Dict[str, object]:
         """Node parameters for the IMU and GNSS inputs of this drop (empty without them):
-        ``load_source: imu`` and ``imu_range`` with an IMU, ``speed_source: gnss``,
-        ``gnss_latency`` and (``wind``) the true ``wind_velocity`` with a GNSS."""
+        ``load_source: imu``, ``imu_range`` and ``payload_body_mass`` with an IMU,
+        ``speed_source: gnss``, ``gnss_latency`` and (``wind``) the true ``wind_velocity`` with
+        a GNSS."""
         sensors = self.scenario.sensors
         values: Dict[str, object] = {}
         if 'imu' in sensors.topics:
-            values.update(load_source='imu', imu_range=float(sensors.imu_range))
+            values.update(load_source='imu', imu_range=float(sensors.imu_range),
+                          payload_body_mass=self._body_mass())
         if 'gnss' in sensors.topics:
             values.update(speed_source='gnss', gnss_latency=float(sensors.gnss_latency))
             if wind:

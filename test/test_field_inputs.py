@@ -70,6 +70,11 @@ def _statuses(output):
             for status in deserialize_message(bytes(message.data), DiagnosticArray).status]
 
 
+def _params(path):
+    """The node parameters of a params file written by :func:`_write`."""
+    return yaml.safe_load(path.read_text(encoding='utf-8'))['/**']['ros__parameters']
+
+
 def _final_status(result, name):
     (status,) = [s for s in result.diagnostics.statuses if s.name == name]
     return status
@@ -151,21 +156,45 @@ def test_imu_and_gnss_samples_are_the_simulated_motion(tmp_path):
     assert decode_stamped6(first.data)[2:5] == pytest.approx(gnss[0][2][:3])
 
 
-def test_imu_20hz_gnss_2hz_estimate_or_a_diagnostic_naming_the_limit(tmp_path):
-    """IMU 20 Hz + GNSS 2 Hz: C_init, V_i, beta within 15 %, else the estimate's status names
-    the riser-load rate that limits it."""
-    bag, params, sim = _write(tmp_path, 'imu_gnss_20hz', 64)
+@pytest.mark.parametrize('seed', (64, 65))
+def test_imu_20hz_gnss_2hz_within_15_percent_and_the_rate_limit_named(tmp_path, seed):
+    """IMU 20 Hz + GNSS 2 Hz: C_init, V_i, beta within 15 %; the estimate's status names the
+    riser-load rate that limits t_f (+/-25 ms)."""
+    bag, params, sim = _write(tmp_path, 'imu_gnss_20hz', seed)
     summary = _replay_json(bag, params)
-    errors = _errors(summary, sim.truth)
-    result = replay_recording(bag, overrides=yaml.safe_load(params.read_text())['/**'][
-        'ros__parameters'])
+    for which, estimate in (('first', summary['first_published']), ('final', summary)):
+        errors = _errors(estimate, sim.truth)
+        assert all(abs(errors[key]) <= 0.15 for key in TARGETS), \
+            f'{which} estimate: {_describe(errors)}'
+        assert abs(errors['t_f']) <= 0.025
+    result = replay_recording(bag, overrides=_params(params))
     assert result.summary['c_init'] == summary['c_init']
     status = _final_status(result, ESTIMATE_STATUS)
-    if not all(abs(errors[key]) <= 0.15 for key in TARGETS):
-        assert status.level == 1 and 'riser-load rate 20 Hz' in status.message, (
-            _describe(errors), status.message)
-    assert abs(errors['t_f']) <= 0.025
+    assert status.level == 1 and \
+        'riser-load rate 20 Hz: t_f cannot be placed closer than +/-25 ms' in status.message
     assert summary['checks']['load_rate'] == 'warn'
+
+
+def test_without_the_payload_body_mass_the_imu_load_overstates_the_tension(tmp_path):
+    """payload_mass x |specific force| counts the canopy's mass too: the load's impulse over
+    the inflation is too large by m_canopy / m_body, the speed at t_f too low by about that
+    share of the speed drop (here 3 % of 30 m/s: V_i 10 % low)."""
+    bag, params, sim = _write(tmp_path, 'imu_gnss_20hz', 64)
+    values = _params(params)
+    assert values['payload_body_mass'] == 97.0
+    with_mass = _errors(replay_recording(bag, overrides=values).summary, sim.truth)
+    values['payload_body_mass'] = values['payload_mass']   # what an unset one means
+    without = _errors(replay_recording(bag, overrides=values).summary, sim.truth)
+    assert abs(with_mass['v_i']) < 0.03 and abs(with_mass['c_init']) < 0.05, \
+        _describe(with_mass)
+    assert without['v_i'] < -0.07 and without['c_init'] > 0.12, _describe(without)
+
+
+def test_a_payload_body_heavier_than_the_suspended_mass_is_refused(tmp_path):
+    bag, params, _ = _write(tmp_path, 'imu_gnss_20hz', 64, payload_body_mass=120.0)
+    run = ros_helpers.run('decel-drag', 'replay', bag, '--params-file', params)
+    assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1, run.stderr
+    assert 'payload_body_mass=120.0 kg must not exceed payload_mass=100.0 kg' in run.stderr
 
 
 def test_saturated_imu_samples_are_counted_and_flagged(tmp_path):
@@ -175,7 +204,7 @@ def test_saturated_imu_samples_are_counted_and_flagged(tmp_path):
     clipped = sum(1 for message in Recording(bag).messages(topics=[IMU_TOPIC])
                   if max(abs(a) for a in decode_imu(message.data)[2:]) >= 25.0)
     assert clipped > 10
-    overrides = yaml.safe_load(params.read_text())['/**']['ros__parameters']
+    overrides = _params(params)
     result = replay_recording(bag, overrides=overrides, output=tmp_path / 'out.mcap')
     assert _final_status(result, INPUTS_STATUS).values[f'{IMU_TOPIC} saturated'] == str(clipped)
     flagged = [s for s in _statuses(tmp_path / 'out.mcap') if s.name == INPUTS_STATUS
@@ -183,8 +212,7 @@ def test_saturated_imu_samples_are_counted_and_flagged(tmp_path):
     assert flagged and all(s.level == b'\x01' for s in flagged)
     # the same drop with the sensor's full range: nothing saturated
     bag, params, _ = _write(tmp_path, base, SEEDS[2])
-    result = replay_recording(bag, overrides=yaml.safe_load(params.read_text())['/**'][
-        'ros__parameters'])
+    result = replay_recording(bag, overrides=_params(params))
     assert _final_status(result, INPUTS_STATUS).values[f'{IMU_TOPIC} saturated'] == '0'
 
 
@@ -204,7 +232,7 @@ def test_the_wind_is_learned_in_terminal_descent_when_not_given(tmp_path):
     base = load_scenario('imu_gnss_200hz')
     long_descent = replace(base, settle_time=6.0)
     bag, params, sim = _write(tmp_path, long_descent, SEEDS[1], wind=False)
-    overrides = yaml.safe_load(params.read_text())['/**']['ros__parameters']
+    overrides = _params(params)
     assert 'wind_velocity' not in overrides
     result = replay_recording(bag, overrides=overrides)
     value = _final_status(result, INPUTS_STATUS).values[WIND_KEY]
