@@ -1,5 +1,6 @@
-"""Issue 6 item 1, core side: bad telemetry never raises, never yields non-finite output, is named
-in the diagnostics (topic and reason), degrades or withholds the estimate, and recovery follows."""
+"""Bad telemetry through the core: it never raises, never yields non-finite output, is named in
+the diagnostics (topic and reason), degrades or withholds the estimate, and recovery follows;
+stamp outliers and clock jumps, frozen cells, a drop joined mid-way and lost input."""
 import math
 import re
 
