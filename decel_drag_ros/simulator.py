@@ -13,7 +13,11 @@ predictor cannot pass by re-running them:
   V_T from C_D^steady) and the added air mass rho v_chute carried by the canopy (Eq. 20);
 * fabric flutter (a few seeded sinusoids modulating the drag by about 1.5 %);
 * load cells (1-8, any rate) on the risers with unequal, slowly varying shares; sensors with
-  noise, gain and offset bias, quantisation, a first-order lag (airspeed) and stamp jitter.
+  noise, gain and offset bias, quantisation, a first-order lag (airspeed) and stamp jitter;
+* instead of or besides the cells and the airspeed (``SensorModel.topics``), a payload IMU
+  (the specific force in the payload's body frame with a swing, noise, bias and saturation at
+  its range) and a GNSS velocity (ENU ground velocity = air velocity + wind, stamped late by
+  its latency, noise).
 
 The dynamics are integrated with semi-implicit Euler at 0.5 ms, sub-stepped where a stiff riser
 or a light canopy with a large drag area needs it (:func:`_substeps`); the series hold the state
@@ -358,13 +362,19 @@ class SimulatedDrop:
         True state at every 0.5 ms grid time: ``t`` (absolute s), ``vx``, ``vz`` (payload air
         velocity, m/s), ``tension`` (total riser tension, N), ``drag_x``, ``drag_z`` (canopy
         drag, N), ``altitude`` (payload, m MSL), ``canopy_speed`` (canopy airspeed, m/s).
+    messages : list
+        ``(log_time_ns, stamp_ns, topic, values6, frame_id)`` in log-time order: a twist's
+        linear and angular parts, a wrench's force and torque, an IMU's linear acceleration
+        and angular velocity.
+    faults : dict
+        The ``faults`` metadata (empty without faults).
     """
 
     scenario: DropScenario
     seed: int
     truth: Dict[str, float]
     series: Dict[str, np.ndarray]
-    messages: list  # (log_time_ns, stamp_ns, topic, values6, frame_id), log-time order
+    messages: list
     faults: Dict[str, str] = field(default_factory=dict)
 
     @property
@@ -373,7 +383,8 @@ class SimulatedDrop:
         return self.scenario.drop
 
     def events(self) -> List[Union[AirspeedSample, RiserLoadSample]]:
-        """The contract topics' samples, in the recording's order, exactly as it holds them."""
+        """The cells' and the airspeed's samples, in the recording's order, exactly as it
+        holds them (the IMU and GNSS messages, which the node converts, are left out)."""
         out = []
         for _, stamp_ns, topic, values, frame_id in self.messages:
             stamp = stamp_ns // 1_000_000_000 + (stamp_ns % 1_000_000_000) * 1e-9
