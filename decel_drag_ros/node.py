@@ -49,8 +49,6 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
                        qos_policy_name_from_kind)
 from rclpy.task import Future
 
-from diagnostic_msgs.msg import DiagnosticStatus as DiagnosticStatusMsg
-from diagnostic_msgs.msg import KeyValue
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
@@ -60,7 +58,7 @@ from .events import ERROR, WARN
 from .parameters import (AIRSPEED_TYPE, IMU_TYPE, NODE_NAME, PARAMETERS, REPORTING_ONLY,
                          RISER_LOAD_TYPE, Settings, applies_to, check_params_file, check_value,
                          node_sections, read_params_document, resolve, split_known)
-from .ros_messages import (DIAGNOSTICS_TOPIC, ESTIMATE_TOPIC, FORECAST_TOPIC, OUTPUT_TYPES,
+from .ros_messages import (ESTIMATE_TOPIC, FORECAST_TOPIC, OUTPUT_TYPES,
                            TRAJECTORY_TOPIC, TelemetryPipeline)
 
 #: a contract topic of the wrong type seen within this many wall-clock seconds of start-up
@@ -354,22 +352,7 @@ class _DecelDrag:
             event_callbacks=events)
 
     def _publish(self, topic: str, msg) -> None:
-        if topic == DIAGNOSTICS_TOPIC:
-            self._add_topic_statuses(msg)
         self._publishers_by_topic[topic].publish(msg)
-
-    def _add_topic_statuses(self, msg) -> None:
-        """Append one status per input topic to a ``/diagnostics`` array
-        (``InputMonitor.topic_statuses`` at the array's stamp: ``hardware_id`` = the topic,
-        STALE while it is silent)."""
-        now = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        monitor = self.pipeline.estimator.monitor
-        for status in monitor.topic_statuses(now, expected=self._inputs):
-            item = DiagnosticStatusMsg(name=status.name, message=status.message,
-                                       hardware_id=status.hardware_id)
-            item.level = bytes([status.level])
-            item.values = [KeyValue(key=k, value=v) for k, v in status.values.items()]
-            msg.status.append(item)
 
     def _incompatible_qos(self, topic: str, event) -> None:
         policy = qos_policy_name_from_kind(event.last_policy_kind)

@@ -145,7 +145,7 @@ def diagnostics_message(output: DiagnosticsOutput) -> DiagnosticArray:
     statuses = []
     for status in output.statuses:
         item = DiagnosticStatusMsg(name=status.name, message=status.message,
-                                   hardware_id='decel_drag')
+                                   hardware_id=status.hardware_id or 'decel_drag')
         item.level = bytes([int(status.level)])
         item.values = [KeyValue(key=str(k), value=str(v)) for k, v in status.values.items()]
         statuses.append(item)
@@ -773,10 +773,18 @@ class TelemetryPipeline:
             elif type(output) is EstimateOutput:
                 emit(ESTIMATE_TOPIC, estimate_message(output) if build else output)
             elif isinstance(output, DiagnosticsOutput):
-                self.last_diagnostics = self._with_inputs(output)
+                self.last_diagnostics = self._with_topic_statuses(self._with_inputs(output))
                 emit(DIAGNOSTICS_TOPIC, diagnostics_message(self.last_diagnostics)
                      if build else self.last_diagnostics)
         return messages
+
+    def _with_topic_statuses(self, output: DiagnosticsOutput) -> DiagnosticsOutput:
+        """Append one status per input topic (``InputMonitor.topic_statuses`` at the output's
+        stamp: ``hardware_id`` = the topic, STALE while it is silent, every input the pipeline
+        knows included)."""
+        monitor = self.estimator.monitor
+        output.statuses.extend(monitor.topic_statuses(output.stamp, expected=self.counts))
+        return output
 
     def _with_inputs(self, output: DiagnosticsOutput) -> DiagnosticsOutput:
         """Add per-topic counts, silent topics, withheld outputs and flagged problems to the inputs
