@@ -48,7 +48,9 @@ SCENARIO_FIELDS = ('c_init', 'fill_time', 'b0', 'canopy_mass', 'release_kias', '
 #: r0, r1, ... with equal shares) or a list of names
 SENSOR_FIELDS = ('cell_rate', 'share_variation', 'cell_noise_fraction', 'cell_noise_floor',
                  'cell_gain_sigma', 'cell_offset_sigma', 'airspeed_rate', 'airspeed_lag',
-                 'airspeed_noise')
+                 'airspeed_noise', 'imu_rate', 'imu_range', 'imu_noise', 'imu_bias_sigma',
+                 'imu_swing', 'imu_lever', 'gnss_rate', 'gnss_latency', 'gnss_noise',
+                 'track_heading')
 
 
 def cross_area(width: float, length: float) -> float:
@@ -186,7 +188,8 @@ def load_scenario(spec):
 
     The YAML file is either a ROS 2 params file (``/**: {ros__parameters: {...}}``, as in
     ``config/``) or a flat mapping, holding the six drop parameters and optionally any of
-    :data:`SCENARIO_FIELDS`, :data:`SENSOR_FIELDS`, ``cells`` and ``name``. Missing scenario
+    :data:`SCENARIO_FIELDS`, :data:`SENSOR_FIELDS`, ``cells``, ``topics`` (a list of
+    ``simulator.SENSOR_STREAMS``), ``wind`` ([east, north], m/s) and ``name``. Missing scenario
     fields get defaults: C_init = 2 C_D^steady, fill time t_fill = 8 D / V_release (a solid
     canopy's fill constant), b0 = 3 % of S, canopy mass 3 % of m; missing sensor fields those of
     :class:`~decel_drag_ros.simulate.SensorModel`. Presets are :data:`ALL_PRESETS` and
@@ -238,6 +241,11 @@ def load_scenario(spec):
             raise ValueError(f'{path}: cells={data["cells"]!r} must be a count or a list of names')
         sensors['cells'] = tuple(cells)
         sensors['cell_shares'] = (1.0,) * len(cells)
+    for key in ('topics', 'wind'):
+        if key in data:
+            if not isinstance(data[key], (list, tuple)):
+                raise ValueError(f'{path}: {key}={data[key]!r} must be a list')
+            sensors[key] = tuple(data[key])
     try:
         return _with_defaults(str(data.get('name', path.stem)), drop, extra,
                               SensorModel(**sensors) if sensors else None)

@@ -297,3 +297,32 @@ def test_live_node_with_imu_and_gnss_gives_the_replay_estimate(tmp_path):
     for key in ('c_init', 'beta', 'v_i'):
         assert float(estimate[key]) == pytest.approx(expected[key], rel=0.005), key
     assert abs(float(estimate['t_inflation_end']) - expected['t_inflation_end']) <= 0.005
+
+
+def test_a_yaml_scenario_sets_the_field_sensors(tmp_path):
+    path = tmp_path / 'cargo.yaml'
+    path.write_text('payload_mass: 80.0\ncanopy_area: 30.0\ncanopy_diameter: 6.0\n'
+                    'chute_air_volume: 5.0\ncd_steady: 0.9\nair_density: 1.2\n'
+                    'topics: [imu, gnss]\nimu_rate: 100\ngnss_rate: 10\nwind: [1.0, 2.0]\n',
+                    encoding='utf-8')
+    sensors = load_scenario(str(path)).sensors
+    assert (sensors.topics, sensors.imu_rate, sensors.gnss_rate, sensors.wind) == (
+        ('imu', 'gnss'), 100.0, 10.0, (1.0, 2.0))
+    path.write_text(path.read_text().replace('[imu, gnss]', '[imu]'), encoding='utf-8')
+    with pytest.raises(ValueError, match=r"topics=\('imu',\): give distinct streams of cells, "
+                                         r'airspeed, imu, gnss, at least one of cells and imu '
+                                         r'and one of airspeed and gnss'):
+        load_scenario(str(path))
+
+
+@pytest.mark.parametrize('changes, message', [
+    ({'imu_range': 0.0}, r'imu_range=0.0 must be a positive number of m/s\^2'),
+    ({'gnss_rate': -1.0}, 'gnss_rate=-1.0 must be a positive rate in Hz'),
+    ({'gnss_latency': -0.1}, 'gnss_latency=-0.1 must be a non-negative number'),
+    ({'wind': (1.0,)}, r'wind=\(1.0,\) must be two numbers \(east, north\) in m/s'),
+    ({'track_heading': float('nan')}, 'track_heading=nan must be a number of degrees'),
+])
+def test_field_sensor_errors_are_named(changes, message):
+    from decel_drag_ros.simulate import SensorModel
+    with pytest.raises(ValueError, match=message):
+        SensorModel(topics=('imu', 'gnss'), **changes)
