@@ -61,7 +61,7 @@ buffers are bounded.
 """
 import copy
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Callable, Optional, Tuple
 
 import numpy as np
@@ -69,6 +69,7 @@ import numpy as np
 from . import forecast as forecast_module
 from . import model
 from .drop import DropParameters
+from .estimator_config import EstimatorConfig
 from .events import (ERROR, OK, WARN, AirspeedSample, DiagnosticsOutput, DiagnosticStatus,
                      DragOutput, Estimate, ForecastOutput, RiserLoadSample)
 from .fusion import RiserSum, SpeedFusion
@@ -148,154 +149,6 @@ AHEAD_PERIODS, AHEAD_MIN = 5.0, 0.05
 #: why a stamp outlier is rejected, by the sign of its offset from the topic's clock
 STAMP_AHEAD = 'stamp far ahead of the input clock: sample rejected'
 STAMP_BEHIND = 'stamp far behind the topic\'s clock: sample rejected'
-
-
-@dataclass
-class EstimatorConfig:
-    """Every knob of the estimator (the node exposes each as a ROS parameter). SI units.
-
-    Attributes
-    ----------
-    forecast_period : float
-        Input time between re-forecasts, s (<= 0.05: at least 20 Hz).
-    forecast_horizon : float
-        Longest forecast, s (it stops earlier, within 1 % of V_T).
-    forecast_output_dt : float
-        Spacing of the forecast points, s.
-    diagnostics_period : float
-        Input time between diagnostics outputs, s.
-    stale_timeout : float
-        A topic silent for this long is reported stale, s.
-    riser_cells : tuple of str
-        Expected cell names (the last topic component, e.g. ``r0``); empty = learn from the data.
-    riser_group_tolerance : float
-        Cell samples stamped within this after a group's first stamp belong to that group, s
-        (just under the 2 ms cell period: cells sampled at staggered or jittered times still
-        sum at one sample time).
-    line_stretch_threshold : float
-        Line stretch when the total load rises this many W above the pre-deployment level.
-    negative_load_limit : float
-        Cell tensions below ``-negative_load_limit * W`` are rejected (noise near zero is kept).
-    max_load : float
-        Cell tensions above this are rejected as absurd, N.
-    spike_jump : float
-        A cell jumping by more than ``spike_jump * max(W, |last|)`` for a single sample is a spike.
-    dead_cell_samples : int
-        Identical (or missing) samples in a row, while the load changes, that make a cell dead.
-    max_gap : float
-        A longer gap between riser sample times is reported, s.
-    airspeed_spike : float
-        An airspeed more than this fraction off the fused speed is rejected (for at most
-        ``airspeed_spike_samples`` samples in a row; then the sensor is believed again). Not
-        checked while the deceleration is too fast for the lagged sensor to agree; the speed
-        fits then drop outliers themselves.
-    airspeed_spike_samples : int
-        See ``airspeed_spike``.
-    min_airspeed, max_airspeed : float
-        Accepted speed range of an airspeed sample, m/s.
-    time_jump_threshold : float
-        A stamp this far behind its topic's clock (or at most this far ahead of the latest
-        input time) is held: 5 samples in a row on one new clock are a clock jump (a riser clock
-        behind resets the estimator, the airspeed's is re-based on the loads'), fewer are stamp
-        outliers (rejected, counted), s.
-    fault_hold : float
-        A fault stays in the diagnostics this long after its last occurrence, s.
-    inflation_check_period : float
-        Input time between identifications of the end of inflation, s (each fits the whole
-        inflation history so far: a few ms of CPU).
-    min_post_inflation : float
-        Data after a candidate t_f needed to accept it, s.
-    max_inflation_time : float
-        With no confirmed end of inflation this long after line stretch, the last identification
-        is published with a WARN check ``inflation_end`` (none: the estimate is withheld with an
-        ERROR), s.
-    anchor_window : float
-        Before line stretch, the fused speed is fitted to this long a window of airspeed
-        samples; after the estimate, it follows the airspeed with this time constant, s.
-    min_slope_change : float
-        Smallest drop of d ln F_r/dt across the identified end of inflation, 1/s (the load
-        falls faster after t_f: the drag area stops growing and the added air mass joins).
-    refine_delay : float
-        Input time after the first estimate when the drag law is refined once, s: by then the
-        lagged airspeed has seen the whole inflation deceleration, so the sensor lag and the
-        load scale are observable (t_f and F(t_f) stay as first published).
-    airspeed_lag : float or None
-        First-order time constant of the airspeed sensor, s, when it is known (not set: fitted
-        to the data, at the first estimate and at the refinement). Known, it makes the first
-        published estimate about as accurate as the refined one.
-    rearm_timeout : float
-        After line stretch, this long with the total riser load within 0.2 W of the weight or
-        of zero (or no riser load at all) re-arms the estimator for the next drop, s (it
-        re-arms also 5 s into terminal descent, and on the node's ~/reset service).
-    """
-
-    forecast_period: float = 0.05
-    forecast_horizon: float = 30.0
-    forecast_output_dt: float = 0.02
-    diagnostics_period: float = 0.5
-    stale_timeout: float = 0.5
-    riser_cells: tuple = ()
-    riser_group_tolerance: float = 0.0018
-    line_stretch_threshold: float = 0.1
-    negative_load_limit: float = 0.1
-    max_load: float = 1.0e7
-    spike_jump: float = 1.0
-    dead_cell_samples: int = 25
-    max_gap: float = 0.05
-    airspeed_spike: float = 0.3
-    airspeed_spike_samples: int = 5
-    min_airspeed: float = 0.5
-    max_airspeed: float = 400.0
-    time_jump_threshold: float = 0.5
-    fault_hold: float = 1.0
-    inflation_check_period: float = 0.008
-    min_post_inflation: float = 0.012
-    max_inflation_time: float = 12.0
-    anchor_window: float = 2.0
-    min_slope_change: float = 0.5
-    refine_delay: float = 1.5
-    airspeed_lag: Optional[float] = None
-    rearm_timeout: float = 10.0
-
-    #: name -> (lower bound exclusive, upper bound inclusive)
-    RANGES = {
-        'forecast_period': (0.0, 0.05), 'forecast_horizon': (0.0, 600.0),
-        'forecast_output_dt': (0.0, 1.0), 'diagnostics_period': (0.0, 60.0),
-        'stale_timeout': (0.0, 60.0), 'riser_group_tolerance': (0.0, 0.01),
-        'line_stretch_threshold': (0.0, 10.0), 'negative_load_limit': (0.0, 10.0),
-        'max_load': (0.0, 1.0e9), 'spike_jump': (0.0, 100.0), 'dead_cell_samples': (1, 100000),
-        'max_gap': (0.0, 10.0), 'airspeed_spike': (0.0, 10.0),
-        'airspeed_spike_samples': (0, 1000), 'min_airspeed': (0.0, 100.0),
-        'max_airspeed': (0.0, 2000.0), 'time_jump_threshold': (0.0, 3600.0),
-        'fault_hold': (0.0, 3600.0), 'inflation_check_period': (0.0, 0.05),
-        'min_post_inflation': (0.0, 0.05), 'max_inflation_time': (0.0, 60.0),
-        'anchor_window': (0.0, 60.0), 'min_slope_change': (0.0, 1000.0),
-        'refine_delay': (0.0, 10.0), 'airspeed_lag': (0.0, 5.0),
-        'rearm_timeout': (0.0, 3600.0),
-    }
-
-    def __post_init__(self):
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name == 'riser_cells':
-                if isinstance(value, str) or not all(isinstance(c, str) and c for c in value):
-                    raise ValueError(f'riser_cells={value!r} must be a sequence of non-empty '
-                                     'cell names')
-                self.riser_cells = tuple(value)
-                continue
-            if value is None and f.name == 'airspeed_lag':
-                continue
-            low, high = self.RANGES[f.name]
-            ok = isinstance(value, (int, float)) and not isinstance(value, bool) and \
-                math.isfinite(value) and low < value <= high
-            if f.type in (int, 'int') and ok:
-                ok = float(value).is_integer()
-            if not ok:
-                raise ValueError(f'{f.name}={value!r} is outside the allowed range '
-                                 f'{low:g} < {f.name} <= {high:g}')
-        if self.max_airspeed <= self.min_airspeed:
-            raise ValueError(f'max_airspeed={self.max_airspeed!r} must exceed '
-                             f'min_airspeed={self.min_airspeed!r}')
 
 
 @dataclass

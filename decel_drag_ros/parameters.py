@@ -119,28 +119,16 @@ PARAMETERS: Dict[str, Spec] = {
 }
 
 
-def _knob_descriptions() -> Dict[str, str]:
-    """EstimatorConfig's documented attributes: name -> its description (one line)."""
-    text = EstimatorConfig.__doc__ or ''
-    found = {}
-    for match in re.finditer(r'^ {4}([a-z_, ]+) : [^\n]+\n((?: {8}[^\n]*\n)+)', text, re.M):
-        description = ' '.join(match.group(2).split())
-        for name in match.group(1).split(','):
-            found[name.strip()] = description
-    return found
-
-
 def _knob_specs() -> Dict[str, Spec]:
-    """One parameter per EstimatorConfig knob (riser_cells comes from the topics, and
-    forecast_period from forecast_rate)."""
-    descriptions = _knob_descriptions()
+    """One parameter per EstimatorConfig knob, its unit, range and description from the field's
+    data (riser_cells comes from the topics, and forecast_period from forecast_rate)."""
     specs = {}
     for f in fields(EstimatorConfig):
         if f.name in ('riser_cells', 'forecast_period'):
             continue
         kind = 'int' if f.type in (int, 'int') else 'double'
-        specs[f.name] = Spec(kind, f.default, '', EstimatorConfig.RANGES[f.name],
-                             descriptions.get(f.name, f.name.replace('_', ' ')))
+        specs[f.name] = Spec(kind, f.default, f.metadata['unit'], f.metadata['limits'],
+                             f.metadata['description'])
     return specs
 
 
