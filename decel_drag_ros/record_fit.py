@@ -17,8 +17,10 @@ Offline the whole recording is known, so nothing has to be decided from the data
 3. **Standard errors.** A moving-block bootstrap: the airspeed residuals of step 1 (blocks of
    :data:`AIRSPEED_BLOCK` s) are resampled onto the fitted sensor model and the load's
    residuals from its smoothed curve (blocks of :data:`LOAD_BLOCK` s) onto that curve, and
-   steps 1-2 are repeated; each value's 1-sigma error is the spread (scaled median absolute
-   deviation) of its replicates.
+   steps 1-2 are repeated; a value's bootstrap error is the spread (scaled median absolute
+   deviation) of its replicates. The airspeed residual is mostly the speed model's error, which
+   no resampling of it reproduces: the drag law refitted with the speed shifted by +/- the
+   residual RMS adds its change in quadrature.
 
 All quantities SI. Nothing here knows about ROS, messages, files or the command line.
 """
@@ -50,7 +52,7 @@ MIN_POST = 0.012
 #: load samples after t_f needed to score it
 MIN_POST_SAMPLES = 3
 #: bootstrap block lengths of the airspeed and load residuals, s
-AIRSPEED_BLOCK, LOAD_BLOCK = 0.2, 0.02
+AIRSPEED_BLOCK, LOAD_BLOCK = 1.0, 0.02
 #: bootstrap replicates by default
 REPLICATES = 24
 #: the fitted values that get a standard error
@@ -59,8 +61,8 @@ STD_KEYS = ('c_init', 'beta', 'v_i', 't_inflation_end', 'b0', 'b1', 'delta_i',
 #: most speed fits, each fed with the sensor lag of the one before, until the lag changes by at
 #: most LAG_TOLERANCE s
 LAG_PASSES, LAG_TOLERANCE = 4, 0.002
-#: airspeed samples off the first speed fit by more than this many standard deviations (and
-#: OUTLIER_FLOOR m/s) are left out of the second
+#: airspeed samples off a speed fit by more than this many standard deviations (and
+#: OUTLIER_FLOOR m/s) are left out of the next
 OUTLIER_MADS, OUTLIER_FLOOR = 6.0, 1.0
 #: median absolute deviation to standard deviation of a normal distribution
 MAD_TO_SIGMA = 1.4826
@@ -76,9 +78,10 @@ class RecordFit:
 
     Attributes
     ----------
-    c_init, v_i, v_i_payload, beta, delta_i : float
-        C_init, the canopy's and the payload's speed at t_f (m/s), Eq. 10's beta, Eq. 6's
-        delta(t_i).
+    c_init, v_i, v_i_payload, delta_i : float
+        C_init, the canopy's and the payload's speed at t_f (m/s), Eq. 6's delta(t_i).
+    beta : float or None
+        Eq. 10's beta (None when V_i <= V_T: no solution).
     v_terminal : float
         V_T from C_D^steady (a parameter, not fitted), m/s.
     t_inflation_end : float
@@ -102,7 +105,7 @@ class RecordFit:
     c_init: float
     v_i: float
     v_i_payload: float
-    beta: float
+    beta: Optional[float]
     delta_i: float
     v_terminal: float
     t_inflation_end: float
@@ -150,8 +153,8 @@ def fit_record(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
     t_line_stretch : float
         Line stretch, s.
     t_inflation_end : float
-        The end of inflation found online, s: t_f is searched up to :data:`REFINE_POST` s after
-        it.
+        The end of inflation found online, s: t_f is searched around it
+        (:func:`identify_record`).
     drop : DropParameters
     lags : sequence of float, optional
         Candidate sensor lags, s (one: the known lag); None: SpeedFusion's grid.
@@ -192,17 +195,18 @@ def fit_record(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
     std, n = _bootstrap(speed=speed, load_t=load_t, load=load, air_t=air_t,
                         air_theta=air_theta, t_ls=t_line_stretch, drop=drop, lags=lags,
                         replicates=replicates, seed=seed, near=t_inflation_end)
+    std = _with_speed_error(std=std, values=values, speed=speed, load=load,
+                            t_ls=t_line_stretch, drop=drop)
     if 't_inflation_end' in std:
         # t_f is searched on a grid: its error is at least the grid's rounding error
-        after = load_t >= t_line_stretch
-        step = max(NEAR_STEP, 0.5 * float(np.median(np.diff(load_t[after]))))
+        _, step = _search_grid(_load_period(load_t, t_line_stretch))
         std['t_inflation_end'] = max(std['t_inflation_end'], step / math.sqrt(12.0))
     return RecordFit(**values, std=std, replicates=n)
 
 
 def _fit_once(*, load_t, load, air_t, air_speed, air_theta, t_ls, drop, lags, near):
-    """Steps 1-2 of the module docstring (t_f searched up to ``near`` + REFINE_POST s): (dict of
-    RecordFit's values, the speed model), or None when no inflation end is identified."""
+    """Steps 1-2 of the module docstring (t_f searched around ``near`` s): (dict of RecordFit's
+    values, the speed model), or None when no inflation end is identified."""
     speed = fit_speed(load_t=load_t, load=load, air_t=air_t, air_speed=air_speed,
                       air_theta=air_theta, t_line_stretch=t_ls, mass=drop.payload_mass,
                       lags=lags)
@@ -213,8 +217,6 @@ def _fit_once(*, load_t, load, air_t, air_speed, air_theta, t_ls, drop, lags, ne
     if found is None:
         return None
     values = _drag_law(found=found, speed=speed, drop=drop)
-    if values is None:
-        return None
     values.update(airspeed_lag=speed.lag, load_scale=speed.scale,
                   rms=float(np.sqrt(np.mean(speed.residual[speed.keep] ** 2))))
     return values, speed
@@ -360,14 +362,12 @@ def identify_record(*, t: np.ndarray, load: np.ndarray, payload_speed: np.ndarra
     near : float
         The end of inflation found so far (the online estimate's), s.
     """
-    after = t >= t_line_stretch
-    if after.sum() < 20:
+    if (t >= t_line_stretch).sum() < 20:
         return None
-    period = float(np.median(np.diff(t[after])))
+    period = _load_period(t, t_line_stretch)
     post = max(MIN_POST, MIN_POST_SAMPLES * period)
     window = max(REFINE_POST, post)
-    half = max(NEAR_SPAN, NEAR_PERIODS * period)
-    step = max(NEAR_STEP, 0.5 * period)
+    half, step = _search_grid(period)
     candidates = near + np.arange(-half, half + 0.5 * step, step)
     candidates = candidates[candidates > t_line_stretch]
     if not len(candidates):
@@ -381,9 +381,28 @@ def identify_record(*, t: np.ndarray, load: np.ndarray, payload_speed: np.ndarra
             best = one
     if best is None:
         return None
+    return refit_at(t=t, load=load, payload_speed=payload_speed, t_line_stretch=t_line_stretch,
+                    drop=drop, t_f=best.t_inflation_end)
+
+
+def refit_at(*, t: np.ndarray, load: np.ndarray, payload_speed: np.ndarray,
+             t_line_stretch: float, drop: DropParameters, t_f: float):
+    """The drag law fitted at ``t_f`` s on the load history up to t_f + :data:`REFINE_POST`
+    s (an :class:`identification.InflationEnd`, or None); arguments as
+    :func:`identify_record`'s."""
+    post = max(MIN_POST, MIN_POST_SAMPLES * _load_period(t, t_line_stretch))
     return _identify(t=t, load=load, payload_speed=payload_speed, t_ls=t_line_stretch,
-                     drop=drop, end=best.t_inflation_end + window, post=post,
-                     fixed_t_f=best.t_inflation_end)
+                     drop=drop, end=t_f + max(REFINE_POST, post), post=post, fixed_t_f=t_f)
+
+
+def _load_period(t: np.ndarray, t_line_stretch: float) -> float:
+    """Median load sample period after line stretch, s."""
+    return float(np.median(np.diff(t[t >= t_line_stretch])))
+
+
+def _search_grid(period: float):
+    """(half width, step) of the t_f search around the online t_f, s, for a load period s."""
+    return max(NEAR_SPAN, NEAR_PERIODS * period), max(NEAR_STEP, 0.5 * period)
 
 
 def _identify(*, t, load, payload_speed, t_ls, drop, end, post, fixed_t_f=None):
@@ -395,16 +414,16 @@ def _identify(*, t, load, payload_speed, t_ls, drop, end, post, fixed_t_f=None):
                                   fixed_t_f=fixed_t_f)
 
 
-def _drag_law(*, found, speed: _Speed, drop: DropParameters) -> Optional[dict]:
-    """RecordFit's drag-law values from an identification (None when Eq. 10 has no
-    solution)."""
+def _drag_law(*, found, speed: _Speed, drop: DropParameters) -> dict:
+    """RecordFit's drag-law values from an identification (beta None when Eq. 10 has no
+    solution: V_i at or below V_T)."""
     v_t = model.terminal_speed(drop.payload_mass, drop.air_density, drop.canopy_area,
                                drop.cd_steady)
     c_init, v_i = found.c_init, found.v_i
     try:
         beta = float(model.beta_exponent(c_init, drop.cd_steady, v_i, v_t))
     except ValueError:
-        return None
+        beta = None
     theta_f = float(np.interp(found.t_inflation_end, speed.t, speed.theta))
     load_f = 0.5 * drop.air_density * drop.canopy_area * c_init * v_i * v_i
     # Eq. 20 at t_i: (m + rho v_chute) a = W cos(theta) - 1/2 rho S C_init V_i^2
@@ -416,6 +435,29 @@ def _drag_law(*, found, speed: _Speed, drop: DropParameters) -> Optional[dict]:
                 t_inflation_end=float(found.t_inflation_end), b0=float(found.b0),
                 b1=float(found.b1), riser_compliance=float(found.riser_compliance),
                 area_rms=float(found.rms))
+
+
+def _with_speed_error(*, std: dict, values: dict, speed: _Speed, load, t_ls, drop) -> dict:
+    """``std`` with the error that the speed's model error adds, in quadrature.
+
+    The airspeed residual is mostly model error (correlated over the deceleration, not the
+    sensor's noise), so the fitted speed at t_f is known to about that RMS whatever the
+    bootstrap says: the drag law is refitted at the same t_f with the speed shifted by +/- the
+    RMS, and half the difference of each value is its share."""
+    rms = values['rms']
+    shifted = []
+    for sign in (1.0, -1.0):
+        found = refit_at(t=speed.t, load=load, payload_speed=speed.v + sign * rms,
+                         t_line_stretch=t_ls, drop=drop, t_f=values['t_inflation_end'])
+        if found is None:
+            return std
+        shifted.append(_drag_law(found=found, speed=speed, drop=drop))
+    out = dict(std)
+    for key in STD_KEYS:
+        up, down = shifted[0].get(key), shifted[1].get(key)
+        if key in out and up is not None and down is not None:
+            out[key] = math.hypot(out[key], 0.5 * (up - down))
+    return out
 
 
 def _blocks(residual: np.ndarray, block: int, rng: np.random.Generator) -> np.ndarray:
@@ -449,7 +491,8 @@ def _bootstrap(*, speed: _Speed, load_t, load, air_t, air_theta, t_ls, drop, lag
         if fit is None:
             continue
         for key in STD_KEYS:
-            samples[key].append(fit[0][key])
+            if fit[0][key] is not None:
+                samples[key].append(fit[0][key])
     n = len(samples['c_init'])
     std = {}
     for key, xs in samples.items():
