@@ -6,12 +6,13 @@ Pipeline (all times are input times, i.e. message stamps in s; all quantities SI
    rejects and names topic and reason in ``/diagnostics``): zero or non-finite stamps,
    duplicate and out-of-order stamps per topic, non-finite, zero, upward-pointing or spiking
    airspeed, non-finite, strongly negative (< -0.1 W; small negative cell noise is kept) and
-   absurd (> 1e7 N) loads. A stamp more than ``time_jump_threshold`` behind its topic's
-   clock, or ahead of the latest input time, is held: :data:`JUMP_SAMPLES` samples in a row of
-   that topic on one new clock make the jump real (a riser clock jumping back resets the
-   estimator, a looped replay, as robot_localization does; an airspeed clock jump is re-based
-   on the loads' clock; every input jumping ahead is a gap); a sample on the old clock first
-   makes the held ones stamp outliers, rejected and counted per topic.
+   absurd (> 1e7 N) loads (:mod:`~decel_drag_ros.input_gate`). A stamp more than
+   ``time_jump_threshold`` behind its topic's clock, or ahead of the latest input time, is
+   held: :data:`~decel_drag_ros.input_gate.JUMP_SAMPLES` samples in a row of that topic on one
+   new clock make the jump real (a riser clock jumping back resets the estimator, a looped
+   replay, as robot_localization does; an airspeed clock jump is re-based on the loads' clock;
+   every input jumping ahead is a gap); a sample on the old clock first makes the held ones
+   stamp outliers, rejected and counted per topic.
 2. :class:`~decel_drag_ros.fusion.RiserSum` adds the cells at matching sample times (single-
    sample spikes replaced, dead cells restored from their learned share);
    :class:`~decel_drag_ros.fusion.SpeedFusion` integrates the payload's a = g cos(theta) -
@@ -74,6 +75,7 @@ from .events import (ERROR, OK, WARN, AirspeedSample, DiagnosticsOutput, Diagnos
                      DragOutput, Estimate, ForecastOutput, RiserLoadSample)
 from .fusion import RiserSum, SpeedFusion
 from .identification import InflationEnd, identify_inflation_end
+from .input_gate import StampGate, airspeed_value, load_reject_reason
 from .input_monitor import InputMonitor
 
 #: name of the estimate status in ``/diagnostics``
@@ -137,18 +139,6 @@ JOINED = ('joined mid-drop: line stretch not seen (t_line_stretch is the first r
 JOINED_DESCENT = ('joined mid-drop: line stretch not seen (descending near V_T: no drag law can '
                   'be identified without the inflation)')
 JOINED_DESCENT_TIME, JOINED_DESCENT_SPEED, JOINED_DESCENT_ANGLE = 1.0, 0.1, 0.5
-#: a topic's stamp interval above this many of its running mean period means lost messages
-LOSS_GAP = 1.6
-#: samples in a row of one topic on a new clock (each more than ``time_jump_threshold`` off the
-#: topic's clock, within it of the one before) that make a clock jump real; fewer, followed by a
-#: sample on the old clock, are stamp outliers (rejected)
-JUMP_SAMPLES = 5
-#: a stamp this many of its topic's periods (at least :data:`AHEAD_MIN` s, at most
-#: ``time_jump_threshold``) ahead of the latest input time is held as a possible outlier
-AHEAD_PERIODS, AHEAD_MIN = 5.0, 0.05
-#: why a stamp outlier is rejected, by the sign of its offset from the topic's clock
-STAMP_AHEAD = 'stamp far ahead of the input clock: sample rejected'
-STAMP_BEHIND = 'stamp far behind the topic\'s clock: sample rejected'
 
 
 @dataclass
@@ -229,9 +219,8 @@ class DropEstimator:
         self._drops: list = []          # DropRecord of each drop re-armed after (bounded)
         self._drops_not_kept = 0
         self._rearm_note: Optional[Tuple[int, str]] = None   # (level, text) since the re-arm
-        self._held: list = []           # samples off their topic's clock, in arrival order
-        self._chains: dict = {}         # topic -> [held samples, last stamp s, first offset s]
-        self._released = None           # the held sample that starts a confirmed forward jump
+        self._gate = StampGate(monitor=self.monitor, time_jump_threshold=cfg.time_jump_threshold,
+                               reset=self.reset, dispatch=self._dispatch)
         self._init_state()
 
     # ------------------------------------------------------------------ state
@@ -272,9 +261,6 @@ class DropEstimator:
         self._model: Optional[Tuple[float, float, float]] = None
         self._airspeed_topics = set()
         self._airspeed_rejects = 0
-        self._airspeed_offset = 0.0     # airspeed stamp correction after a sensor clock jump, s
-        self._airspeed_period = 0.02    # running mean airspeed sample period, s
-        self._loads_since_airspeed = 0  # riser samples accepted since the last airspeed one
         self._airspeed_after_tf = 0     # airspeed samples accepted since the first estimate
         self._withheld = ''             # why the estimate is withheld ('' = not withheld)
         self._check_messages = {}       # validity check name -> its message
@@ -299,7 +285,7 @@ class DropEstimator:
         self._rearm_note = None
         self.monitor.clear()
         self.monitor.fault('estimator', f'reset: {reason}', WARN, stamp)
-        self._held, self._chains = [], {}
+        self._gate.restart()
         self._init_state()
 
     def rearm(self, reason: str) -> None:
@@ -325,13 +311,12 @@ class DropEstimator:
         at = self._now
         self._rearm_note = (level, f'{REARMED} ({reason}' +
                             (f' at {at:.3f} s)' if math.isfinite(at) else ')'))
-        offset, period = self._airspeed_offset, self._airspeed_period
         riser, load_period = self._riser, self._load_period
         self._init_state()
+        self._gate.loads_since_airspeed = 0
         self._descent_open = False      # (the descent after the re-arm is the last drop's)
         # the inputs' own properties outlive the drop: learned cells, sensor clock, rates
         self._riser, self._load_period = riser, load_period
-        self._airspeed_offset, self._airspeed_period = offset, period
 
     def _current_record(self) -> Optional[DropRecord]:
         """The drop under way as a :class:`DropRecord`, or None before its line stretch."""
@@ -397,123 +382,21 @@ class DropEstimator:
         else:
             self._push_airspeed(sample)
 
-    def _check_stamp(self, ts, topic: str, sample, airspeed: bool = False) -> Optional[float]:
-        """The accepted stamp of ``sample`` of ``topic`` (stats ``ts``), or None to drop it
-        (counted) or hold it.
-
-        A stamp more than ``time_jump_threshold`` behind its topic's last one, or ahead of the
-        latest input time, is held (:meth:`_hold`): behind is judged on each topic's own clock,
-        ahead on every input's, so topics delivered with different latencies, or one resuming
-        after a dropout, are never held. A sample on the topic's clock makes its held ones
-        stamp outliers (rejected).
-        """
-        stamp = sample.stamp
-        if not (stamp > 0.0 and stamp < math.inf):
-            reason = 'zero stamp' if stamp == 0.0 else f'invalid stamp {stamp!r}'
-            self._reject(ts, topic, reason, self._now if math.isfinite(self._now) else 0.0)
-            return None
-        if airspeed:
-            stamp += self._airspeed_offset
-        if ts.count > 0:
-            threshold = self.config.time_jump_threshold
-            if (stamp < ts.last_stamp - threshold or stamp > self._now + AHEAD_MIN
-                    and stamp > self._now + self._ahead_limit(ts)) and \
-                    sample is not self._released:
-                self._hold(ts, topic, stamp, sample)
-                return None
-            if self._chains and topic in self._chains:
-                self._drop_held(ts, topic)
-        if stamp <= ts.last_stamp:
-            self._reject(ts, topic, 'duplicate stamp' if stamp == ts.last_stamp
-                         else 'out-of-order stamp', stamp)
-            return None
-        return stamp
-
-    def _ahead_limit(self, ts) -> float:
-        """How far ahead of the latest input time a stamp of the topic (stats ``ts``) may be
-        before it is held, s: :data:`AHEAD_PERIODS` of its periods, within :data:`AHEAD_MIN`
-        and ``time_jump_threshold`` (the threshold while its period is not known)."""
-        threshold = self.config.time_jump_threshold
-        if ts.period <= 0.0:
-            return threshold
-        return min(max(AHEAD_PERIODS * ts.period, AHEAD_MIN), threshold)
-
-    def _hold(self, ts, topic: str, stamp: float, sample) -> None:
-        """Hold ``sample`` of ``topic`` (at ``stamp`` s, off the topic's clock); the
-        :data:`JUMP_SAMPLES`-th in a row on one new clock makes the jump real
-        (:meth:`_clock_jump`)."""
-        chain = self._chains.get(topic)
-        if chain is not None and not chain[1] < stamp <= chain[1] + \
-                self.config.time_jump_threshold:
-            self._drop_held(ts, topic)      # not one new clock: the held ones were outliers
-            chain = None
-        if chain is None:
-            chain = self._chains[topic] = [0, stamp, stamp - ts.last_stamp]
-        chain[0] += 1
-        chain[1] = stamp
-        self._held.append(sample)
-        if chain[0] >= JUMP_SAMPLES:
-            self._clock_jump(ts, topic, ahead=chain[2] > 0.0)
-
-    def _drop_held(self, ts, topic: str) -> None:
-        """Reject the held samples of ``topic``: stamp outliers, counted on the topic."""
-        count, _, offset = self._chains.pop(topic)
-        self._held = [h for h in self._held if h.topic != topic]
-        ts.invalid += count
-        ts.stamp_outliers += count
-        for _ in range(count):
-            self.monitor.fault(topic, STAMP_AHEAD if offset > 0.0 else STAMP_BEHIND, WARN,
-                               self._now)
-
-    def _clock_jump(self, ts, topic: str, ahead: bool) -> None:
-        """The clock of ``topic`` jumped for good: ahead, its held samples are taken as they
-        are (a gap); behind, an airspeed clock is re-based on the loads' (while they stream),
-        any other resets the estimator. Then every held sample is pushed again, in arrival
-        order (the jump's first one first)."""
-        held = self._held
-        self._held, self._chains = [], {}
-        first = next(h for h in held if h.topic == topic)
-        if ahead:
-            self._released = first
-            held.remove(first)
-            held.insert(0, first)
-        elif type(first) is AirspeedSample and self._loads_since_airspeed > 0:
-            offset = ts.last_stamp + self._airspeed_period - first.stamp
-            self.monitor.fault(topic, f'sensor clock jumped by '
-                               f'{self._airspeed_offset - offset:+.3f} s: stamps re-based',
-                               WARN, ts.last_stamp)
-            self._airspeed_offset = offset
-        else:
-            stamp = first.stamp + (self._airspeed_offset if type(first) is AirspeedSample
-                                   else 0.0)
-            self.reset(f'time jumped backwards from {ts.last_stamp:.3f} s to {stamp:.3f} s on '
-                       f'{topic}')
-        for sample in held:
-            self._dispatch(sample)
-        self._released = None
-
-    def _reject(self, ts, topic: str, reason: str, stamp: float) -> None:
-        if ts is not None:
-            ts.invalid += 1
-        self.monitor.fault(topic, reason, WARN, stamp)
-
     def _push_riser(self, s: RiserLoadSample) -> None:
         stamp = s.stamp
         ts = self.monitor.topics.get(s.topic) or self.monitor.stats(s.topic)
         if ts is None:
             return
-        if self._check_stamp(ts, s.topic, s) is None:
+        if self._gate.check(ts, s.topic, s, self._now) is None:
             return
         ts = self.monitor.topics.get(s.topic) or self.monitor.stats(s.topic)
         x = s.tension
-        if not (-self.config.negative_load_limit * self.weight < x < self.config.max_load):
-            if x != x or x in (math.inf, -math.inf):
-                reason = 'non-finite load'
-            elif x >= self.config.max_load:
-                reason = f'absurd load > {self.config.max_load:g} N'
-            else:
-                reason = 'negative load'
-            self._reject(ts, s.topic, reason, stamp)
+        cfg = self.config
+        reason = load_reject_reason(x, weight=self.weight,
+                                    negative_load_limit=cfg.negative_load_limit,
+                                    max_load=cfg.max_load)
+        if reason:
+            self._gate.reject(ts, s.topic, reason, stamp)
             return
         if self._phase != 'waiting' and stamp > self._now:
             reason = self._rearm_due(stamp)
@@ -523,33 +406,19 @@ class DropEstimator:
             ts.first_stamp = stamp
             if self._phase == 'inflation':
                 self._late_cells[s.cell] = stamp
-        self._count_loss(ts, stamp)
-        ts.count += 1
-        ts.last_stamp = stamp
-        self._loads_since_airspeed += 1
+        self._accept(ts, stamp, airspeed=False)
         if stamp > self._now:
             self._now = stamp
             if self._t_start is None:
                 self._start(stamp)
         self._riser.add(s.cell, stamp, x)
 
-    def _count_loss(self, ts, stamp: float) -> None:
-        """Count the messages of a topic (stats ``ts``) lost before its accepted sample at
-        ``stamp`` s: a stamp interval above :data:`LOSS_GAP` times the topic's running mean
-        period (which it does not update)."""
-        if not ts.count:
-            return
-        dt = stamp - ts.last_stamp
-        period = ts.period
-        if period <= 0.0:
-            ts.period = dt
-        elif dt > LOSS_GAP * period:
-            lost = max(1, round(dt / period) - 1)
-            ts.lost += lost
-            if self._phase == 'inflation':
-                self._lost_in_inflation += lost
-        else:
-            ts.period = period + 0.05 * (dt - period)
+    def _accept(self, ts, stamp: float, airspeed: bool) -> None:
+        """Take a sample of a topic (stats ``ts``) at ``stamp`` s (:meth:`StampGate.accept`),
+        counting the messages lost before it during the inflation."""
+        lost = self._gate.accept(ts, stamp, airspeed=airspeed)
+        if lost and self._phase == 'inflation':
+            self._lost_in_inflation += lost
 
     def _rearm_due(self, stamp: float) -> str:
         """Why the estimator re-arms before a riser sample at ``stamp`` s ('' = it does not):
@@ -567,29 +436,24 @@ class DropEstimator:
         ts = self.monitor.stats(s.topic)
         if ts is None:
             return
-        stamp = self._check_stamp(ts, s.topic, s, airspeed=True)
+        gate = self._gate
+        stamp = gate.check(ts, s.topic, s, self._now, airspeed=True)
         if stamp is None:
             return
         ts = self.monitor.stats(s.topic)
         speed, reason = self._airspeed_value(s)
         if reason:
-            self._reject(ts, s.topic, reason, stamp)
+            gate.reject(ts, s.topic, reason, stamp)
             return
         vx, vy, vz = s.vx, s.vy, s.vz
         fusion = self._fusion
         if self._is_spike(stamp, speed):
             self._airspeed_rejects += 1
-            self._reject(ts, s.topic, 'airspeed spike (disagrees with the load-derived speed)',
-                         stamp)
+            gate.reject(ts, s.topic, 'airspeed spike (disagrees with the load-derived speed)',
+                        stamp)
             return
         self._airspeed_rejects = 0
-        if ts.count:
-            self._airspeed_period += 0.1 * (min(stamp - ts.last_stamp, 1.0)
-                                            - self._airspeed_period)
-        self._loads_since_airspeed = 0
-        self._count_loss(ts, stamp)
-        ts.count += 1
-        ts.last_stamp = stamp
+        self._accept(ts, stamp, airspeed=True)
         self._airspeed_topics.add(s.topic)
         if stamp > self._now:
             self._now = stamp
@@ -624,19 +488,8 @@ class DropEstimator:
 
     def _airspeed_value(self, s: AirspeedSample) -> Tuple[float, str]:
         """(speed in m/s, '') of an airspeed sample, or (nan, why it is rejected)."""
-        vx, vy, vz = s.vx, s.vy, s.vz
-        speed = math.sqrt(vx * vx + vy * vy + vz * vz) if all(
-            -math.inf < c < math.inf for c in (vx, vy, vz)) else math.nan
         cfg = self.config
-        if not (cfg.min_airspeed <= speed <= cfg.max_airspeed):
-            if speed != speed:
-                return math.nan, 'non-finite airspeed'
-            if speed < cfg.min_airspeed:
-                return math.nan, f'zero airspeed (< {cfg.min_airspeed:g} m/s)'
-            return math.nan, f'airspeed above {cfg.max_airspeed:g} m/s'
-        if vz > max(1.0, 0.2 * speed):
-            return math.nan, 'negative airspeed (velocity points upwards)'
-        return speed, ''
+        return airspeed_value(s, min_airspeed=cfg.min_airspeed, max_airspeed=cfg.max_airspeed)
 
     def _start(self, stamp: float) -> None:
         self._t_start = stamp
@@ -1080,7 +933,7 @@ class DropEstimator:
             speed, reason = self._airspeed_value(s)
             if reason or not (s.stamp > 0.0 and s.stamp < math.inf):
                 return []
-            stamp = s.stamp + self._airspeed_offset
+            stamp = s.stamp + self._gate.airspeed_offset
             if self._is_spike(stamp, speed):
                 return []   # (push rejects it too, unless the loads have moved on by then)
             return self._drag_at(s, stamp, speed)
