@@ -1,0 +1,230 @@
+"""The estimator's parts, each built alone with named arguments and fed a few samples: the knob
+table, the input gate (value and stamp checks, clock jumps), the line-stretch detector and the
+output schedule."""
+import math
+from dataclasses import fields
+
+import pytest
+
+from decel_drag_ros.estimator_config import EstimatorConfig
+from decel_drag_ros.events import AirspeedSample, RiserLoadSample
+from decel_drag_ros.input_gate import (JUMP_SAMPLES, STAMP_AHEAD, STAMP_BEHIND, StampGate,
+                                       airspeed_value, count_loss, load_reject_reason)
+from decel_drag_ros.input_monitor import InputMonitor
+from decel_drag_ros.parameters import PARAMETERS
+
+pytestmark = pytest.mark.unit
+
+
+# ----------------------------------------------------------------------------- knobs
+
+def test_every_knob_carries_its_unit_range_and_description():
+    for f in fields(EstimatorConfig):
+        assert set(f.metadata) == {'unit', 'limits', 'description'}, f.name
+        assert f.metadata['description'].endswith('.'), f.name
+        assert '\n' not in f.metadata['description'], f.name
+    limits = {f.name: f.metadata['limits'] for f in fields(EstimatorConfig)}
+    assert limits['forecast_period'] == (0.0, 0.05)
+    assert limits['dead_cell_samples'] == (1, 100000)
+    assert limits['riser_cells'] is None
+
+
+def test_the_knob_parameters_are_made_from_the_field_data():
+    spec = PARAMETERS['min_slope_change']
+    assert (spec.kind, spec.default, spec.unit, spec.limits) == ('double', 0.5, '1/s',
+                                                                 (0.0, 1000.0))
+    assert spec.description.startswith('Smallest drop of d ln F_r/dt')
+    assert PARAMETERS['airspeed_spike_samples'][:4] == ('int', 5, '', (0, 1000))
+    assert 'riser_cells' not in PARAMETERS and 'forecast_period' not in PARAMETERS
+
+
+def test_the_range_check_reads_the_field_limits():
+    EstimatorConfig(forecast_horizon=600.0)
+    with pytest.raises(ValueError, match=r'^forecast_horizon=600.5 is outside the allowed range '
+                                         r'0 < forecast_horizon <= 600$'):
+        EstimatorConfig(forecast_horizon=600.5)
+
+
+def test_the_class_documents_each_knob_from_its_data():
+    doc = EstimatorConfig.__doc__
+    assert '    airspeed_lag : float or None\n        First-order time constant' in doc
+    assert doc.count(' : ') == len(fields(EstimatorConfig))
+
+
+# ----------------------------------------------------------------------------- input gate
+
+@pytest.mark.parametrize('tension, reason', [
+    (100.0, ''), (-4.0, ''), (-6.0, 'negative load'), (math.nan, 'non-finite load'),
+    (math.inf, 'non-finite load'), (2.0e3, 'absurd load > 2000 N'), (1999.0, '')])
+def test_load_values_are_checked_against_the_weight_and_the_limit(tension, reason):
+    assert load_reject_reason(tension, weight=50.0, negative_load_limit=0.1,
+                              max_load=2.0e3) == reason
+
+
+def _air(stamp, vx=0.0, vy=0.0, vz=-20.0, topic='air'):
+    return AirspeedSample(topic, stamp, vx, vy, vz, 'map')
+
+
+@pytest.mark.parametrize('velocity, speed, reason', [
+    ((3.0, 0.0, -4.0), 5.0, ''),
+    ((0.1, 0.0, -0.1), math.nan, 'zero airspeed (< 0.5 m/s)'),
+    ((300.0, 0.0, 0.0), math.nan, 'airspeed above 200 m/s'),
+    ((math.inf, 0.0, -1.0), math.nan, 'non-finite airspeed'),
+    ((0.0, 0.0, 20.0), math.nan, 'negative airspeed (velocity points upwards)')])
+def test_airspeed_values_are_checked(velocity, speed, reason):
+    got_speed, got_reason = airspeed_value(_air(1.0, *velocity), min_airspeed=0.5,
+                                           max_airspeed=200.0)
+    assert got_reason == reason
+    assert got_speed == pytest.approx(speed, nan_ok=True)
+
+
+class _Gate:
+    """A StampGate on its own monitor, recording its resets and the samples it releases (each
+    pushed again, as the estimator does)."""
+
+    def __init__(self, threshold=0.5):
+        self.monitor = InputMonitor(stale_timeout=0.5, hold=1.0)
+        self.resets, self.released = [], []
+        self.gate = StampGate(monitor=self.monitor, time_jump_threshold=threshold,
+                              reset=self._reset, dispatch=self._dispatch)
+        self.now = -math.inf
+
+    def _reset(self, reason):
+        """Forget the topics' clocks, as the estimator's reset does."""
+        self.resets.append(reason)
+        self.monitor.clear()
+        self.gate.restart()
+        self.now = -math.inf
+
+    def _dispatch(self, sample):
+        self.released.append(sample)
+        self.push(sample, airspeed=type(sample) is AirspeedSample)
+
+    def push(self, sample, airspeed=False):
+        """The stamp the gate takes ``sample`` at (None: dropped or held), taken as a consumer
+        would: accepted and the latest input time advanced."""
+        ts = self.monitor.stats(sample.topic)
+        stamp = self.gate.check(ts, sample.topic, sample, self.now, airspeed=airspeed)
+        if stamp is not None:
+            self.gate.accept(ts, stamp, airspeed=airspeed)
+            self.now = max(self.now, stamp)
+        return stamp
+
+    def faults(self, topic):
+        return sorted(reason for (t, reason) in self.monitor.faults if t == topic)
+
+
+def _load(stamp, topic='/drop/riser_load/r0'):
+    return RiserLoadSample(topic, stamp, 'r0', 400.0)
+
+
+def test_bad_duplicate_and_out_of_order_stamps_are_rejected_and_counted():
+    g = _Gate()
+    assert g.push(_load(0.0)) is None
+    assert g.push(_load(math.nan)) is None
+    assert [g.push(_load(t)) for t in (1.000, 1.002, 1.002, 1.001, 1.004)] == \
+        [1.000, 1.002, None, None, 1.004]
+    ts = g.monitor.topics['/drop/riser_load/r0']
+    assert (ts.count, ts.invalid, ts.stamp_outliers) == (3, 4, 0)
+    assert g.faults('/drop/riser_load/r0') == ['duplicate stamp', 'invalid stamp nan',
+                                                'out-of-order stamp', 'zero stamp']
+
+
+def test_a_few_stamps_far_ahead_are_held_then_rejected_as_outliers():
+    g = _Gate()
+    stamps = [1.0 + 0.002 * k for k in range(20)]
+    assert all(g.push(_load(t)) == t for t in stamps)
+    assert g.push(_load(9.0)) is None and g.push(_load(9.002)) is None   # held
+    assert g.push(_load(1.040)) == 1.040       # the old clock goes on: the held were outliers
+    ts = g.monitor.topics['/drop/riser_load/r0']
+    assert (ts.invalid, ts.stamp_outliers) == (2, 2)
+    assert g.faults('/drop/riser_load/r0') == [STAMP_AHEAD]
+    assert g.released == [] and g.resets == []
+
+
+def test_jump_samples_on_a_new_clock_ahead_are_released_as_a_gap():
+    g = _Gate()
+    for k in range(20):
+        g.push(_load(1.0 + 0.002 * k))
+    ahead = [_load(9.0 + 0.002 * k) for k in range(JUMP_SAMPLES)]
+    assert [g.push(s) for s in ahead] == [None] * JUMP_SAMPLES
+    assert g.released == ahead and g.resets == []
+    ts = g.monitor.topics['/drop/riser_load/r0']
+    assert (ts.count, ts.last_stamp, ts.stamp_outliers) == (25, ahead[-1].stamp, 0)
+    assert g.push(_load(9.010)) == 9.010
+
+
+def test_a_riser_clock_jumping_back_resets():
+    g = _Gate()
+    for k in range(20):
+        g.push(_load(5.0 + 0.002 * k))
+    back = [_load(1.0 + 0.002 * k) for k in range(JUMP_SAMPLES)]
+    for s in back:
+        g.push(s)
+    assert g.resets == ['time jumped backwards from 5.038 s to 1.000 s on /drop/riser_load/r0']
+    assert g.released == back
+    ts = g.monitor.topics['/drop/riser_load/r0']
+    assert (ts.count, ts.last_stamp) == (JUMP_SAMPLES, back[-1].stamp)
+
+
+def test_an_airspeed_clock_jumping_back_is_rebased_on_the_loads():
+    g = _Gate()
+    for k in range(10):
+        g.push(_air(5.0 + 0.02 * k), airspeed=True)
+        g.push(_load(5.0 + 0.02 * k + 0.01))
+    for k in range(JUMP_SAMPLES):
+        g.push(_air(2.0 + 0.02 * k), airspeed=True)
+    assert g.resets == []
+    # the jump's first sample comes one airspeed period after the last accepted one
+    assert g.gate.airspeed_offset == pytest.approx(5.18 + g.gate.airspeed_period - 2.0)
+    assert g.faults('air') == [f'sensor clock jumped by {-g.gate.airspeed_offset:+.3f} s: '
+                               'stamps re-based']
+    assert g.push(_air(2.0 + 0.02 * JUMP_SAMPLES), airspeed=True) == pytest.approx(
+        2.0 + 0.02 * JUMP_SAMPLES + g.gate.airspeed_offset)
+
+
+def test_an_airspeed_clock_jumping_back_after_the_loads_stopped_resets():
+    g = _Gate()
+    for k in range(10):
+        g.push(_load(5.0 + 0.02 * k + 0.01))
+        g.push(_air(5.0 + 0.02 * k), airspeed=True)
+    for k in range(3):                          # the loads have stopped: no clock to re-base on
+        g.push(_air(5.2 + 0.02 * k), airspeed=True)
+    for k in range(JUMP_SAMPLES):
+        g.push(_air(2.0 + 0.02 * k), airspeed=True)
+    assert g.resets == ['time jumped backwards from 5.240 s to 2.000 s on air']
+    assert g.gate.airspeed_offset == 0.0
+
+
+def test_a_stamp_far_behind_its_own_clock_is_an_outlier():
+    g = _Gate(threshold=0.5)
+    for k in range(10):
+        g.push(_air(5.0 + 0.02 * k), airspeed=True)
+    assert g.push(_air(3.0), airspeed=True) is None
+    assert g.push(_air(5.2), airspeed=True) == 5.2
+    assert g.faults('air') == [STAMP_BEHIND]
+
+
+def test_restart_forgets_the_held_samples_and_the_sensor_clock():
+    g = _Gate()
+    for k in range(20):
+        g.push(_load(1.0 + 0.002 * k))
+    g.push(_load(9.0))
+    g.gate.airspeed_offset = 3.0
+    g.gate.restart()
+    assert g.gate.airspeed_offset == 0.0
+    assert g.push(_load(1.040)) == 1.040
+    assert g.monitor.topics['/drop/riser_load/r0'].stamp_outliers == 0
+
+
+def test_lost_messages_are_counted_from_the_running_period():
+    monitor = InputMonitor(stale_timeout=0.5, hold=1.0)
+    ts = monitor.stats('t')
+    lost = []
+    for stamp in (1.00, 1.01, 1.02, 1.03, 1.07, 1.08):
+        lost.append(count_loss(ts, stamp))
+        ts.count += 1
+        ts.last_stamp = stamp
+    assert lost == [0, 0, 0, 0, 3, 0]
+    assert ts.lost == 3
+    assert ts.period == pytest.approx(0.01)
