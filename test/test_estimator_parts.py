@@ -126,8 +126,8 @@ def test_bad_duplicate_and_out_of_order_stamps_are_rejected_and_counted():
         [1.000, 1.002, None, None, 1.004]
     ts = g.monitor.topics['/drop/riser_load/r0']
     assert (ts.count, ts.invalid, ts.stamp_outliers) == (3, 4, 0)
-    assert g.faults('/drop/riser_load/r0') == ['duplicate stamp', 'invalid stamp nan',
-                                                'out-of-order stamp', 'zero stamp']
+    assert g.faults('/drop/riser_load/r0') == [
+        'duplicate stamp', 'invalid stamp nan', 'out-of-order stamp', 'zero stamp']
 
 
 def test_a_few_stamps_far_ahead_are_held_then_rejected_as_outliers():
