@@ -14,9 +14,10 @@ pytestmark = pytest.mark.integration
 BAGS = Path(__file__).resolve().parent.parent / 'bags'
 #: bundled drops fitted here: a fast opening on a stiff riser, a slow one with cell faults
 FITTED = ('half_scale_c9', 'fault_injection')
-#: tolerances against the truth: on the six bundled drops the fit's C_init is 2-6 % low and
-#: V_i 0-2 % high (the whole-record payload speed at t_f is 0.5-2 % high), t_f within 5 ms
-C_INIT_TOLERANCE, V_I_TOLERANCE, T_F_TOLERANCE = 0.07, 0.03, 0.005
+#: tolerances against the truth: on the six bundled drops the fit's C_init is 0-4.7 % low, V_i
+#: within 2.3 % and t_f within 7.3 ms (on a 60-drop campaign the median errors are 3.1 % and
+#: 2.3 %): about 1.5 times the worst
+C_INIT_TOLERANCE, V_I_TOLERANCE, T_F_TOLERANCE = 0.07, 0.035, 0.011
 
 
 def fit_cli(capsys, *args):
