@@ -19,12 +19,13 @@ Pipeline (all times are input times, i.e. message stamps in s; all quantities SI
    s F_r/m (Eq. 17) and Eq. 19 from the loads and fits the lagged airspeed with it (sensor lag
    and model, load scale, offset, pre-line-stretch drag, by least squares), so the fused speed
    leads the sensor instead of inheriting its lag.
-3. Phases: ``waiting`` until line stretch (the total load leaves the pre-deployment noise by
-   ``line_stretch_threshold`` W; first loads above :data:`JOINED_LOAD` W, or a descent near V_T
-   while waiting, are a drop joined after its line stretch: the WARN check ``line_stretch``,
-   and no drag law is fitted to part of an inflation); ``inflation`` until t_f. After the
-   opening-force peak (which comes before full inflation), once the measured drag area
-   F_r / V^2 stops growing at the t^6 rate,
+3. Phases (:class:`~decel_drag_ros.phases.PhaseDetector`): ``waiting`` until line stretch (the
+   total load leaves the pre-deployment noise by ``line_stretch_threshold`` W; first loads above
+   :data:`~decel_drag_ros.phases.JOINED_LOAD` W, or a descent near V_T while waiting, are a
+   drop joined after its line stretch: the WARN check ``line_stretch``, and no drag law is
+   fitted to part of an inflation); ``inflation`` until t_f. After the opening-force peak
+   (which comes before full inflation), once the measured drag area F_r / V^2 stops growing at
+   the t^6 rate,
    :func:`~decel_drag_ros.identification.identify_inflation_end` fits the whole inflation
    history (Eq. 18 with the riser's compliance identified: on an elastic riser the canopy's
    speed is the payload's less the stretch rate) every ``inflation_check_period``.
@@ -39,9 +40,10 @@ Pipeline (all times are input times, i.e. message stamps in s; all quantities SI
    airspeed has seen the whole deceleration and the identification is repeated once at the
    same t_f with the refitted speed. ``terminal`` once the fused speed is within 1 % of V_T.
 4. Re-arming (:meth:`DropEstimator.rearm`): after terminal descent (phase ``terminal`` held for
-   :data:`TERMINAL_HOLD` s of input time, the refinement done), or after ``rearm_timeout`` s of
-   total riser loads within :data:`QUIET_BAND` W of the weight or of zero (a payload hanging or
-   on the ground; no riser load at all counts as quiet), the estimator forgets the drop and
+   :data:`~decel_drag_ros.phases.TERMINAL_HOLD` s of input time, the refinement done), or after
+   ``rearm_timeout`` s of total riser loads within :data:`~decel_drag_ros.phases.QUIET_BAND` W
+   of the weight or of zero (a payload hanging or on the ground; no riser load at all counts as
+   quiet), the estimator forgets the drop and
    returns to ``waiting`` for the next one, learning the pre-deployment load level anew (a level
    that falls well below the learned one, e.g. a release from a hanging payload, is learned
    again at once). A re-arm is no fault: the diagnostics say "re-armed for the next drop" (OK;
@@ -77,6 +79,8 @@ from .fusion import RiserSum, SpeedFusion
 from .identification import InflationEnd, identify_inflation_end
 from .input_gate import StampGate, airspeed_value, load_reject_reason
 from .input_monitor import InputMonitor
+from .phases import (DECELERATION, INFLATION, JOINED_AFTER_LINE_STRETCH, WAITING,
+                     PhaseDetector)
 
 #: name of the estimate status in ``/diagnostics``
 ESTIMATE_STATUS = 'decel_drag: estimate'
@@ -111,13 +115,6 @@ GROWTH_WINDOW = 0.15
 REFINE_POST = 0.03
 #: riser-load sample period above which the diagnostics say how far it limits t_f, s
 COARSE_LOAD_PERIOD = 0.005
-#: input time the phase ``terminal`` must last before the estimator re-arms for the next drop, s
-#: (longer than any bundled recording's terminal tail, so a single drop's final state stays
-#: the estimator's; the drop's summary is kept in any case)
-TERMINAL_HOLD = 5.0
-#: total riser loads within this many W of the weight (hanging, terminal descent) or of zero
-#: (on the ground, not yet deployed) are quiet: ``rearm_timeout`` s of them re-arm
-QUIET_BAND = 0.2
 #: a fused speed above this many V_i is no deceleration of the identified drag law: no model
 #: drag is nowcast there (a new drop before the estimator re-armed)
 NOWCAST_SPEED_LIMIT = 1.25
@@ -125,20 +122,14 @@ NOWCAST_SPEED_LIMIT = 1.25
 MAX_DROPS = 1000
 #: what the diagnostics say once the estimator has re-armed
 REARMED = 're-armed for the next drop'
-#: the first three total riser loads above this many W: the estimator joined a drop after its
-#: line stretch (a hanging payload reads W, a free-falling one about 0)
-JOINED_LOAD = 1.5
 #: the WARN check of an estimator that joined a drop after line stretch
 JOINED = ('joined mid-drop: line stretch not seen (t_line_stretch is the first riser-load '
           'sample): no drag law is identified without the whole inflation; the drag output is '
           'the measured riser load')
-#: the WARN check of an estimator that joined a drop in its terminal descent: input time
-#: over which, waiting with no drop seen, the loads' level stayed near the weight and the fused
-#: speed near V_T (within this share, at most this angle from the vertical: no hanging
-#: payload), s
+#: the WARN check of an estimator that joined a drop in its terminal descent
+#: (:meth:`~decel_drag_ros.phases.PhaseDetector.joined_descent`)
 JOINED_DESCENT = ('joined mid-drop: line stretch not seen (descending near V_T: no drag law can '
                   'be identified without the inflation)')
-JOINED_DESCENT_TIME, JOINED_DESCENT_SPEED, JOINED_DESCENT_ANGLE = 1.0, 0.1, 0.5
 
 
 @dataclass
@@ -242,12 +233,10 @@ class DropEstimator:
         self._next_diag = None
         self._next_check = math.inf
         self._next_anchor = -math.inf
-        self._phase = 'waiting'
+        self._phases = PhaseDetector(weight=self.weight, v_terminal=self.v_terminal,
+                                     line_stretch_threshold=cfg.line_stretch_threshold,
+                                     rearm_timeout=cfg.rearm_timeout)
         self._t_total = None            # stamp of the last total load, s
-        self._base = None               # pre-deployment load level, N
-        self._base_var = 0.0
-        self._t_quiet = None            # last stamp the total was at the pre-deployment level
-        self._above = 0
         self._prev_t_f = []             # t_f of the last identifications in a row that agree, s
         self._refine_at = None          # input time of the drag-law refinement, s
         self._refined_stamp = None
@@ -266,16 +255,10 @@ class DropEstimator:
         self._check_messages = {}       # validity check name -> its message
         self._frame_id = ''             # frame of the airspeed input
         self._heading = (1.0, 0.0)      # unit horizontal direction of the last airspeed
-        self._below = 0                 # totals in a row well below the pre-deployment level
-        self._t_terminal = None         # input time the phase became 'terminal', s
-        self._t_unquiet = None          # last input time the total was not quiet, s
-        self._joined = False            # the first loads were past line stretch
-        self._descent_open = True       # a terminal descent may be joined (no drop seen yet)
         self._lost_in_inflation = 0     # input messages inferred lost during the inflation
         self._late_cells = {}           # cell -> first stamp, of the cells first heard inflating
         self._unmeasured_since = None   # first total with every cell dead during inflation, s
         self._unmeasured_time = 0.0     # inflation time since then with every cell dead, s
-        self._t_descent = None          # input time the joined-descent test started to hold, s
 
     def reset(self, reason: str) -> None:
         """Forget the drop (estimate, fusion, phase) and start over; ``reason`` is diagnosed."""
@@ -314,7 +297,7 @@ class DropEstimator:
         riser, load_period = self._riser, self._load_period
         self._init_state()
         self._gate.loads_since_airspeed = 0
-        self._descent_open = False      # (the descent after the re-arm is the last drop's)
+        self._phases.descent_open = False   # (the descent after the re-arm is the last drop's)
         # the inputs' own properties outlive the drop: learned cells, sensor clock, rates
         self._riser, self._load_period = riser, load_period
 
@@ -342,7 +325,7 @@ class DropEstimator:
     @property
     def estimate(self) -> Estimate:
         """The current :class:`~decel_drag_ros.events.Estimate` (phase; drag law once found)."""
-        self._estimate.phase = self._phase
+        self._estimate.phase = self._phases.phase
         return self._estimate
 
     # ------------------------------------------------------------------ input
@@ -398,13 +381,13 @@ class DropEstimator:
         if reason:
             self._gate.reject(ts, s.topic, reason, stamp)
             return
-        if self._phase != 'waiting' and stamp > self._now:
-            reason = self._rearm_due(stamp)
+        if self._phases.phase != WAITING and stamp > self._now:
+            reason = self._phases.rearm_due(stamp, refining=self._refine_at is not None)
             if reason:
                 self.rearm(reason)
         if ts.first_stamp is None:
             ts.first_stamp = stamp
-            if self._phase == 'inflation':
+            if self._phases.phase == INFLATION:
                 self._late_cells[s.cell] = stamp
         self._accept(ts, stamp, airspeed=False)
         if stamp > self._now:
@@ -417,20 +400,8 @@ class DropEstimator:
         """Take a sample of a topic (stats ``ts``) at ``stamp`` s (:meth:`StampGate.accept`),
         counting the messages lost before it during the inflation."""
         lost = self._gate.accept(ts, stamp, airspeed=airspeed)
-        if lost and self._phase == 'inflation':
+        if lost and self._phases.phase == INFLATION:
             self._lost_in_inflation += lost
-
-    def _rearm_due(self, stamp: float) -> str:
-        """Why the estimator re-arms before a riser sample at ``stamp`` s ('' = it does not):
-        terminal descent held :data:`TERMINAL_HOLD` s (the refinement done), or
-        ``rearm_timeout`` s of quiet loads (:data:`QUIET_BAND`)."""
-        if self._phase == 'terminal' and self._refine_at is None and \
-                self._t_terminal is not None and stamp - self._t_terminal >= TERMINAL_HOLD:
-            return f'terminal descent for {stamp - self._t_terminal:.1f} s'
-        timeout = self.config.rearm_timeout
-        if self._t_unquiet is not None and stamp - self._t_unquiet >= timeout:
-            return f'quiet loads for {timeout:g} s'
-        return ''
 
     def _push_airspeed(self, s: AirspeedSample) -> None:
         ts = self.monitor.stats(s.topic)
@@ -460,7 +431,8 @@ class DropEstimator:
             if self._t_start is None:
                 self._start(stamp)
         theta = math.atan2(math.sqrt(vx * vx + vy * vy), -vz)
-        if self._phase != 'waiting' and self._phase != 'inflation':
+        phase = self._phases.phase
+        if phase != WAITING and phase != INFLATION:
             self._airspeed_after_tf += 1
         fusion.airspeed(stamp, speed, theta)
         self._frame_id = s.frame_id
@@ -511,8 +483,8 @@ class DropEstimator:
             if gap > max(cfg.max_gap, 3.0 * self._load_period):
                 self.monitor.fault(RISER_TOTAL, f'gap of {gap * 1e3:.0f} ms in the riser loads',
                                    WARN, t)
-                if self._phase == 'inflation' and gap > max(4 * cfg.min_post_inflation,
-                                                            6.0 * self._load_period):
+                if self._phases.phase == INFLATION and \
+                        gap > max(4 * cfg.min_post_inflation, 6.0 * self._load_period):
                     self._withheld = f'riser-load gap of {gap * 1e3:.0f} ms during inflation'
             elif gap > 0.0:
                 self._load_period += 0.05 * (gap - self._load_period)
@@ -522,30 +494,29 @@ class DropEstimator:
             self._periodic(t)
         if self.observer is not None:
             self.observer(t, measured, fusion.speed if fusion.ready else math.nan)
-        phase = self._phase
-        if phase != 'waiting':
-            w = self.weight
-            if abs(f - w) > QUIET_BAND * w and abs(f) > QUIET_BAND * w:
-                self._t_unquiet = t
-        if phase == 'waiting':
-            self._watch_line_stretch(t, f)
-        elif phase == 'inflation':
+        phases = self._phases
+        phase = phases.phase
+        if phase != WAITING:
+            phases.note_total(t, f)
+        if phase == WAITING:
+            started = phases.watch_line_stretch(t, f)
+            if started:
+                self._start_inflation(t, joined=started == JOINED_AFTER_LINE_STRETCH)
+        elif phase == INFLATION:
             if f > self._peak_load:
                 self._peak_load, self._t_peak = f, t
             if t >= self._next_check:
                 self._next_check = t + cfg.inflation_check_period
                 self._check_inflation_end(t)
-        elif phase == 'deceleration' and fusion.ready and \
-                abs(fusion.speed - self.v_terminal) <= 0.01 * self.v_terminal:
-            self._phase = 'terminal'
-            self._t_terminal = t
+        elif phase == DECELERATION and fusion.ready:
+            phases.watch_terminal(t, fusion.speed)
 
     def _unmeasured_load(self, t: float) -> float:
         """The riser load at ``t`` s while every cell is dead (frozen or silent), N: the model
         drag at the fused speed once a drag law is known (Eq. 17: the riser carries the drag),
         else the last measured total (the time is counted during the inflation)."""
         fusion = self._fusion
-        if self._phase == 'inflation':
+        if self._phases.phase == INFLATION:
             if self._unmeasured_since is None:
                 self._unmeasured_since = t
             self._unmeasured_time = t - self._unmeasured_since
@@ -556,78 +527,18 @@ class DropEstimator:
         return model.model_drag_force(min(fusion.speed, NOWCAST_SPEED_LIMIT * v_i),
                                       drop.air_density, drop.canopy_area, c_init, v_i, beta)
 
-    def _watch_line_stretch(self, t: float, f: float) -> None:
-        """Line stretch: the total load leaves the pre-deployment noise for good."""
-        w = self.weight
-        if self._base is None:
-            if f > JOINED_LOAD * w:
-                self._above += 1
-                if self._above == 1:
-                    self._t_quiet = t
-                elif self._above >= 3:
-                    self._join_mid_drop(t)
-                return
-            self._base, self._t_quiet, self._above = f, t, 0
-            return
-        sigma = math.sqrt(self._base_var)
-        if self._base - f > max(8.0 * sigma, self.config.line_stretch_threshold * w):
-            # well below the learned level (e.g. released from hanging at the weight): learn
-            # the level again once that lasts
-            self._below += 1
-            if self._below >= 3:
-                self._base, self._base_var, self._t_quiet, self._below = f, 0.0, t, 0
-                self._above = 0
-            return
-        self._below = 0
-        if f - self._base <= max(4.0 * sigma, 0.02 * w):
-            self._t_quiet = t
-            self._above = 0
-            d = f - self._base
-            self._base += 0.02 * d
-            self._base_var += 0.02 * (d * d - self._base_var)
-            return
-        if f - self._base > max(8.0 * sigma, self.config.line_stretch_threshold * w):
-            self._above += 1
-            if self._above >= 3:
-                self._start_inflation(t)
-
-    def _joined_descent(self, now: float) -> bool:
-        """True (once) when, waiting with no drop seen since the start, the inputs have said
-        terminal descent for :data:`JOINED_DESCENT_TIME` s: the loads' level near the weight,
-        the fused speed near V_T and steep."""
-        fusion, w, v_t = self._fusion, self.weight, self.v_terminal
-        if not self._descent_open or self._base is None or not fusion.ready:
-            return False
-        if abs(self._base - w) > QUIET_BAND * w or \
-                abs(fusion.speed - v_t) > JOINED_DESCENT_SPEED * v_t or \
-                abs(fusion.theta) > JOINED_DESCENT_ANGLE:
-            self._t_descent = None
-            return False
-        if self._t_descent is None:
-            self._t_descent = now
-        if now - self._t_descent < JOINED_DESCENT_TIME:
-            return False
-        self._descent_open = False
-        return True
-
-    def _start_inflation(self, t: float) -> None:
+    def _start_inflation(self, t: float, joined: bool) -> None:
         """Line stretch at the last quiet total; the phase ``inflation`` from the total at
-        ``t`` s on."""
+        ``t`` s on. ``joined``: the first totals were already past line stretch, no
+        identification follows (check ``line_stretch`` WARN: :data:`JOINED`)."""
         self._estimate.checks.pop('line_stretch', None)
-        self._estimate.t_line_stretch = self._t_quiet
+        self._estimate.t_line_stretch = self._phases.t_quiet
         self._rearm_note = None
-        self._t_unquiet = t
-        self._phase = 'inflation'
         self._next_check = t
         self._next_anchor = -math.inf
-
-    def _join_mid_drop(self, t: float) -> None:
-        """The first totals were already past line stretch: the phase ``inflation`` from the
-        first one on, with no identification (check ``line_stretch`` WARN: :data:`JOINED`)."""
-        self._joined = True
-        self._start_inflation(t)
-        self._estimate.checks['line_stretch'] = 'warn'
-        self._check_messages['line_stretch'] = JOINED
+        if joined:
+            self._estimate.checks['line_stretch'] = 'warn'
+            self._check_messages['line_stretch'] = JOINED
 
     def _check_inflation_end(self, now: float) -> None:
         """Identify t_f from the inflation history so far and publish the estimate once found.
@@ -647,7 +558,7 @@ class DropEstimator:
             return
         if self._withheld == NO_AIRSPEED:
             self._withheld = ''
-        if self._joined or not self._riser.n_live:
+        if self._phases.joined or not self._riser.n_live:
             return      # (part of an inflation, or no load measured: no drag law is fitted)
         if now - t_ls > cfg.max_inflation_time or len(self._prev_t_f) >= UNCONFIRMED_REPEATS:
             self._inflation_timeout(now)
@@ -775,7 +686,7 @@ class DropEstimator:
             self._withheld = ''
         est.t_inflation_end = found.t_inflation_end
         est.fill_time = found.t_inflation_end - est.t_line_stretch
-        self._phase = 'deceleration'
+        self._phases.end_inflation()
         self._refine_at = now + self.config.refine_delay
         self._fusion.track = self.config.anchor_window
         if not self._drag_law(now, found):
@@ -862,14 +773,15 @@ class DropEstimator:
         cfg = self.config
         self._next_forecast = now + cfg.forecast_period
         fusion = self._fusion
-        if self._phase == 'waiting':
+        phase = self._phases.phase
+        if phase == WAITING:
             if now >= self._next_anchor:
                 self._next_anchor = now + BATCH_ANCHOR_PERIOD
                 fusion.anchor(now - cfg.anchor_window, fit_lag=False, fit_scale=False, t_knee=now)
-                if self._joined_descent(now):
+                if self._phases.joined_descent(now, fusion=fusion):
                     self._estimate.checks['line_stretch'] = 'warn'
                     self._check_messages['line_stretch'] = JOINED_DESCENT
-        elif self._phase == 'inflation':
+        elif phase == INFLATION:
             if now >= self._next_anchor:
                 self._next_anchor = now + BATCH_ANCHOR_PERIOD
                 t_ls = self._estimate.t_line_stretch
@@ -945,11 +857,12 @@ class DropEstimator:
     def _drag_at(self, s: AirspeedSample, stamp: float, speed: float) -> list:
         """[DragOutput] at an accepted airspeed sample (``stamp`` s corrected, ``speed`` m/s),
         or [] when there is no fused state near it."""
-        if self._phase == 'waiting' or self._t_total is None or \
+        phase = self._phases.phase
+        if phase == WAITING or self._t_total is None or \
                 abs(stamp - self._t_total) > self.config.stale_timeout:
             return []   # (no loads near this time: no fused state to nowcast from)
         if self._model is None:
-            if self._phase != 'inflation':
+            if phase != INFLATION:
                 return []
             magnitude = self._fusion.load_at(stamp)   # (Eq. 17: the riser carries the drag)
         else:
