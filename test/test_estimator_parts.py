@@ -3,6 +3,7 @@ table, the input gate (value and stamp checks, clock jumps), the line-stretch de
 output schedule."""
 import math
 from dataclasses import fields
+from types import SimpleNamespace
 
 import pytest
 
@@ -12,6 +13,8 @@ from decel_drag_ros.input_gate import (JUMP_SAMPLES, STAMP_AHEAD, STAMP_BEHIND, 
                                        airspeed_value, count_loss, load_reject_reason)
 from decel_drag_ros.input_monitor import InputMonitor
 from decel_drag_ros.parameters import PARAMETERS
+from decel_drag_ros.phases import (DECELERATION, INFLATION, JOINED_AFTER_LINE_STRETCH,
+                                   LINE_STRETCH, TERMINAL, WAITING, PhaseDetector)
 
 pytestmark = pytest.mark.unit
 
@@ -228,3 +231,85 @@ def test_lost_messages_are_counted_from_the_running_period():
     assert lost == [0, 0, 0, 0, 3, 0]
     assert ts.lost == 3
     assert ts.period == pytest.approx(0.01)
+
+
+# ----------------------------------------------------------------------------- phase detector
+
+W = 100.0      # weight in the phase tests, N
+
+
+def _phases(threshold=0.1, timeout=10.0):
+    return PhaseDetector(weight=W, v_terminal=7.0, line_stretch_threshold=threshold,
+                         rearm_timeout=timeout)
+
+
+def _feed(detector, loads, t0=1.0, dt=0.002):
+    """What watch_line_stretch says for each of ``loads`` (N), one every ``dt`` s."""
+    return [detector.watch_line_stretch(t0 + dt * k, f) for k, f in enumerate(loads)]
+
+
+def test_line_stretch_after_three_totals_above_the_learned_level():
+    detector = _phases()
+    said = _feed(detector, [W, W + 0.5, W - 0.5] * 20 + [W + 30.0] * 3)
+    assert said[:-1] == [''] * 62 and said[-1] == LINE_STRETCH
+    assert detector.phase == INFLATION and not detector.joined
+    assert detector.t_quiet == pytest.approx(1.0 + 0.002 * 59)     # the last quiet total
+    assert detector.base == pytest.approx(W, abs=0.5)
+
+
+def test_two_totals_above_are_no_line_stretch():
+    detector = _phases()
+    said = _feed(detector, [W] * 30 + [W + 30.0] * 2 + [W] * 5)
+    assert set(said) == {''} and detector.phase == WAITING
+
+
+def test_first_loads_past_line_stretch_are_a_drop_joined_after_it():
+    detector = _phases()
+    said = _feed(detector, [3.0 * W, 3.1 * W, 3.2 * W])
+    assert said == ['', '', JOINED_AFTER_LINE_STRETCH]
+    assert detector.phase == INFLATION and detector.joined and detector.t_quiet == 1.0
+
+
+def test_a_level_falling_well_below_is_learned_again():
+    detector = _phases()
+    _feed(detector, [W] * 30)
+    _feed(detector, [0.0] * 30, t0=2.0)                 # released from hanging at the weight
+    assert detector.base == pytest.approx(0.0, abs=1e-9) and detector.phase == WAITING
+    assert _feed(detector, [0.5 * W] * 3, t0=3.0)[-1] == LINE_STRETCH
+
+
+def test_terminal_once_the_speed_is_within_one_percent_of_v_t():
+    detector = _phases()
+    _feed(detector, [W] * 10 + [2.0 * W] * 3)
+    detector.watch_terminal(3.0, 7.0)
+    assert detector.phase == INFLATION                   # not before the end of inflation
+    detector.end_inflation()
+    detector.watch_terminal(3.1, 7.1)
+    assert detector.phase == DECELERATION
+    detector.watch_terminal(3.2, 7.05)
+    assert (detector.phase, detector.t_terminal) == (TERMINAL, 3.2)
+
+
+def test_rearm_after_terminal_descent_held_and_after_quiet_loads():
+    detector = _phases(timeout=10.0)
+    _feed(detector, [W] * 10 + [2.0 * W] * 3)
+    detector.note_total(1.5, 2.0 * W)
+    detector.end_inflation()
+    detector.watch_terminal(4.0, 7.0)
+    assert detector.rearm_due(8.9, refining=False) == ''
+    assert detector.rearm_due(9.0, refining=True) == ''
+    assert detector.rearm_due(9.0, refining=False) == 'terminal descent for 5.0 s'
+    detector.note_total(9.5, 1.1 * W)                    # quiet: within 0.2 W of the weight
+    assert detector.rearm_due(11.5, refining=True) == 'quiet loads for 10 s'
+
+
+def test_a_terminal_descent_joined_while_waiting_is_said_once():
+    detector = _phases()
+    _feed(detector, [W] * 10)
+    descending = SimpleNamespace(ready=True, speed=7.2, theta=0.1)
+    said = [detector.joined_descent(2.0 + 0.2 * k, fusion=descending) for k in range(10)]
+    assert said == [False] * 5 + [True] + [False] * 4
+    hanging = SimpleNamespace(ready=True, speed=7.0, theta=1.2)
+    other = _phases()
+    _feed(other, [W] * 10)
+    assert not any(other.joined_descent(2.0 + 0.2 * k, fusion=hanging) for k in range(10))
