@@ -50,8 +50,9 @@ Pipeline (all times are input times, i.e. message stamps in s; all quantities SI
    WARN when the drop ended by the timeout without an estimate) and count the re-arms. Each
    drop's summary (:class:`DropRecord`: first published and final estimate, first forecast,
    input times) is kept in :attr:`DropEstimator.drops`.
-5. Outputs: a :class:`~decel_drag_ros.events.ForecastOutput` (Eqs. 19-20 from the fused state
-   until 1 % of V_T) at t_f and then every ``forecast_period``; a
+5. Outputs (timed by :class:`~decel_drag_ros.scheduler.OutputScheduler`): a
+   :class:`~decel_drag_ros.events.ForecastOutput` (Eqs. 19-20 from the fused state until 1 %
+   of V_T) at t_f and then every ``forecast_period``; a
    :class:`~decel_drag_ros.events.DragOutput` at each airspeed sample: nothing while waiting,
    during inflation the measured total riser load (Eq. 17: the riser carries the drag),
    afterwards the model drag (Eqs. 1, 9) at the fused speed; always opposite the airspeed
@@ -81,6 +82,7 @@ from .input_gate import StampGate, airspeed_value, load_reject_reason
 from .input_monitor import InputMonitor
 from .phases import (DECELERATION, INFLATION, JOINED_AFTER_LINE_STRETCH, WAITING,
                      PhaseDetector)
+from .scheduler import OutputScheduler
 
 #: name of the estimate status in ``/diagnostics``
 ESTIMATE_STATUS = 'decel_drag: estimate'
@@ -94,8 +96,6 @@ EARLY_WINDOW = (0.05, 0.15)
 NO_INFLATION_END = 'the speed is near V_T and no end of inflation was identified'
 #: airspeed samples this far before line stretch anchor the fused speed during inflation, s
 PRE_LINE_STRETCH_ANCHOR = 1.0
-#: input time between batch anchorings of the fused speed before the first estimate, s
-BATCH_ANCHOR_PERIOD = 0.2
 #: identifications in a row that must place t_f within :data:`T_F_AGREEMENT` load sample
 #: periods (and at least 6 ms) of each other before the estimate is published
 T_F_REPEATS, T_F_AGREEMENT = 2, 2.0
@@ -228,17 +228,12 @@ class DropEstimator:
         self.first_estimate: Optional[Estimate] = None
         self._out: list = []
         self._now = -math.inf           # latest accepted input time, s
-        self._t_start = None            # first accepted input time, s
-        self._next_forecast = math.inf
-        self._next_diag = None
-        self._next_check = math.inf
-        self._next_anchor = -math.inf
+        self._schedule = OutputScheduler()
         self._phases = PhaseDetector(weight=self.weight, v_terminal=self.v_terminal,
                                      line_stretch_threshold=cfg.line_stretch_threshold,
                                      rearm_timeout=cfg.rearm_timeout)
         self._t_total = None            # stamp of the last total load, s
         self._prev_t_f = []             # t_f of the last identifications in a row that agree, s
-        self._refine_at = None          # input time of the drag-law refinement, s
         self._refined_stamp = None
         # the last identification, published or not
         self._last_found: Optional[InflationEnd] = None
@@ -305,9 +300,10 @@ class DropEstimator:
         """The drop under way as a :class:`DropRecord`, or None before its line stretch."""
         if self._estimate.t_line_stretch is None:
             return None
+        t_start = self._schedule.t_start
         return DropRecord(estimate=self.estimate, first_estimate=self.first_estimate,
                           first_forecast=self.first_forecast,
-                          t_start=self._t_start if self._t_start is not None else self._now,
+                          t_start=t_start if t_start is not None else self._now,
                           t_end=self._now, arming=self.arming)
 
     @property
@@ -352,7 +348,7 @@ class DropEstimator:
                 self.monitor.fault('estimator', f'unknown input {type(sample).__name__}', WARN,
                                    self._now if math.isfinite(self._now) else 0.0)
                 return out
-            if self._next_diag is not None and self._now >= self._next_diag:
+            if self._schedule.diagnostics_due(self._now):
                 self._emit_diagnostics(self._now)
         except Exception as exc:  # noqa: BLE001 - push must never raise
             self.monitor.fault('estimator', f'internal error: {type(exc).__name__}: {exc}',
@@ -382,7 +378,8 @@ class DropEstimator:
             self._gate.reject(ts, s.topic, reason, stamp)
             return
         if self._phases.phase != WAITING and stamp > self._now:
-            reason = self._phases.rearm_due(stamp, refining=self._refine_at is not None)
+            reason = self._phases.rearm_due(stamp,
+                                            refining=self._schedule.refine_at is not None)
             if reason:
                 self.rearm(reason)
         if ts.first_stamp is None:
@@ -392,8 +389,8 @@ class DropEstimator:
         self._accept(ts, stamp, airspeed=False)
         if stamp > self._now:
             self._now = stamp
-            if self._t_start is None:
-                self._start(stamp)
+            if self._schedule.t_start is None:
+                self._schedule.start(stamp, diagnostics_period=self.config.diagnostics_period)
         self._riser.add(s.cell, stamp, x)
 
     def _accept(self, ts, stamp: float, airspeed: bool) -> None:
@@ -428,8 +425,8 @@ class DropEstimator:
         self._airspeed_topics.add(s.topic)
         if stamp > self._now:
             self._now = stamp
-            if self._t_start is None:
-                self._start(stamp)
+            if self._schedule.t_start is None:
+                self._schedule.start(stamp, diagnostics_period=self.config.diagnostics_period)
         theta = math.atan2(math.sqrt(vx * vx + vy * vy), -vz)
         phase = self._phases.phase
         if phase != WAITING and phase != INFLATION:
@@ -463,11 +460,6 @@ class DropEstimator:
         cfg = self.config
         return airspeed_value(s, min_airspeed=cfg.min_airspeed, max_airspeed=cfg.max_airspeed)
 
-    def _start(self, stamp: float) -> None:
-        self._t_start = stamp
-        self._next_diag = stamp + self.config.diagnostics_period
-        self._next_forecast = stamp
-
     def _on_cell_fault(self, cell: str, reason: str, is_error: bool, stamp: float) -> None:
         self.monitor.fault(f'riser cell {cell}', reason, ERROR if is_error else WARN, stamp)
 
@@ -490,7 +482,7 @@ class DropEstimator:
                 self._load_period += 0.05 * (gap - self._load_period)
         self._t_total = t
         fusion.load(t, f)
-        if t >= self._next_forecast:
+        if self._schedule.periodic_due(t):
             self._periodic(t)
         if self.observer is not None:
             self.observer(t, measured, fusion.speed if fusion.ready else math.nan)
@@ -505,8 +497,7 @@ class DropEstimator:
         elif phase == INFLATION:
             if f > self._peak_load:
                 self._peak_load, self._t_peak = f, t
-            if t >= self._next_check:
-                self._next_check = t + cfg.inflation_check_period
+            if self._schedule.check_due(t, inflation_check_period=cfg.inflation_check_period):
                 self._check_inflation_end(t)
         elif phase == DECELERATION and fusion.ready:
             phases.watch_terminal(t, fusion.speed)
@@ -534,8 +525,7 @@ class DropEstimator:
         self._estimate.checks.pop('line_stretch', None)
         self._estimate.t_line_stretch = self._phases.t_quiet
         self._rearm_note = None
-        self._next_check = t
-        self._next_anchor = -math.inf
+        self._schedule.line_stretch(t)
         if joined:
             self._estimate.checks['line_stretch'] = 'warn'
             self._check_messages['line_stretch'] = JOINED
@@ -687,7 +677,7 @@ class DropEstimator:
         est.t_inflation_end = found.t_inflation_end
         est.fill_time = found.t_inflation_end - est.t_line_stretch
         self._phases.end_inflation()
-        self._refine_at = now + self.config.refine_delay
+        self._schedule.schedule_refinement(now, refine_delay=self.config.refine_delay)
         self._fusion.track = self.config.anchor_window
         if not self._drag_law(now, found):
             return
@@ -771,40 +761,40 @@ class DropEstimator:
         """Work due at the forecast period of the loads' clock (``now``, s): anchoring, the
         drag-law refinement, the forecast."""
         cfg = self.config
-        self._next_forecast = now + cfg.forecast_period
+        schedule = self._schedule
+        schedule.periodic_done(now, forecast_period=cfg.forecast_period)
         fusion = self._fusion
         phase = self._phases.phase
         if phase == WAITING:
-            if now >= self._next_anchor:
-                self._next_anchor = now + BATCH_ANCHOR_PERIOD
+            if schedule.anchor_due(now):
                 fusion.anchor(now - cfg.anchor_window, fit_lag=False, fit_scale=False, t_knee=now)
                 if self._phases.joined_descent(now, fusion=fusion):
                     self._estimate.checks['line_stretch'] = 'warn'
                     self._check_messages['line_stretch'] = JOINED_DESCENT
         elif phase == INFLATION:
-            if now >= self._next_anchor:
-                self._next_anchor = now + BATCH_ANCHOR_PERIOD
+            if schedule.anchor_due(now):
                 t_ls = self._estimate.t_line_stretch
                 fusion.anchor(t_ls - PRE_LINE_STRETCH_ANCHOR, fit_lag=cfg.airspeed_lag is None,
                               fit_scale=False, t_knee=t_ls)
         else:
-            if self._refine_at is not None and now >= self._refine_at:
-                if (self._airspeed_after_tf < 25.0 * cfg.refine_delay
-                        or now - fusion.at[-1] > 0.1) and \
-                        now < self._refine_at + 2.0 * cfg.refine_delay:
-                    self._refine_at += cfg.forecast_period   # airspeed gap: wait for samples
-                else:
-                    # the sensor has now seen the whole inflation deceleration: the lag and the
-                    # load scale are observable, so the drag law is refined once (same t_f, F)
-                    self._refine_at = None
-                    self._refined_stamp = now
-                    found = self._identify(fit_lag=cfg.airspeed_lag is None, fit_scale=True,
-                                           fixed_t_f=self._estimate.t_inflation_end)
-                    if found is not None and self._drag_law(now, found) and \
-                            self._estimate.estimate_stamp is None:
-                        self._estimate.estimate_stamp = now
+            if schedule.refinement_due(
+                    now, airspeed_samples=self._airspeed_after_tf,
+                    last_airspeed=fusion.at[-1] if fusion.at else -math.inf,
+                    refine_delay=cfg.refine_delay, forecast_period=cfg.forecast_period):
+                self._refine(now)
             if self._model is not None:
                 self._forecast(now)           # (the fused speed is anchored online meanwhile)
+
+    def _refine(self, now: float) -> None:
+        """Refine the drag law at ``now`` s, once: the sensor has now seen the whole inflation
+        deceleration, so the lag and the load scale are observable (same t_f and F(t_f))."""
+        cfg = self.config
+        self._refined_stamp = now
+        found = self._identify(fit_lag=cfg.airspeed_lag is None, fit_scale=True,
+                               fixed_t_f=self._estimate.t_inflation_end)
+        if found is not None and self._drag_law(now, found) and \
+                self._estimate.estimate_stamp is None:
+            self._estimate.estimate_stamp = now
 
     def _forecast(self, now: float) -> None:
         """Forecast Eqs. 19-20 from the fused state at ``now`` until 1 % of V_T (computed when
@@ -878,7 +868,7 @@ class DropEstimator:
         return [DragOutput(stamp, k * s.vx, k * s.vy, k * s.vz, s.frame_id)]
 
     def _emit_diagnostics(self, now: float) -> None:
-        self._next_diag = now + self.config.diagnostics_period
+        self._schedule.diagnostics_made(now, diagnostics_period=self.config.diagnostics_period)
         self._out.append(self.diagnostics(now))
         if self.first_estimate is None and self._estimate.estimate_stamp is not None:
             self.first_estimate = copy.deepcopy(self.estimate)
@@ -934,7 +924,8 @@ class DropEstimator:
 
     def _inputs_status(self, stamp: float) -> DiagnosticStatus:
         mon = self.monitor
-        if self._t_start is not None and stamp - self._t_start > self.config.stale_timeout:
+        t_start = self._schedule.t_start
+        if t_start is not None and stamp - t_start > self.config.stale_timeout:
             if not self._airspeed_topics:
                 mon.fault('airspeed', 'no airspeed sample received: speed unknown, estimate '
                           'withheld', ERROR, stamp)
@@ -949,7 +940,7 @@ class DropEstimator:
                       'measured, ' + ('the model drag at the fused speed used instead'
                                       if self._model is not None else
                                       'the last measured total held'), ERROR, stamp)
-        if self._t_start is not None and stamp - self._t_start > self.config.stale_timeout:
+        if t_start is not None and stamp - t_start > self.config.stale_timeout:
             for cell in self._riser.order:
                 if not cell.seen:
                     mon.fault(f'riser cell {cell.name}', 'never published', ERROR, stamp)
