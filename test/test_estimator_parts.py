@@ -15,6 +15,7 @@ from decel_drag_ros.input_monitor import InputMonitor
 from decel_drag_ros.parameters import PARAMETERS
 from decel_drag_ros.phases import (DECELERATION, INFLATION, JOINED_AFTER_LINE_STRETCH,
                                    LINE_STRETCH, TERMINAL, WAITING, PhaseDetector)
+from decel_drag_ros.scheduler import OutputScheduler
 
 pytestmark = pytest.mark.unit
 
@@ -313,3 +314,60 @@ def test_a_terminal_descent_joined_while_waiting_is_said_once():
     other = _phases()
     _feed(other, [W] * 10)
     assert not any(other.joined_descent(2.0 + 0.2 * k, fusion=hanging) for k in range(10))
+
+
+# ----------------------------------------------------------------------------- output scheduler
+
+def test_diagnostics_are_due_a_period_after_the_start_and_after_each_output():
+    schedule = OutputScheduler()
+    assert not schedule.diagnostics_due(1.0)            # nothing before the first input
+    schedule.start(1.0, diagnostics_period=0.5)
+    assert schedule.t_start == 1.0
+    assert [schedule.diagnostics_due(t) for t in (1.2, 1.49, 1.5)] == [False, False, True]
+    schedule.diagnostics_made(1.5, diagnostics_period=0.25)  # a period changed at run time
+    assert [schedule.diagnostics_due(t) for t in (1.7, 1.75)] == [False, True]
+
+
+def test_periodic_work_is_due_at_the_start_then_every_forecast_period():
+    schedule = OutputScheduler()
+    assert not schedule.periodic_due(1.0)
+    schedule.start(1.0, diagnostics_period=0.5)
+    due = []
+    for k in range(11):
+        t = 1.0 + 0.01 * k
+        due.append(schedule.periodic_due(t))
+        if due[-1]:
+            schedule.periodic_done(t, forecast_period=0.05)
+    assert due == [True] + [False] * 4 + [True] + [False] * 4 + [True]
+
+
+def test_identifications_and_anchorings_are_due_at_line_stretch_then_periodically():
+    schedule = OutputScheduler()
+    assert not schedule.check_due(2.0, inflation_check_period=0.25)
+    assert schedule.anchor_due(2.0) and not schedule.anchor_due(2.125)
+    schedule.line_stretch(2.125)
+    assert schedule.anchor_due(2.125) and not schedule.anchor_due(2.32)
+    assert schedule.anchor_due(2.33)
+    checks = [schedule.check_due(2.125 + 0.0625 * k, inflation_check_period=0.25)
+              for k in range(9)]
+    assert checks == [True, False, False, False, True, False, False, False, True]
+
+
+def test_the_refinement_is_due_once_and_waits_for_the_airspeed():
+    schedule = OutputScheduler()
+    schedule.schedule_refinement(3.0, refine_delay=1.5)
+    assert schedule.refine_at == 4.5
+
+    def due(now, samples, last):
+        return schedule.refinement_due(now, airspeed_samples=samples, last_airspeed=last,
+                                       refine_delay=1.5, forecast_period=0.05)
+
+    assert not due(4.4, samples=100, last=4.4)          # not yet
+    assert not due(4.5, samples=30, last=4.5)           # too few airspeed samples: put off
+    assert schedule.refine_at == pytest.approx(4.55)
+    assert not due(4.55, samples=100, last=4.4)         # the last one too old: put off
+    assert schedule.refine_at == pytest.approx(4.60)
+    assert due(4.6, samples=100, last=4.59)
+    assert schedule.refine_at is None and not due(5.0, samples=100, last=5.0)
+    schedule.schedule_refinement(3.0, refine_delay=1.5)
+    assert due(7.5, samples=0, last=-math.inf)          # 2 refine_delay past due: no more waiting
