@@ -4,7 +4,8 @@ The recording is first replayed (:func:`replay.replay_recording`: the estimator'
 sum, its line stretch and its online estimate); the riser loads and every airspeed sample are
 then fitted at once by :func:`record_fit.fit_record` (speed, sensor lag, load scale, inflation,
 drag law, riser compliance, with bootstrap standard errors). The summary has the keys of
-``replay --json``, the fitted values in place of the online ones, plus ``b0``, ``b1``,
+``replay --json``, the fitted values in place of the online ones (the others, e.g.
+``first_published`` and ``drops``, are the replay's), plus ``b0``, ``b1``,
 ``riser_compliance``, ``airspeed_lag``, ``load_scale``, ``<key>_std`` (1 sigma) for each
 fitted value, ``rms`` (airspeed residual, m/s), ``area_rms`` (drag-area residual, m^2),
 ``replicates`` and ``online`` (the online final estimate's values of the fitted keys).
@@ -20,7 +21,7 @@ from .bag import Recording, RecordingError
 from .cdr import CdrError, decode_stamped6
 from .parameters import load_params_file, merge, metadata_values, resolve, split_known
 from .record_fit import REPLICATES, RecordFit, RecordFitError, fit_record
-from .replay import SUMMARY_KEYS, ReplayResult, replay_recording
+from .replay import SUMMARY_KEYS, ReplayResult, _number, replay_recording
 
 #: fitted values that replace the online estimate's in the summary
 FITTED_KEYS = ('c_init', 'beta', 'v_i', 'v_terminal', 'delta_i', 't_inflation_end')
@@ -32,13 +33,6 @@ STD_SUMMARY_KEYS = ('c_init', 'beta', 'v_i', 'v_terminal', 't_inflation_end', 'b
 #: keys of ``fit --json``, in order
 FIT_KEYS = SUMMARY_KEYS + EXTRA_KEYS + tuple(f'{k}_std' for k in STD_SUMMARY_KEYS) + \
     ('rms', 'area_rms', 'replicates', 'online')
-
-
-def _number(value) -> Optional[float]:
-    if value is None:
-        return None
-    value = float(value)
-    return value if math.isfinite(value) else None
 
 
 def airspeed_angles(recording: Recording, topic: str):

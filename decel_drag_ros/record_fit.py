@@ -46,7 +46,7 @@ FEED_ANCHOR_PERIOD, FEED_ANCHOR_WINDOW = 0.1, 1.0
 REFINE_POST = 0.03
 #: t_f is searched within NEAR_SPAN s (or NEAR_PERIODS load periods) of the online one, in
 #: steps of NEAR_STEP s (or half a load period)
-NEAR_SPAN, NEAR_PERIODS, NEAR_STEP = 0.015, 3.0, 0.001
+NEAR_SPAN, NEAR_PERIODS, NEAR_STEP = 0.005, 3.0, 0.001
 #: data after a candidate t_f needed to score it, s
 MIN_POST = 0.012
 #: load samples after t_f needed to score it

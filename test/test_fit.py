@@ -14,10 +14,10 @@ pytestmark = pytest.mark.integration
 BAGS = Path(__file__).resolve().parent.parent / 'bags'
 #: bundled drops fitted here: a fast opening on a stiff riser, a slow one with cell faults
 FITTED = ('half_scale_c9', 'fault_injection')
-#: tolerances against the truth: on the six bundled drops the fit's C_init is 0-4.7 % low, V_i
-#: within 2.3 % and t_f within 7.3 ms (on a 60-drop campaign the median errors are 3.1 % and
-#: 2.3 %): about 1.5 times the worst
-C_INIT_TOLERANCE, V_I_TOLERANCE, T_F_TOLERANCE = 0.07, 0.035, 0.011
+#: tolerances against the truth: on the six bundled drops the fit's C_init is 1.1-3.7 % low,
+#: V_i within 1.7 % and t_f within 5 ms (on a 60-drop campaign the median errors are 3.1 % and
+#: 2.1 %): about 1.5 times the worst
+C_INIT_TOLERANCE, V_I_TOLERANCE, T_F_TOLERANCE = 0.06, 0.03, 0.008
 
 
 def fit_cli(capsys, *args):
