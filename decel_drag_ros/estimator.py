@@ -72,6 +72,8 @@ import numpy as np
 
 from . import forecast as forecast_module
 from . import model
+from .drag_law import (T_F_REPEATS, TfVotes, acceleration_modulus_at_t_i, drag_area_growing,
+                       drag_area_stops_growing, early_level)
 from .drop import DropParameters
 from .estimator_config import EstimatorConfig
 from .events import (ERROR, OK, WARN, AirspeedSample, DiagnosticsOutput, DiagnosticStatus,
@@ -90,15 +92,10 @@ ESTIMATE_STATUS = 'decel_drag: estimate'
 RISER_TOTAL = 'riser_load (total)'
 #: why the estimate is withheld while no airspeed sample anchored the speed
 NO_AIRSPEED = 'no airspeed sample: speed unknown'
-#: window after line stretch whose mean load is the level the opening peak must rise above, s
-EARLY_WINDOW = (0.05, 0.15)
 #: why the estimate is withheld while the speed nears V_T with no end of inflation identified
 NO_INFLATION_END = 'the speed is near V_T and no end of inflation was identified'
 #: airspeed samples this far before line stretch anchor the fused speed during inflation, s
 PRE_LINE_STRETCH_ANCHOR = 1.0
-#: identifications in a row that must place t_f within :data:`T_F_AGREEMENT` load sample
-#: periods (and at least 6 ms) of each other before the estimate is published
-T_F_REPEATS, T_F_AGREEMENT = 2, 2.0
 #: load samples after t_f that the identification needs (and ``min_post_inflation`` s)
 MIN_POST_SAMPLES = 3
 #: identifications in a row agreeing on a t_f the drag-area test does not confirm, after which
@@ -106,10 +103,6 @@ MIN_POST_SAMPLES = 3
 UNCONFIRMED_REPEATS = 8
 #: a fused speed below this many V_T with no end of inflation identified withholds the estimate
 NEAR_TERMINAL = 1.1
-#: share of the t^6 growth rate 6 / t_fill the drag area must show before t_f and lose at it
-GROWTH_SHARE = 0.3
-#: share of the fill time before t_f over which the drag area's growth rate is measured
-GROWTH_WINDOW = 0.15
 #: load history after t_f a refinement fits (the riser load's transition after t_f is fitted
 #: by a straight line only near t_f), s
 REFINE_POST = 0.03
@@ -233,7 +226,7 @@ class DropEstimator:
                                      line_stretch_threshold=cfg.line_stretch_threshold,
                                      rearm_timeout=cfg.rearm_timeout)
         self._t_total = None            # stamp of the last total load, s
-        self._prev_t_f = []             # t_f of the last identifications in a row that agree, s
+        self._votes = TfVotes()         # the last identifications in a row that agree on t_f
         self._refined_stamp = None
         # the last identification, published or not
         self._last_found: Optional[InflationEnd] = None
@@ -538,7 +531,7 @@ class DropEstimator:
         inflation) at well above the load just after line stretch. The estimate is published
         when two identifications in a row agree on t_f, with at least ``min_post_inflation`` s
         and :data:`MIN_POST_SAMPLES` load samples after it, and the measured drag area stops
-        growing there (:meth:`_area_stops_growing`).
+        growing there (:func:`~decel_drag_ros.drag_law.drag_area_stops_growing`).
         """
         cfg = self.config
         t_ls = self._estimate.t_line_stretch
@@ -550,7 +543,7 @@ class DropEstimator:
             self._withheld = ''
         if self._phases.joined or not self._riser.n_live:
             return      # (part of an inflation, or no load measured: no drag law is fitted)
-        if now - t_ls > cfg.max_inflation_time or len(self._prev_t_f) >= UNCONFIRMED_REPEATS:
+        if now - t_ls > cfg.max_inflation_time or self._votes.count >= UNCONFIRMED_REPEATS:
             self._inflation_timeout(now)
             return
         if fusion.speed < NEAR_TERMINAL * self.v_terminal and self._last_found is None:
@@ -560,23 +553,20 @@ class DropEstimator:
         if not (self._peak_load > 1.3 * early and self._riser.total < 0.98 * self._peak_load
                 and now - self._t_peak >= post):
             return
-        if self._area_growing(now, post):
-            self._prev_t_f = []
+        if drag_area_growing(fusion, now=now, window=post, t_line_stretch=t_ls):
+            self._votes.clear()
             return
         found = self._identify(fit_lag=False)
         if found is not None:
             self._last_found = found
         if found is None or now - found.t_inflation_end < post or \
                 found.post_samples < MIN_POST_SAMPLES:
-            self._prev_t_f = []
+            self._votes.clear()
             return
-        agree = max(0.006, T_F_AGREEMENT * self._load_period)
-        if self._prev_t_f and abs(self._prev_t_f[-1] - found.t_inflation_end) <= agree:
-            self._prev_t_f.append(found.t_inflation_end)
-        else:
-            self._prev_t_f = [found.t_inflation_end]
-        if (len(self._prev_t_f) < T_F_REPEATS
-                or not self._area_stops_growing(found.t_inflation_end)):
+        repeats = self._votes.vote(found.t_inflation_end, load_period=self._load_period)
+        if repeats < T_F_REPEATS or not drag_area_stops_growing(
+                fusion, t_f=found.t_inflation_end, t_line_stretch=t_ls, peak_load=self._peak_load,
+                min_slope_change=cfg.min_slope_change):
             return
         # the sensor lag and the load scale are observable now (the sensor has seen most of
         # the inflation deceleration): refit them and identify once more
@@ -584,18 +574,12 @@ class DropEstimator:
         self._finish_inflation(now, found)
 
     def _early_level(self) -> float:
-        """Mean total load over :data:`EARLY_WINDOW` after line stretch (at least the first
-        three samples), N; inf until those samples are in."""
+        """Mean total load just after line stretch
+        (:func:`~decel_drag_ros.drag_law.early_level`), N; inf until those samples are in."""
         if self._early_load is None:
-            t_ls = self._estimate.t_line_stretch
-            t, _, f, _ = self._fusion.arrays(t_ls)
-            if len(t) == 0 or t[-1] < t_ls + EARLY_WINDOW[1]:
-                return math.inf
-            sel = (t >= t_ls + EARLY_WINDOW[0]) & (t <= t_ls + EARLY_WINDOW[1])
-            if sel.sum() < 3:
-                sel = np.arange(len(t)) < 3
-            self._early_load = float(np.mean(f[sel]))
-        return self._early_load
+            self._early_load = early_level(self._fusion,
+                                           t_line_stretch=self._estimate.t_line_stretch)
+        return math.inf if self._early_load is None else self._early_load
 
     def _inflation_timeout(self, now: float) -> None:
         """No confirmed end of inflation ``max_inflation_time`` s after line stretch, or
@@ -635,39 +619,6 @@ class DropEstimator:
             canopy_area=drop.canopy_area, min_post=self.config.min_post_inflation,
             fixed_t_f=fixed_t_f)
 
-    def _area_growing(self, now: float, window: float) -> bool:
-        """True while the measured drag area F_r / V^2 still grows over the last ``window`` s at
-        half the t^6 rate 6 / tau or more (inflation goes on: no identification is needed)."""
-        t, v, f, _ = self._fusion.arrays(now - window)
-        if len(t) < 3 or not np.all(v > 0.0) or not np.all(f > 0.0):
-            return False
-        tau = max(now - self._estimate.t_line_stretch, 1e-3)
-        slope = np.polyfit(t - now, np.log(f) - 2.0 * np.log(v), 1)[0]
-        return slope > 0.5 * 6.0 / tau
-
-    def _area_stops_growing(self, t_f: float) -> bool:
-        """True if the measured drag area stops growing at ``t_f`` (Eq. 18 ends there).
-
-        d ln(F_r / V^2)/dt over :data:`GROWTH_WINDOW` of the fill time (at least 30 ms) before
-        ``t_f`` and over the data after it: before it, at least
-        :data:`GROWTH_SHARE` of the t^6 growth rate 6 / t_fill; across it, a drop of at least
-        that much and of ``min_slope_change`` (after the load peak but before t_f the load falls
-        while the drag area still grows: that is no end of inflation).
-        """
-        fill = max(t_f - self._estimate.t_line_stretch, 1e-3)
-        t, v, f, _ = self._fusion.arrays(t_f - max(0.03, GROWTH_WINDOW * fill))
-        if len(t) < 4 or not np.all(v > 0.0):
-            return False
-        log_area = np.log(np.maximum(f, 1e-3 * max(self._peak_load, 1.0))) - 2.0 * np.log(v)
-        before, after = t <= t_f, t >= t_f
-        if before.sum() < 2 or after.sum() < 2:
-            return False
-        slope_before = np.polyfit(t[before], log_area[before], 1)[0]
-        slope_after = np.polyfit(t[after], log_area[after], 1)[0]
-        growth = GROWTH_SHARE * 6.0 / fill
-        return slope_before > growth and \
-            slope_before - slope_after > max(self.config.min_slope_change, growth)
-
     def _finish_inflation(self, now: float, found: InflationEnd) -> None:
         """Publish the first estimate from the identified end of inflation and make the first
         forecast."""
@@ -696,11 +647,7 @@ class DropEstimator:
         theta_f = float(np.interp(found.t_inflation_end, t, th)) if len(t) else self._fusion.theta
         v_i, c_init = found.v_i, found.c_init
         est.v_i, est.c_init, est.b0, est.b1 = v_i, c_init, found.b0, found.b1
-        load_f = 0.5 * drop.air_density * drop.canopy_area * c_init * v_i * v_i
-        # Eq. 20 at t_i: (m + rho v_chute) a = W cos(theta) - 1/2 rho S C_init V_i^2
-        a_i = (self.weight * math.cos(theta_f) - load_f) / \
-            (drop.payload_mass + drop.air_density * drop.chute_air_volume)
-        est.delta_i = model.acceleration_modulus(drop.canopy_diameter, a_i, v_i)
+        est.delta_i = acceleration_modulus_at_t_i(drop, c_init=c_init, v_i=v_i, theta_f=theta_f)
         checks = model.validity_checks(c_init, v_i, self.v_terminal, est.delta_i)
         est.checks = {c.name: c.level for c in checks}
         self._check_messages = {c.name: c.message for c in checks}
