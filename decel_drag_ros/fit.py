@@ -74,6 +74,10 @@ def fit_recording(path, overrides: Optional[dict] = None, replicates: int = REPL
     if t_ls is None or t_f is None:
         raise RecordFitError(f'{result.path}: no line stretch and end of inflation found in '
                              'the recording: nothing to fit')
+    if settings.speed_source != 'airspeed':
+        result.warnings.append(f'speed_source {settings.speed_source}: the velocities of '
+                               f'{settings.airspeed_topic} are fitted as the airspeed (no wind '
+                               'subtracted, a latency fitted as a lag)')
     ok = np.isfinite(result.measured_load)
     lag = settings.config.airspeed_lag
     try:
