@@ -365,7 +365,7 @@ def identify_record(*, t: np.ndarray, load: np.ndarray, payload_speed: np.ndarra
     if (t >= t_line_stretch).sum() < 20:
         return None
     period = _load_period(t, t_line_stretch)
-    post = max(MIN_POST, MIN_POST_SAMPLES * period)
+    post = _min_post(period)
     window = max(REFINE_POST, post)
     half, step = _search_grid(period)
     candidates = near + np.arange(-half, half + 0.5 * step, step)
@@ -390,7 +390,7 @@ def refit_at(*, t: np.ndarray, load: np.ndarray, payload_speed: np.ndarray,
     """The drag law fitted at ``t_f`` s on the load history up to t_f + :data:`REFINE_POST`
     s (an :class:`identification.InflationEnd`, or None); arguments as
     :func:`identify_record`'s."""
-    post = max(MIN_POST, MIN_POST_SAMPLES * _load_period(t, t_line_stretch))
+    post = _min_post(_load_period(t, t_line_stretch))
     return _identify(t=t, load=load, payload_speed=payload_speed, t_ls=t_line_stretch,
                      drop=drop, end=t_f + max(REFINE_POST, post), post=post, fixed_t_f=t_f)
 
@@ -398,6 +398,11 @@ def refit_at(*, t: np.ndarray, load: np.ndarray, payload_speed: np.ndarray,
 def _load_period(t: np.ndarray, t_line_stretch: float) -> float:
     """Median load sample period after line stretch, s."""
     return float(np.median(np.diff(t[t >= t_line_stretch])))
+
+
+def _min_post(period: float) -> float:
+    """Data after a candidate t_f needed to score it, s, for a load period s."""
+    return max(MIN_POST, MIN_POST_SAMPLES * period)
 
 
 def _search_grid(period: float):
