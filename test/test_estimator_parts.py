@@ -1,12 +1,16 @@
 """The estimator's parts, each built alone with named arguments and fed a few samples: the knob
-table, the input gate (value and stamp checks, clock jumps), the line-stretch detector and the
-output schedule."""
+table, the input gate (value and stamp checks, clock jumps), the phase detector, the output
+scheduler and the drag-law tests of an identified end of inflation."""
 import math
 from dataclasses import fields
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
+from decel_drag_ros.drag_law import (TfVotes, acceleration_modulus_at_t_i, drag_area_growing,
+                                     drag_area_stops_growing, early_level)
+from decel_drag_ros.drop import DropParameters
 from decel_drag_ros.estimator_config import EstimatorConfig
 from decel_drag_ros.events import AirspeedSample, RiserLoadSample
 from decel_drag_ros.input_gate import (JUMP_SAMPLES, STAMP_AHEAD, STAMP_BEHIND, StampGate,
@@ -371,3 +375,76 @@ def test_the_refinement_is_due_once_and_waits_for_the_airspeed():
     assert schedule.refine_at is None and not due(5.0, samples=100, last=5.0)
     schedule.schedule_refinement(3.0, refine_delay=1.5)
     assert due(7.5, samples=0, last=-math.inf)          # 2 refine_delay past due: no more waiting
+
+
+# ----------------------------------------------------------------------------- drag-law tests
+
+class _History:
+    """A fused history: loads every ``dt`` s from line stretch at 0 s until ``end`` s (now) at a
+    constant 20 m/s, the drag area growing as t^6 until ``fill`` s, constant after (``load``
+    overrides F)."""
+
+    def __init__(self, fill=1.0, end=1.5, dt=0.002, load=None):
+        self.t = np.arange(0.0, end + 1e-9, dt)
+        area = np.minimum(np.maximum(self.t, 1e-3) / fill, 1.0) ** 6
+        self.f = 400.0 * area if load is None else load(self.t)
+        self.v = np.full_like(self.t, 20.0)
+
+    def arrays(self, t0):
+        sel = self.t >= t0
+        return self.t[sel], self.v[sel], self.f[sel], np.zeros(sel.sum())
+
+
+def test_the_drag_area_grows_during_the_inflation_and_not_after_it():
+    assert drag_area_growing(_History(fill=1.0, end=0.5), now=0.5, window=0.03,
+                             t_line_stretch=0.0)
+    assert not drag_area_growing(_History(fill=1.0, end=1.2), now=1.2, window=0.03,
+                                 t_line_stretch=0.0)
+    slow = _History(end=1.2, load=lambda t: 400.0 * np.exp(0.5 * t))   # below 3 / tau
+    assert not drag_area_growing(slow, now=1.2, window=0.03, t_line_stretch=0.0)
+
+
+def test_the_drag_area_stops_growing_at_the_end_of_inflation_only():
+    history = _History(fill=1.0)
+
+    def stops(t_f, min_slope_change=0.5):
+        return drag_area_stops_growing(history, t_f=t_f, t_line_stretch=0.0, peak_load=400.0,
+                                       min_slope_change=min_slope_change)
+
+    assert stops(1.0)
+    assert not stops(1.3)                              # flat before: no end there
+    assert not stops(1.0, min_slope_change=100.0)      # the rate must drop by at least this
+    history = _History(load=lambda t: np.where(t <= 1.0, 400.0, 400.0 * np.exp(10.0 - 10.0 * t)))
+    assert not stops(1.0)                              # a falling load with no growth before
+
+
+def test_the_early_level_is_the_mean_load_just_after_line_stretch():
+    window_load = _History(end=0.2, load=lambda t: np.where((t >= 0.05) & (t <= 0.15), 100.0,
+                                                            500.0))
+    assert early_level(window_load, t_line_stretch=0.0) == pytest.approx(100.0)
+    assert early_level(_History(end=0.1), t_line_stretch=0.0) is None   # not yet in
+    sparse = _History(end=0.2, dt=0.08, load=lambda t: 10.0 + t * t)    # one sample inside
+    assert early_level(sparse, t_line_stretch=0.0) == pytest.approx(10.0 + 0.032 / 3)
+
+
+def test_identifications_agree_within_two_load_periods_and_at_least_6_ms():
+    votes = TfVotes()
+    assert [votes.vote(t_f, load_period=0.002) for t_f in (1.000, 1.005, 1.010, 1.020)] == \
+        [1, 2, 3, 1]
+    assert votes.vote(1.035, load_period=0.01) == 2    # 20 Hz loads: 20 ms agree
+    votes.clear()
+    assert votes.count == 0 and votes.vote(1.035, load_period=0.01) == 1
+
+
+def test_delta_at_t_i_vanishes_where_the_drag_balances_the_weight():
+    drop = DropParameters(payload_mass=45.4, canopy_area=9.6, canopy_diameter=3.5,
+                          chute_air_volume=3.0, cd_steady=0.8, air_density=1.1868)
+    v_balance = math.sqrt(2.0 * drop.weight / (drop.air_density * drop.canopy_area * 0.9))
+    assert acceleration_modulus_at_t_i(drop, c_init=0.9, v_i=v_balance, theta_f=0.0) == \
+        pytest.approx(0.0, abs=1e-12)
+    # flying level, the whole drag decelerates the payload and the canopy's air
+    v = 40.0
+    drag = 0.5 * drop.air_density * drop.canopy_area * 0.9 * v * v
+    a = drag / (drop.payload_mass + drop.air_density * drop.chute_air_volume)
+    assert acceleration_modulus_at_t_i(drop, c_init=0.9, v_i=v, theta_f=math.pi / 2) == \
+        pytest.approx(drop.canopy_diameter * a / v ** 2)
