@@ -75,6 +75,7 @@ from . import model
 from .drag_law import (T_F_REPEATS, TfVotes, acceleration_modulus_at_t_i, drag_area_growing,
                        drag_area_stops_growing, early_level)
 from .drop import DropParameters
+from .estimate_status import ESTIMATE_STATUS, estimate_status  # noqa: F401 (re-exported)
 from .estimator_config import EstimatorConfig
 from .events import (ERROR, OK, WARN, AirspeedSample, DiagnosticsOutput, DiagnosticStatus,
                      DragOutput, Estimate, ForecastOutput, RiserLoadSample)
@@ -86,8 +87,6 @@ from .phases import (DECELERATION, INFLATION, JOINED_AFTER_LINE_STRETCH, WAITING
                      PhaseDetector)
 from .scheduler import OutputScheduler
 
-#: name of the estimate status in ``/diagnostics``
-ESTIMATE_STATUS = 'decel_drag: estimate'
 #: topic name used for faults of the summed riser load (not of one cell)
 RISER_TOTAL = 'riser_load (total)'
 #: why the estimate is withheld while no airspeed sample anchored the speed
@@ -822,52 +821,18 @@ class DropEstimator:
 
     def diagnostics(self, stamp: float) -> DiagnosticsOutput:
         """The ``decel_drag: estimate`` and ``decel_drag: inputs`` statuses at ``stamp`` (s)."""
-        return DiagnosticsOutput(stamp, [self._estimate_status(stamp), self._inputs_status(stamp)])
+        return DiagnosticsOutput(stamp, [self._estimate_status(), self._inputs_status(stamp)])
 
-    def _estimate_status(self, stamp: float) -> DiagnosticStatus:
+    def _estimate_status(self) -> DiagnosticStatus:
         est = self.estimate
-
-        def text(x, fmt='.6g'):
-            return '' if x is None else format(x, fmt)      # unknown yet: empty, never 'nan'
-
-        values = {
-            'phase': est.phase, 'c_init': text(est.c_init), 'cd_steady': text(est.cd_steady),
-            'beta': text(est.beta), 'v_i': text(est.v_i), 'v_terminal': text(est.v_terminal),
-            'delta_i': text(est.delta_i), 't_line_stretch': text(est.t_line_stretch, '.6f'),
-            't_inflation_end': text(est.t_inflation_end, '.6f'),
-            'estimate_stamp': text(est.estimate_stamp, '.6f'),
-            'b0': text(est.b0), 'b1': text(est.b1), 'fill_time': text(est.fill_time),
-            'airspeed_lag': text(self._fusion.lag), 'load_scale': text(self._fusion.scale),
-            'refined_stamp': text(self._refined_stamp, '.6f'),
-            'rearms': str(self.rearms), 'resets': str(self.resets),
-            'drops': str(len(self._drops) + self._drops_not_kept
-                         + (est.t_line_stretch is not None)),
-        }
-        level = OK
-        messages = []
-        if self._rearm_note is not None:
-            level = self._rearm_note[0]
-            messages.append(self._rearm_note[1])
-        for name, lvl in est.checks.items():
-            values[f'check {name}'] = lvl
-            if lvl != 'ok':
-                level = max(level, WARN if lvl == 'warn' else ERROR)
-                messages.append(self._check_messages.get(name, name))
-        if not self._riser.n_live and self._riser.order:
-            level = max(level, WARN if self._model is not None else ERROR)
-            messages.insert(0, 'no riser load measured (every cell dead): ' + (
-                'drag and forecasts from the model at the fused speed' if self._model is not None
-                else 'the end of inflation cannot be identified'))
-        if self._withheld:      # degraded (an estimate exists) or withheld (none)
-            level = max(level, WARN if est.c_init is not None else ERROR)
-            messages.insert(0, f'estimate {"degraded" if est.c_init is not None else "withheld"}'
-                            f': {self._withheld}')
-        if not messages or messages == [self._rearm_note and self._rearm_note[1]]:
-            messages.append({'waiting': 'waiting for line stretch',
-                             'inflation': 'inflating: waiting for the end of inflation'}.get(
-                est.phase, f'drag law: C_init={text(est.c_init, ".4g")}, '
-                f'beta={text(est.beta, ".4g")}'))
-        return DiagnosticStatus(ESTIMATE_STATUS, level, '; '.join(messages), values)
+        riser = self._riser
+        return estimate_status(
+            est, airspeed_lag=self._fusion.lag, load_scale=self._fusion.scale,
+            refined_stamp=self._refined_stamp, rearms=self.rearms, resets=self.resets,
+            drops=len(self._drops) + self._drops_not_kept + (est.t_line_stretch is not None),
+            rearm_note=self._rearm_note, check_messages=self._check_messages,
+            every_cell_dead=not riser.n_live and bool(riser.order),
+            drag_law_known=self._model is not None, withheld=self._withheld)
 
     def _inputs_status(self, stamp: float) -> DiagnosticStatus:
         mon = self.monitor

@@ -11,8 +11,9 @@ the same table (``test/test_layers.py`` keeps the two in step). This module impo
 LAYERS = {
     'core': ('__init__', 'errors', 'contract', 'drop', 'events', 'layers'),
     'physics': ('model', 'inflation_law', 'trajectory', 'inflation', 'forecast', '_dopri'),
-    'estimation': ('input_monitor', 'input_gate', 'phases', 'scheduler', 'drag_law', 'fusion',
-                   'identification', 'estimator_config', 'estimator', 'record_fit'),
+    'estimation': ('input_monitor', 'input_gate', 'phases', 'scheduler', 'drag_law',
+                   'estimate_status', 'fusion', 'identification', 'estimator_config',
+                   'estimator', 'record_fit'),
     'recording': ('cdr', 'bag', 'field_log'),
     'simulation': ('simulator', 'presets'),
     'ros': ('parameters', 'ros_messages', 'node', 'play', 'record', 'bench_publisher',
