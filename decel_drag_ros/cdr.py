@@ -45,15 +45,30 @@ def decode_stamped6(raw):
     CdrError
         When the buffer is too short or its string length is inconsistent.
     """
+    return _decode_stamped(raw, _LE_6D, _BE_6D, 0, 'a Stamped 6-vector')
+
+
+def _decode_stamped(raw, little_struct, big_struct, offset: int, what: str, size: int = 0):
+    """``(stamp_s, frame_id, *values)`` of a CDR message made of a ``std_msgs/Header`` and
+    float64 fields: ``values`` unpacked by the struct for the buffer's byte order, ``offset``
+    bytes into the fields (8-aligned after the header), which take at least ``size`` bytes.
+
+    Raises
+    ------
+    CdrError
+        Naming ``what`` the buffer is not.
+    """
     try:
         little = raw[1] & 1
         sec, nsec, n = (_LE_HDR if little else _BE_HDR).unpack_from(raw, 4)
         end = 16 + n
         body = 4 + ((end - 4 + 7) & ~7)
-        values = (_LE_6D if little else _BE_6D).unpack_from(raw, body)
+        if len(raw) < body + size:
+            raise struct.error(f'needs {body + size} bytes')
+        values = (little_struct if little else big_struct).unpack_from(raw, body + offset)
         frame_id = bytes(raw[16:end - 1]).decode('utf-8', 'replace') if n > 1 else ''
     except (struct.error, IndexError) as exc:
-        raise CdrError(f'not a Stamped 6-vector CDR message ({len(raw)} bytes): {exc}') from None
+        raise CdrError(f'not {what} CDR message ({len(raw)} bytes): {exc}') from None
     return (sec + nsec * 1e-9, frame_id) + values
 
 
@@ -104,18 +119,8 @@ def decode_imu(raw):
     CdrError
         When the buffer is too short or its string length is inconsistent.
     """
-    try:
-        little = raw[1] & 1
-        sec, nsec, n = (_LE_HDR if little else _BE_HDR).unpack_from(raw, 4)
-        end = 16 + n
-        body = 4 + ((end - 4 + 7) & ~7)
-        if len(raw) < body + 8 * _IMU_DOUBLES:
-            raise struct.error(f'needs {body + 8 * _IMU_DOUBLES} bytes')
-        values = (_LE_3D if little else _BE_3D).unpack_from(raw, body + 8 * _IMU_ACCELERATION)
-        frame_id = bytes(raw[16:end - 1]).decode('utf-8', 'replace') if n > 1 else ''
-    except (struct.error, IndexError) as exc:
-        raise CdrError(f'not an Imu CDR message ({len(raw)} bytes): {exc}') from None
-    return (sec + nsec * 1e-9, frame_id) + values
+    return _decode_stamped(raw, _LE_3D, _BE_3D, 8 * _IMU_ACCELERATION, 'an Imu',
+                           size=8 * _IMU_DOUBLES)
 
 
 def encode_imu(stamp_ns: int, frame_id: str, acceleration, orientation=(0.0, 0.0, 0.0, 1.0),
