@@ -1,6 +1,6 @@
 """The estimator's parts, each built alone with named arguments and fed a few samples: the knob
 table, the input gate (value and stamp checks, clock jumps), the phase detector, the output
-scheduler and the drag-law tests of an identified end of inflation."""
+scheduler, the drag-law tests of an identified end of inflation and the estimate status."""
 import math
 from dataclasses import fields
 from types import SimpleNamespace
@@ -11,8 +11,9 @@ import pytest
 from decel_drag_ros.drag_law import (TfVotes, acceleration_modulus_at_t_i, drag_area_growing,
                                      drag_area_stops_growing, early_level)
 from decel_drag_ros.drop import DropParameters
+from decel_drag_ros.estimate_status import ESTIMATE_STATUS, estimate_status
 from decel_drag_ros.estimator_config import EstimatorConfig
-from decel_drag_ros.events import AirspeedSample, RiserLoadSample
+from decel_drag_ros.events import ERROR, OK, WARN, AirspeedSample, Estimate, RiserLoadSample
 from decel_drag_ros.input_gate import (JUMP_SAMPLES, STAMP_AHEAD, STAMP_BEHIND, StampGate,
                                        airspeed_value, count_loss, load_reject_reason)
 from decel_drag_ros.input_monitor import InputMonitor
@@ -448,3 +449,55 @@ def test_delta_at_t_i_vanishes_where_the_drag_balances_the_weight():
     a = drag / (drop.payload_mass + drop.air_density * drop.chute_air_volume)
     assert acceleration_modulus_at_t_i(drop, c_init=0.9, v_i=v, theta_f=math.pi / 2) == \
         pytest.approx(drop.canopy_diameter * a / v ** 2)
+
+
+# ----------------------------------------------------------------------------- estimate status
+
+def _status(estimate, **overrides):
+    arguments = dict(airspeed_lag=None, load_scale=None, refined_stamp=None, rearms=0, resets=0,
+                     drops=0, rearm_note=None, check_messages={}, every_cell_dead=False,
+                     drag_law_known=False, withheld='')
+    arguments.update(overrides)
+    return estimate_status(estimate, **arguments)
+
+
+def test_the_status_says_what_the_estimator_waits_for_with_empty_unknowns():
+    status = _status(Estimate(cd_steady=0.8, v_terminal=7.0))
+    assert (status.name, status.level) == (ESTIMATE_STATUS, OK)
+    assert status.message == 'waiting for line stretch'
+    assert status.values['c_init'] == '' and status.values['v_terminal'] == '7'
+    assert status.values['drops'] == '0' and 'nan' not in status.values.values()
+
+
+def test_the_status_names_the_drag_law_and_each_failed_check_worst_level_first():
+    est = Estimate(phase='deceleration', c_init=0.91234, beta=1.5, cd_steady=0.8,
+                   t_inflation_end=12.3456789, checks={'v_i': 'ok', 'delta_i': 'warn'})
+    ok = _status(Estimate(phase='deceleration', c_init=0.91234, beta=1.5))
+    assert ok.message == 'drag law: C_init=0.9123, beta=1.5'
+    status = _status(est, check_messages={'delta_i': 'delta_i too large'}, refined_stamp=14.0,
+                     rearms=2, drops=3, drag_law_known=True)
+    assert (status.level, status.message) == (WARN, 'delta_i too large')
+    assert status.values['check delta_i'] == 'warn' and status.values['check v_i'] == 'ok'
+    assert status.values['t_inflation_end'] == '12.345679'
+    assert (status.values['rearms'], status.values['drops']) == ('2', '3')
+    assert status.values['refined_stamp'] == '14.000000'
+
+
+def test_a_withheld_estimate_and_dead_cells_lead_the_message():
+    withheld = _status(Estimate(phase='inflation'), withheld='no airspeed sample',
+                       every_cell_dead=True)
+    assert withheld.level == ERROR
+    assert withheld.message == ('estimate withheld: no airspeed sample; no riser load measured '
+                                '(every cell dead): the end of inflation cannot be identified')
+    assert _status(Estimate(phase='inflation'), every_cell_dead=True).level == ERROR
+    degraded = _status(Estimate(phase='deceleration', c_init=0.9, beta=1.5),
+                       withheld='riser-load gap', every_cell_dead=True, drag_law_known=True)
+    assert degraded.level == WARN
+    assert degraded.message.startswith('estimate degraded: riser-load gap; no riser load '
+                                       'measured (every cell dead): drag and forecasts from')
+
+
+def test_after_a_rearm_the_note_comes_with_what_the_estimator_waits_for():
+    status = _status(Estimate(), rearm_note=(WARN, 're-armed for the next drop (quiet)'))
+    assert status.level == WARN
+    assert status.message == 're-armed for the next drop (quiet); waiting for line stretch'
