@@ -191,8 +191,9 @@ class DropEstimator:
         #: True: :meth:`push` emits the drag output of each accepted airspeed sample (False:
         #: the caller calls :meth:`nowcast` itself, e.g. on arrival)
         self.nowcast_on_push = True
-        self.v_terminal = model.terminal_speed(drop.payload_mass, drop.air_density,
-                                               drop.canopy_area, drop.cd_steady)
+        self.v_terminal = model.terminal_speed(mass=drop.payload_mass,
+                                               air_density=drop.air_density,
+                                               area=drop.canopy_area, cd_steady=drop.cd_steady)
         self.weight = drop.weight
         cfg = self.config
         self.monitor = InputMonitor(cfg.stale_timeout, cfg.fault_hold)
@@ -212,9 +213,10 @@ class DropEstimator:
         cfg = self.config
         self._fusion = SpeedFusion(self.drop.payload_mass) if cfg.airspeed_lag is None else \
             SpeedFusion(self.drop.payload_mass, lags=(cfg.airspeed_lag,))
-        self._riser = RiserSum(cfg.riser_cells, cfg.riser_group_tolerance, self.weight,
-                               cfg.spike_jump, cfg.dead_cell_samples, 0.05, self._on_total,
-                               self._on_cell_fault)
+        self._riser = RiserSum(cells=cfg.riser_cells, tolerance=cfg.riser_group_tolerance,
+                               weight=self.weight, spike_jump=cfg.spike_jump,
+                               dead_samples=cfg.dead_cell_samples, dead_change=0.05,
+                               on_total=self._on_total, on_fault=self._on_cell_fault)
         self._estimate = Estimate(cd_steady=self.drop.cd_steady, v_terminal=self.v_terminal)
         self.first_forecast: Optional[ForecastOutput] = None
         self.first_estimate: Optional[Estimate] = None
@@ -507,8 +509,9 @@ class DropEstimator:
             return self._riser.total
         c_init, v_i, beta = self._model
         drop = self.drop
-        return model.model_drag_force(min(fusion.speed, NOWCAST_SPEED_LIMIT * v_i),
-                                      drop.air_density, drop.canopy_area, c_init, v_i, beta)
+        return model.model_drag_force(v=min(fusion.speed, NOWCAST_SPEED_LIMIT * v_i),
+                                      air_density=drop.air_density, area=drop.canopy_area,
+                                      c_init=c_init, v_i=v_i, beta=beta)
 
     def _start_inflation(self, t: float, joined: bool) -> None:
         """Line stretch at the last quiet total; the phase ``inflation`` from the total at
@@ -647,7 +650,8 @@ class DropEstimator:
         v_i, c_init = found.v_i, found.c_init
         est.v_i, est.c_init, est.b0, est.b1 = v_i, c_init, found.b0, found.b1
         est.delta_i = acceleration_modulus_at_t_i(drop, c_init=c_init, v_i=v_i, theta_f=theta_f)
-        checks = model.validity_checks(c_init, v_i, self.v_terminal, est.delta_i)
+        checks = model.validity_checks(c_init=c_init, v_i=v_i, v_f=self.v_terminal,
+                                       delta_i=est.delta_i)
         est.checks = {c.name: c.level for c in checks}
         self._check_messages = {c.name: c.message for c in checks}
         if self._withheld.startswith('riser-load gap'):
@@ -666,7 +670,8 @@ class DropEstimator:
                 f'riser-load rate {1.0 / period:.0f} Hz: t_f cannot be placed closer than '
                 f'+/-{0.5e3 * period:.0f} ms')
         try:
-            est.beta = model.beta_exponent(c_init, drop.cd_steady, v_i, self.v_terminal)
+            est.beta = model.beta_exponent(c_init=c_init, cd_steady=drop.cd_steady, v_i=v_i,
+                                           v_terminal=self.v_terminal)
         except ValueError as exc:
             est.beta = None
             self._model = None
@@ -756,8 +761,8 @@ class DropEstimator:
         drop, cfg, t0 = self.drop, self.config, fusion.t_last
 
         def compute():   # (run when the output is first read; everything it uses is captured)
-            fc = forecast_module.forecast(drop, c_init, v_i, beta, t0, v0, theta0,
-                                          horizon=cfg.forecast_horizon,
+            fc = forecast_module.forecast(drop, c_init=c_init, v_i=v_i, beta=beta, t0=t0, v0=v0,
+                                          theta0=theta0, horizon=cfg.forecast_horizon,
                                           output_dt=cfg.forecast_output_dt, stop_fraction=0.01)
             return fc.points(), fc.downrange
 
@@ -806,8 +811,9 @@ class DropEstimator:
             v = self._fusion.speed_at(min(stamp, self._t_total + self.config.max_gap))
             if not (v > 0.0 and v <= NOWCAST_SPEED_LIMIT * v_i):
                 return []   # (faster than V_i: not this drag law's deceleration)
-            magnitude = model.model_drag_force(v, self.drop.air_density, self.drop.canopy_area,
-                                               c_init, v_i, beta)
+            magnitude = model.model_drag_force(v=v, air_density=self.drop.air_density,
+                                               area=self.drop.canopy_area, c_init=c_init,
+                                               v_i=v_i, beta=beta)
         if not (magnitude >= 0.0 and magnitude < math.inf):
             return []
         k = -magnitude / speed
