@@ -142,15 +142,25 @@ class StampGate:
 
     def accept(self, ts, stamp: float, airspeed: bool = False) -> int:
         """Take the sample of a topic (stats ``ts``) at its checked ``stamp`` (s); returns the
-        messages inferred lost before it (:func:`count_loss`)."""
+        messages inferred lost before it, counted on the topic: a stamp interval above
+        :data:`LOSS_GAP` times the topic's running mean period (which it does not update)."""
+        lost = 0
+        if ts.count:
+            dt = stamp - ts.last_stamp
+            if airspeed:
+                self.airspeed_period += 0.1 * (min(dt, 1.0) - self.airspeed_period)
+            period = ts.period
+            if period <= 0.0:
+                ts.period = dt
+            elif dt > LOSS_GAP * period:
+                lost = max(1, round(dt / period) - 1)
+                ts.lost += lost
+            else:
+                ts.period = period + 0.05 * (dt - period)
         if airspeed:
-            if ts.count:
-                self.airspeed_period += 0.1 * (min(stamp - ts.last_stamp, 1.0)
-                                               - self.airspeed_period)
             self.loads_since_airspeed = 0
         else:
             self.loads_since_airspeed += 1
-        lost = count_loss(ts, stamp)
         ts.count += 1
         ts.last_stamp = stamp
         return lost
@@ -221,22 +231,3 @@ class StampGate:
         for sample in held:
             self._dispatch(sample)
         self._released = None
-
-
-def count_loss(ts, stamp: float) -> int:
-    """Count on a topic (stats ``ts``) the messages lost before its accepted sample at ``stamp``
-    s: a stamp interval above :data:`LOSS_GAP` times the topic's running mean period (which it
-    does not update); returns how many (0 without a gap)."""
-    if not ts.count:
-        return 0
-    dt = stamp - ts.last_stamp
-    period = ts.period
-    if period <= 0.0:
-        ts.period = dt
-    elif dt > LOSS_GAP * period:
-        lost = max(1, round(dt / period) - 1)
-        ts.lost += lost
-        return lost
-    else:
-        ts.period = period + 0.05 * (dt - period)
-    return 0

@@ -34,7 +34,7 @@ class OutputScheduler:
         self.t_start: Optional[float] = None
         self.refine_at: Optional[float] = None
         self._next_forecast = math.inf
-        self._next_diagnostics: Optional[float] = None
+        self._next_diagnostics = math.inf
         self._next_check = math.inf
         self._next_anchor = -math.inf
 
@@ -47,7 +47,7 @@ class OutputScheduler:
 
     def diagnostics_due(self, now: float) -> bool:
         """True if diagnostics are due at input time ``now`` s."""
-        return self._next_diagnostics is not None and now >= self._next_diagnostics
+        return now >= self._next_diagnostics
 
     def diagnostics_made(self, now: float, *, diagnostics_period: float) -> None:
         """Diagnostics were output at ``now`` s: the next are due ``diagnostics_period`` s on."""

@@ -15,7 +15,7 @@ from decel_drag_ros.estimate_status import ESTIMATE_STATUS, estimate_status
 from decel_drag_ros.estimator_config import EstimatorConfig
 from decel_drag_ros.events import ERROR, OK, WARN, AirspeedSample, Estimate, RiserLoadSample
 from decel_drag_ros.input_gate import (JUMP_SAMPLES, STAMP_AHEAD, STAMP_BEHIND, StampGate,
-                                       airspeed_value, count_loss, load_reject_reason)
+                                       airspeed_value, load_reject_reason)
 from decel_drag_ros.input_monitor import InputMonitor
 from decel_drag_ros.parameters import PARAMETERS
 from decel_drag_ros.phases import (DECELERATION, INFLATION, JOINED_AFTER_LINE_STRETCH,
@@ -227,16 +227,22 @@ def test_restart_forgets_the_held_samples_and_the_sensor_clock():
 
 
 def test_lost_messages_are_counted_from_the_running_period():
-    monitor = InputMonitor(stale_timeout=0.5, hold=1.0)
-    ts = monitor.stats('t')
-    lost = []
-    for stamp in (1.00, 1.01, 1.02, 1.03, 1.07, 1.08):
-        lost.append(count_loss(ts, stamp))
-        ts.count += 1
-        ts.last_stamp = stamp
+    g = _Gate()
+    ts = g.monitor.stats('t')
+    lost = [g.gate.accept(ts, stamp) for stamp in (1.00, 1.01, 1.02, 1.03, 1.07, 1.08)]
     assert lost == [0, 0, 0, 0, 3, 0]
-    assert ts.lost == 3
+    assert (ts.lost, ts.count, ts.last_stamp) == (3, 6, 1.08)
     assert ts.period == pytest.approx(0.01)
+    assert g.gate.loads_since_airspeed == 6
+
+
+def test_the_airspeed_period_is_a_running_mean_of_its_intervals():
+    g = _Gate()
+    ts = g.monitor.stats('air')
+    for k in range(40):
+        g.gate.accept(ts, 1.0 + 0.05 * k, airspeed=True)
+    assert g.gate.airspeed_period == pytest.approx(0.05, rel=0.02)
+    assert g.gate.loads_since_airspeed == 0
 
 
 # ----------------------------------------------------------------------------- phase detector
