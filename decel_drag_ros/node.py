@@ -416,18 +416,28 @@ class _DecelDrag:
         self.pipeline.flag(topic, ERROR, reason)
 
     def _keep_diagnostics(self) -> None:
-        """When no input came for a period: release the samples held for ordering and publish
-        ``/diagnostics`` (the estimator publishes it only as inputs arrive)."""
+        """When no input came for a period: publish ``/diagnostics`` (the estimator publishes it
+        only as inputs arrive); when none came for ``input_order_window`` and at least two
+        periods (the input has ended or paused, not the node: a node resumed after a stall
+        first runs this overdue timer, then the backlog), also release the samples held for
+        ordering."""
         try:
             seen = self.pipeline.counts_total()
             if seen == self._seen_at_last_tick:
-                self.pipeline.flush()
+                self._idle_ticks += 1
+                period = self.settings.config.diagnostics_period
+                if self._idle_ticks >= max(2, math.ceil(self.settings.input_order_window
+                                                        / period)):
+                    self.pipeline.flush()
                 self.pipeline.diagnostics(self._idle_stamp())
+            else:
+                self._idle_ticks = 0
             self._seen_at_last_tick = seen
         except Exception as exc:
             self._callback_error('diagnostics', exc)
 
     _seen_at_last_tick = -1
+    _idle_ticks = 0
 
     def _idle_stamp(self) -> float:
         """Input time now, while no input comes: the newest accepted input time plus the wall

@@ -31,6 +31,12 @@ def env(domain=None):
     return result
 
 
+#: input_order_window of the nodes whose live estimate a test compares with the replay's: on a
+#: loaded 2-core machine Fast DDS drops shared-memory samples of a starved reader and its reliable
+#: repair delivers them up to ~3 s late; the node then waits that long for a late topic
+ORDER_WINDOW = 5.0
+
+
 def quiet_domain(settle=1.5, tries=4):
     """A ROS domain with no other node on it (this run's own first), for tests that count the
     messages on the contract topics: another run on the same machine sharing the domain would

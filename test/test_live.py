@@ -9,6 +9,7 @@ import pytest
 
 import ros_helpers
 from decel_drag_ros.bag import Recording
+from decel_drag_ros.parameters import PARAMETERS
 from synthetic_drop import (FAULTS, bundled_or_synthetic, write_faulty_recording,
                             write_params_file)
 
@@ -21,8 +22,9 @@ MAX_PLAY_SECONDS = 20.0
 QUEUE_DEPTH = 20000
 
 
-def live_session(bag, params, domain=None):
-    """Replay JSON, bag counts and the listener's messages of one live run of ``bag``."""
+def live_session(bag, params, domain=None, order_window=ros_helpers.ORDER_WINDOW):
+    """Replay JSON, bag counts and the listener's messages of one live run of ``bag`` (the node
+    with ``input_order_window`` = ``order_window``)."""
     replay = ros_helpers.run('decel-drag', 'replay', bag, '--params-file', params, '--json')
     assert replay.returncode == 0, replay.stderr
     expected = json.loads(replay.stdout)
@@ -35,6 +37,7 @@ def live_session(bag, params, domain=None):
     listener = ros_helpers.Listener(domain)
     node = ros_helpers.start('decel-drag-node', '--ros-args', '-p', 'use_sim_time:=true',
                              '--params-file', params, '-p', f'input_queue_depth:={QUEUE_DEPTH}',
+                             '-p', f'input_order_window:={order_window}',
                              domain=domain)
     try:
         # the node is up once its watchdog publishes /diagnostics
@@ -81,7 +84,9 @@ def faulty_run(tmp_path_factory, domain):
     tmp_path = tmp_path_factory.mktemp('faulty')
     bag = tmp_path / 'faulty.mcap'
     write_faulty_recording(bag)
-    return live_session(bag, write_params_file(tmp_path / 'faulty.yaml'), domain=domain)
+    # (the default window: a topic silent in the second lap holds the others back that long)
+    return live_session(bag, write_params_file(tmp_path / 'faulty.yaml'), domain=domain,
+                        order_window=PARAMETERS['input_order_window'].default)
 
 
 def test_no_input_lost(live_run):

@@ -45,9 +45,6 @@ PLAY_RATE = 0.5
 #: so its estimate is the replay's unless a topic arrives later than input_order_window (then a
 #: WARN says so); the two drops' estimates differ by 40 %
 LIVE_TOLERANCE = 0.05
-#: on a loaded 2-core machine Fast DDS drops shared-memory samples of a starved reader and its
-#: reliable repair delivers them up to ~3 s late: the nodes here wait that long for a late topic
-ORDER_WINDOW = 5.0
 
 
 def rclpy_overrides(path, namespace):
@@ -208,7 +205,7 @@ def test_two_namespaced_nodes_estimate_two_drops_at_once():
     nodes = {ns: ros_helpers.start('decel-drag-node', '--ros-args', '-r', f'__ns:={ns}',
                                    '--params-file', CONFIG / f'{name}.yaml',
                                    '-p', 'input_queue_depth:=20000',
-                                   '-p', f'input_order_window:={ORDER_WINDOW}')
+                                   '-p', f'input_order_window:={ros_helpers.ORDER_WINDOW}')
              for ns, name in drops.items()}
     try:
         for ns in drops:

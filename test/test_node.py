@@ -244,8 +244,9 @@ def test_idle_diagnostics_compare_input_time_with_input_time(node):
         _feed(node, '/drop/riser_load/r0', encode_stamped6(ns, 'p', (0, 0, 5.0, 0, 0, 0)))
     _feed(node, '/drop/airspeed', encode_stamped6(100_002_000_000, 'l', (0, 0, -40.0, 0, 0, 0)))
     _published(node, node._keep_diagnostics)      # the first tick only notes the count
+    _published(node, node._keep_diagnostics)      # idle once: the held samples stay held
     time.sleep(0.8)                               # > stale_timeout (0.5 s) of silence
-    published = _published(node, node._keep_diagnostics)
+    published = _published(node, node._keep_diagnostics)   # idle twice (1 s): released
     diagnostics = [m for t, m in published if t == '/diagnostics']
     assert len(diagnostics) == 1
     inputs = next(s for s in diagnostics[0].status if s.name == 'decel_drag: inputs')
