@@ -75,7 +75,8 @@ PARAMETERS: Dict[str, Spec] = {
                               'KEEP_LAST depth of each input subscription'),
     'input_order_window': Spec('double', 1.0, 's', (0.0, 5.0),
                                'inputs are re-sequenced into stamp order across topics; a '
-                               'topic the others pass by this much arrival time is silent '
+                               'topic the others pass by this much arrival time is silent, '
+                               'and the node releases what it holds after this much idle input '
                                '(0 = arrival order, lowest latency)'),
     'airspeed_merge_delay': Spec('double', 0.03, 's', (0.0, 0.1),
                                  'the airspeed joins that order this much behind its stamp, so '
