@@ -88,8 +88,8 @@ MUTATIONS = (
         r'b1=1.1 * float(b1)',
         'the identified t^6 growth rate b1 (Eq. 18) reported 10 % high'),
     Mutation(
-        'estimator_delta_i_plus_10pct', 'decel_drag_ros/estimator.py',
-        r'^(\s*est\.delta_i\s*=\s*)(model\.acceleration_modulus\()',
+        'estimator_delta_i_plus_10pct', 'decel_drag_ros/drag_law.py',
+        r'^(\s*return\s+)(model\.acceleration_modulus\(drop\.canopy_diameter, a_i, v_i\))',
         r'\g<1>1.1 * \g<2>',
         "the estimator's acceleration modulus delta(t_i) (Eq. 6 at t_i) 10 % high"),
     Mutation(
