@@ -1,4 +1,4 @@
-"""``decel-drag report BAG... -o DIR [--jobs N]``: the paper's figures and Table 3 from recordings.
+"""``decel-drag report BAG... -o DIR [--jobs N] [--config-dir DIR]``: the paper's figures and Table 3 from recordings.
 
 Every recording is replayed offline (:func:`replay.replay_recording`, the node's own pipeline)
 and gets the four figures of :mod:`decel_drag_ros.figures` (after the paper's Figs. 3-6 and
@@ -8,7 +8,9 @@ bundled drops, the paper's own row; then C_init, t_f, the peak load, the RMS err
 post-inflation forecast and of the two constant-C baselines, and the estimate's error against
 the truth. It is written as ``table3.csv`` (numbers at full precision, exactly the values of
 ``decel-drag replay --json``) and ``table3.md``; ``report.md`` embeds the table and links the
-figures (in ``figures/``).
+figures (in ``figures/``). With ``--config-dir DIR``, a recording ``NAME.mcap`` is replayed
+with the params file ``DIR/NAME.yaml`` where there is one (as ``decel-drag replay
+--params-file``: the bundled IMU + GNSS drop needs the wind of ``config/``).
 
 Recordings are processed in parallel with ``--jobs`` (a process pool; each worker replays and
 renders its recording), with a progress bar on stderr. A recording that cannot be replayed
@@ -27,6 +29,7 @@ from typing import Dict, List, Optional, Sequence
 
 from .bag import RecordingError, is_bag_directory
 from .figures import PARACHUTE_NAMES, render_figures
+from .parameters import load_params_file
 from .presets import PRESETS
 from .replay import SCORE_WINDOW, ReplayResult, replay_recording
 
@@ -108,8 +111,11 @@ def _one_line(exc: BaseException) -> str:
     return f'{type(exc).__name__}: {text}'
 
 
-def report_recording(path, figure_dir, stem: str) -> dict:
+def report_recording(path, figure_dir, stem: str, params_file=None) -> dict:
     """Replay one recording and render its figures (runs in a worker process).
+
+    ``params_file`` (optional): a ROS 2 params file whose parameters win over the recording's
+    ``drop`` metadata.
 
     Never raises: a recording that cannot be replayed comes back with status :data:`FAILED`
     and the reason in one line; figures that cannot be drawn are a note, the row stands.
@@ -118,14 +124,17 @@ def report_recording(path, figure_dir, stem: str) -> dict:
     -------
     dict
         ``row`` (:func:`table_row`), ``figures`` (figure name -> PNG path), ``notes`` (what a
-        figure could not draw), ``warnings`` (the replay's), ``checks`` (validity checks).
+        figure could not draw), ``warnings`` (the replay's), ``checks`` (validity checks),
+        ``params_file`` (the params file replayed with, or None).
     """
     path = Path(path)
     name = path.stem
     out = {'row': {'recording': stem, 'status': FAILED, 'path': str(path)}, 'figures': {},
-           'notes': [], 'warnings': [], 'checks': {}}
+           'notes': [], 'warnings': [], 'checks': {},
+           'params_file': None if params_file is None else str(params_file)}
     try:
-        result = replay_recording(path)
+        overrides = load_params_file(params_file) if params_file else None
+        result = replay_recording(path, overrides)
         out['row'] = table_row(name, result)
     except Exception as exc:  # noqa: BLE001 - one bad recording must not stop the campaign
         out['row'].update(status=FAILED, reason=_one_line(exc))
@@ -179,6 +188,15 @@ def recording_paths(bags: Sequence) -> List[Path]:
     return paths
 
 
+def params_files(paths: List[Path], config_dir=None) -> List[Optional[Path]]:
+    """Per recording, ``config_dir/<stem>.yaml`` where ``config_dir`` is given and the file
+    exists, else None."""
+    if not config_dir:
+        return [None] * len(paths)
+    candidates = [Path(config_dir) / f'{p.stem}.yaml' for p in paths]
+    return [c if c.is_file() else None for c in candidates]
+
+
 def _unique_stems(paths: List[Path]) -> List[str]:
     seen: Dict[str, int] = {}
     stems = []
@@ -208,18 +226,18 @@ class Report:
         return sum(r['row']['status'] == status for r in self.results)
 
 
-def _process(paths: List[Path], stems: List[str], figure_dir: Path, jobs: int,
-             progress: Progress) -> List[dict]:
+def _process(paths: List[Path], stems: List[str], params: List[Optional[Path]],
+             figure_dir: Path, jobs: int, progress: Progress) -> List[dict]:
     if jobs <= 1 or len(paths) <= 1:
         results = []
-        for path, stem in zip(paths, stems):
-            results.append(report_recording(path, figure_dir, stem))
+        for path, stem, params_file in zip(paths, stems, params):
+            results.append(report_recording(path, figure_dir, stem, params_file))
             progress.step(f'{stem}: {results[-1]["row"]["status"]}')
         return results
     results: List[Optional[dict]] = [None] * len(paths)
     with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(paths))) as pool:
-        futures = {pool.submit(report_recording, path, figure_dir, stem): i
-                   for i, (path, stem) in enumerate(zip(paths, stems))}
+        futures = {pool.submit(report_recording, path, figure_dir, stem, params_file): i
+                   for i, (path, stem, params_file) in enumerate(zip(paths, stems, params))}
         for future in concurrent.futures.as_completed(futures):
             i = futures[future]
             try:
@@ -233,7 +251,8 @@ def _process(paths: List[Path], stems: List[str], figure_dir: Path, jobs: int,
     return results
 
 
-def build_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True) -> Report:
+def build_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True,
+                 config_dir=None) -> Report:
     """Replay ``bags``, render their figures and write ``table3.csv``, ``table3.md``,
     ``report.md``.
 
@@ -247,6 +266,9 @@ def build_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True) 
         Worker processes (1: in this process; 0: one per CPU).
     progress : bool, optional
         Draw the progress bar on stderr.
+    config_dir : str or Path, optional
+        Folder of params files: ``NAME.yaml`` is replayed with ``NAME.mcap`` (see
+        :func:`params_files`).
 
     Raises
     ------
@@ -266,7 +288,7 @@ def build_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True) 
     except OSError as exc:
         raise ValueError(
             f'cannot create the report folder {out_dir}: {exc.strerror or exc}') from None
-    results = _process(paths, _unique_stems(paths), figure_dir,
+    results = _process(paths, _unique_stems(paths), params_files(paths, config_dir), figure_dir,
                        jobs, Progress(len(paths), sys.stderr if progress else None))
     rows = [r['row'] for r in results]
     (out_dir / 'table3.csv').write_text(table_csv(rows), encoding='utf-8')
@@ -277,9 +299,11 @@ def build_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True) 
     return Report(index=index, results=results)
 
 
-def write_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True) -> Path:
+def write_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True,
+                 config_dir=None) -> Path:
     """:func:`build_report`, returning the path of ``report.md``."""
-    return build_report(bags, out_dir, jobs=jobs, progress=progress).index
+    return build_report(bags, out_dir, jobs=jobs, progress=progress,
+                        config_dir=config_dir).index
 
 
 def table_csv(rows: List[dict]) -> str:
@@ -365,7 +389,8 @@ def report_markdown(results: List[dict], table: str, out_dir: Path) -> str:
              table, '']
     for r in results:
         row = r['row']
-        lines += [f'## {row["recording"]}', '', f'`{row["path"]}`: **{row["status"]}**'
+        params = f' with `{r["params_file"]}`' if r.get('params_file') else ''
+        lines += [f'## {row["recording"]}', '', f'`{row["path"]}`{params}: **{row["status"]}**'
                   + (f': {row["reason"]}' if row.get('reason') else ''), '']
         if r['checks']:
             lines += ['validity checks: '
@@ -381,7 +406,7 @@ def report_markdown(results: List[dict], table: str, out_dir: Path) -> str:
 
 
 def add_arguments(parser) -> None:
-    """``decel-drag report BAG... -o DIR [--jobs N] [--quiet]``."""
+    """``decel-drag report BAG... -o DIR [--jobs N] [--quiet] [--config-dir DIR]``."""
     parser.add_argument('bags', nargs='+', metavar='BAG',
                         help='MCAP drop recordings (or folders of them)')
     parser.add_argument('-o', '--output', required=True,
@@ -389,6 +414,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('-j', '--jobs', type=int, default=1,
                         help='recordings processed in parallel (default 1; 0: one per CPU)')
     parser.add_argument('-q', '--quiet', action='store_true', help='no progress bar on stderr')
+    parser.add_argument('--config-dir', metavar='DIR',
+                        help='replay NAME.mcap with the params file DIR/NAME.yaml where there is '
+                             'one (e.g. config: the bundled drops)')
 
 
 def run(args) -> int:
@@ -396,7 +424,8 @@ def run(args) -> int:
     1."""
     from .errors import CliError
     try:
-        report = build_report(args.bags, args.output, jobs=args.jobs, progress=not args.quiet)
+        report = build_report(args.bags, args.output, jobs=args.jobs, progress=not args.quiet,
+                              config_dir=args.config_dir)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     for r in report.results:

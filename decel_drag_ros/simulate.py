@@ -24,7 +24,7 @@ def simulate_drop(scenario, seed: int = 0) -> SimulatedDrop:
     Parameters
     ----------
     scenario : str, Path, DropScenario or DropParameters
-        A preset name (:data:`decel_drag_ros.presets.ALL_PRESETS`), a YAML file (see
+        A preset name (:data:`decel_drag_ros.presets.BAG_PRESETS`), a YAML file (see
         :func:`decel_drag_ros.presets.load_scenario`), a scenario, or bare drop parameters (then
         the simulator's defaults fill in the rest).
     seed : int
@@ -159,9 +159,9 @@ def _summary(sim: SimulatedDrop, path) -> str:
 
 def run(args) -> int:
     """Run ``decel-drag simulate``."""
-    from .presets import ALL_PRESETS, EXTRA_PRESETS, write_params_file
+    from .presets import BAG_PRESETS, EXTRA_PRESETS, write_params_file
     if args.list:
-        for name, preset in ALL_PRESETS.items():
+        for name, preset in BAG_PRESETS.items():
             print(f'{name}: {preset.drop}')
         for name, preset in EXTRA_PRESETS.items():
             print(f'{name} (not in bags/): {preset.drop}')
@@ -187,10 +187,10 @@ def run(args) -> int:
             bags, config = Path(args.bags_dir), Path(args.config_dir)
             bags.mkdir(parents=True, exist_ok=True)
             config.mkdir(parents=True, exist_ok=True)
-            for name in ALL_PRESETS:
+            for name in BAG_PRESETS:
                 sim = simulate_drop(name, seed=args.seed)
                 path = sim.write(bags / f'{name}.mcap')
-                write_params_file(sim.drop, config / f'{name}.yaml')
+                write_params_file(sim.drop, config / f'{name}.yaml', sim.field_parameters())
                 print(_summary(sim, path))
             return 0
         if not args.scenario or not args.output:
