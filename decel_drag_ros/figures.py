@@ -6,7 +6,7 @@ From one :class:`~decel_drag_ros.replay.ReplayResult`:
   measurement, the fitted inflation phase (Eqs. 17-19 with the estimate's b0, b1, t_f), the
   first post-inflation forecast (Eqs. 19-20) and the two constant-C baselines, line stretch and
   the end of inflation t_f marked;
-* ``speed``: speed vs time: the airspeed sensor, the fused estimate, the fitted inflation, the
+* ``speed``: speed vs time: the airspeed sensor (if any), the fused estimate, the fitted inflation, the
   forecast and the terminal speed V_T;
 * ``drag_function``: C(t) = C_init (V/V_i)^(beta - 2) (Eq. 9) along the forecast speed after
   inflation (Figs. 8-11);
@@ -45,6 +45,7 @@ PARACHUTE_NAMES = {
     'full_scale_navy': 'full-scale U.S. Navy (flat circular)',
     'control_beta2': 'beta = 2 control (flat circular)',
     'fault_injection': 'full-scale cross with sensor faults',
+    'imu_gnss_200hz': 'full-scale cross with a payload IMU and a GNSS',
 }
 #: baseline name -> legend label
 BASELINE_LABELS = {'steady': r'constant $C_D^{steady}$ ($\beta$ = 2)',
@@ -151,8 +152,10 @@ def curves(result: ReplayResult) -> Curves:
         v0 = _speed_at(result, t0)
         theta0 = line_stretch_angle(result.path, t0)
         try:
-            if v0 is None or theta0 is None:
-                raise ValueError('no speed or flight-path angle at line stretch')
+            if v0 is None:
+                raise ValueError('no speed at line stretch')
+            if theta0 is None:
+                raise ValueError(f'no flight-path angle at line stretch (no {AIRSPEED_TOPIC})')
             tau = np.linspace(0.0, float(est.fill_time), 240)
             run = integrate_inflation(drop, est.b0, est.b1, float(est.fill_time), v0, theta0, tau)
             out.inflation = (run.t, run.speed, run.riser_load)
@@ -268,7 +271,9 @@ def riser_force_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
 def speed_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
     """Speed vs time: sensor, fused estimate, fitted inflation, forecast, terminal speed V_T."""
     fig, ax = _new_figure(f'{title}\nspeed relative to the air', _time_label(c), 'speed V (m/s)')
-    ax.plot(result.airspeed_t - c.t0, result.airspeed, label='airspeed sensor', **_STYLE['sensor'])
+    if len(result.airspeed):
+        ax.plot(result.airspeed_t - c.t0, result.airspeed, label='airspeed sensor',
+                **_STYLE['sensor'])
     ax.plot(result.measured_t - c.t0, result.fused_speed,
             label='fused estimate', **_STYLE['fused'])
     if c.inflation is not None:

@@ -8,30 +8,69 @@ from rosbags.typesys import Stores, get_typestore
 
 from conftest import BAGS
 from decel_drag_ros.bag import AIRSPEED_TOPIC, TWIST_STAMPED, WRENCH_STAMPED, Recording
+from decel_drag_ros.contract import GNSS_VELOCITY_TOPIC, IMU_TOPIC, IMU_TYPE
 from decel_drag_ros.events import AirspeedSample, RiserLoadSample
-from decel_drag_ros.presets import ALL_PRESETS
+from decel_drag_ros.presets import BAG_PRESETS, FIELD_BAG_PRESETS
+from decel_drag_ros.simulate import simulate_drop
 
 pytestmark = pytest.mark.unit
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 BAG_FILES = sorted(BAGS.glob('*.mcap'))
+#: the bags with riser-load cells and an airspeed sensor
+CELL_BAG_FILES = [p for p in BAG_FILES if p.stem not in FIELD_BAG_PRESETS]
 
 
 def test_every_preset_has_a_bag():
-    assert {p.stem for p in BAG_FILES} >= set(ALL_PRESETS)
+    assert {p.stem for p in BAG_FILES} >= set(BAG_PRESETS)
 
 
-@pytest.mark.parametrize('path', BAG_FILES, ids=lambda p: p.stem)
+def _check_connections(reader, rec):
+    """rosbags sees the recording's channels, message counts and QoS (reliable, depth 0)."""
+    assert {c.topic: c.msgtype for c in reader.connections} == rec.channels
+    assert {c.topic: c.msgcount for c in reader.connections} == rec.message_counts()
+    for conn in reader.connections:
+        (qos,) = conn.ext.offered_qos_profiles
+        assert qos.reliability.name == 'RELIABLE' and qos.depth == 0
+
+
+def _vector(v):
+    return (v.x, v.y, v.z)
+
+
+@pytest.mark.parametrize('name', list(FIELD_BAG_PRESETS))
+def test_rosbags_decodes_the_imu_and_gnss_messages_we_wrote(name):
+    """Every Imu and TwistStamped message of the bundled IMU + GNSS drop, decoded by rosbags,
+    is the simulator's: log time, stamp, frame, specific force, angular rate, velocity."""
+    path = BAGS / f'{name}.mcap'
+    written = sorted(m for m in simulate_drop(name).messages
+                     if m[2] in (IMU_TOPIC, GNSS_VELOCITY_TOPIC))
+    theirs = []
+    with AnyReader([path], default_typestore=STORE) as reader:
+        _check_connections(reader, Recording(path))
+        assert {c.topic: c.msgtype for c in reader.connections}[IMU_TOPIC] == IMU_TYPE
+        fields = [c for c in reader.connections if c.topic in (IMU_TOPIC, GNSS_VELOCITY_TOPIC)]
+        for conn, log_ns, raw in reader.messages(connections=fields):
+            msg = reader.deserialize(raw, conn.msgtype)
+            stamp_ns = msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
+            if conn.msgtype == IMU_TYPE:
+                values = _vector(msg.linear_acceleration) + _vector(msg.angular_velocity)
+            else:
+                values = _vector(msg.twist.linear) + _vector(msg.twist.angular)
+            theirs.append((log_ns, stamp_ns, conn.topic, values, msg.header.frame_id))
+    counts = {topic: sum(m[2] == topic for m in theirs) for topic in (IMU_TOPIC,
+                                                                      GNSS_VELOCITY_TOPIC)}
+    assert counts == {IMU_TOPIC: 1029, GNSS_VELOCITY_TOPIC: 26}    # 5.1 s at 200 Hz and 5 Hz
+    assert sorted(theirs) == written
+
+
+@pytest.mark.parametrize('path', CELL_BAG_FILES, ids=lambda p: p.stem)
 def test_rosbags_reads_what_recording_reads(path):
     rec = Recording(path)
     ours = list(rec.events())
     theirs = []
     with AnyReader([path], default_typestore=STORE) as reader:
-        assert {c.topic: c.msgtype for c in reader.connections} == rec.channels
-        assert {c.topic: c.msgcount for c in reader.connections} == rec.message_counts()
-        for conn in reader.connections:
-            (qos,) = conn.ext.offered_qos_profiles
-            assert qos.reliability.name == 'RELIABLE' and qos.depth == 0
+        _check_connections(reader, rec)
         contract = [c for c in reader.connections if c.topic == AIRSPEED_TOPIC
                     or c.topic.startswith('/drop/riser_load/')]
         for conn, _, raw in reader.messages(connections=contract):

@@ -2,9 +2,8 @@
 (``speed_source: gnss``) written by the simulator, replayed with ``decel-drag replay
 --params-file`` and played live into the node, against the simulator's truth.
 
-The drops are written to tmp_path (no IMU + GNSS bag in bags/: the tests iterating bags/ check
-the cells' and the airspeed's samples and accuracy targets). The seeds are fresh ones, not
-those the presets were developed with.
+The drops are written to tmp_path, with fresh seeds, not those the presets were developed
+with; the bundled ``bags/imu_gnss_200hz.mcap`` is replayed with its ``config/`` params file.
 """
 import json
 from dataclasses import replace
@@ -16,6 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message
 
 import ros_helpers
+from conftest import BAGS, CONFIG
 from decel_drag_ros.bag import Recording
 from decel_drag_ros.cdr import decode_imu, decode_stamped6
 from decel_drag_ros.contract import GNSS_VELOCITY_TOPIC, IMU_TOPIC
@@ -93,6 +93,20 @@ def test_imu_200hz_gnss_5hz_first_and_final_estimates_within_the_targets(tmp_pat
         n for topic, n in Recording(bag).message_counts().items() if topic.startswith('/drop/'))
     for which, estimate in (('first', summary['first_published']), ('final', summary)):
         errors = _errors(estimate, sim.truth)
+        within = all(abs(errors[key]) <= limit for key, limit in TARGETS.items()) \
+            and abs(errors['t_f']) <= T_F_TARGET
+        assert within, f'{which} estimate: {_describe(errors)}'
+
+
+def test_bundled_imu_gnss_bag_replayed_with_its_config_meets_the_targets():
+    """``decel-drag replay bags/imu_gnss_200hz.mcap --params-file config/imu_gnss_200hz.yaml``:
+    the first and final estimates against the recording's stored truth."""
+    bag = BAGS / 'imu_gnss_200hz.mcap'
+    truth = Recording(bag).truth()
+    summary = _replay_json(bag, CONFIG / 'imu_gnss_200hz.yaml')
+    assert summary['messages_in'] == 1029 + 26          # every IMU and GNSS sample
+    for which, estimate in (('first', summary['first_published']), ('final', summary)):
+        errors = _errors(estimate, truth)
         within = all(abs(errors[key]) <= limit for key, limit in TARGETS.items()) \
             and abs(errors['t_f']) <= T_F_TARGET
         assert within, f'{which} estimate: {_describe(errors)}'

@@ -13,7 +13,8 @@ from decel_drag_ros.bag import Recording
 from decel_drag_ros.drop import DropParameters
 from decel_drag_ros.parameters import (AIRSPEED_TOPIC, RISER_LOAD_PREFIX, applies_to,
                                        expand_topic_name, load_params_file, resolve)
-from decel_drag_ros.presets import ALL_PRESETS, write_params_file
+from decel_drag_ros.presets import BAG_PRESETS, write_params_file
+from decel_drag_ros.simulate import simulate_drop
 
 pytestmark = pytest.mark.system
 
@@ -125,11 +126,13 @@ def test_topic_names_resolve_in_the_namespace():
 
 def test_config_files_are_the_presets_written_for_any_namespace(tmp_path):
     for path in sorted(CONFIG.glob('*.yaml')):
-        written = write_params_file(ALL_PRESETS[path.stem].drop, tmp_path / path.name)
+        inputs = simulate_drop(path.stem).field_parameters()
+        written = write_params_file(BAG_PRESETS[path.stem].drop, tmp_path / path.name, inputs)
         assert written.read_text() == path.read_text(), path.name
         assert list(yaml.safe_load(path.read_text())) == ['/**'], path.name
         values = load_params_file(path, namespace='/t1')
-        assert DropParameters.from_mapping(values) == ALL_PRESETS[path.stem].drop
+        assert DropParameters.from_mapping(values) == BAG_PRESETS[path.stem].drop
+        assert {key: values[key] for key in inputs} == inputs, path.name
 
 
 def test_node_under_a_namespace_takes_the_config(tmp_path):

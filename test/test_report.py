@@ -8,7 +8,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import BAGS, REPO
+from conftest import BAGS, CONFIG, REPO
 from matplotlib import image
 
 from decel_drag_ros import cli, report
@@ -218,3 +218,49 @@ def test_formatting_and_helpers(tmp_path):
     assert stream == ['report [########----------------------] 1/4 one\n']
     with pytest.raises(ValueError, match='no recordings'):
         report.write_report([], tmp_path / 'out')
+
+
+#: the IMU + GNSS drop's targets: C_init, V_i, beta relative; t_f absolute (s)
+FIELD_TARGETS = {'c_init_error': 0.10, 'v_i_error': 0.05, 'beta_error': 0.10, 't_f_error': 0.030}
+
+
+def test_imu_gnss_bag_is_reported_with_its_config(tmp_path):
+    """``decel-drag report ... --config-dir config``: the bundled IMU + GNSS drop is replayed
+    with its wind and drawn; the inflation fit, which needs /drop/airspeed, is a note."""
+    out = tmp_path / 'out'
+    proc = _cli('report', BAGS / 'imu_gnss_200hz.mcap', '-o', out, '--config-dir', CONFIG, '-q')
+    assert proc.returncode == 0 and 'Traceback' not in proc.stderr, proc.stderr
+    with open(out / 'table3.csv', newline='', encoding='utf-8') as f:
+        (row,) = csv.DictReader(f)
+    assert (row['status'], row['parachute']) == (
+        'ok', 'full-scale cross with a payload IMU and a GNSS')
+    errors = {key: float(row[key]) for key in FIELD_TARGETS}
+    assert all(abs(errors[key]) <= limit for key, limit in FIELD_TARGETS.items()), errors
+    index = (out / 'report.md').read_text(encoding='utf-8')
+    assert f'imu_gnss_200hz.mcap` with `{CONFIG / "imu_gnss_200hz.yaml"}`: **ok**' in index
+    assert ('- figures: inflation phase not drawn: no flight-path angle at line stretch '
+            '(no /drop/airspeed)') in index
+    for fig in FIGURES:
+        assert (out / 'figures' / f'imu_gnss_200hz_{fig}.png').stat().st_size > 15_000
+
+
+def test_imu_gnss_bag_without_its_config_misses_the_wind(tmp_path):
+    """Without the params file the replay knows no wind: the first estimate is off by more
+    than the targets (so the report's --config-dir is what makes the row right)."""
+    result = report.report_recording(BAGS / 'imu_gnss_200hz.mcap', tmp_path, 'imu_gnss_200hz')
+    assert result['params_file'] is None and result['row']['status'] == 'ok'
+    assert result['row']['c_init_error'] < -FIELD_TARGETS['c_init_error']
+
+
+def test_demo_prints_the_imu_gnss_estimate_beside_the_truth(tmp_path, capsys):
+    bags = tmp_path / 'bags'
+    bags.mkdir()
+    (bags / 'imu_gnss_200hz.mcap').symlink_to(BAGS / 'imu_gnss_200hz.mcap')
+    assert cli.main(['demo', '--bags', str(bags), '--config-dir', str(CONFIG),
+                     '--report', '']) == 0
+    out = capsys.readouterr().out
+    assert 'imu_gnss_200hz.mcap: 1055 messages in' in out
+    (line,) = [line for line in out.splitlines() if line.startswith('  C_init/C_D_steady')]
+    paper, truth, estimate = line.split()[1:]
+    assert paper == '-' and float(truth) == pytest.approx(1.060, abs=1e-3)
+    assert float(estimate) == pytest.approx(float(truth), rel=FIELD_TARGETS['c_init_error'])

@@ -11,8 +11,9 @@ from decel_drag_ros.bag import Recording
 from decel_drag_ros.cli import main
 from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
 from decel_drag_ros.events import AirspeedSample, RiserLoadSample
-from decel_drag_ros.presets import (ALL_PRESETS, PRESETS, calibrate, cross_area, enclosed_volume,
-                                    load_scenario, write_params_file)
+from decel_drag_ros.presets import (BAG_PRESETS, FIELD_BAG_PRESETS, PRESETS, calibrate,
+                                    cross_area, enclosed_volume, load_scenario,
+                                    write_params_file)
 from decel_drag_ros.simulate import simulate_drop
 
 pytestmark = pytest.mark.unit
@@ -24,7 +25,7 @@ DELTA_OUT_OF_REACH = {'half_scale_cross': 0.98, 'full_scale_navy': 2.00}
 
 @pytest.fixture(scope='module')
 def drops():
-    return {name: simulate_drop(name) for name in ALL_PRESETS}
+    return {name: simulate_drop(name) for name in BAG_PRESETS}
 
 
 def cell_totals(events):
@@ -197,14 +198,27 @@ def test_events_are_what_the_recording_holds(drops, tmp_path):
 
 # ---------------------------------------------------------------------------- committed files
 
-@pytest.mark.parametrize('name', list(ALL_PRESETS))
+@pytest.mark.parametrize('name', list(BAG_PRESETS))
 def test_committed_bag_and_config_are_regenerated_exactly(drops, name, tmp_path):
     path = drops[name].write(tmp_path / f'{name}.mcap')
     committed = BAGS / f'{name}.mcap'
     assert committed.stat().st_size <= 5 * 2 ** 20
     assert path.read_bytes() == committed.read_bytes(), f'bags/{name}.mcap is stale: run make bags'
-    params = write_params_file(drops[name].drop, tmp_path / f'{name}.yaml')
+    params = write_params_file(drops[name].drop, tmp_path / f'{name}.yaml',
+                               drops[name].field_parameters())
     assert params.read_text() == (CONFIG / f'{name}.yaml').read_text()
+
+
+@pytest.mark.parametrize('name', list(FIELD_BAG_PRESETS))
+def test_field_bag_config_gives_the_replay_its_inputs_and_the_true_wind(drops, name):
+    values = yaml.safe_load((CONFIG / f'{name}.yaml').read_text())['/**']['ros__parameters']
+    assert DropParameters.from_mapping(values) == drops[name].drop
+    sensors = BAG_PRESETS[name].sensors
+    assert (values['load_source'], values['speed_source']) == ('imu', 'gnss')
+    assert values['wind_velocity'] == [sensors.wind[0], sensors.wind[1], 0.0] == [2.4, -3.2, 0.0]
+    assert values['gnss_latency'] == 0.1 and values['imu_range'] == 16 * STANDARD_GRAVITY
+    assert set(Recording(BAGS / f'{name}.mcap').channels) == {
+        '/drop/imu', '/drop/gnss/velocity', '/truth/drag', '/truth/riser_load', '/truth/airspeed'}
 
 
 def test_config_file_is_a_ros2_params_file():
@@ -264,7 +278,8 @@ def test_cli(tmp_path, capsys):
     assert main(['simulate', '--all-presets', '--bags-dir', str(tmp_path / 'b'),
                  '--config-dir', str(tmp_path / 'c')]) == 0
     written = sorted(p.name for p in (tmp_path / 'b').iterdir())
-    assert written == sorted(f'{n}.mcap' for n in ALL_PRESETS)
+    assert written == sorted(f'{n}.mcap' for n in BAG_PRESETS)
+    assert 'imu_gnss_200hz.mcap' in written
     written = (tmp_path / 'c' / 'full_scale_navy.yaml').read_text()
     assert written == (CONFIG / 'full_scale_navy.yaml').read_text()
     assert sim_mod.T0_NS == 1_750_000_000 * 10 ** 9
