@@ -234,3 +234,59 @@ def encode_path(stamp_ns: int, frame_id: str, pose_stamps_ns, poses) -> bytes:
     items['name'] = name[:-1]
     items['pose'] = values
     return CDR_LE_HEADER + bytes(out) + items.tobytes()
+
+
+def encode_joint_trajectory(stamp_ns: int, frame_id: str, joint_names, times_ns,
+                            positions) -> bytes:
+    """Encode a ``trajectory_msgs/msg/JointTrajectory`` whose points carry positions only
+    (little-endian CDR).
+
+    Parameters
+    ----------
+    stamp_ns : int
+        ``header.stamp``, integer ns: the time the points' ``time_from_start`` count from.
+    frame_id : str
+        ``header.frame_id``.
+    joint_names : sequence of str
+        ``joint_names``, one per column of ``positions``.
+    times_ns : array_like of int, shape (N,)
+        Each point's ``time_from_start``, integer ns (at least 0).
+    positions : array_like of float, shape (N, J)
+        Each point's ``positions``; ``velocities``, ``accelerations`` and ``effort`` are empty.
+    """
+    times = np.asarray(times_ns, dtype=np.int64)
+    values = np.asarray(positions, dtype='<f8').reshape(len(times), len(joint_names))
+    sec, nsec = _stamp_parts(stamp_ns)
+    out = bytearray(_LE_CLOCK.pack(sec, nsec))
+    out += _string(frame_id, len(out))
+    out += b'\x00' * (-len(out) % 4) + _LE_U32.pack(len(joint_names))
+    for name in joint_names:
+        out += _string(name, len(out))
+    out += b'\x00' * (-len(out) % 4) + _LE_U32.pack(len(times))
+    if not len(times):
+        return CDR_LE_HEADER + bytes(out)
+    count = _LE_U32.pack(values.shape[1])
+    tail = struct.Struct('<3IiI')   # empty velocities, accelerations, effort; time_from_start
+    if len(out) % 8 == 0:   # the first point's doubles are padded onto the 8-byte grid
+        first_sec, first_nsec = _stamp_parts(times[0])
+        out += count + b'\x00' * 4 + values[0].tobytes()
+        out += tail.pack(0, 0, 0, first_sec, first_nsec)
+        times, values = times[1:], values[1:]
+    return CDR_LE_HEADER + bytes(out) + _joint_trajectory_points(times, values)
+
+
+def _joint_trajectory_points(times, values) -> bytes:
+    """The CDR of ``JointTrajectoryPoint`` items starting 4 bytes off the 8-byte grid: each
+    one a uint32 count, its float64 positions (on the grid), three empty sequences and the
+    ``time_from_start``, ``24 + 8 J`` bytes. Written into float64 rows of that size which
+    start 4 bytes before the first item, so the positions are one aligned strided copy."""
+    n, joints = values.shape
+    width = 3 + joints   # float64 words per item
+    grid = np.zeros((n + 1, width))
+    grid[:n, 1:1 + joints] = values
+    words = grid.view('<u4')   # shape (n + 1, 2 width)
+    words[:n, 1] = joints
+    sec, nsec = np.divmod(times, 1_000_000_000)
+    words[:n, 2 * joints + 5] = sec.astype('<i4').view('<u4')
+    words[1:, 0] = nsec
+    return grid.view(np.uint8).reshape(-1)[4:4 + 8 * width * n].tobytes()

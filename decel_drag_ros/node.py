@@ -58,8 +58,8 @@ from .events import ERROR, WARN
 from .parameters import (AIRSPEED_TYPE, IMU_TYPE, NODE_NAME, PARAMETERS, REPORTING_ONLY,
                          RISER_LOAD_TYPE, Settings, applies_to, check_params_file, check_value,
                          node_sections, read_params_document, resolve, split_known)
-from .ros_messages import (ESTIMATE_TOPIC, FORECAST_TOPIC, OUTPUT_TYPES,
-                           TRAJECTORY_TOPIC, TelemetryPipeline)
+from .ros_messages import (ESTIMATE_TOPIC, FORECAST_POINTS_TOPIC, FORECAST_TOPIC,
+                           OUTPUT_TYPES, TRAJECTORY_TOPIC, TelemetryPipeline)
 
 #: a contract topic of the wrong type seen within this many wall-clock seconds of start-up
 #: stops the node (DDS discovery may take one 3 s announcement period); later it is a
@@ -70,7 +70,7 @@ OUTPUT_DEPTH = 100
 #: output queue depth of the large ones (forecast, trajectory: up to thousands of points each;
 #: every sample kept in the DDS writer history holds its payload, so a deep queue grows the RSS)
 LARGE_OUTPUT_DEPTH = 5
-LARGE_OUTPUTS = (FORECAST_TOPIC, TRAJECTORY_TOPIC)
+LARGE_OUTPUTS = (FORECAST_TOPIC, TRAJECTORY_TOPIC, FORECAST_POINTS_TOPIC)
 #: the estimate is latched: a subscriber joining later gets the latest one
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,

@@ -10,10 +10,12 @@ outputs into the ROS messages of the node's contract:
 - ``/decel_drag/forecast`` ``std_msgs/msg/Float64MultiArray``: row-major N x 6, columns
   :data:`events.FORECAST_COLUMNS`;
 - ``/decel_drag/trajectory`` ``nav_msgs/msg/Path``: the forecast as poses at their future stamps;
+- ``/decel_drag/forecast_points`` ``trajectory_msgs/msg/JointTrajectory``: the forecast per
+  quantity, each point's ``positions`` against its ``time_from_start`` after the forecast start;
 - ``/diagnostics`` ``diagnostic_msgs/msg/DiagnosticArray``.
 
-Drag, forecast and trajectory are encoded straight to CDR bytes (:mod:`cdr`, fixed layouts and
-NumPy: no message object per trajectory point); diagnostics are message objects. The node
+Drag, forecast, trajectory and forecast points are encoded straight to CDR bytes (:mod:`cdr`,
+fixed layouts and NumPy: no message object per trajectory point); diagnostics are message objects. The node
 publishes either as it comes (rclpy publishes ``bytes`` as serialized), the replay writes
 :func:`serialize` of the same value into MCAP, so both produce byte-identical content. Nothing
 non-finite is ever converted: an output holding NaN or Inf is dropped and counted in the inputs
@@ -36,8 +38,8 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from diagnostic_msgs.msg import DiagnosticStatus as DiagnosticStatusMsg
 
-from .cdr import (CdrError, decode_imu, decode_stamped6, encode_float64_array, encode_path,
-                  encode_stamped6)
+from .cdr import (CdrError, decode_imu, decode_stamped6, encode_float64_array,
+                  encode_joint_trajectory, encode_path, encode_stamped6)
 from .estimator import DropEstimator
 from .events import (ERROR, ESTIMATE_FIELDS, FORECAST_COLUMNS, OK, WARN, AirspeedSample,
                      DiagnosticsOutput, DiagnosticStatus, DragOutput, EstimateOutput,
@@ -49,6 +51,7 @@ from .parameters import REPORTING_ONLY, Settings
 DRAG_TOPIC = '/decel_drag/drag'
 FORECAST_TOPIC = '/decel_drag/forecast'
 TRAJECTORY_TOPIC = '/decel_drag/trajectory'
+FORECAST_POINTS_TOPIC = '/decel_drag/forecast_points'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 ESTIMATE_TOPIC = '/decel_drag/estimate'
 #: output topic -> message type, as the node publishes and the replay records them
@@ -56,6 +59,7 @@ OUTPUT_TYPES = {
     DRAG_TOPIC: 'geometry_msgs/msg/WrenchStamped',
     FORECAST_TOPIC: 'std_msgs/msg/Float64MultiArray',
     TRAJECTORY_TOPIC: 'nav_msgs/msg/Path',
+    FORECAST_POINTS_TOPIC: 'trajectory_msgs/msg/JointTrajectory',
     DIAGNOSTICS_TOPIC: 'diagnostic_msgs/msg/DiagnosticArray',
     ESTIMATE_TOPIC: 'std_msgs/msg/Float64MultiArray',
 }
@@ -79,6 +83,10 @@ OUTPUT_AREA_FACTOR = 10.0
 #: keys of the inputs status for the outputs withheld above the physical bound
 BOUND_KEY, BOUND_COUNT_KEY = 'output bound', 'outputs above the physical bound withheld'
 _FORECAST_LABEL = ','.join(FORECAST_COLUMNS)
+#: ``joint_names`` of ``/decel_drag/forecast_points``: the forecast columns after the time
+FORECAST_QUANTITIES = FORECAST_COLUMNS[1:]
+#: messages made of one forecast: forecast, trajectory and forecast points
+_FORECAST_MESSAGES = 3
 _ESTIMATE_LABEL = ','.join(ESTIMATE_FIELDS)
 
 Message = object
@@ -136,6 +144,23 @@ def trajectory_message(output: ForecastOutput) -> bytes:
                              -sy * sp, cy * sp, sy * cp, cy * cp))
     stamps = np.rint(points[:, 0] * 1e9).astype(np.int64)
     return encode_path(_ns(output.stamp), output.frame_id, stamps, poses)
+
+
+def forecast_points_message(output: ForecastOutput) -> bytes:
+    """``/decel_drag/forecast_points`` (``trajectory_msgs/JointTrajectory`` CDR): the forecast
+    per quantity, plottable against forecast time.
+
+    ``header.stamp`` is the forecast start (the first point's time), ``joint_names`` are
+    :data:`FORECAST_QUANTITIES` and each point's ``positions`` the row's values in that order
+    (SI units as in ``/decel_drag/forecast``); ``time_from_start`` is the point's time after
+    the forecast start (rounded to the nanosecond); velocities, accelerations and effort are
+    empty.
+    """
+    points = output.points
+    start = _ns(output.stamp)
+    times = np.rint(points[:, 0] * 1e9).astype(np.int64) - start
+    return encode_joint_trajectory(start, output.frame_id, FORECAST_QUANTITIES, times,
+                                   points[:, 1:])
 
 
 def diagnostics_message(output: DiagnosticsOutput) -> DiagnosticArray:
@@ -764,12 +789,13 @@ class TelemetryPipeline:
                 continue
             if self._above_bound(output):
                 continue
-            self.messages_out += 2 if isinstance(output, ForecastOutput) else 1
+            self.messages_out += _FORECAST_MESSAGES if isinstance(output, ForecastOutput) else 1
             if isinstance(output, DragOutput):
                 emit(DRAG_TOPIC, drag_message(output) if build else output)
             elif isinstance(output, ForecastOutput):
                 emit(FORECAST_TOPIC, forecast_message(output) if build else output)
                 emit(TRAJECTORY_TOPIC, trajectory_message(output) if build else output)
+                emit(FORECAST_POINTS_TOPIC, forecast_points_message(output) if build else output)
             elif type(output) is EstimateOutput:
                 emit(ESTIMATE_TOPIC, estimate_message(output) if build else output)
             elif isinstance(output, DiagnosticsOutput):
