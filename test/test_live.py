@@ -62,7 +62,7 @@ def live_session(bag, params, domain=None, order_window=ros_helpers.ORDER_WINDOW
     finally:
         returncode, _, node_err = ros_helpers.stop(node)
         listener.close()
-    return dict(expected=expected, counts=counts, inputs=inputs, estimate=estimate,
+    return dict(bag=bag, expected=expected, counts=counts, inputs=inputs, estimate=estimate,
                 messages=messages, returncode=returncode, node_err=node_err)
 
 
@@ -103,6 +103,19 @@ def test_live_estimate_agrees_with_replay(live_run):
         assert expected[key] is not None, key
         assert float(values[key]) == pytest.approx(expected[key], rel=0.005), key
     assert abs(float(values['t_inflation_end']) - expected['t_inflation_end']) <= 0.005
+
+
+def test_live_estimate_meets_the_stored_truth(live_run):
+    """The node's /diagnostics estimate against the recording's truth at the requirements
+    (C_init 5 %, V_i 3 %, beta 5 %, V_T 2 %, t_f 20 ms; the bundled half_scale_cross drop)."""
+    truth = Recording(live_run['bag']).truth()
+    if truth is None:
+        pytest.skip('the synthetic drop stores no truth')
+    values = {key: float(value) for key, value in live_run['estimate'][0].items()
+              if key in ('c_init', 'v_i', 'beta', 'v_terminal', 't_inflation_end')}
+    for key, tolerance in (('c_init', 0.05), ('v_i', 0.03), ('beta', 0.05), ('v_terminal', 0.02)):
+        assert values[key] == pytest.approx(truth[key], rel=tolerance), key
+    assert abs(values['t_inflation_end'] - truth['t_inflation_end']) <= 0.020
 
 
 def test_a_late_subscriber_gets_the_latest_estimate(live_run):
