@@ -6,8 +6,8 @@ From one :class:`~decel_drag_ros.replay.ReplayResult`:
   measurement, the fitted inflation phase (Eqs. 17-19 with the estimate's b0, b1, t_f), the
   first post-inflation forecast (Eqs. 19-20) and the two constant-C baselines, line stretch and
   the end of inflation t_f marked;
-* ``speed``: speed vs time: the airspeed sensor (if any), the fused estimate, the fitted inflation, the
-  forecast and the terminal speed V_T;
+* ``speed``: speed vs time: the airspeed sensor (if any), the fused estimate, the fitted
+  inflation, the forecast and the terminal speed V_T;
 * ``drag_function``: C(t) = C_init (V/V_i)^(beta - 2) (Eq. 9) along the forecast speed after
   inflation (Figs. 8-11);
 * ``forecast_error``: predicted minus measured riser force vs time for the forecast and the

@@ -1,4 +1,5 @@
-"""``decel-drag report BAG... -o DIR [--jobs N] [--config-dir DIR]``: the paper's figures and Table 3 from recordings.
+"""``decel-drag report BAG... -o DIR [--jobs N] [--config-dir DIR]``: the paper's figures and
+Table 3 from recordings.
 
 Every recording is replayed offline (:func:`replay.replay_recording`, the node's own pipeline)
 and gets the four figures of :mod:`decel_drag_ros.figures` (after the paper's Figs. 3-6 and
