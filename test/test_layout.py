@@ -10,7 +10,8 @@ from conftest import REPO
 from decel_drag_ros.estimator import ESTIMATE_STATUS
 from decel_drag_ros.parameters import (AIRSPEED_TOPIC, AIRSPEED_TYPE, RISER_LOAD_PREFIX,
                                        RISER_LOAD_TYPE)
-from decel_drag_ros.ros_messages import DIAGNOSTICS_TOPIC, OUTPUT_TYPES
+from decel_drag_ros.ros_messages import (DIAGNOSTICS_TOPIC, FORECAST_POINTS_TOPIC,
+                                         FORECAST_QUANTITIES, OUTPUT_TYPES)
 
 pytestmark = pytest.mark.unit
 
@@ -52,7 +53,7 @@ def message_class(msgtype):
 
 def check_fields(msgtype, fields, path):
     """Walk ``fields`` (names, each optionally followed by [..] / {field==...}) through
-    ``msgtype``."""
+    ``msgtype``; the message class the path ends on, None if it ends on a primitive."""
     cls = message_class(msgtype)
     for i, part in enumerate(fields):
         name = re.match(r'\w+', part).group(0)
@@ -65,10 +66,11 @@ def check_fields(msgtype, fields, path):
             assert sequence or kind.endswith(']'), f'{path}: {name} is not an array'
         if '/' not in element:   # a primitive: the path must end here
             assert i == len(fields) - 1, f'{path}: {name} is a {kind}'
-            return
+            return None
         cls = message_class(element)
         for field in re.findall(r'\{(\w+)==', part):
             assert field in cls.get_fields_and_field_types(), f'{path}: no field {field!r}'
+    return cls
 
 
 @pytest.mark.parametrize('panel,path', message_paths())
@@ -80,8 +82,13 @@ def test_every_path_is_a_node_topic_and_its_fields(panel, path):
     msgtype = node_topic_type(topic)
     assert msgtype, f'{panel}: {topic} is neither subscribed nor published by the node'
     fields = re.findall(r'\.(\w+(?:\[[^\]]*\]|\{[^}]*\})*)', rest)
-    if fields:
-        check_fields(msgtype, fields, path)
+    end = check_fields(msgtype, fields, path) if fields else message_class(msgtype)
+    if panel.startswith('Plot!'):
+        # a plotted path ends on a number, or on a builtin_interfaces Time or Duration,
+        # which the Plot panel reads as seconds
+        assert end is None or (end.__module__.startswith('builtin_interfaces.')
+                               and end.__name__ in ('Time', 'Duration')), \
+            f'{panel}: {path} ends on a {end.__name__} message'
 
 
 def test_the_layout_shows_drag_riser_load_forecast_speed_and_diagnostics():
@@ -95,6 +102,18 @@ def test_the_layout_shows_drag_riser_load_forecast_speed_and_diagnostics():
     assert selected == [ESTIMATE_STATUS]
     assert all(f'"{ESTIMATE_STATUS}"' in c['topicPath'] for c in configs.values()
                if 'topicPath' in c and '{name==' in c['topicPath'])
+
+
+def test_every_forecast_quantity_is_plotted_against_the_forecast_time():
+    points = f'{FORECAST_POINTS_TOPIC}.points[:]'
+    plotted = set()
+    for config in layout()['configById'].values():
+        if config.get('xAxisPath', {}).get('value') == f'{points}.time_from_start':
+            assert config['xAxisVal'] == 'currentCustom'
+            plotted |= {int(m.group(1)) for series in config['paths']
+                        for m in [re.fullmatch(re.escape(points) + r'\.positions\[(\d+)\]',
+                                               series['value'])] if m}
+    assert plotted == set(range(len(FORECAST_QUANTITIES)))
 
 
 def test_every_panel_is_placed_in_the_layout():

@@ -92,6 +92,7 @@ def test_output_mcap_holds_every_output_at_its_input_time(synthetic, tmp_path):
         '/decel_drag/drag': 'geometry_msgs/msg/WrenchStamped',
         '/decel_drag/forecast': 'std_msgs/msg/Float64MultiArray',
         '/decel_drag/trajectory': 'nav_msgs/msg/Path',
+        '/decel_drag/forecast_points': 'trajectory_msgs/msg/JointTrajectory',
         '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
         '/decel_drag/estimate': 'std_msgs/msg/Float64MultiArray'}
     assert sum(recording.message_counts().values()) == result.summary['messages_out']
