@@ -15,11 +15,11 @@ outputs into the ROS messages of the node's contract:
 - ``/diagnostics`` ``diagnostic_msgs/msg/DiagnosticArray``.
 
 Drag, forecast, trajectory and forecast points are encoded straight to CDR bytes (:mod:`cdr`,
-fixed layouts and NumPy: no message object per trajectory point); diagnostics are message objects. The node
-publishes either as it comes (rclpy publishes ``bytes`` as serialized), the replay writes
-:func:`serialize` of the same value into MCAP, so both produce byte-identical content. Nothing
-non-finite is ever converted: an output holding NaN or Inf is dropped and counted in the inputs
-diagnostics.
+fixed layouts and NumPy: no message object per trajectory point); diagnostics are message
+objects. The node publishes either as it comes (rclpy publishes ``bytes`` as serialized), the
+replay writes :func:`serialize` of the same value into MCAP, so both produce byte-identical
+content. Nothing non-finite is ever converted: an output holding NaN or Inf is dropped and
+counted in the inputs diagnostics.
 
 Nothing physically absurd is published either: a drag output, or a forecast whose drag or
 riser-load column, exceeds :meth:`TelemetryPipeline.output_bound` (the smaller of

@@ -466,7 +466,8 @@ def test_the_drag_output_waits_for_no_later_input_and_precedes_the_forecasts(syn
     pipeline.build_messages = True
     pipeline._convert([ForecastOutput(stamp=1.0, compute=compute),
                        DragOutput(1.001, -1.0, 0.0, 0.0, 'drop')])
-    assert sent == [DRAG_TOPIC, 'integrated', FORECAST_TOPIC, '/decel_drag/trajectory']
+    assert sent == [DRAG_TOPIC, 'integrated', FORECAST_TOPIC, '/decel_drag/trajectory',
+                    '/decel_drag/forecast_points']
 
 
 def test_a_forecast_is_integrated_once_when_read_and_a_failed_one_is_withheld():
