@@ -47,7 +47,7 @@ bench: $(VENV)/.installed
 	$(VENV)/bin/decel-drag bench $(BENCH_ARGS)
 
 report: $(VENV)/.installed
-	$(VENV)/bin/decel-drag report bags/*.mcap -o out/report --jobs 0
+	$(VENV)/bin/decel-drag report bags/*.mcap -o out/report --jobs 0 --config-dir config
 
 mutate: $(VENV)/.deps
 	$(PY) test/mutate.py $(MUTATE_ARGS)

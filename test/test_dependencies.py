@@ -34,7 +34,7 @@ MODULE_KEYS = {
 #: PyPI distribution of each pip-only module (as pinned in requirements.txt)
 PIP_DISTRIBUTIONS = {'mcap': 'mcap', 'rosbags': 'rosbags'}
 #: the tests' own helper modules
-LOCAL = {'decel_drag_ros', 'conftest', 'ros_helpers', 'synthetic_drop'}
+LOCAL = {'decel_drag_ros', 'conftest', 'ros_helpers', 'synthetic_drop', 'mutate'}
 
 
 def imported_modules(paths):
