@@ -537,7 +537,7 @@ class TelemetryPipeline:
         self._nowcasts: deque = deque()          # airspeed samples not yet nowcast
         self._load_arrival = -math.inf           # arrival of the last riser-load message
         self._resets = 0                         # estimator resets seen by _due_nowcasts
-        self._estimate_values: tuple = ()        # the estimate last made an output
+        self._estimate_key: tuple = ()           # the estimate last made an output
         self._airspeed_stamps: Dict[float, None] = {}   # the latest airspeed stamps, in order
         self._order.expect(settings.airspeed_topic)
         self._kinds = {settings.airspeed_topic: None}
@@ -757,13 +757,15 @@ class TelemetryPipeline:
             events += push(sample)
         if samples:
             estimate = self.estimator.estimate
-            if estimate.estimate_stamp is not None:
-                values = tuple(getattr(estimate, name) for name in ESTIMATE_FIELDS)
-                if values != self._estimate_values:
-                    self._estimate_values = values
-                    events.append(EstimateOutput(
-                        self.estimator.loads_time,
-                        tuple(math.nan if value is None else float(value) for value in values)))
+            stamp = estimate.estimate_stamp
+            if stamp is not None:
+                # (a new estimate is published, or refined, only with these four changing)
+                key = (stamp, estimate.c_init, estimate.beta, estimate.v_i)
+                if key != self._estimate_key:
+                    self._estimate_key = key
+                    events.append(EstimateOutput(self.estimator.loads_time, tuple(
+                        math.nan if value is None else float(value)
+                        for value in (getattr(estimate, name) for name in ESTIMATE_FIELDS))))
         return events
 
     def counts_total(self) -> int:
