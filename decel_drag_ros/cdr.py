@@ -45,7 +45,15 @@ def decode_stamped6(raw):
     CdrError
         When the buffer is too short or its string length is inconsistent.
     """
-    return _decode_stamped(raw, _LE_6D, _BE_6D, 0, 'a Stamped 6-vector')
+    try:   # (inline: the node and the replay decode every input message here)
+        little = raw[1] & 1
+        sec, nsec, n = (_LE_HDR if little else _BE_HDR).unpack_from(raw, 4)
+        end = 16 + n
+        values = (_LE_6D if little else _BE_6D).unpack_from(raw, 4 + ((end - 4 + 7) & ~7))
+        frame_id = bytes(raw[16:end - 1]).decode('utf-8', 'replace') if n > 1 else ''
+    except (struct.error, IndexError) as exc:
+        raise CdrError(f'not a Stamped 6-vector CDR message ({len(raw)} bytes): {exc}') from None
+    return (sec + nsec * 1e-9, frame_id) + values
 
 
 def _decode_stamped(raw, little_struct, big_struct, offset: int, what: str, size: int = 0):

@@ -81,7 +81,7 @@ from .events import (ERROR, OK, WARN, AirspeedSample, DiagnosticsOutput, Diagnos
                      DragOutput, Estimate, ForecastOutput, RiserLoadSample)
 from .fusion import RiserSum, SpeedFusion
 from .identification import InflationEnd, identify_inflation_end
-from .input_gate import StampGate, airspeed_value, load_reject_reason
+from .input_gate import StampGate, airspeed_value, load_bounds, load_reject_reason
 from .input_monitor import InputMonitor
 from .phases import (DECELERATION, INFLATION, JOINED_AFTER_LINE_STRETCH, WAITING,
                      PhaseDetector)
@@ -205,6 +205,12 @@ class DropEstimator:
         self._rearm_note: Optional[Tuple[int, str]] = None   # (level, text) since the re-arm
         self._gate = StampGate(monitor=self.monitor, time_jump_threshold=cfg.time_jump_threshold,
                                reset=self.reset, dispatch=self._dispatch)
+        #: counts every change of :attr:`estimate` (a new drop's, a published or refined drag
+        #: law): a caller compares it instead of the estimate's fields
+        self.estimate_version = 0
+        self._load_low, self._load_high = load_bounds(
+            weight=self.weight, negative_load_limit=cfg.negative_load_limit,
+            max_load=cfg.max_load)
         self._init_state()
 
     # ------------------------------------------------------------------ state
@@ -218,6 +224,7 @@ class DropEstimator:
                                dead_samples=cfg.dead_cell_samples, dead_change=0.05,
                                on_total=self._on_total, on_fault=self._on_cell_fault)
         self._estimate = Estimate(cd_steady=self.drop.cd_steady, v_terminal=self.v_terminal)
+        self.estimate_version += 1
         self.first_forecast: Optional[ForecastOutput] = None
         self.first_estimate: Optional[Estimate] = None
         self._out: list = []
@@ -336,8 +343,10 @@ class DropEstimator:
         out = self._out = []
         try:
             kind = type(sample)
-            if kind is RiserLoadSample or kind is AirspeedSample:
-                self._dispatch(sample)
+            if kind is RiserLoadSample:
+                self._push_riser(sample)
+            elif kind is AirspeedSample:
+                self._push_airspeed(sample)
             else:
                 self.monitor.fault('estimator', f'unknown input {type(sample).__name__}', WARN,
                                    self._now if math.isfinite(self._now) else 0.0)
@@ -365,11 +374,10 @@ class DropEstimator:
         ts = self.monitor.topics.get(s.topic) or self.monitor.stats(s.topic)
         x = s.tension
         cfg = self.config
-        reason = load_reject_reason(x, weight=self.weight,
-                                    negative_load_limit=cfg.negative_load_limit,
-                                    max_load=cfg.max_load)
-        if reason:
-            self._gate.reject(ts, s.topic, reason, stamp)
+        if not self._load_low < x < self._load_high:   # (the common case needs no reason)
+            self._gate.reject(ts, s.topic, load_reject_reason(
+                x, weight=self.weight, negative_load_limit=cfg.negative_load_limit,
+                max_load=cfg.max_load), stamp)
             return
         if self._phases.phase != WAITING and stamp > self._now:
             reason = self._phases.rearm_due(stamp,
@@ -635,6 +643,7 @@ class DropEstimator:
         if not self._drag_law(now, found):
             return
         est.estimate_stamp = now
+        self.estimate_version += 1
         self._forecast(now)
         self._emit_diagnostics(now)
 
@@ -679,6 +688,7 @@ class DropEstimator:
             self.monitor.fault('estimator', self._withheld, ERROR, now)
             return False
         self._model = (c_init, v_i, est.beta)
+        self.estimate_version += 1
         return True
 
     def _input_checks(self) -> None:

@@ -35,12 +35,20 @@ STAMP_BEHIND = 'stamp far behind the topic\'s clock: sample rejected'
 AIRSPEED_PERIOD = 0.02
 
 
+def load_bounds(*, weight: float, negative_load_limit: float,
+                max_load: float) -> Tuple[float, float]:
+    """(low, high), N: a cell's tension is taken strictly between them."""
+    return -negative_load_limit * weight, max_load
+
+
 def load_reject_reason(tension: float, *, weight: float, negative_load_limit: float,
                        max_load: float) -> str:
     """Why a cell's ``tension`` (N) is rejected ('' = it is taken): non-finite, below
     ``-negative_load_limit * weight`` (N) or at least ``max_load`` (N)."""
     x = tension
-    if -negative_load_limit * weight < x < max_load:
+    low, high = load_bounds(weight=weight, negative_load_limit=negative_load_limit,
+                            max_load=max_load)
+    if low < x < high:
         return ''
     if x != x or x in (math.inf, -math.inf):
         return 'non-finite load'

@@ -262,7 +262,8 @@ class StampOrder:
         self._newest = -math.inf
         self._seq = 0
         self._clock = 0.0              # the input clock (see the class docstring), s
-        self._last_arrival = None      # the previous push's arrival, s
+        self._last_arrival = math.inf  # the previous push's arrival, s (none yet: inf)
+        self._gap_cap = self.MAX_GAP_SHARE * hold   # most one gap adds to the input clock, s
         self._released = -math.inf     # the newest key released, s
         #: topic -> [samples that came after a newer key had been released (out of order for
         #: the estimator), of which since :meth:`take_late`, their largest lateness (s)]
@@ -296,16 +297,13 @@ class StampOrder:
                 and -math.inf < self._newest < stamp - self.jump:
             return [sample]   # a straggler of the previous epoch
         if stamp < self._released:
-            entry = self.late.setdefault(topic, [0, 0, 0.0])
-            entry[0] += 1
-            entry[1] += 1
-            entry[2] = max(entry[2], self._released - stamp)
+            self._count_late(topic, self._released - stamp)
         if stamp > latest.get(topic, -math.inf):
             latest[topic] = stamp
-        if self._last_arrival is not None:
-            self._clock += min(max(arrival - self._last_arrival, 0.0),
-                               self.MAX_GAP_SHARE * self.hold)
+        gap = arrival - self._last_arrival
         self._last_arrival = arrival
+        if gap > 0.0:
+            self._clock += gap if gap < self._gap_cap else self._gap_cap
         clock = self._clock
         self._arrived[topic] = clock
         if stamp > self._newest:
@@ -326,12 +324,20 @@ class StampOrder:
         for name, last in latest.items():
             if last < watermark and last >= behind and arrived[name] >= quiet:
                 watermark = last
-        while heap and (heap[0][0] <= watermark or len(heap) > self.MAX_PENDING):
-            key, _, _, due = heapq.heappop(heap)
-            released.append(due)
-            if key > self._released:
-                self._released = key
+        if heap and (heap[0][0] <= watermark or len(heap) > self.MAX_PENDING):
+            pop, limit = heapq.heappop, self.MAX_PENDING
+            while heap and (heap[0][0] <= watermark or len(heap) > limit):
+                item = pop(heap)
+                released.append(item[3])
+            if item[0] > self._released:   # (popped in key order: the last is the newest)
+                self._released = item[0]
         return released
+
+    def _count_late(self, topic: str, lateness: float) -> None:
+        entry = self.late.setdefault(topic, [0, 0, 0.0])
+        entry[0] += 1
+        entry[1] += 1
+        entry[2] = max(entry[2], lateness)
 
     def take_late(self) -> Dict[str, Tuple[int, float]]:
         """Topic -> (samples that arrived too late for the order, largest lateness in s)
@@ -538,6 +544,7 @@ class TelemetryPipeline:
         self._load_arrival = -math.inf           # arrival of the last riser-load message
         self._resets = 0                         # estimator resets seen by _due_nowcasts
         self._estimate_key: tuple = ()           # the estimate last made an output
+        self._estimate_version = -1              # the estimator's estimate_version seen
         self._airspeed_stamps: Dict[float, None] = {}   # the latest airspeed stamps, in order
         self._order.expect(settings.airspeed_topic)
         self._kinds = {settings.airspeed_topic: None}
@@ -755,17 +762,17 @@ class TelemetryPipeline:
         events = []
         for sample in samples:
             events += push(sample)
-        if samples:
+        if self.estimator.estimate_version != self._estimate_version:
+            self._estimate_version = self.estimator.estimate_version
             estimate = self.estimator.estimate
             stamp = estimate.estimate_stamp
-            if stamp is not None:
-                # (a new estimate is published, or refined, only with these four changing)
-                key = (stamp, estimate.c_init, estimate.beta, estimate.v_i)
-                if key != self._estimate_key:
-                    self._estimate_key = key
-                    events.append(EstimateOutput(self.estimator.loads_time, tuple(
-                        math.nan if value is None else float(value)
-                        for value in (getattr(estimate, name) for name in ESTIMATE_FIELDS))))
+            # (a new estimate is published, or refined, only with these four changing)
+            key = (stamp, estimate.c_init, estimate.beta, estimate.v_i)
+            if stamp is not None and key != self._estimate_key:
+                self._estimate_key = key
+                events.append(EstimateOutput(self.estimator.loads_time, tuple(
+                    math.nan if value is None else float(value)
+                    for value in (getattr(estimate, name) for name in ESTIMATE_FIELDS))))
         return events
 
     def counts_total(self) -> int:
