@@ -21,18 +21,24 @@ class Manager(ros_helpers.Listener):
         self.change = self.node.create_client(ChangeState, '/decel_drag/change_state')
         self.get = self.node.create_client(GetState, '/decel_drag/get_state')
 
-    def _call(self, client, request, timeout=10.0):
+    def _call(self, client, request, timeout=10.0, tries=1):
+        """The response to ``request``; an idempotent request is sent up to ``tries`` times
+        (a response can be lost while the service's writer has not yet discovered a client
+        that has just discovered the service)."""
         assert client.wait_for_service(timeout_sec=20.0), client.srv_name
-        future = client.call_async(request)
-        deadline = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.02)
-        assert future.done(), client.srv_name
-        return future.result()
+        for _ in range(tries):
+            future = client.call_async(request)
+            deadline = time.monotonic() + timeout
+            while not future.done() and time.monotonic() < deadline:
+                time.sleep(0.02)
+            if future.done():
+                return future.result()
+            client.remove_pending_request(future)
+        raise AssertionError(f'{client.srv_name}: no response')
 
     def state(self) -> str:
         from lifecycle_msgs.srv import GetState
-        return self._call(self.get, GetState.Request()).current_state.label
+        return self._call(self.get, GetState.Request(), timeout=5.0, tries=4).current_state.label
 
     def transition(self, label: str) -> bool:
         from lifecycle_msgs.msg import Transition
@@ -43,7 +49,23 @@ class Manager(ros_helpers.Listener):
                'cleanup': Transition.TRANSITION_CLEANUP}
         request = ChangeState.Request()
         request.transition.id = ids[label]
-        return self._call(self.change, request).success
+        goal = {'configure': 'inactive', 'activate': 'active', 'deactivate': 'inactive',
+                'cleanup': 'unconfigured'}[label]
+        assert self.change.wait_for_service(timeout_sec=20.0)
+        for _ in range(3):
+            before = self.state()
+            future = self.change.call_async(request)
+            deadline = time.monotonic() + 5.0
+            while not future.done() and time.monotonic() < deadline:
+                time.sleep(0.02)
+            if future.done():
+                return future.result().success
+            self.change.remove_pending_request(future)
+            # the response was lost (see _call): the state says whether the transition ran
+            now = self.state()
+            if now != before:
+                return now == goal
+        raise AssertionError(f'{self.change.srv_name}: no response')
 
     def subscribers(self) -> int:
         return self.node.count_subscribers('/drop/airspeed')
