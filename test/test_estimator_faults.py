@@ -23,6 +23,11 @@ def sim():
     return simulate_drop('half_scale_cross', seed=0)
 
 
+def _first_after(events, kind, stamp: float) -> int:
+    """Index of the first ``kind`` sample of ``events`` stamped after ``stamp`` s."""
+    return next(i for i, e in enumerate(events) if isinstance(e, kind) and e.stamp > stamp)
+
+
 def _run(drop, events, **config):
     est = DropEstimator(drop, EstimatorConfig(**config))
     outputs = []
@@ -59,8 +64,7 @@ def _until(sim, dt):
     ((0.0, 0.0, 0.0), 'zero airspeed'), ((-40.0, 0.0, 30.0), 'negative airspeed')])
 def test_bad_airspeed_is_rejected_and_named(sim, values, reason):
     events = _until(sim, 0.2)
-    k = next(i for i, e in enumerate(events) if isinstance(e, AirspeedSample)
-             and e.stamp > sim.truth['t_line_stretch'])
+    k = _first_after(events, AirspeedSample, sim.truth['t_line_stretch'])
     events[k] = events[k]._replace(vx=values[0], vy=values[1], vz=values[2])
     est, outputs = _run(sim.drop, events)
     status = _inputs_message(est, outputs)
@@ -72,8 +76,7 @@ def test_bad_airspeed_is_rejected_and_named(sim, values, reason):
                                              (math.nan, 'non-finite load')])
 def test_bad_loads_are_rejected_and_named(sim, tension, reason):
     events = _until(sim, 0.2)
-    k = next(i for i, e in enumerate(events) if isinstance(e, RiserLoadSample)
-             and e.stamp > sim.truth['t_line_stretch'] + 0.3)
+    k = _first_after(events, RiserLoadSample, sim.truth['t_line_stretch'] + 0.3)
     topic = events[k].topic
     events[k] = events[k]._replace(tension=tension)
     est, outputs = _run(sim.drop, events)
@@ -95,8 +98,7 @@ def test_small_negative_cell_noise_is_kept():
 
 def test_spike_duplicates_and_out_of_order_stamps(sim):
     events = _until(sim, 0.2)
-    k = next(i for i, e in enumerate(events) if isinstance(e, RiserLoadSample)
-             and e.stamp > sim.truth['t_line_stretch'] + 0.3)
+    k = _first_after(events, RiserLoadSample, sim.truth['t_line_stretch'] + 0.3)
     events[k] = events[k]._replace(tension=events[k].tension + 20000.0)    # single-sample spike
     events.insert(k + 8, events[k + 8])                                    # duplicate
     events.insert(k + 20, events[k + 10])                                  # out of order
@@ -196,8 +198,7 @@ def test_random_streams_never_raise_nor_emit_non_finite(samples):
 
 def test_inputs_status_recovers_when_good_data_returns(sim):
     events = _until(sim, 1.0)
-    k = next(i for i, e in enumerate(events) if isinstance(e, AirspeedSample)
-             and e.stamp > sim.truth['t_line_stretch'])
+    k = _first_after(events, AirspeedSample, sim.truth['t_line_stretch'])
     events[k] = events[k]._replace(vx=math.nan)
     est, outputs = _run(sim.drop, events)
     diag = [o for o in outputs if isinstance(o, DiagnosticsOutput)]
@@ -308,8 +309,7 @@ def test_an_isolated_stamp_outlier_is_rejected_and_never_resets(sim, shift):
     behind or in 1970: rejected, counted on its topic, no reset, the estimate as on the clean
     drop."""
     events = sim.events()
-    k = next(i for i, e in enumerate(events) if isinstance(e, RiserLoadSample)
-             and e.stamp > sim.truth['t_inflation_end'] + 0.3)
+    k = _first_after(events, RiserLoadSample, sim.truth['t_inflation_end'] + 0.3)
     topic = events[k].topic
     events[k] = events[k]._replace(stamp=events[k].stamp + shift)
     est, outputs = _run(sim.drop, events)
@@ -583,8 +583,7 @@ def test_one_sample_ahead_during_inflation_costs_no_good_sample(sim, shift):
     """One riser sample stamped ``shift`` s ahead in mid-inflation: only it is rejected (not
     the good samples after it, as out of order), and the estimate is the clean drop's."""
     events = sim.events()
-    k = next(i for i, e in enumerate(events) if isinstance(e, RiserLoadSample)
-             and e.stamp > sim.truth['t_line_stretch'] + 0.5)
+    k = _first_after(events, RiserLoadSample, sim.truth['t_line_stretch'] + 0.5)
     topic = events[k].topic
     events[k] = events[k]._replace(stamp=events[k].stamp + shift)
     est, _ = _run(sim.drop, events)
@@ -618,8 +617,7 @@ def test_a_sample_far_ahead_advances_no_clock(sim):
     """A riser sample 0.6 s ahead after t_f is held: the input time, the loads' time and the
     phase stay as they were until the next sample on the old clock rejects it."""
     events = sim.events()
-    k = next(i for i, e in enumerate(events) if isinstance(e, RiserLoadSample)
-             and e.stamp > sim.truth['t_inflation_end'] + 0.3)
+    k = _first_after(events, RiserLoadSample, sim.truth['t_inflation_end'] + 0.3)
     est, _ = _run(sim.drop, events[:k])
     now, loads, phase = est._now, est.loads_time, est.estimate.phase
     assert est.push(events[k]._replace(stamp=events[k].stamp + 0.6)) == []
