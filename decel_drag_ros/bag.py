@@ -43,15 +43,10 @@ import zstandard
 from mcap.writer import CompressionType, Writer
 
 from .cdr import CdrError, decode_stamped6
-from .contract import (AIRSPEED_TOPIC, AIRSPEED_TYPE, IMU_TOPIC, RISER_LOAD_PREFIX,
-                       RISER_LOAD_TYPE, recording_type, tension)
+from .contract import AIRSPEED_TOPIC, IMU_TOPIC, RISER_LOAD_PREFIX, recording_type, tension
 from .drop import DropParameters
 from .events import AirspeedSample, RiserLoadSample
 
-#: the contract's topics and types (``contract``)
-RISER_TOPIC_PREFIX = RISER_LOAD_PREFIX
-TWIST_STAMPED = AIRSPEED_TYPE
-WRENCH_STAMPED = RISER_LOAD_TYPE
 
 _MAGIC = b'\x89MCAP0\r\n'
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
@@ -979,7 +974,7 @@ class Recording:
 
     def riser_topics(self) -> List[str]:
         """The contract's riser load topics present, sorted."""
-        return sorted(t for t in self.channels if t.startswith(RISER_TOPIC_PREFIX))
+        return sorted(t for t in self.channels if t.startswith(RISER_LOAD_PREFIX))
 
     def check_contract(self) -> None:
         """Raise :class:`RecordingError` unless the contract topics have the contract's types and
@@ -990,7 +985,7 @@ class Recording:
                 raise RecordingError(f'{self.path}: topic {topic} has type {msgtype or "(none)"}, '
                                      f'the recording contract requires {required}')
         if not self.riser_topics() and IMU_TOPIC not in self.channels:
-            raise RecordingError(f'{self.path}: no riser load topics ({RISER_TOPIC_PREFIX}<cell>) '
+            raise RecordingError(f'{self.path}: no riser load topics ({RISER_LOAD_PREFIX}<cell>) '
                                  f'nor {IMU_TOPIC} in the recording')
 
     def events(self) -> Iterator[Union[AirspeedSample, RiserLoadSample]]:
@@ -1011,8 +1006,8 @@ class Recording:
         for cid, (topic, _) in self._channel_ids.items():
             if topic == AIRSPEED_TOPIC:
                 dispatch[cid] = (True, topic, '')
-            elif topic.startswith(RISER_TOPIC_PREFIX):
-                dispatch[cid] = (False, topic, topic[len(RISER_TOPIC_PREFIX):])
+            elif topic.startswith(RISER_LOAD_PREFIX):
+                dispatch[cid] = (False, topic, topic[len(RISER_LOAD_PREFIX):])
         decode = decode_stamped6
         for block in self._blocks(set(dispatch)):
             for log_ns, cid, _, data in block:

@@ -23,9 +23,9 @@ from typing import Dict, Tuple
 
 import numpy as np
 
-from .bag import (AIRSPEED_TOPIC, RISER_TOPIC_PREFIX, TWIST_STAMPED, WRENCH_STAMPED,
-                  RecordingError, RecordingWriter)
+from .bag import RecordingError, RecordingWriter
 from .cdr import encode_stamped6
+from .contract import AIRSPEED_TOPIC, AIRSPEED_TYPE, RISER_LOAD_PREFIX, RISER_LOAD_TYPE
 from .drop import DropParameters
 from .errors import CliError
 from .field_log import FieldLog, FieldLogError, airspeeds, load_map, read_log, riser_loads
@@ -152,14 +152,14 @@ def write_recording(path, log: FieldLog, drop: DropParameters, loads, airspeed,
     CliError
         Stamps outside 0 .. 2^31 s (nothing is written).
     """
-    riser_topic = RISER_TOPIC_PREFIX + cell
+    riser_topic = RISER_LOAD_PREFIX + cell
     events = [(int(t), 0, float(v)) for t, v in zip(_stamps(log.load_time_ns, start_ns), loads)]
     events += [(int(t), 1, tuple(v)) for t, v in
                zip(_stamps(log.speed_time_ns, start_ns), airspeed.tolist())]
     events.sort(key=lambda e: (e[0], e[1]))
     with RecordingWriter(path) as writer:
-        writer.add_channel(AIRSPEED_TOPIC, TWIST_STAMPED)
-        writer.add_channel(riser_topic, WRENCH_STAMPED)
+        writer.add_channel(AIRSPEED_TOPIC, AIRSPEED_TYPE)
+        writer.add_channel(riser_topic, RISER_LOAD_TYPE)
         writer.add_metadata('drop', drop.to_metadata())
         writer.add_metadata('field_log', metadata)
         for stamp, kind, value in events:
@@ -205,7 +205,7 @@ def run(args) -> int:
         raise CliError(f'cannot write {args.output}: {getattr(exc, "strerror", None) or exc}') \
             from None
     print(f'{path}: {len(loads)} riser loads ({_rate(log.load_time_ns):.3g} Hz) on '
-          f'{RISER_TOPIC_PREFIX}{cell}, {len(airspeed)} airspeeds '
+          f'{RISER_LOAD_PREFIX}{cell}, {len(airspeed)} airspeeds '
           f'({_rate(log.speed_time_ns):.3g} Hz), {log.rows - len(log.unparsable)} of '
           f'{log.rows} rows used')
     return 0

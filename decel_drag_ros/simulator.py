@@ -33,9 +33,10 @@ import numpy as np
 from scipy.signal import lfilter
 
 from . import model
-from .bag import AIRSPEED_TOPIC, RISER_TOPIC_PREFIX, TWIST_STAMPED, WRENCH_STAMPED, RecordingWriter
+from .bag import RecordingWriter
 from .cdr import encode_imu, encode_stamped6
-from .contract import GNSS_VELOCITY_TOPIC, IMU_TOPIC, IMU_TYPE
+from .contract import (AIRSPEED_TOPIC, AIRSPEED_TYPE, GNSS_VELOCITY_TOPIC, IMU_TOPIC, IMU_TYPE,
+                       RISER_LOAD_PREFIX, RISER_LOAD_TYPE, tension)
 from .drop import STANDARD_GRAVITY, DropParameters
 from .events import AirspeedSample, RiserLoadSample
 
@@ -390,10 +391,9 @@ class SimulatedDrop:
             stamp = stamp_ns // 1_000_000_000 + (stamp_ns % 1_000_000_000) * 1e-9
             if topic == AIRSPEED_TOPIC:
                 out.append(AirspeedSample(topic, stamp, values[0], values[1], values[2], frame_id))
-            elif topic.startswith(RISER_TOPIC_PREFIX):   # signed |force| as bag.Recording.events
-                tension = math.sqrt(values[0] ** 2 + values[1] ** 2 + values[2] ** 2)
-                out.append(RiserLoadSample(topic, stamp, topic[len(RISER_TOPIC_PREFIX):],
-                                           -tension if values[2] < 0.0 else tension))
+            elif topic.startswith(RISER_LOAD_PREFIX):   # as bag.Recording.events
+                out.append(RiserLoadSample(topic, stamp, topic[len(RISER_LOAD_PREFIX):],
+                                           tension(values[0], values[1], values[2])))
         return out
 
     def write(self, path, compression: str = 'zstd') -> Path:
@@ -401,17 +401,17 @@ class SimulatedDrop:
         sensors = self.scenario.sensors
         with RecordingWriter(path, compression=compression) as writer:
             if 'airspeed' in sensors.topics:
-                writer.add_channel(AIRSPEED_TOPIC, TWIST_STAMPED)
+                writer.add_channel(AIRSPEED_TOPIC, AIRSPEED_TYPE)
             if 'cells' in sensors.topics:
                 for cell in sensors.cells:
-                    writer.add_channel(RISER_TOPIC_PREFIX + cell, WRENCH_STAMPED)
+                    writer.add_channel(RISER_LOAD_PREFIX + cell, RISER_LOAD_TYPE)
             if 'imu' in sensors.topics:
                 writer.add_channel(IMU_TOPIC, IMU_TYPE)
             if 'gnss' in sensors.topics:
-                writer.add_channel(GNSS_VELOCITY_TOPIC, TWIST_STAMPED)
-            writer.add_channel(TRUTH_DRAG_TOPIC, WRENCH_STAMPED)
-            writer.add_channel(TRUTH_RISER_TOPIC, WRENCH_STAMPED)
-            writer.add_channel(TRUTH_AIRSPEED_TOPIC, TWIST_STAMPED)
+                writer.add_channel(GNSS_VELOCITY_TOPIC, AIRSPEED_TYPE)
+            writer.add_channel(TRUTH_DRAG_TOPIC, RISER_LOAD_TYPE)
+            writer.add_channel(TRUTH_RISER_TOPIC, RISER_LOAD_TYPE)
+            writer.add_channel(TRUTH_AIRSPEED_TOPIC, AIRSPEED_TYPE)
             writer.add_metadata('drop', self.drop_metadata())
             writer.add_metadata('truth', {k: repr(float(v)) for k, v in self.truth.items()})
             writer.add_metadata('simulation', self.settings())
@@ -789,7 +789,7 @@ def _sensors(s: DropScenario, series, rng) -> Dict[str, list]:
         limit = 2.5 * sen.cell_jitter
         jitter = np.clip(rng.normal(0.0, sen.cell_jitter, len(times)), -limit, limit)
         stamps = T0_NS + np.round((times + jitter) * 1e9).astype(np.int64)
-        stream(RISER_TOPIC_PREFIX + cell, times, stamps, {2: reading}, f'riser_{cell}')
+        stream(RISER_LOAD_PREFIX + cell, times, stamps, {2: reading}, f'riser_{cell}')
     # airspeed: first-order lag (exact discretisation; none when 0), scale and offset bias,
     # noise, quantum
     if sen.airspeed_lag > 0.0:
@@ -886,7 +886,7 @@ def _inject_faults(s: DropScenario, streams, truth, rng) -> Dict[str, str]:
     f, sen = s.faults, s.sensors
     t_f_ns = int(round(truth['t_inflation_end'] * 1e9))
     t_ls_ns = int(round(truth['t_line_stretch'] * 1e9))
-    cells = [RISER_TOPIC_PREFIX + c for c in sen.cells]
+    cells = [RISER_LOAD_PREFIX + c for c in sen.cells]
     done = {}
 
     def rel(seconds):
@@ -920,7 +920,7 @@ def _inject_faults(s: DropScenario, streams, truth, rng) -> Dict[str, str]:
     if spikes:
         done['spikes'] = ' '.join(spikes)
     if f.dead_cell:
-        topic = RISER_TOPIC_PREFIX + f.dead_cell
+        topic = RISER_LOAD_PREFIX + f.dead_cell
         if topic not in streams:
             raise ValueError(
                 f'dead_cell={f.dead_cell!r} is not one of the cells {", ".join(sen.cells)}')
@@ -964,7 +964,7 @@ def simulate_scenario(scenario: DropScenario, seed: int = 0) -> SimulatedDrop:
         del streams[AIRSPEED_TOPIC]
     if 'cells' not in topics:
         for cell in scenario.sensors.cells:
-            del streams[RISER_TOPIC_PREFIX + cell]
+            del streams[RISER_LOAD_PREFIX + cell]
     streams.update(_field_sensors(scenario, series, np.random.default_rng([seed, 0x1a5])))
     messages = _messages(streams)
     series['t'] = series['t'] + T0_NS * 1e-9

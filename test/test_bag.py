@@ -8,9 +8,9 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 
-from decel_drag_ros.bag import (AIRSPEED_TOPIC, TWIST_STAMPED, WRENCH_STAMPED, Recording,
-                                RecordingError, RecordingWriter, offered_qos_profiles,
+from decel_drag_ros.bag import (Recording, RecordingError, RecordingWriter, offered_qos_profiles,
                                 schema_text, type_hash)
+from decel_drag_ros.contract import AIRSPEED_TOPIC, AIRSPEED_TYPE, RISER_LOAD_TYPE
 from decel_drag_ros.cdr import encode_stamped6
 from decel_drag_ros.events import AirspeedSample, RiserLoadSample
 
@@ -22,14 +22,14 @@ DROP = {'payload_mass': '45.359237', 'canopy_area': '16.4', 'canopy_diameter': '
 SEPARATOR = '\n' + '=' * 80 + '\n'
 
 
-def write_drop(path, n=3000, compression='zstd', cells=('r0', 'r1'), airspeed_type=TWIST_STAMPED,
+def write_drop(path, n=3000, compression='zstd', cells=('r0', 'r1'), airspeed_type=AIRSPEED_TYPE,
                metadata=True, chunk_size=1 << 16):
     """A small contract recording: n cell sample times at 500 Hz, airspeed every 10th."""
     with RecordingWriter(path, compression=compression, chunk_size=chunk_size) as w:
         w.add_channel(AIRSPEED_TOPIC, airspeed_type)
         for c in cells:
-            w.add_channel(f'/drop/riser_load/{c}', WRENCH_STAMPED)
-        w.add_channel('/truth/drag', WRENCH_STAMPED)
+            w.add_channel(f'/drop/riser_load/{c}', RISER_LOAD_TYPE)
+        w.add_channel('/truth/drag', RISER_LOAD_TYPE)
         if metadata:
             w.add_metadata('drop', DROP)
             w.add_metadata('truth', {'c_init': '3.17', 'beta': '5.99'})
@@ -52,7 +52,7 @@ def drop_file(tmp_path):
 # ---------------------------------------------------------------------------- the contract
 
 def test_schema_text_is_rosbag2s_layout():
-    text = schema_text(WRENCH_STAMPED)
+    text = schema_text(RISER_LOAD_TYPE)
     parts = text.split(SEPARATOR)
     assert parts[0].startswith('# A wrench with reference coordinate frame and timestamp')
     # rosbag2_storage_mcap: depth first, each definition's field types in sorted order
@@ -60,7 +60,7 @@ def test_schema_text_is_rosbag2s_layout():
     assert names == ['MSG: geometry_msgs/Wrench', 'MSG: geometry_msgs/Vector3',
                      'MSG: std_msgs/Header', 'MSG: builtin_interfaces/Time']
     assert 'float64 x' in parts[2] and 'uint32 nanosec' in parts[4]
-    twist = schema_text(TWIST_STAMPED).split(SEPARATOR)
+    twist = schema_text(AIRSPEED_TYPE).split(SEPARATOR)
     assert [p.split('\n', 1)[0] for p in twist[1:3]] == ['MSG: geometry_msgs/Twist',
                                                          'MSG: geometry_msgs/Vector3']
 
@@ -83,7 +83,7 @@ def test_schema_text_unknown_type():
 def test_type_hash_matches_rosbags_rihs01():
     from rosbags.typesys import Stores, get_typestore
     store = get_typestore(Stores.ROS2_JAZZY)
-    for msgtype in (WRENCH_STAMPED, TWIST_STAMPED):
+    for msgtype in (RISER_LOAD_TYPE, AIRSPEED_TYPE):
         assert type_hash(msgtype) == store.hash_rihs01(msgtype)
 
 
@@ -102,14 +102,14 @@ def test_written_file_in_contract_per_mcap_reader(drop_file):
     summary = reader.get_summary()
     assert header.profile == 'ros2'
     assert {s.encoding for s in summary.schemas.values()} == {'ros2msg'}
-    assert {s.name for s in summary.schemas.values()} == {TWIST_STAMPED, WRENCH_STAMPED}
+    assert {s.name for s in summary.schemas.values()} == {AIRSPEED_TYPE, RISER_LOAD_TYPE}
     for ch in summary.channels.values():
         assert ch.message_encoding == 'cdr'
         assert set(ch.metadata) == {'offered_qos_profiles', 'topic_type_hash'}
         assert ch.metadata['topic_type_hash'].startswith('RIHS01_')
     assert {c.compression for c in summary.chunk_indexes} == {'zstd'}
-    schema = next(s for s in summary.schemas.values() if s.name == WRENCH_STAMPED)
-    assert schema.data.decode() == schema_text(WRENCH_STAMPED)
+    schema = next(s for s in summary.schemas.values() if s.name == RISER_LOAD_TYPE)
+    assert schema.data.decode() == schema_text(RISER_LOAD_TYPE)
 
 
 def test_writer_is_deterministic(tmp_path):
@@ -122,9 +122,9 @@ def test_writer_rejects_unknown_channel(tmp_path):
     with RecordingWriter(tmp_path / 'x.mcap') as w:
         with pytest.raises(ValueError, match='/nope'):
             w.write('/nope', 0, b'')
-        w.add_channel('/a', WRENCH_STAMPED)
+        w.add_channel('/a', RISER_LOAD_TYPE)
         with pytest.raises(ValueError, match='already'):
-            w.add_channel('/a', WRENCH_STAMPED)
+            w.add_channel('/a', RISER_LOAD_TYPE)
     with pytest.raises(ValueError, match='compression'):
         RecordingWriter(tmp_path / 'y.mcap', compression='bz2')
 
@@ -134,8 +134,8 @@ def test_writer_rejects_unknown_channel(tmp_path):
 @pytest.mark.parametrize('compression', ['zstd', 'lz4', 'none'])
 def test_round_trip(tmp_path, compression):
     rec = Recording(write_drop(tmp_path / 'd.mcap', n=500, compression=compression))
-    assert rec.channels == {AIRSPEED_TOPIC: TWIST_STAMPED, '/drop/riser_load/r0': WRENCH_STAMPED,
-                            '/drop/riser_load/r1': WRENCH_STAMPED, '/truth/drag': WRENCH_STAMPED}
+    assert rec.channels == {AIRSPEED_TOPIC: AIRSPEED_TYPE, '/drop/riser_load/r0': RISER_LOAD_TYPE,
+                            '/drop/riser_load/r1': RISER_LOAD_TYPE, '/truth/drag': RISER_LOAD_TYPE}
     assert rec.message_counts() == {AIRSPEED_TOPIC: 50, '/drop/riser_load/r0': 500,
                                     '/drop/riser_load/r1': 500, '/truth/drag': 0}
     assert rec.warnings == []
@@ -158,7 +158,7 @@ def test_messages_raw_and_filtered(drop_file):
     rec = Recording(drop_file)
     raws = list(rec.messages([AIRSPEED_TOPIC]))
     assert len(raws) == 300
-    assert raws[1].topic == AIRSPEED_TOPIC and raws[1].msgtype == TWIST_STAMPED
+    assert raws[1].topic == AIRSPEED_TOPIC and raws[1].msgtype == AIRSPEED_TYPE
     assert raws[1].log_time_ns == raws[1].publish_time_ns == T0 + 10 * 2_000_000
     assert bytes(raws[1].data) == encode_stamped6(
         T0 + 20_000_000, 'level', (49.9, 0.0, -2.0, 0, 0, 0))
@@ -168,7 +168,7 @@ def test_messages_raw_and_filtered(drop_file):
 def test_messages_out_of_order_file_come_in_log_time_order(tmp_path):
     path = tmp_path / 'o.mcap'
     with RecordingWriter(path, chunk_size=200) as w:
-        w.add_channel('/drop/riser_load/r0', WRENCH_STAMPED)
+        w.add_channel('/drop/riser_load/r0', RISER_LOAD_TYPE)
         for i in (5, 3, 9, 1, 7, 0, 8, 2, 6, 4):
             t = T0 + i * 1000
             w.write('/drop/riser_load/r0', t, encode_stamped6(t, '', (0, 0, float(i), 0, 0, 0)))
@@ -248,7 +248,7 @@ def test_corrupted_bytes_in_a_chunk(tmp_path, drop_file):
 
 
 def test_wrong_type_on_a_contract_topic(tmp_path):
-    rec = Recording(write_drop(tmp_path / 'w.mcap', n=20, airspeed_type=WRENCH_STAMPED))
+    rec = Recording(write_drop(tmp_path / 'w.mcap', n=20, airspeed_type=RISER_LOAD_TYPE))
     with pytest.raises(RecordingError,
                        match='/drop/airspeed has type geometry_msgs/msg/WrenchStamped'):
         next(rec.events())
@@ -297,7 +297,7 @@ def test_uncompressed_size_of_2_pow_62_is_refused(tmp_path, drop_file):
 def test_undecodable_message_on_contract_topic(tmp_path):
     path = tmp_path / 'u.mcap'
     with RecordingWriter(path) as w:
-        w.add_channel('/drop/riser_load/r0', WRENCH_STAMPED)
+        w.add_channel('/drop/riser_load/r0', RISER_LOAD_TYPE)
         w.write('/drop/riser_load/r0', T0, b'\x00\x01\x00\x00\x01')
     with pytest.raises(RecordingError, match='undecodable message on /drop/riser_load/r0'):
         list(Recording(path).events())
@@ -306,7 +306,7 @@ def test_undecodable_message_on_contract_topic(tmp_path):
 def test_negative_cell_reading_keeps_its_sign(tmp_path):
     path = tmp_path / 's.mcap'
     with RecordingWriter(path) as w:
-        w.add_channel('/drop/riser_load/r0', WRENCH_STAMPED)
+        w.add_channel('/drop/riser_load/r0', RISER_LOAD_TYPE)
         w.write('/drop/riser_load/r0', T0, encode_stamped6(T0, '', (0, 0, -0.35, 0, 0, 0)))
         w.write('/drop/riser_load/r0', T0 + 1, encode_stamped6(T0 + 1, '', (0, 0, 0.35, 0, 0, 0)))
     assert [e.tension for e in Recording(path).events()] == [-0.35, 0.35]

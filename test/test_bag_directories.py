@@ -15,8 +15,9 @@ from rosbags.typesys import Stores, get_typestore
 
 import ros_helpers
 from conftest import BAGS, CONFIG, REPO
-from decel_drag_ros.bag import (AIRSPEED_TOPIC, ROSBAG2_RECORD, TWIST_STAMPED, Recording,
-                                RecordingError, RecordingWriter, bag_files, is_bag_directory)
+from decel_drag_ros.bag import (ROSBAG2_RECORD, Recording, RecordingError, RecordingWriter,
+                                bag_files, is_bag_directory)
+from decel_drag_ros.contract import AIRSPEED_TOPIC, AIRSPEED_TYPE
 
 pytestmark = pytest.mark.integration
 
@@ -288,7 +289,7 @@ def test_written_recordings_carry_the_rosbag2_record(tmp_path, single):
     path = tmp_path / 'written.mcap'
     airspeed = list(single.messages(topics=[AIRSPEED_TOPIC]))
     with RecordingWriter(path, ros_distro='jazzy') as writer:
-        writer.add_channel(AIRSPEED_TOPIC, TWIST_STAMPED)
+        writer.add_channel(AIRSPEED_TOPIC, AIRSPEED_TYPE)
         writer.add_channel('/drop/riser_load/r0', 'geometry_msgs/msg/WrenchStamped',
                            reliability='best_effort')
         for m in airspeed:
@@ -318,7 +319,7 @@ def test_written_recordings_carry_the_rosbag2_record(tmp_path, single):
         assert len(list(reader.messages())) == 210
     # without a distribution: no record (the bundled bags' bytes stay as committed)
     with RecordingWriter(tmp_path / 'plain.mcap') as writer:
-        writer.add_channel(AIRSPEED_TOPIC, TWIST_STAMPED)
+        writer.add_channel(AIRSPEED_TOPIC, AIRSPEED_TYPE)
     assert ROSBAG2_RECORD not in Recording(tmp_path / 'plain.mcap').metadata
 
 

@@ -7,7 +7,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from conftest import BAGS
-from decel_drag_ros.bag import AIRSPEED_TOPIC, TWIST_STAMPED, WRENCH_STAMPED, Recording
+from decel_drag_ros.bag import Recording
+from decel_drag_ros.contract import AIRSPEED_TOPIC, AIRSPEED_TYPE, RISER_LOAD_TYPE
 from decel_drag_ros.contract import GNSS_VELOCITY_TOPIC, IMU_TOPIC, IMU_TYPE
 from decel_drag_ros.events import AirspeedSample, RiserLoadSample
 from decel_drag_ros.presets import BAG_PRESETS, FIELD_BAG_PRESETS
@@ -76,7 +77,7 @@ def test_rosbags_reads_what_recording_reads(path):
         for conn, _, raw in reader.messages(connections=contract):
             msg = reader.deserialize(raw, conn.msgtype)
             stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-            if conn.msgtype == TWIST_STAMPED:
+            if conn.msgtype == AIRSPEED_TYPE:
                 v = msg.twist.linear
                 theirs.append(AirspeedSample(conn.topic, stamp,
                               v.x, v.y, v.z, msg.header.frame_id))
@@ -99,8 +100,8 @@ def test_recording_reads_a_rosbags_written_bag(tmp_path):
     t0 = 1_760_000_000 * 10 ** 9
     expected = []
     with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        air = writer.add_connection(AIRSPEED_TOPIC, TWIST_STAMPED, typestore=STORE)
-        cells = [writer.add_connection(f'/drop/riser_load/c{i}', WRENCH_STAMPED, typestore=STORE)
+        air = writer.add_connection(AIRSPEED_TOPIC, AIRSPEED_TYPE, typestore=STORE)
+        cells = [writer.add_connection(f'/drop/riser_load/c{i}', RISER_LOAD_TYPE, typestore=STORE)
                  for i in range(3)]
         for k in range(200):
             t = t0 + k * 2_000_000
@@ -110,20 +111,20 @@ def test_recording_reads_a_rosbags_written_bag(tmp_path):
                 msg = WrenchStamped(header=Header(stamp=stamp, frame_id='cell'),
                                     wrench=Wrench(force=Vector3(x=0.0, y=0.0, z=10.0 * i + k),
                                                   torque=Vector3(x=0.0, y=0.0, z=0.0)))
-                writer.write(conn, t, STORE.serialize_cdr(msg, WRENCH_STAMPED))
+                writer.write(conn, t, STORE.serialize_cdr(msg, RISER_LOAD_TYPE))
                 expected.append(RiserLoadSample(conn.topic, seconds, f'c{i}', 10.0 * i + k))
             if k % 10 == 0:
                 msg = TwistStamped(header=Header(stamp=stamp, frame_id='level'),
                                    twist=Twist(linear=Vector3(x=40.0 - k * 0.1, y=0.0, z=-1.0),
                                                angular=Vector3(x=0.0, y=0.0, z=0.0)))
-                writer.write(air, t, STORE.serialize_cdr(msg, TWIST_STAMPED))
+                writer.write(air, t, STORE.serialize_cdr(msg, AIRSPEED_TYPE))
                 expected.append(AirspeedSample(AIRSPEED_TOPIC, seconds,
                                 40.0 - k * 0.1, 0.0, -1.0, 'level'))
     (mcap_file,) = out.glob('*.mcap')
     assert Recording(out).path == mcap_file     # the bag directory works too
     rec = Recording(mcap_file)
     assert rec.warnings == []
-    assert rec.channels[AIRSPEED_TOPIC] == TWIST_STAMPED
+    assert rec.channels[AIRSPEED_TOPIC] == AIRSPEED_TYPE
     assert rec.message_counts() == {AIRSPEED_TOPIC: 20,
                                     **{f'/drop/riser_load/c{i}': 200 for i in range(3)}}
     assert sorted(rec.events()) == sorted(expected)

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from decel_drag_ros import cli
-from decel_drag_ros.bag import AIRSPEED_TOPIC, RISER_TOPIC_PREFIX, Recording
+from decel_drag_ros.bag import Recording
+from decel_drag_ros.contract import AIRSPEED_TOPIC, RISER_LOAD_PREFIX
 from decel_drag_ros.drop import STANDARD_GRAVITY
 from decel_drag_ros.field_log import (GPS_EPOCH_UNIX, GPS_LEAP_SECONDS, FieldLogError,
                                       airspeeds, load_map, map_from_mapping, parse_log,
@@ -57,7 +58,7 @@ def sensbox_rows(sim, wind=(0.0, 0.0), heading=None):
                 course = (f'{math.degrees(math.atan2(east, north)) * 10.0:.4f}',)
             rows.append((stamp_ns, (*time, '', '', '', f'{ground * 3.6:.4f}',
                                     f'{values[2]:.4f}', *course)))
-        elif topic.startswith(RISER_TOPIC_PREFIX):
+        elif topic.startswith(RISER_LOAD_PREFIX):
             a = values[2] / m / STANDARD_GRAVITY
             swing = 0.3 * math.sin(2.0 * stamp_ns * 1e-9)
             acc = (0.6 * a * math.sin(swing), 0.8 * a * math.sin(swing), a * math.cos(swing))
@@ -182,7 +183,7 @@ def test_a_sensbox_log_with_garbage_rows_replays_like_the_simulated_recording(
     counts = recording.message_counts()
     sim_counts = Recording(drop['recording']).message_counts()
     assert counts == {AIRSPEED_TOPIC: sim_counts[AIRSPEED_TOPIC],
-                      RISER_TOPIC_PREFIX + 'imu': sim_counts[RISER_TOPIC_PREFIX + 'r0']}
+                      RISER_LOAD_PREFIX + 'imu': sim_counts[RISER_LOAD_PREFIX + 'r0']}
     assert recording.metadata['field_log']['unparsable_rows'] == str(len(GARBAGE))
     assert recording.drop_parameters() == drop['sim'].drop
     imported = replay_json(capsys, mcap, drop['params'])

@@ -15,7 +15,8 @@ from rosbags.typesys import Stores, get_typestore
 import ros_helpers
 from conftest import BAGS, CONFIG
 from decel_drag_ros import cli
-from decel_drag_ros.bag import AIRSPEED_TOPIC, RISER_TOPIC_PREFIX, Recording
+from decel_drag_ros.bag import Recording
+from decel_drag_ros.contract import AIRSPEED_TOPIC, RISER_LOAD_PREFIX
 from decel_drag_ros.parameters import load_params_file
 
 pytestmark = pytest.mark.system
@@ -227,7 +228,7 @@ def test_skips_wrong_types_and_follows_best_effort_publishers(tmp_path):
     node = rclpy.create_node('decel_drag_test_publisher', context=context)
     wrong = node.create_publisher(WrenchStamped, AIRSPEED_TOPIC, 10)
     best_effort = node.create_publisher(
-        WrenchStamped, f'{RISER_TOPIC_PREFIX}r9',
+        WrenchStamped, f'{RISER_LOAD_PREFIX}r9',
         QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
     unrelated = node.create_publisher(TwistStamped, '/cmd_vel_stamped', 10)
     recorder = Recorder('-o', out)
@@ -241,7 +242,7 @@ def test_skips_wrong_types_and_follows_best_effort_publishers(tmp_path):
         time.sleep(0.01)
     try:
         sent, deadline = 0, time.monotonic() + 20.0
-        while not recorder.wait_for(f'recording {RISER_TOPIC_PREFIX}r9', timeout=0.0) \
+        while not recorder.wait_for(f'recording {RISER_LOAD_PREFIX}r9', timeout=0.0) \
                 and time.monotonic() < deadline:
             publish(sent)
             sent += 1
@@ -258,7 +259,7 @@ def test_skips_wrong_types_and_follows_best_effort_publishers(tmp_path):
     assert ('not recording /drop/airspeed: it has type geometry_msgs/msg/WrenchStamped, the '
             "recording contract's is geometry_msgs/msg/TwistStamped") in err
     rec = Recording(out)
-    assert rec.channels == {f'{RISER_TOPIC_PREFIX}r9': 'geometry_msgs/msg/WrenchStamped'}
+    assert rec.channels == {f'{RISER_LOAD_PREFIX}r9': 'geometry_msgs/msg/WrenchStamped'}
     loads = [e.tension for e in rec.events()]
     # everything published after the subscription (loopback: best effort loses nothing here),
     # in order
