@@ -10,7 +10,8 @@
 PYTHON ?= python3
 VENV := $(CURDIR)/.venv
 PY := $(VENV)/bin/python
-SOURCES := setup.py setup.cfg package.xml $(wildcard decel_drag_ros/*.py) $(wildcard decel_drag_ros/*.c) \
+SOURCES := setup.py setup.cfg package.xml $(wildcard decel_drag_ros/*.py) \
+	$(wildcard decel_drag_ros/*/*.py) $(wildcard decel_drag_ros/*/*.c) \
 	$(wildcard config/*.yaml) $(wildcard launch/*.py) $(wildcard layouts/*.json)
 
 # DDS discovery stays on loopback; the installed package's share/ is on the ament index.

@@ -17,8 +17,9 @@ setup(
         (f'share/{PACKAGE}/layouts', sorted(glob('layouts/*.json'))),
     ],
     # the forecast's step loop in C; optional: without a compiler the package installs and
-    # forecast.py runs the same steps in Python (no FMA contraction: the same bits as Python)
-    ext_modules=[Extension(f'{PACKAGE}._dopri', [f'{PACKAGE}/_dopri.c'], optional=True,
+    # physics/forecast.py runs the same steps in Python (no FMA contraction: Python's bits)
+    ext_modules=[Extension(f'{PACKAGE}.physics._dopri', [f'{PACKAGE}/physics/_dopri.c'],
+                           optional=True,
                            extra_compile_args=['-O2', '-ffp-contract=off'])],
     install_requires=['setuptools'],
     zip_safe=False,
@@ -29,8 +30,8 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'decel-drag = decel_drag_ros.cli:main',
-            'decel-drag-node = decel_drag_ros.node:main',
+            'decel-drag = decel_drag_ros.commands.cli:main',
+            'decel-drag-node = decel_drag_ros.ros.node:main',
         ],
     },
 )

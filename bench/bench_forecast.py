@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 
 from decel_drag_ros import model  # noqa: E402
 from decel_drag_ros.drop import DropParameters  # noqa: E402
-from decel_drag_ros.forecast import forecast, forecast_reference  # noqa: E402
+from decel_drag_ros.physics.forecast import forecast, forecast_reference  # noqa: E402
 
 #: the paper's half-scale C-9 (100 lb, 15 ft, V_T = 6.7 m/s) with its Table-3 ratios
 C9 = DropParameters(payload_mass=45.36, canopy_area=16.4, canopy_diameter=4.57,

@@ -71,45 +71,45 @@ class Mutation:
 
 MUTATIONS = (
     Mutation(
-        'forecast_drops_added_mass', 'decel_drag_ros/forecast.py',
+        'forecast_drops_added_mass', 'decel_drag_ros/physics/forecast.py',
         r'^(\s*self\.inv_total_mass\s*=\s*1\.0\s*/\s*)'
         r'\(drop\.payload_mass\s*\+\s*rho\s*\*\s*drop\.chute_air_volume\)',
         r'\g<1>drop.payload_mass',
         'Eq. 20 without the added air mass: the forecast integrates m dV/dt instead of '
         '(m + rho v_chute) dV/dt'),
     Mutation(
-        'identification_b0_plus_10pct', 'decel_drag_ros/identification.py',
+        'identification_b0_plus_10pct', 'decel_drag_ros/estimation/identification.py',
         r'\bb0=float\(b0\)',
         r'b0=1.1 * float(b0)',
         'the identified drag area at line stretch b0 (Eq. 18) reported 10 % high'),
     Mutation(
-        'identification_b1_plus_10pct', 'decel_drag_ros/identification.py',
+        'identification_b1_plus_10pct', 'decel_drag_ros/estimation/identification.py',
         r'\bb1=float\(b1\)',
         r'b1=1.1 * float(b1)',
         'the identified t^6 growth rate b1 (Eq. 18) reported 10 % high'),
     Mutation(
-        'estimator_delta_i_plus_10pct', 'decel_drag_ros/drag_law.py',
+        'estimator_delta_i_plus_10pct', 'decel_drag_ros/estimation/drag_law.py',
         r'^(\s*return\s+)(model\.acceleration_modulus\(drop\.canopy_diameter, a_i, v_i\))',
         r'\g<1>1.1 * \g<2>',
         "the estimator's acceleration modulus delta(t_i) (Eq. 6 at t_i) 10 % high"),
     Mutation(
-        'replay_v_i_plus_5pct', 'decel_drag_ros/replay.py',
+        'replay_v_i_plus_5pct', 'decel_drag_ros/commands/replay.py',
         r"^(\s*'v_i':\s*)_number\(estimate\.v_i\)",
         r'\g<1>_number(None if estimate.v_i is None else 1.05 * estimate.v_i)',
         "replay's summary reports V_i 5 % high (the requirement is 3 %)"),
     Mutation(
-        'replay_beta_plus_10pct', 'decel_drag_ros/replay.py',
+        'replay_beta_plus_10pct', 'decel_drag_ros/commands/replay.py',
         r"^(\s*'beta':\s*)_number\(estimate\.beta\)",
         r'\g<1>_number(None if estimate.beta is None else 1.1 * estimate.beta)',
         "replay's summary reports beta 10 % high (the requirement is 5 %)"),
     Mutation(
-        'model_beta_exponent_plus_3pct', 'decel_drag_ros/model.py',
+        'model_beta_exponent_plus_3pct', 'decel_drag_ros/physics/model.py',
         r'^(\s*return _out\()(2\.0 \+ np\.log\(np\.asarray\(c_init\) / cd\)'
         r' / np\.log\(np\.asarray\(v_i\) / v_t\))\)',
         r'\g<1>1.03 * (\g<2>))',
         'Eq. 10 beta 3 % high (model.beta_exponent)'),
     Mutation(
-        'model_terminal_speed_plus_3pct', 'decel_drag_ros/model.py',
+        'model_terminal_speed_plus_3pct', 'decel_drag_ros/physics/model.py',
         r'^(\s*return _out\()(np\.sqrt\(2\.0 \* m \* g / \(rho \* s \* cd\)\))\)',
         r'\g<1>1.03 * \g<2>)',
         'V_T 3 % high (model.terminal_speed)'),

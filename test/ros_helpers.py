@@ -7,16 +7,27 @@ import threading
 import time
 from pathlib import Path
 
+import decel_drag_ros
+
 BIN = Path(sys.prefix) / 'bin'
+#: console script -> the module whose ``main()`` it runs (setup.py's entry points)
+ENTRY_POINTS = {'decel-drag-node': 'decel_drag_ros.ros.node',
+                'decel-drag': 'decel_drag_ros.commands.cli'}
+#: whether the package under test is the installed one (not a working tree on PYTHONPATH)
+INSTALLED = Path(decel_drag_ros.__file__).resolve().is_relative_to(Path(sys.prefix).resolve())
 
 
 def script(name):
-    """Command line of one of the package's console scripts (the venv's, else ``-m``)."""
+    """
+    Command line of one of the package's console scripts.
+
+    The venv's script when the package under test is the installed one, else ``-m`` of its
+    entry point's module (a working tree on ``PYTHONPATH`` may have moved it).
+    """
     path = BIN / name
-    if path.exists():
+    if INSTALLED and path.exists():
         return [sys.executable, str(path)]
-    module = {'decel-drag-node': 'decel_drag_ros.node', 'decel-drag': 'decel_drag_ros.cli'}[name]
-    return [sys.executable, '-m', module]
+    return [sys.executable, '-m', ENTRY_POINTS[name]]
 
 
 def env(domain=None):

@@ -9,8 +9,8 @@ exact relative velocity. No noise: the tests here check plumbing, not estimation
 import math
 from pathlib import Path
 
-from decel_drag_ros.bag import RecordingWriter
-from decel_drag_ros.cdr import encode_stamped6
+from decel_drag_ros.recording.bag import RecordingWriter
+from decel_drag_ros.recording.cdr import encode_stamped6
 from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
 
 DROP = DropParameters(payload_mass=45.4, canopy_area=9.6, canopy_diameter=3.5,

@@ -1,4 +1,4 @@
-"""decel_drag_ros.bag: the recording contract written exactly, read fast, damage answered
+"""decel_drag_ros.recording.bag: the recording contract written exactly, read fast, damage answered
 clearly."""
 import math
 import struct
@@ -8,10 +8,10 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 
-from decel_drag_ros.bag import (Recording, RecordingError, RecordingWriter, offered_qos_profiles,
-                                schema_text, type_hash)
+from decel_drag_ros.recording.bag import (Recording, RecordingError, RecordingWriter,
+                                          offered_qos_profiles, schema_text, type_hash)
 from decel_drag_ros.contract import AIRSPEED_TOPIC, AIRSPEED_TYPE, RISER_LOAD_TYPE
-from decel_drag_ros.cdr import encode_stamped6
+from decel_drag_ros.recording.cdr import encode_stamped6
 from decel_drag_ros.events import AirspeedSample, RiserLoadSample
 
 pytestmark = pytest.mark.unit

@@ -15,8 +15,8 @@ from rosbags.typesys import Stores, get_typestore
 
 import ros_helpers
 from conftest import BAGS, CONFIG, REPO
-from decel_drag_ros.bag import (ROSBAG2_RECORD, Recording, RecordingError, RecordingWriter,
-                                bag_files, is_bag_directory)
+from decel_drag_ros.recording.bag import (ROSBAG2_RECORD, Recording, RecordingError,
+                                          RecordingWriter, bag_files, is_bag_directory)
 from decel_drag_ros.contract import AIRSPEED_TOPIC, AIRSPEED_TYPE
 
 pytestmark = pytest.mark.integration
@@ -86,7 +86,7 @@ def bags(tmp_path_factory, single):
 
 
 def _cli(*args, timeout=120):
-    return subprocess.run([sys.executable, '-m', 'decel_drag_ros.cli', *map(str, args)],
+    return subprocess.run([sys.executable, '-m', 'decel_drag_ros.commands.cli', *map(str, args)],
                           capture_output=True, text=True, timeout=timeout,
                           env=ros_helpers.env(), cwd=REPO)
 
@@ -175,7 +175,7 @@ def replays(bags):
     """``replay --params-file --json`` of the single file and each bag, run concurrently."""
     targets = {'single': SOURCE, **bags}
     procs = {key: subprocess.Popen(
-        [sys.executable, '-m', 'decel_drag_ros.cli', 'replay', str(path),
+        [sys.executable, '-m', 'decel_drag_ros.commands.cli', 'replay', str(path),
          '--params-file', str(PARAMS), '--json'],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ros_helpers.env(),
         cwd=REPO) for key, path in targets.items()}

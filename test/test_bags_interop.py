@@ -7,12 +7,12 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from conftest import BAGS
-from decel_drag_ros.bag import Recording
+from decel_drag_ros.recording.bag import Recording
 from decel_drag_ros.contract import AIRSPEED_TOPIC, AIRSPEED_TYPE, RISER_LOAD_TYPE
 from decel_drag_ros.contract import GNSS_VELOCITY_TOPIC, IMU_TOPIC, IMU_TYPE
 from decel_drag_ros.events import AirspeedSample, RiserLoadSample
-from decel_drag_ros.presets import BAG_PRESETS, FIELD_BAG_PRESETS
-from decel_drag_ros.simulate import simulate_drop
+from decel_drag_ros.sim.presets import BAG_PRESETS, FIELD_BAG_PRESETS
+from decel_drag_ros.commands.simulate import simulate_drop
 
 pytestmark = pytest.mark.unit
 

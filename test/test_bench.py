@@ -12,12 +12,12 @@ from types import SimpleNamespace
 import pytest
 
 from conftest import BAGS
-from decel_drag_ros.bag import Recording
-from decel_drag_ros.bench import KEYS
-from decel_drag_ros.bench_live import search_max_rate
-from decel_drag_ros.bench_offline import looped_recording, scaling_exponent
-from decel_drag_ros.bench_publisher import load_input_stream
-from decel_drag_ros.cdr import decode_stamped6
+from decel_drag_ros.recording.bag import Recording
+from decel_drag_ros.bench.bench import KEYS
+from decel_drag_ros.bench.bench_live import search_max_rate
+from decel_drag_ros.bench.bench_offline import looped_recording, scaling_exponent
+from decel_drag_ros.bench.bench_publisher import load_input_stream
+from decel_drag_ros.recording.cdr import decode_stamped6
 
 pytestmark = pytest.mark.system
 
@@ -89,8 +89,8 @@ def test_looped_recording_shifts_every_pass_forward(tmp_path):
 
 def test_quick_bench_prints_every_key_finite():
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    out = subprocess.run([sys.executable, '-m', 'decel_drag_ros.cli', 'bench', '--quick', '--json',
-                          '--bag', str(BAG), '--scaling', '1,2'],
+    out = subprocess.run([sys.executable, '-m', 'decel_drag_ros.commands.cli', 'bench', '--quick',
+                          '--json', '--bag', str(BAG), '--scaling', '1,2'],
                          capture_output=True, text=True, env=env, timeout=150)
     assert out.returncode == 0, out.stderr[-2000:]
     result = json.loads(out.stdout)          # --json: nothing but the object on stdout
@@ -108,10 +108,10 @@ def test_quick_bench_prints_every_key_finite():
 
 
 def test_bad_options_are_one_line_errors(tmp_path):
-    out = subprocess.run([sys.executable, '-m', 'decel_drag_ros.cli', 'bench',
+    out = subprocess.run([sys.executable, '-m', 'decel_drag_ros.commands.cli', 'bench',
                           '--bag', str(tmp_path / 'none.mcap')], capture_output=True, text=True)
     assert out.returncode == 2
     assert 'no recording' in out.stderr and 'Traceback' not in out.stderr
-    out = subprocess.run([sys.executable, '-m', 'decel_drag_ros.cli', 'bench', '--scaling', '10'],
-                         capture_output=True, text=True)
+    out = subprocess.run([sys.executable, '-m', 'decel_drag_ros.commands.cli', 'bench',
+                          '--scaling', '10'], capture_output=True, text=True)
     assert out.returncode == 2 and 'two distinct factors' in out.stderr

@@ -6,10 +6,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from decel_drag_ros import campaign
-from decel_drag_ros.cli import main
+from decel_drag_ros.commands import campaign
+from decel_drag_ros.commands.cli import main
 from decel_drag_ros.events import Estimate
-from decel_drag_ros.simulate import DT, _line_stretch_time
+from decel_drag_ros.commands.simulate import DT, _line_stretch_time
 
 pytestmark = pytest.mark.integration
 
@@ -119,7 +119,7 @@ def test_the_truth_of_a_drawn_drop_is_the_drag_laws_own():
 
 
 def test_a_low_rate_field_log_drop_simulates(tmp_path):
-    sim = __import__('decel_drag_ros.simulate',
+    sim = __import__('decel_drag_ros.commands.simulate',
                      fromlist=['simulate_drop']).simulate_drop('field_log_20hz')
     events = sim.events()
     loads = [e for e in events if hasattr(e, 'tension')]

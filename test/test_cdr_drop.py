@@ -9,8 +9,8 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from decel_drag_ros.cdr import (CdrError, decode_stamped6, encode_clock, encode_float64_array,
-                                encode_path, encode_stamped6)
+from decel_drag_ros.recording.cdr import (CdrError, decode_stamped6, encode_clock,
+                                          encode_float64_array, encode_path, encode_stamped6)
 from decel_drag_ros.drop import DropParameters
 
 pytestmark = pytest.mark.unit

@@ -58,7 +58,7 @@ def imported_modules(paths):
 
 
 def package_files():
-    return sorted((REPO / 'decel_drag_ros').glob('*.py')) + sorted((REPO / 'launch').glob('*.py'))
+    return sorted((REPO / 'decel_drag_ros').rglob('*.py')) + sorted((REPO / 'launch').glob('*.py'))
 
 
 def suite_files():
@@ -73,8 +73,8 @@ def declared(*kinds):
 def message_packages():
     """Packages of the message types the node and the recordings use by name (imported
     dynamically: ``importlib`` / ``__import__`` of ``<package>.msg``)."""
-    from decel_drag_ros.parameters import AIRSPEED_TYPE, RISER_LOAD_TYPE
-    from decel_drag_ros.ros_messages import OUTPUT_TYPES
+    from decel_drag_ros.ros.parameters import AIRSPEED_TYPE, RISER_LOAD_TYPE
+    from decel_drag_ros.ros.ros_messages import OUTPUT_TYPES
     types = [AIRSPEED_TYPE, RISER_LOAD_TYPE, 'rosgraph_msgs/msg/Clock', *OUTPUT_TYPES.values()]
     return {t.split('/')[0] for t in types}
 
@@ -114,7 +114,7 @@ def test_pip_only_modules_are_named_and_pinned():
 
 def test_importing_the_node_does_not_load_the_mcap_stack():
     code = ('import sys\n'
-            'import decel_drag_ros.node\n'
+            'import decel_drag_ros.ros.node\n'
             'print(",".join(sorted(k for k in sys.modules\n'
             '                      if k.split(".")[0] in ("mcap", "lz4", "zstandard"))))\n')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,

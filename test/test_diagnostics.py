@@ -3,10 +3,10 @@
 ``decel_drag: estimate`` and ``decel_drag: inputs`` statuses are kept."""
 import pytest
 
-from decel_drag_ros.cdr import encode_stamped6
-from decel_drag_ros.estimator import ESTIMATE_STATUS, DropEstimator
+from decel_drag_ros.recording.cdr import encode_stamped6
+from decel_drag_ros.estimation.estimator import ESTIMATE_STATUS, DropEstimator
 from decel_drag_ros.events import OK, STALE, AirspeedSample, RiserLoadSample
-from decel_drag_ros.input_monitor import INPUTS_STATUS, TOPIC_STATUS_PREFIX
+from decel_drag_ros.estimation.input_monitor import INPUTS_STATUS, TOPIC_STATUS_PREFIX
 from synthetic_drop import CELLS, DROP, motion
 from test_node import _feed, _published, node_args
 
@@ -60,7 +60,7 @@ def test_monitor_gives_each_topic_its_status_and_stale_when_silent():
 def node():
     """A DecelDragNode with the four cells configured (own context, callbacks called directly)."""
     import rclpy
-    from decel_drag_ros.node import DecelDragNode
+    from decel_drag_ros.ros.node import DecelDragNode
     context = rclpy.Context()
     rclpy.init(context=context, args=node_args(riser_load_topics='[' + ','.join(RISERS) + ']'))
     instance = DecelDragNode(context=context)

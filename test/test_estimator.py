@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
-from decel_drag_ros.estimator import DropEstimator, EstimatorConfig
+from decel_drag_ros.estimation.estimator import DropEstimator, EstimatorConfig
 from decel_drag_ros.events import DiagnosticsOutput, DragOutput, ForecastOutput
-from decel_drag_ros.fusion import RiserSum, SpeedFusion, _lag_filter
-from decel_drag_ros.presets import ALL_PRESETS
-from decel_drag_ros.simulate import simulate_drop
+from decel_drag_ros.estimation.fusion import RiserSum, SpeedFusion, _lag_filter
+from decel_drag_ros.sim.presets import ALL_PRESETS
+from decel_drag_ros.commands.simulate import simulate_drop
 
 pytestmark = pytest.mark.unit
 

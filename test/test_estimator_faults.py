@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from decel_drag_ros.estimator import DropEstimator, EstimatorConfig
+from decel_drag_ros.estimation.estimator import DropEstimator, EstimatorConfig
 from decel_drag_ros.events import (ERROR, OK, WARN, AirspeedSample, DiagnosticsOutput, DragOutput,
                                    ForecastOutput, RiserLoadSample)
-from decel_drag_ros.simulate import simulate_drop
+from decel_drag_ros.commands.simulate import simulate_drop
 
 pytestmark = pytest.mark.unit
 
@@ -372,8 +372,8 @@ def test_a_sustained_backward_jump_of_one_cell_resets_with_a_warning(sim):
 def _rewrite_stamps(source, target, shift):
     """Copy the recording ``source`` to ``target`` with the header stamp of message number i of
     the input topics moved by ``shift(i, message, stamp)`` s."""
-    from decel_drag_ros.bag import Recording, RecordingWriter
-    from decel_drag_ros.cdr import decode_stamped6, encode_stamped6
+    from decel_drag_ros.recording.bag import Recording, RecordingWriter
+    from decel_drag_ros.recording.cdr import decode_stamped6, encode_stamped6
     recording = Recording(source)
     with RecordingWriter(target, chunk_size=1 << 16) as writer:
         for topic, msgtype in sorted(recording.channels.items()):
@@ -393,8 +393,8 @@ def test_a_replay_with_one_percent_of_stamps_in_1970(tmp_path):
     """A bundled drop with every 100th message stamped in 1970, replayed: the estimate within
     0.2 % of the clean replay's, each outlier counted on its topic, no reset."""
     from pathlib import Path
-    from decel_drag_ros.parameters import load_params_file
-    from decel_drag_ros.replay import replay_recording
+    from decel_drag_ros.ros.parameters import load_params_file
+    from decel_drag_ros.commands.replay import replay_recording
     root = Path(__file__).resolve().parents[1]
     source = root / 'bags' / 'half_scale_cross.mcap'
     params = load_params_file(root / 'config' / 'half_scale_cross.yaml')

@@ -8,19 +8,20 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from decel_drag_ros.drag_law import (TfVotes, acceleration_modulus_at_t_i, drag_area_growing,
-                                     drag_area_stops_growing, early_level)
+from decel_drag_ros.estimation.drag_law import (TfVotes, acceleration_modulus_at_t_i,
+                                                drag_area_growing, drag_area_stops_growing,
+                                                early_level)
 from decel_drag_ros.drop import DropParameters
-from decel_drag_ros.estimate_status import ESTIMATE_STATUS, estimate_status
-from decel_drag_ros.estimator_config import EstimatorConfig
+from decel_drag_ros.estimation.estimate_status import ESTIMATE_STATUS, estimate_status
+from decel_drag_ros.estimation.estimator_config import EstimatorConfig
 from decel_drag_ros.events import ERROR, OK, WARN, AirspeedSample, Estimate, RiserLoadSample
-from decel_drag_ros.input_gate import (JUMP_SAMPLES, STAMP_AHEAD, STAMP_BEHIND, StampGate,
-                                       airspeed_value, load_reject_reason)
-from decel_drag_ros.input_monitor import InputMonitor
-from decel_drag_ros.parameters import PARAMETERS
-from decel_drag_ros.phases import (DECELERATION, INFLATION, JOINED_AFTER_LINE_STRETCH,
-                                   LINE_STRETCH, TERMINAL, WAITING, PhaseDetector)
-from decel_drag_ros.scheduler import OutputScheduler
+from decel_drag_ros.estimation.input_gate import (JUMP_SAMPLES, STAMP_AHEAD, STAMP_BEHIND,
+                                                  StampGate, airspeed_value, load_reject_reason)
+from decel_drag_ros.estimation.input_monitor import InputMonitor
+from decel_drag_ros.ros.parameters import PARAMETERS
+from decel_drag_ros.estimation.phases import (DECELERATION, INFLATION, JOINED_AFTER_LINE_STRETCH,
+                                              LINE_STRETCH, TERMINAL, WAITING, PhaseDetector)
+from decel_drag_ros.estimation.scheduler import OutputScheduler
 
 pytestmark = pytest.mark.unit
 

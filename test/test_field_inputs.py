@@ -16,13 +16,13 @@ from rclpy.serialization import deserialize_message
 
 import ros_helpers
 from conftest import BAGS, CONFIG
-from decel_drag_ros.bag import Recording
-from decel_drag_ros.cdr import decode_imu, decode_stamped6
+from decel_drag_ros.recording.bag import Recording
+from decel_drag_ros.recording.cdr import decode_imu, decode_stamped6
 from decel_drag_ros.contract import GNSS_VELOCITY_TOPIC, IMU_TOPIC
 from decel_drag_ros.errors import CliError
-from decel_drag_ros.presets import load_scenario
-from decel_drag_ros.replay import replay_recording
-from decel_drag_ros.simulate import T0_NS, simulate_drop, with_sensor_options
+from decel_drag_ros.sim.presets import load_scenario
+from decel_drag_ros.commands.replay import replay_recording
+from decel_drag_ros.commands.simulate import T0_NS, simulate_drop, with_sensor_options
 
 #: fresh seeds of the IMU 200 Hz + GNSS 5 Hz targets
 SEEDS = (61, 62, 63)
@@ -258,7 +258,7 @@ def test_the_wind_is_learned_in_terminal_descent_when_not_given(tmp_path):
 
 
 def test_simulate_options_write_the_field_streams(tmp_path):
-    from decel_drag_ros.cli import main
+    from decel_drag_ros.commands.cli import main
     out = tmp_path / 'c9.mcap'
     assert main(['simulate', 'half_scale_c9', '-o', str(out), '--imu-rate', '100',
                  '--imu-range', '50', '--gnss-rate', '4', '--gnss-latency', '0.25',
@@ -286,7 +286,7 @@ def test_simulate_options_write_the_field_streams(tmp_path):
 def test_simulate_option_errors_are_one_line(args, message):
     import argparse
     parser = argparse.ArgumentParser()
-    from decel_drag_ros.simulate import add_arguments
+    from decel_drag_ros.commands.simulate import add_arguments
     add_arguments(parser)
     parsed = parser.parse_args(['half_scale_c9', '-o', 'x.mcap', *args])
     with pytest.raises(CliError, match=message.replace('(', r'\(').replace(')', r'\)')):
@@ -337,6 +337,6 @@ def test_a_yaml_scenario_sets_the_field_sensors(tmp_path):
     ({'track_heading': float('nan')}, 'track_heading=nan must be a number of degrees'),
 ])
 def test_field_sensor_errors_are_named(changes, message):
-    from decel_drag_ros.simulate import SensorModel
+    from decel_drag_ros.commands.simulate import SensorModel
     with pytest.raises(ValueError, match=message):
         SensorModel(topics=('imu', 'gnss'), **changes)

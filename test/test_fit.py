@@ -5,9 +5,9 @@ from pathlib import Path
 
 import pytest
 
-from decel_drag_ros import cli
-from decel_drag_ros.fit import FIT_KEYS, STD_SUMMARY_KEYS, fit_recording
-from decel_drag_ros.replay import SUMMARY_KEYS
+from decel_drag_ros.commands import cli
+from decel_drag_ros.commands.fit import FIT_KEYS, STD_SUMMARY_KEYS, fit_recording
+from decel_drag_ros.commands.replay import SUMMARY_KEYS
 
 pytestmark = pytest.mark.integration
 

@@ -10,7 +10,7 @@ from conftest import REPO
 from decel_drag_ros import model
 from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
 from decel_drag_ros.events import FORECAST_COLUMNS
-from decel_drag_ros.forecast import forecast, forecast_reference
+from decel_drag_ros.physics.forecast import forecast, forecast_reference
 
 pytestmark = pytest.mark.unit
 
@@ -175,20 +175,20 @@ def _require_compiled(module):
     """Skip without a C compiler or in the working tree (not built in place); otherwise the
     installed package must have its extension (setuptools' optional build fails silently)."""
     try:
-        import decel_drag_ros._dopri  # noqa: F401
+        import decel_drag_ros.physics._dopri  # noqa: F401
     except ImportError:
-        if Path(module.__file__).parent == REPO / 'decel_drag_ros':
+        if Path(module.__file__).parent == REPO / 'decel_drag_ros' / 'physics':
             pytest.skip('working tree: the extension is built by the install (make test)')
         if not (shutil.which('cc') or shutil.which('gcc')):
             pytest.skip('no C compiler: the Python step loop only')
-        pytest.fail('a C compiler is here but decel_drag_ros._dopri was not built')
+        pytest.fail('a C compiler is here but decel_drag_ros.physics._dopri was not built')
 
 
 @pytest.mark.parametrize('stop_fraction', [0.01, None])
 def test_compiled_steps_equal_the_python_steps(monkeypatch, stop_fraction):
     """The C step loop (built with the package) does the Python loop's operations: the same
     forecasts, to the last bit, including rejected steps and overflowing trial stages."""
-    from decel_drag_ros import forecast as module
+    from decel_drag_ros.physics import forecast as module
     _require_compiled(module)
     assert module._STEPS is not module._steps_python
     for args in STEP_CASES:

@@ -10,13 +10,13 @@ import time
 import numpy as np
 import pytest
 from conftest import BAGS, CONFIG
-from decel_drag_ros import cli
-from decel_drag_ros.bag import Recording
-from decel_drag_ros.cdr import encode_joint_trajectory
+from decel_drag_ros.commands import cli
+from decel_drag_ros.recording.bag import Recording
+from decel_drag_ros.recording.cdr import encode_joint_trajectory
 from decel_drag_ros.events import FORECAST_COLUMNS, ForecastOutput
-from decel_drag_ros.ros_messages import (FORECAST_POINTS_TOPIC, FORECAST_QUANTITIES,
-                                         FORECAST_TOPIC, OUTPUT_TYPES, forecast_message,
-                                         forecast_points_message, trajectory_message)
+from decel_drag_ros.ros.ros_messages import (FORECAST_POINTS_TOPIC, FORECAST_QUANTITIES,
+                                             FORECAST_TOPIC, OUTPUT_TYPES, forecast_message,
+                                             forecast_points_message, trajectory_message)
 
 pytestmark = pytest.mark.integration
 

@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from decel_drag_ros.identification import (causal_load_rate, identify_inflation_end,
-                                           smoothed_load)
-from decel_drag_ros.presets import ALL_PRESETS
-from decel_drag_ros.simulate import simulate_drop
+from decel_drag_ros.estimation.identification import (causal_load_rate, identify_inflation_end,
+                                                      smoothed_load)
+from decel_drag_ros.sim.presets import ALL_PRESETS
+from decel_drag_ros.commands.simulate import simulate_drop
 
 pytestmark = pytest.mark.unit
 
@@ -87,7 +87,7 @@ def test_a_field_log_rate_drop_gets_an_estimate_that_names_its_rate_limit():
     """20 Hz riser loads and a 5 Hz speed (accelerometer-class telemetry): an estimate, with a
     WARN saying how far the load rate limits t_f; at 20 Hz t_f is known to +/-25 ms, which by
     Eq. 18 is +/-6 x 25 ms / t_fill of the drag area (about 11 % on this 1.4 s opening)."""
-    from decel_drag_ros.estimator import ESTIMATE_STATUS, DropEstimator
+    from decel_drag_ros.estimation.estimator import ESTIMATE_STATUS, DropEstimator
     from decel_drag_ros.events import WARN
     sim = simulate_drop('field_log_20hz', seed=0)
     truth = sim.truth

@@ -10,15 +10,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from decel_drag_ros import cli
-from decel_drag_ros.bag import Recording
+from decel_drag_ros.commands import cli
+from decel_drag_ros.recording.bag import Recording
 from decel_drag_ros.contract import AIRSPEED_TOPIC, RISER_LOAD_PREFIX
 from decel_drag_ros.drop import STANDARD_GRAVITY
-from decel_drag_ros.field_log import (GPS_EPOCH_UNIX, GPS_LEAP_SECONDS, FieldLogError,
-                                      airspeeds, load_map, map_from_mapping, parse_log,
-                                      read_log, riser_loads)
-from decel_drag_ros.presets import EXTRA_PRESETS, write_params_file
-from decel_drag_ros.simulate import simulate_drop
+from decel_drag_ros.recording.field_log import (GPS_EPOCH_UNIX, GPS_LEAP_SECONDS, FieldLogError,
+                                                airspeeds, load_map, map_from_mapping, parse_log,
+                                                read_log, riser_loads)
+from decel_drag_ros.sim.presets import EXTRA_PRESETS, write_params_file
+from decel_drag_ros.commands.simulate import simulate_drop
 
 pytestmark = pytest.mark.integration
 

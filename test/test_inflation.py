@@ -6,8 +6,8 @@ import pytest
 
 from decel_drag_ros import model
 from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
-from decel_drag_ros.inflation import (drag_area, fit_inflation, integrate_inflation,
-                                      model_riser_load)
+from decel_drag_ros.physics.inflation import (drag_area, fit_inflation, integrate_inflation,
+                                              model_riser_load)
 
 pytestmark = pytest.mark.unit
 

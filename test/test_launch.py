@@ -66,7 +66,7 @@ def test_the_node_it_starts_is_a_console_script_of_this_package():
     package = ET.parse(REPO / 'package.xml').getroot().findtext('name')
     assert value(kw['package'], names) == package
     assert value(kw['executable'], names) in console_scripts()
-    from decel_drag_ros.parameters import NODE_NAME
+    from decel_drag_ros.ros.parameters import NODE_NAME
     assert value(kw['name'], names) == NODE_NAME
     assert 'namespace' in kw and 'parameters' in kw
 

@@ -7,11 +7,11 @@ import re
 
 import pytest
 from conftest import REPO
-from decel_drag_ros.estimator import ESTIMATE_STATUS
-from decel_drag_ros.parameters import (AIRSPEED_TOPIC, AIRSPEED_TYPE, RISER_LOAD_PREFIX,
-                                       RISER_LOAD_TYPE)
-from decel_drag_ros.ros_messages import (DIAGNOSTICS_TOPIC, FORECAST_POINTS_TOPIC,
-                                         FORECAST_QUANTITIES, OUTPUT_TYPES)
+from decel_drag_ros.estimation.estimator import ESTIMATE_STATUS
+from decel_drag_ros.ros.parameters import (AIRSPEED_TOPIC, AIRSPEED_TYPE, RISER_LOAD_PREFIX,
+                                           RISER_LOAD_TYPE)
+from decel_drag_ros.ros.ros_messages import (DIAGNOSTICS_TOPIC, FORECAST_POINTS_TOPIC,
+                                             FORECAST_QUANTITIES, OUTPUT_TYPES)
 
 pytestmark = pytest.mark.unit
 

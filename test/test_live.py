@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import ros_helpers
-from decel_drag_ros.bag import Recording
-from decel_drag_ros.parameters import PARAMETERS
+from decel_drag_ros.recording.bag import Recording
+from decel_drag_ros.ros.parameters import PARAMETERS
 from synthetic_drop import (FAULTS, bundled_or_synthetic, write_faulty_recording,
                             write_params_file)
 

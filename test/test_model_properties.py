@@ -14,7 +14,7 @@ from hypothesis import assume, given, settings, strategies as st
 
 from decel_drag_ros import model
 from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
-from decel_drag_ros.forecast import forecast, forecast_reference
+from decel_drag_ros.physics.forecast import forecast, forecast_reference
 
 pytestmark = pytest.mark.unit
 
@@ -475,7 +475,7 @@ def test_fast_forecast_agrees_with_solve_ivp_on_random_drops(case):
 @pytest.mark.parametrize('theta0', [0.0, 1.0])
 def test_random_drop_comparison_catches_a_one_percent_drag_error(monkeypatch, theta0):
     """The comparison above can fail: a fast forecast whose drag is 1 % high is refused."""
-    import decel_drag_ros.forecast as forecast_module
+    import decel_drag_ros.physics.forecast as forecast_module
     steps = forecast_module._STEPS
     monkeypatch.setattr(forecast_module, '_STEPS', lambda f_i, *rest: steps(1.01 * f_i, *rest))
     drop = DropParameters(payload_mass=45.36, canopy_area=16.4, canopy_diameter=4.57,

@@ -9,12 +9,12 @@ import yaml
 
 import ros_helpers
 from conftest import BAGS, CONFIG
-from decel_drag_ros.bag import Recording
+from decel_drag_ros.recording.bag import Recording
 from decel_drag_ros.drop import DropParameters
-from decel_drag_ros.parameters import (AIRSPEED_TOPIC, RISER_LOAD_PREFIX, applies_to,
-                                       expand_topic_name, load_params_file, resolve)
-from decel_drag_ros.presets import BAG_PRESETS, write_params_file
-from decel_drag_ros.simulate import simulate_drop
+from decel_drag_ros.ros.parameters import (AIRSPEED_TOPIC, RISER_LOAD_PREFIX, applies_to,
+                                           expand_topic_name, load_params_file, resolve)
+from decel_drag_ros.sim.presets import BAG_PRESETS, write_params_file
+from decel_drag_ros.commands.simulate import simulate_drop
 
 pytestmark = pytest.mark.system
 

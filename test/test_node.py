@@ -11,8 +11,8 @@ import pytest
 from rclpy.serialization import deserialize_message
 
 import ros_helpers
-from decel_drag_ros import parameters
-from decel_drag_ros.cdr import encode_stamped6
+from decel_drag_ros.ros import parameters
+from decel_drag_ros.recording.cdr import encode_stamped6
 from synthetic_drop import DROP, motion
 
 pytestmark = pytest.mark.system
@@ -108,7 +108,7 @@ def test_params_file_integer_and_altitude_accepted():
 
 def test_every_estimator_knob_is_a_parameter():
     from dataclasses import fields
-    from decel_drag_ros.estimator import EstimatorConfig
+    from decel_drag_ros.estimation.estimator import EstimatorConfig
     knobs = {f.name for f in fields(EstimatorConfig)} - {'riser_cells', 'forecast_period'}
     assert knobs <= set(parameters.PARAMETERS)
     assert parameters.resolve({**parameters.metadata_values(DROP.to_metadata()),
@@ -119,7 +119,7 @@ def test_every_estimator_knob_is_a_parameter():
 def node():
     """A DecelDragNode in its own context (not spun: callbacks are called directly)."""
     import rclpy
-    from decel_drag_ros.node import DecelDragNode
+    from decel_drag_ros.ros.node import DecelDragNode
     context = rclpy.Context()
     rclpy.init(context=context, args=node_args())
     instance = DecelDragNode(context=context)

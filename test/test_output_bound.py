@@ -6,15 +6,16 @@ import numpy as np
 import pytest
 
 from conftest import BAGS
-from decel_drag_ros.bag import Recording
-from decel_drag_ros.bench_offline import looped_recording
-from decel_drag_ros.bench_publisher import load_input_stream
-from decel_drag_ros.cdr import decode_stamped6
+from decel_drag_ros.recording.bag import Recording
+from decel_drag_ros.bench.bench_offline import looped_recording
+from decel_drag_ros.bench.bench_publisher import load_input_stream
+from decel_drag_ros.recording.cdr import decode_stamped6
 from decel_drag_ros.events import ERROR, DragOutput, ForecastOutput
-from decel_drag_ros.parameters import resolve
-from decel_drag_ros.replay import replay_recording
-from decel_drag_ros.ros_messages import (BOUND_COUNT_KEY, BOUND_KEY, DIAGNOSTICS_TOPIC, DRAG_TOPIC,
-                                         INPUTS_STATUS, OUTPUT_LOAD_FACTOR, TelemetryPipeline)
+from decel_drag_ros.ros.parameters import resolve
+from decel_drag_ros.commands.replay import replay_recording
+from decel_drag_ros.ros.ros_messages import (BOUND_COUNT_KEY, BOUND_KEY, DIAGNOSTICS_TOPIC,
+                                             DRAG_TOPIC, INPUTS_STATUS, OUTPUT_LOAD_FACTOR,
+                                             TelemetryPipeline)
 from synthetic_drop import DROP, write_recording
 
 pytestmark = pytest.mark.unit

@@ -11,13 +11,15 @@ from conftest import REPO
 
 pytestmark = pytest.mark.system
 
-PURE_CORE = ['drop', 'events', 'cdr', 'model', 'inflation', 'forecast', 'trajectory', 'estimator',
-             'simulate', 'presets', 'bag']
+PURE_CORE = ['drop', 'events', 'model', 'recording.cdr', 'physics.inflation', 'physics.forecast',
+             'physics.trajectory', 'estimation.estimator', 'commands.simulate', 'sim.presets',
+             'recording.bag']
 
 
 #: a reference to the project's issue tracker ("issue 4", "issue #4", "issue-5")
 ISSUE_REFERENCE = re.compile(r'issues?[\s#-]*[0-9]+', re.IGNORECASE)
-SOURCES = sorted(p.name for p in (REPO / 'decel_drag_ros').glob('*.py'))
+SOURCES = sorted(str(p.relative_to(REPO / 'decel_drag_ros'))
+                 for p in (REPO / 'decel_drag_ros').rglob('*.py'))
 
 
 @pytest.mark.parametrize('name', SOURCES)
@@ -32,8 +34,8 @@ def test_help_texts_cite_no_issues():
     commands = [[], ['demo'], ['replay'], ['play'], ['record'], ['simulate'], ['report'],
                 ['bench']]
     for args in commands:
-        out = subprocess.run([sys.executable, '-m', 'decel_drag_ros.cli', *args, '--help'],
-                             capture_output=True, text=True, timeout=60)
+        out = subprocess.run([sys.executable, '-m', 'decel_drag_ros.commands.cli', *args,
+                              '--help'], capture_output=True, text=True, timeout=60)
         assert out.returncode == 0, out.stderr
         assert ISSUE_REFERENCE.findall(out.stdout) == [], args
 
@@ -60,9 +62,11 @@ def test_every_requirement_is_pinned():
 
 
 def test_pure_core_imports_no_rclpy():
-    modules = [m for m in PURE_CORE if (REPO / 'decel_drag_ros' / f'{m}.py').exists()]
+    missing = [m for m in PURE_CORE
+               if not (REPO / 'decel_drag_ros' / (m.replace('.', '/') + '.py')).exists()]
+    assert missing == []
     code = ('import sys, importlib\n'
-            f'for m in {modules!r}:\n'
+            f'for m in {PURE_CORE!r}:\n'
             '    importlib.import_module("decel_drag_ros." + m)\n'
             'bad = sorted(k for k in sys.modules if k.split(".")[0] == "rclpy")\n'
             'print(",".join(bad))\n')
@@ -103,4 +107,4 @@ def test_colcon_build_installs_an_ament_python_package(tmp_path):
     assert (prefix / 'share/decel_drag_ros/layouts/decel_drag.foxglove.json').is_file()
     # the forecast's compiled step loop (optional: built where there is a C compiler)
     if shutil.which('cc') or shutil.which('gcc'):
-        assert list(prefix.glob('lib/python3*/site-packages/decel_drag_ros/_dopri*.so'))
+        assert list(prefix.glob('lib/python3*/site-packages/decel_drag_ros/physics/_dopri*.so'))

@@ -25,9 +25,9 @@ from scipy.integrate import cumulative_simpson, solve_ivp
 
 from decel_drag_ros import model
 from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
-from decel_drag_ros.forecast import forecast
-from decel_drag_ros.inflation import integrate_inflation
-from decel_drag_ros.replay import replay_recording
+from decel_drag_ros.physics.forecast import forecast
+from decel_drag_ros.physics.inflation import integrate_inflation
+from decel_drag_ros.commands.replay import replay_recording
 
 pytestmark = pytest.mark.unit
 

@@ -6,7 +6,7 @@ import time
 import pytest
 
 import ros_helpers
-from decel_drag_ros.bag import Recording
+from decel_drag_ros.recording.bag import Recording
 from synthetic_drop import write_recording
 
 pytestmark = pytest.mark.system
@@ -20,7 +20,7 @@ class RawCounter:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
-        from decel_drag_ros.play import message_class
+        from decel_drag_ros.ros.play import message_class
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node('decel_drag_test_counter', context=self.context)

@@ -5,10 +5,10 @@ import unicodedata
 
 import pytest
 from conftest import REPO
-from decel_drag_ros.cli import SUBCOMMANDS
-from decel_drag_ros.parameters import PARAMETERS
-from decel_drag_ros.replay import SUMMARY_KEYS
-from decel_drag_ros.ros_messages import OUTPUT_TYPES
+from decel_drag_ros.commands.cli import SUBCOMMANDS
+from decel_drag_ros.ros.parameters import PARAMETERS
+from decel_drag_ros.commands.replay import SUMMARY_KEYS
+from decel_drag_ros.ros.ros_messages import OUTPUT_TYPES
 
 pytestmark = pytest.mark.unit
 
@@ -56,7 +56,7 @@ def test_every_parameter_is_in_the_parameter_table():
 
 
 def test_the_parameter_table_is_the_one_made_from_the_parameters():
-    from decel_drag_ros.parameters import parameter_table
+    from decel_drag_ros.ros.parameters import parameter_table
     rows = [line for line in PARAMETERS_DOC.splitlines() if line.startswith('|')]
     table = parameter_table()
     start = rows.index(table[0])

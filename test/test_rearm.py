@@ -11,12 +11,12 @@ import pytest
 
 import ros_helpers
 from conftest import REPO
-from decel_drag_ros.bag import Recording, RecordingWriter
-from decel_drag_ros.bench_publisher import load_input_stream
-from decel_drag_ros.cdr import decode_stamped6, encode_stamped6
-from decel_drag_ros.estimator import DropEstimator, EstimatorConfig
+from decel_drag_ros.recording.bag import Recording, RecordingWriter
+from decel_drag_ros.bench.bench_publisher import load_input_stream
+from decel_drag_ros.recording.cdr import decode_stamped6, encode_stamped6
+from decel_drag_ros.estimation.estimator import DropEstimator, EstimatorConfig
 from decel_drag_ros.events import AirspeedSample, RiserLoadSample
-from decel_drag_ros.replay import replay_recording
+from decel_drag_ros.commands.replay import replay_recording
 from synthetic_drop import DROP, motion
 
 pytestmark = pytest.mark.integration

@@ -14,10 +14,10 @@ from rosbags.typesys import Stores, get_typestore
 
 import ros_helpers
 from conftest import BAGS, CONFIG
-from decel_drag_ros import cli
-from decel_drag_ros.bag import Recording
+from decel_drag_ros.commands import cli
+from decel_drag_ros.recording.bag import Recording
 from decel_drag_ros.contract import AIRSPEED_TOPIC, RISER_LOAD_PREFIX
-from decel_drag_ros.parameters import load_params_file
+from decel_drag_ros.ros.parameters import load_params_file
 
 pytestmark = pytest.mark.system
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import ros_helpers
-from decel_drag_ros import cli
-from decel_drag_ros.bag import Recording
-from decel_drag_ros.cdr import decode_stamped6
-from decel_drag_ros.replay import FIRST_PUBLISHED_KEYS, replay_recording, rms_error
+from decel_drag_ros.commands import cli
+from decel_drag_ros.recording.bag import Recording
+from decel_drag_ros.recording.cdr import decode_stamped6
+from decel_drag_ros.commands.replay import FIRST_PUBLISHED_KEYS, replay_recording, rms_error
 from synthetic_drop import (DROP, bundled_or_synthetic, chunk_spans, write_params_file,
                             write_recording)
 
@@ -260,8 +260,8 @@ def test_stamp_order_makes_delivery_order_irrelevant(synthetic):
     """The pipeline re-sequences cross-topic disorder: the estimator sees the same sequence, so
     estimate, forecasts and diagnostics equal the replay's; the drag outputs, made on each
     airspeed sample's arrival from the state then, agree closely."""
-    from decel_drag_ros.parameters import metadata_values, resolve
-    from decel_drag_ros.ros_messages import DRAG_TOPIC, TelemetryPipeline
+    from decel_drag_ros.ros.parameters import metadata_values, resolve
+    from decel_drag_ros.ros.ros_messages import DRAG_TOPIC, TelemetryPipeline
     path, _ = synthetic
     recording = Recording(path)
     settings = resolve(metadata_values(recording.metadata['drop']))
@@ -313,7 +313,7 @@ def test_stamp_order_makes_delivery_order_irrelevant(synthetic):
 
 def test_stamp_order_start_silent_topic_and_time_jump():
     from decel_drag_ros.events import AirspeedSample, RiserLoadSample
-    from decel_drag_ros.ros_messages import StampOrder
+    from decel_drag_ros.ros.ros_messages import StampOrder
     order = StampOrder(hold=0.25, jump=0.5)
     for topic in ('/a', '/r0', '/r1'):
         order.expect(topic)
@@ -344,7 +344,7 @@ def test_stamp_order_start_silent_topic_and_time_jump():
 def test_stamp_order_time_jump_with_stragglers():
     """A looped replay delivered live: cells restart before the airspeed's last old sample."""
     from decel_drag_ros.events import AirspeedSample, RiserLoadSample
-    from decel_drag_ros.ros_messages import StampOrder
+    from decel_drag_ros.ros.ros_messages import StampOrder
     order = StampOrder(hold=0.25, jump=0.5)
     clock = iter(range(1000))
 
@@ -370,7 +370,7 @@ def test_stamp_order_survives_a_stall_and_counts_late_samples():
     other keeps the stamp order; a topic held up while the others flow for ``hold`` is passed
     by them, and its samples then count as late."""
     from decel_drag_ros.events import RiserLoadSample
-    from decel_drag_ros.ros_messages import StampOrder
+    from decel_drag_ros.ros.ros_messages import StampOrder
     order = StampOrder(hold=0.25, jump=0.5)
     released = []
 
@@ -406,7 +406,7 @@ def test_stamp_order_delay_lets_the_loads_pass_a_slow_topic():
     """With the airspeed merged 30 ms behind its stamps, the 500 Hz cells go on as they arrive
     instead of waiting for the next 50 Hz airspeed sample; the airspeed follows in key order."""
     from decel_drag_ros.events import AirspeedSample, RiserLoadSample
-    from decel_drag_ros.ros_messages import StampOrder
+    from decel_drag_ros.ros.ros_messages import StampOrder
     order = StampOrder(hold=0.25, jump=0.5, delays={'/a': 0.03})
 
     def push(topic, stamp):
@@ -435,8 +435,8 @@ def test_stamp_order_delay_lets_the_loads_pass_a_slow_topic():
 def test_the_drag_output_waits_for_no_later_input_and_precedes_the_forecasts(synthetic):
     """In a steady stream an airspeed sample's drag output leaves with the sample itself; the
     forecasts made by the same call come after it and are integrated only when read."""
-    from decel_drag_ros.parameters import metadata_values, resolve
-    from decel_drag_ros.ros_messages import DRAG_TOPIC, FORECAST_TOPIC, TelemetryPipeline
+    from decel_drag_ros.ros.parameters import metadata_values, resolve
+    from decel_drag_ros.ros.ros_messages import DRAG_TOPIC, FORECAST_TOPIC, TelemetryPipeline
     path, _ = synthetic
     recording = Recording(path)
     settings = resolve(metadata_values(recording.metadata['drop']))
@@ -472,7 +472,7 @@ def test_the_drag_output_waits_for_no_later_input_and_precedes_the_forecasts(syn
 
 def test_a_forecast_is_integrated_once_when_read_and_a_failed_one_is_withheld():
     from decel_drag_ros.events import FORECAST_COLUMNS, ForecastOutput
-    from decel_drag_ros.ros_messages import _finite_output
+    from decel_drag_ros.ros.ros_messages import _finite_output
     calls = []
 
     def compute():
@@ -494,8 +494,8 @@ def test_a_forecast_is_integrated_once_when_read_and_a_failed_one_is_withheld():
 
 
 def test_drag_outputs_resume_at_once_after_a_looped_replay_resets_the_estimator(synthetic):
-    from decel_drag_ros.parameters import metadata_values, resolve
-    from decel_drag_ros.ros_messages import DRAG_TOPIC, TelemetryPipeline
+    from decel_drag_ros.ros.parameters import metadata_values, resolve
+    from decel_drag_ros.ros.ros_messages import DRAG_TOPIC, TelemetryPipeline
     path, _ = synthetic
     recording = Recording(path)
     settings = resolve(metadata_values(recording.metadata['drop']))

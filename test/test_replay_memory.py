@@ -7,9 +7,9 @@ import sys
 import pytest
 
 import ros_helpers
-from decel_drag_ros.bag import Recording, RecordingWriter
-from decel_drag_ros.bench_publisher import load_input_stream
-from decel_drag_ros.cdr import encode_stamped6
+from decel_drag_ros.recording.bag import Recording, RecordingWriter
+from decel_drag_ros.bench.bench_publisher import load_input_stream
+from decel_drag_ros.recording.cdr import encode_stamped6
 from synthetic_drop import DROP, chunk_spans, write_recording
 
 pytestmark = pytest.mark.integration
@@ -58,7 +58,7 @@ def report(path=sys.argv[1]):
     with open('/proc/self/status') as status, open(path, 'w') as out:
         out.write(next(line for line in status if line.startswith('VmHWM:')).split()[1])
 atexit.register(report)
-from decel_drag_ros.cli import main
+from decel_drag_ros.commands.cli import main
 sys.exit(main(sys.argv[2:]))
 """
 

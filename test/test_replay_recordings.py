@@ -5,11 +5,11 @@ import json
 import pytest
 
 import ros_helpers
-from decel_drag_ros.bag import Recording, RecordingWriter
-from decel_drag_ros.cdr import CDR_LE_HEADER
-from decel_drag_ros.replay import replay_recording
-from decel_drag_ros.ros_messages import DRAG_TOPIC
-from decel_drag_ros.cdr import decode_stamped6
+from decel_drag_ros.recording.bag import Recording, RecordingWriter
+from decel_drag_ros.recording.cdr import CDR_LE_HEADER
+from decel_drag_ros.commands.replay import replay_recording
+from decel_drag_ros.ros.ros_messages import DRAG_TOPIC
+from decel_drag_ros.recording.cdr import decode_stamped6
 from synthetic_drop import DROP, write_params_file, write_recording
 
 pytestmark = pytest.mark.integration

@@ -11,12 +11,12 @@ import pytest
 from conftest import BAGS, CONFIG, REPO
 from matplotlib import image
 
-from decel_drag_ros import cli, report
-from decel_drag_ros.bag import Recording
+from decel_drag_ros.commands import cli, report
+from decel_drag_ros.recording.bag import Recording
 from decel_drag_ros.events import Estimate
-from decel_drag_ros.figures import FIGURES, render_figures
-from decel_drag_ros.presets import PRESETS
-from decel_drag_ros.replay import replay_recording
+from decel_drag_ros.commands.figures import FIGURES, render_figures
+from decel_drag_ros.sim.presets import PRESETS
+from decel_drag_ros.commands.replay import replay_recording
 
 pytestmark = pytest.mark.integration
 
@@ -24,7 +24,7 @@ NAMES = ('half_scale_c9', 'full_scale_navy')
 
 
 def _command(*args):
-    return [sys.executable, '-m', 'decel_drag_ros.cli', *map(str, args)]
+    return [sys.executable, '-m', 'decel_drag_ros.commands.cli', *map(str, args)]
 
 
 def _env():

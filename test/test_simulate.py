@@ -6,15 +6,15 @@ import pytest
 import yaml
 
 from conftest import BAGS, CONFIG
-from decel_drag_ros import simulate as sim_mod
-from decel_drag_ros.bag import Recording
-from decel_drag_ros.cli import main
+from decel_drag_ros.commands import simulate as sim_mod
+from decel_drag_ros.recording.bag import Recording
+from decel_drag_ros.commands.cli import main
 from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
 from decel_drag_ros.events import AirspeedSample, RiserLoadSample
-from decel_drag_ros.presets import (BAG_PRESETS, FIELD_BAG_PRESETS, PRESETS, calibrate,
-                                    cross_area, enclosed_volume, load_scenario,
-                                    write_params_file)
-from decel_drag_ros.simulate import simulate_drop
+from decel_drag_ros.sim.presets import (BAG_PRESETS, FIELD_BAG_PRESETS, PRESETS, calibrate,
+                                        cross_area, enclosed_volume, load_scenario,
+                                        write_params_file)
+from decel_drag_ros.commands.simulate import simulate_drop
 
 pytestmark = pytest.mark.unit
 

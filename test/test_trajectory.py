@@ -6,7 +6,7 @@ import pytest
 
 from decel_drag_ros import model
 from decel_drag_ros.drop import DropParameters
-from decel_drag_ros.trajectory import paper_drop
+from decel_drag_ros.physics.trajectory import paper_drop
 
 pytestmark = pytest.mark.unit
 

@@ -14,7 +14,7 @@ import pytest
 
 import ros_helpers
 from conftest import BAGS, CONFIG
-from decel_drag_ros.bag import Recording
+from decel_drag_ros.recording.bag import Recording
 
 pytestmark = pytest.mark.integration
 
