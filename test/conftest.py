@@ -1,5 +1,11 @@
-"""Test-wide set-up: DDS on loopback, a ROS domain of this run's own, the venv on the ament
-index."""
+"""
+Test-wide set-up: DDS on loopback, a ROS domain of this run's own, the venv on the ament index.
+
+The tests are sorted by kind into ``unit/``, ``integration/`` and ``system/``; this file sits
+above them, so pytest puts ``test/`` on ``sys.path`` and every test file imports the shared
+helpers (``conftest``, ``ros_helpers``, ``synthetic_drop``, ``mutate``) by name. A test
+without a kind marker of its own gets its folder's.
+"""
 import os
 import sys
 from pathlib import Path
@@ -24,6 +30,16 @@ settings.load_profile(os.environ.get('HYPOTHESIS_PROFILE', 'ci'))
 REPO = Path(__file__).resolve().parent.parent
 BAGS = REPO / 'bags'
 CONFIG = REPO / 'config'
+#: the test kinds: each a pytest marker (setup.cfg) and a folder of test/
+KINDS = ('unit', 'integration', 'system')
+
+
+def pytest_collection_modifyitems(items):
+    """Mark each test that has no kind marker with the kind of its folder."""
+    for item in items:
+        folder = Path(item.fspath).parent.name
+        if folder in KINDS and not any(item.get_closest_marker(kind) for kind in KINDS):
+            item.add_marker(folder)
 
 
 @pytest.fixture

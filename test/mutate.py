@@ -43,15 +43,15 @@ SKIPPED = ('.git', '.venv', 'build', 'install', 'log', 'out', '.pytest_cache')
 
 #: the fast subset of the suite each mutation runs against (no colcon build, no live DDS)
 TESTS = (
-    'test_physics_references.py',
-    'test_model.py',
-    'test_model_properties.py',
-    'test_forecast.py',
-    'test_inflation.py',
-    'test_trajectory.py',
-    'test_identification.py',
-    'test_estimator.py',
-    'test_replay.py',
+    'unit/test_physics_references.py',
+    'unit/test_model.py',
+    'unit/test_model_properties.py',
+    'unit/test_forecast.py',
+    'unit/test_inflation.py',
+    'unit/test_trajectory.py',
+    'unit/test_identification.py',
+    'unit/test_estimator.py',
+    'integration/test_replay.py',
 )
 #: per-mutation limit on the test run, s
 TIMEOUT = 900

@@ -62,7 +62,7 @@ def package_files():
 
 
 def suite_files():
-    return sorted((REPO / 'test').glob('*.py')) + sorted((REPO / 'bench').glob('*.py'))
+    return sorted((REPO / 'test').rglob('*.py')) + sorted((REPO / 'bench').glob('*.py'))
 
 
 def declared(*kinds):

@@ -1,17 +1,16 @@
 """``decel-drag fit``: the whole-record fit against the bundled recordings' truth."""
 import json
 import math
-from pathlib import Path
-
 import pytest
 
+from conftest import BAGS
 from decel_drag_ros.commands import cli
 from decel_drag_ros.commands.fit import FIT_KEYS, STD_SUMMARY_KEYS, fit_recording
 from decel_drag_ros.commands.replay import SUMMARY_KEYS
 
 pytestmark = pytest.mark.integration
 
-BAGS = Path(__file__).resolve().parent.parent / 'bags'
+
 #: bundled drops fitted here: a fast opening on a stiff riser, a slow one with cell faults
 FITTED = ('half_scale_c9', 'fault_injection')
 #: tolerances against the truth: on the six bundled drops the fit's C_init is 1.1-3.7 % low,

@@ -392,12 +392,11 @@ def _rewrite_stamps(source, target, shift):
 def test_a_replay_with_one_percent_of_stamps_in_1970(tmp_path):
     """A bundled drop with every 100th message stamped in 1970, replayed: the estimate within
     0.2 % of the clean replay's, each outlier counted on its topic, no reset."""
-    from pathlib import Path
+    from conftest import BAGS, CONFIG
     from decel_drag_ros.ros.parameters import load_params_file
     from decel_drag_ros.commands.replay import replay_recording
-    root = Path(__file__).resolve().parents[1]
-    source = root / 'bags' / 'half_scale_cross.mcap'
-    params = load_params_file(root / 'config' / 'half_scale_cross.yaml')
+    source = BAGS / 'half_scale_cross.mcap'
+    params = load_params_file(CONFIG / 'half_scale_cross.yaml')
     clean = replay_recording(source, overrides=params).summary
     injected = {}
 

@@ -24,6 +24,8 @@ from decel_drag_ros.sim.presets import load_scenario
 from decel_drag_ros.commands.replay import replay_recording
 from decel_drag_ros.commands.simulate import T0_NS, simulate_drop, with_sensor_options
 
+pytestmark = pytest.mark.integration
+
 #: fresh seeds of the IMU 200 Hz + GNSS 5 Hz targets
 SEEDS = (61, 62, 63)
 #: the targets: C_init, V_i, beta relative; t_f absolute (s)
