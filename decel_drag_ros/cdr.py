@@ -283,6 +283,51 @@ def encode_joint_trajectory(stamp_ns: int, frame_id: str, joint_names, times_ns,
     return CDR_LE_HEADER + bytes(out) + _joint_trajectory_points(times, values)
 
 
+def encode_joint_states(stamps_ns, frame_id: str, names, positions) -> list:
+    """Encode one ``sensor_msgs/msg/JointState`` per row of ``positions`` (little-endian CDR),
+    positions only.
+
+    The messages share ``frame_id`` and ``names``, so they share one layout: a template row
+    is copied N times and each row's stamp and positions written in place.
+
+    Parameters
+    ----------
+    stamps_ns : array_like of int, shape (N,)
+        Each message's ``header.stamp``, integer ns (at least 0).
+    frame_id : str
+        ``header.frame_id`` of every message.
+    names : sequence of str
+        ``name``, one per column of ``positions``.
+    positions : array_like of float, shape (N, J)
+        Row i is message i's ``position``; ``velocity`` and ``effort`` are empty.
+
+    Returns
+    -------
+    list of bytes
+        The N serialized messages, in row order.
+    """
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    values = np.asarray(positions, dtype='<f8').reshape(len(stamps), len(names))
+    head = bytearray(_LE_CLOCK.pack(0, 0))
+    head += _string(frame_id, len(head))
+    head += b'\x00' * (-len(head) % 4) + _LE_U32.pack(len(names))
+    for name in names:
+        head += _string(name, len(head))
+    head += b'\x00' * (-len(head) % 4) + _LE_U32.pack(len(names))
+    head += b'\x00' * (-len(head) % 8)
+    start = len(CDR_LE_HEADER) + len(head)   # the positions' first byte in a message
+    template = CDR_LE_HEADER + bytes(head) + bytes(8 * len(names)) + _LE_2U32.pack(0, 0)
+    size = len(template)
+    rows = np.empty((len(stamps), size), dtype=np.uint8)
+    rows[:] = np.frombuffer(template, dtype=np.uint8)
+    sec, nsec = np.divmod(stamps, 1_000_000_000)
+    rows[:, 4:8] = sec.astype('<i4').view(np.uint8).reshape(-1, 4)
+    rows[:, 8:12] = nsec.astype('<u4').view(np.uint8).reshape(-1, 4)
+    rows[:, start:start + 8 * len(names)] = values.view(np.uint8).reshape(len(stamps), -1)
+    data = rows.tobytes()
+    return [data[i:i + size] for i in range(0, len(data), size)]
+
+
 def _joint_trajectory_points(times, values) -> bytes:
     """The CDR of ``JointTrajectoryPoint`` items starting 4 bytes off the 8-byte grid: each
     one a uint32 count, its float64 positions (on the grid), three empty sequences and the

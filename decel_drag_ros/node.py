@@ -58,8 +58,9 @@ from .events import ERROR, WARN
 from .parameters import (AIRSPEED_TYPE, IMU_TYPE, NODE_NAME, PARAMETERS, REPORTING_ONLY,
                          RISER_LOAD_TYPE, Settings, applies_to, check_params_file, check_value,
                          node_sections, read_params_document, resolve, split_known)
-from .ros_messages import (ESTIMATE_TOPIC, FORECAST_POINTS_TOPIC, FORECAST_TOPIC,
-                           OUTPUT_TYPES, TRAJECTORY_TOPIC, TelemetryPipeline)
+from .ros_messages import (ESTIMATE_TOPIC, FORECAST_POINTS_TOPIC, FORECAST_SAMPLES_TOPIC,
+                           FORECAST_TOPIC, MAX_FORECAST_SAMPLES, OUTPUT_TYPES, TRAJECTORY_TOPIC,
+                           TelemetryPipeline)
 
 #: a contract topic of the wrong type seen within this many wall-clock seconds of start-up
 #: stops the node (DDS discovery may take one 3 s announcement period); later it is a
@@ -71,6 +72,10 @@ OUTPUT_DEPTH = 100
 #: every sample kept in the DDS writer history holds its payload, so a deep queue grows the RSS)
 LARGE_OUTPUT_DEPTH = 5
 LARGE_OUTPUTS = (FORECAST_TOPIC, TRAJECTORY_TOPIC, FORECAST_POINTS_TOPIC)
+#: output queue depth of the forecast samples: two whole bursts (a burst is published at once,
+#: so a shallower keep-last history would drop its first points before a subscriber takes
+#: them; a sample is about 150 bytes, two bursts about 60 kB)
+FORECAST_SAMPLES_DEPTH = 2 * MAX_FORECAST_SAMPLES
 #: the estimate is latched: a subscriber joining later gets the latest one
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -159,6 +164,7 @@ class _DecelDrag:
             topic: self.create_publisher(
                 _output_class(msgtype), topic.lstrip('/'),
                 LATCHED if topic == ESTIMATE_TOPIC else
+                FORECAST_SAMPLES_DEPTH if topic == FORECAST_SAMPLES_TOPIC else
                 LARGE_OUTPUT_DEPTH if topic in LARGE_OUTPUTS else OUTPUT_DEPTH,
                 event_callbacks=quiet)
             for topic, msgtype in OUTPUT_TYPES.items()}

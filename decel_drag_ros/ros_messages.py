@@ -12,14 +12,20 @@ outputs into the ROS messages of the node's contract:
 - ``/decel_drag/trajectory`` ``nav_msgs/msg/Path``: the forecast as poses at their future stamps;
 - ``/decel_drag/forecast_points`` ``trajectory_msgs/msg/JointTrajectory``: the forecast per
   quantity, each point's ``positions`` against its ``time_from_start`` after the forecast start;
+- ``/decel_drag/forecast_samples`` ``sensor_msgs/msg/JointState``: a burst of one message per
+  forecast point (at most :data:`MAX_FORECAST_SAMPLES`), stamped at the point's time, ``name``
+  the quantities, for plotters that draw one value per message against ``header.stamp``;
+- ``/decel_drag/opening`` ``std_msgs/msg/Float64MultiArray``: from line stretch to the end of
+  inflation, every :data:`~decel_drag_ros.opening.OPENING_PERIOD` s of input time, the
+  predicted opening (:data:`~decel_drag_ros.opening.OPENING_FIELDS`; :mod:`opening`);
 - ``/diagnostics`` ``diagnostic_msgs/msg/DiagnosticArray``.
 
-Drag, forecast, trajectory and forecast points are encoded straight to CDR bytes (:mod:`cdr`,
-fixed layouts and NumPy: no message object per trajectory point); diagnostics are message
-objects. The node publishes either as it comes (rclpy publishes ``bytes`` as serialized), the
-replay writes :func:`serialize` of the same value into MCAP, so both produce byte-identical
-content. Nothing non-finite is ever converted: an output holding NaN or Inf is dropped and
-counted in the inputs diagnostics.
+Drag, forecast, trajectory, forecast points and samples are encoded straight to CDR bytes
+(:mod:`cdr`, fixed layouts and NumPy: no message object per trajectory point); diagnostics are
+message objects. The node publishes either as it comes (rclpy publishes ``bytes`` as
+serialized), the replay writes :func:`serialize` of the same value into MCAP, so both produce
+byte-identical content. Nothing non-finite is ever converted: an output holding NaN or Inf
+is dropped and counted in the inputs diagnostics.
 
 Nothing physically absurd is published either: a drag output, or a forecast whose drag or
 riser-load column, exceeds :meth:`TelemetryPipeline.output_bound` (the smaller of
@@ -39,29 +45,34 @@ from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from diagnostic_msgs.msg import DiagnosticStatus as DiagnosticStatusMsg
 
 from .cdr import (CdrError, decode_imu, decode_stamped6, encode_float64_array,
-                  encode_joint_trajectory, encode_path, encode_stamped6)
+                  encode_joint_states, encode_joint_trajectory, encode_path, encode_stamped6)
 from .estimator import DropEstimator
 from .events import (ERROR, ESTIMATE_FIELDS, FORECAST_COLUMNS, OK, WARN, AirspeedSample,
                      DiagnosticsOutput, DiagnosticStatus, DragOutput, EstimateOutput,
                      ForecastOutput, RiserLoadSample)
 from .contract import tension
 from .model import terminal_speed
+from .opening import OPENING_FIELDS, OpeningOutput, OpeningWatch
 from .parameters import REPORTING_ONLY, Settings
 
 DRAG_TOPIC = '/decel_drag/drag'
 FORECAST_TOPIC = '/decel_drag/forecast'
 TRAJECTORY_TOPIC = '/decel_drag/trajectory'
 FORECAST_POINTS_TOPIC = '/decel_drag/forecast_points'
+FORECAST_SAMPLES_TOPIC = '/decel_drag/forecast_samples'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 ESTIMATE_TOPIC = '/decel_drag/estimate'
+OPENING_TOPIC = '/decel_drag/opening'
 #: output topic -> message type, as the node publishes and the replay records them
 OUTPUT_TYPES = {
     DRAG_TOPIC: 'geometry_msgs/msg/WrenchStamped',
     FORECAST_TOPIC: 'std_msgs/msg/Float64MultiArray',
     TRAJECTORY_TOPIC: 'nav_msgs/msg/Path',
     FORECAST_POINTS_TOPIC: 'trajectory_msgs/msg/JointTrajectory',
+    FORECAST_SAMPLES_TOPIC: 'sensor_msgs/msg/JointState',
     DIAGNOSTICS_TOPIC: 'diagnostic_msgs/msg/DiagnosticArray',
     ESTIMATE_TOPIC: 'std_msgs/msg/Float64MultiArray',
+    OPENING_TOPIC: 'std_msgs/msg/Float64MultiArray',
 }
 #: a drag output is made once the riser loads have reached its airspeed sample's stamp within
 #: this many s (extrapolated over the rest; a total of the staggered 500 Hz cells is complete
@@ -85,9 +96,14 @@ BOUND_KEY, BOUND_COUNT_KEY = 'output bound', 'outputs above the physical bound w
 _FORECAST_LABEL = ','.join(FORECAST_COLUMNS)
 #: ``joint_names`` of ``/decel_drag/forecast_points``: the forecast columns after the time
 FORECAST_QUANTITIES = FORECAST_COLUMNS[1:]
-#: messages made of one forecast: forecast, trajectory and forecast points
+#: messages made of one forecast besides its samples: forecast, trajectory and forecast points
 _FORECAST_MESSAGES = 3
+#: most ``/decel_drag/forecast_samples`` messages per forecast: a longer forecast is thinned to
+#: every k-th point and its last one (the bundled drops' forecasts have at most 107 points; the
+#: default horizon and spacing allow 1501, which would be 30,000 messages/s at 20 forecasts/s)
+MAX_FORECAST_SAMPLES = 200
 _ESTIMATE_LABEL = ','.join(ESTIMATE_FIELDS)
+_OPENING_LABEL = ','.join(OPENING_FIELDS)
 
 Message = object
 Outgoing = List[Tuple[str, Message]]
@@ -163,6 +179,38 @@ def forecast_points_message(output: ForecastOutput) -> bytes:
                                    points[:, 1:])
 
 
+def forecast_sample_rows(n: int) -> np.ndarray:
+    """Indices of the forecast rows published as samples: all ``n`` rows, or, above
+    :data:`MAX_FORECAST_SAMPLES`, every k-th row (k = ceil(n / (MAX - 1))) and the last one."""
+    if n <= MAX_FORECAST_SAMPLES:
+        return np.arange(n)
+    step = -(-n // (MAX_FORECAST_SAMPLES - 1))
+    return np.append(np.arange(0, n - 1, step), n - 1)
+
+
+def _forecast_messages(n: int) -> int:
+    """Messages made of one forecast of ``n`` rows, its samples included."""
+    samples = n if n <= MAX_FORECAST_SAMPLES else len(forecast_sample_rows(n))
+    return _FORECAST_MESSAGES + samples
+
+
+def forecast_samples_messages(output: ForecastOutput) -> List[bytes]:
+    """``/decel_drag/forecast_samples`` (``sensor_msgs/JointState`` CDR): one message per
+    forecast row of :func:`forecast_sample_rows`, in time order.
+
+    ``header.stamp`` is the row's time on the inputs' clock (the ``t`` column, rounded to the
+    nanosecond), ``header.frame_id`` the airspeed input's frame, ``name`` the
+    :data:`FORECAST_QUANTITIES` and ``position`` the row's values in that order (SI units as
+    in ``/decel_drag/forecast``); ``velocity`` and ``effort`` are empty. A plotter that puts
+    one value per message at its ``header.stamp`` draws each quantity against forecast time,
+    on the same axis as the measured inputs.
+    """
+    points = output.points
+    rows = points[forecast_sample_rows(len(points))]
+    stamps = np.rint(rows[:, 0] * 1e9).astype(np.int64)
+    return encode_joint_states(stamps, output.frame_id, FORECAST_QUANTITIES, rows[:, 1:])
+
+
 def diagnostics_message(output: DiagnosticsOutput) -> DiagnosticArray:
     """``/diagnostics``: one ``DiagnosticStatus`` per status, values as key/value strings."""
     msg = DiagnosticArray()
@@ -178,6 +226,13 @@ def diagnostics_message(output: DiagnosticsOutput) -> DiagnosticArray:
     return msg
 
 
+def opening_message(output: OpeningOutput) -> bytes:
+    """``/decel_drag/opening`` (``Float64MultiArray`` CDR): ``layout.dim`` = [(the
+    :data:`~decel_drag_ros.opening.OPENING_FIELDS` comma-separated, 4, 4)], one value each:
+    peak total riser load (N), its time (s), its 1 sigma (N), end of inflation (s)."""
+    return encode_float64_array(((_OPENING_LABEL, 4, 4),), output.values)
+
+
 def serialize(msg: Message) -> bytes:
     """CDR bytes of an output message, exactly as rclpy publishes it (bytes pass through)."""
     if isinstance(msg, bytes):
@@ -190,7 +245,7 @@ def _finite_output(output) -> bool:
     if isinstance(output, DragOutput):
         return math.isfinite(output.fx) and math.isfinite(output.fy) and math.isfinite(output.fz) \
             and math.isfinite(output.stamp)
-    if type(output) is EstimateOutput:
+    if type(output) is EstimateOutput or type(output) is OpeningOutput:
         return all(math.isfinite(value) for value in output.values)
     if isinstance(output, ForecastOutput):
         return (output.points.ndim == 2 and output.points.shape[1] == 6 and len(output.points) > 0
@@ -546,6 +601,10 @@ class TelemetryPipeline:
         self._estimate_key: tuple = ()           # the estimate last made an output
         self._estimate_version = -1              # the estimator's estimate_version seen
         self._airspeed_stamps: Dict[float, None] = {}   # the latest airspeed stamps, in order
+        #: the opening prediction and the limit-load alarm (:class:`opening.OpeningWatch`)
+        self.opening = OpeningWatch(drop, lambda: self.estimator.estimate,
+                                    limit=settings.riser_limit_load,
+                                    max_load=self._physical_bound)
         self._order.expect(settings.airspeed_topic)
         self._kinds = {settings.airspeed_topic: None}
         self.counts.setdefault(settings.airspeed_topic, 0)
@@ -581,6 +640,7 @@ class TelemetryPipeline:
         estimator.config = replace(settings.config, riser_cells=estimator.config.riser_cells)
         estimator.monitor.stale_timeout = settings.config.stale_timeout
         estimator.monitor.hold = settings.config.fault_hold
+        self.opening.limit = settings.riser_limit_load
         self.settings = settings
 
     def rearm(self, reason: str) -> Outgoing:
@@ -597,6 +657,7 @@ class TelemetryPipeline:
         """The estimator's per-riser-sum observer: tracks the peak load, then the caller's."""
         if total_riser_load > self.peak_riser_load and total_riser_load < math.inf:
             self.peak_riser_load = total_riser_load
+        self.opening.observe(stamp, total_riser_load, fused_speed)
         if self._observer is not None:
             self._observer(stamp, total_riser_load, fused_speed)
 
@@ -700,6 +761,7 @@ class TelemetryPipeline:
                                                     self.estimator.estimate.phase)
                 field.note_speed(x, y, z)
             sample = AirspeedSample(topic, stamp, x, y, z, frame_id)
+            self.opening.note_airspeed(x, y, z)
             recent = self._airspeed_stamps
             duplicate = stamp in recent
             if not duplicate:
@@ -773,6 +835,11 @@ class TelemetryPipeline:
                 events.append(EstimateOutput(self.estimator.loads_time, tuple(
                     math.nan if value is None else float(value)
                     for value in (getattr(estimate, name) for name in ESTIMATE_FIELDS))))
+        openings, changed = self.opening.take()
+        if openings:
+            events += openings
+            if changed:   # (the alarm's level changed: say so now, not at the next period)
+                events.append(self.estimator.diagnostics(openings[-1].stamp))
         return events
 
     def counts_total(self) -> int:
@@ -798,16 +865,25 @@ class TelemetryPipeline:
                 continue
             if self._above_bound(output):
                 continue
-            self.messages_out += _FORECAST_MESSAGES if isinstance(output, ForecastOutput) else 1
+            self.messages_out += _forecast_messages(len(output.points)) \
+                if isinstance(output, ForecastOutput) else 1
             if isinstance(output, DragOutput):
                 emit(DRAG_TOPIC, drag_message(output) if build else output)
             elif isinstance(output, ForecastOutput):
                 emit(FORECAST_TOPIC, forecast_message(output) if build else output)
                 emit(TRAJECTORY_TOPIC, trajectory_message(output) if build else output)
                 emit(FORECAST_POINTS_TOPIC, forecast_points_message(output) if build else output)
+                if build:
+                    for sample in forecast_samples_messages(output):
+                        emit(FORECAST_SAMPLES_TOPIC, sample)
+                else:
+                    emit(FORECAST_SAMPLES_TOPIC, output)
             elif type(output) is EstimateOutput:
                 emit(ESTIMATE_TOPIC, estimate_message(output) if build else output)
+            elif type(output) is OpeningOutput:
+                emit(OPENING_TOPIC, opening_message(output) if build else output)
             elif isinstance(output, DiagnosticsOutput):
+                output.statuses.append(self.opening.status())
                 self.last_diagnostics = self._with_topic_statuses(self._with_inputs(output))
                 emit(DIAGNOSTICS_TOPIC, diagnostics_message(self.last_diagnostics)
                      if build else self.last_diagnostics)

@@ -1,7 +1,8 @@
 """``/decel_drag/forecast_points``: the forecast per quantity as a
 ``trajectory_msgs/msg/JointTrajectory``, each quantity against ``time_from_start``; its CDR
 decodes to the forecast rows, the replay records one per forecast, and it costs little more
-than the forecast array."""
+than the forecast array. ``/decel_drag/forecast_samples``: one ``sensor_msgs/msg/JointState``
+per forecast row, stamped at the row's time, recorded at the forecast's input time."""
 import contextlib
 import importlib
 import io
@@ -12,11 +13,13 @@ import pytest
 from conftest import BAGS, CONFIG
 from decel_drag_ros import cli
 from decel_drag_ros.bag import Recording
-from decel_drag_ros.cdr import encode_joint_trajectory
+from decel_drag_ros.cdr import encode_joint_states, encode_joint_trajectory
 from decel_drag_ros.events import FORECAST_COLUMNS, ForecastOutput
 from decel_drag_ros.ros_messages import (FORECAST_POINTS_TOPIC, FORECAST_QUANTITIES,
-                                         FORECAST_TOPIC, OUTPUT_TYPES, forecast_message,
-                                         forecast_points_message, trajectory_message)
+                                         FORECAST_SAMPLES_TOPIC, FORECAST_TOPIC,
+                                         MAX_FORECAST_SAMPLES, OUTPUT_TYPES, forecast_message,
+                                         forecast_points_message, forecast_sample_rows,
+                                         forecast_samples_messages, trajectory_message)
 
 pytestmark = pytest.mark.integration
 
@@ -165,3 +168,71 @@ def test_encode_cost_is_a_small_multiple_of_the_forecast_array(recorded, which):
           f'forecast array, {path_ratio:.2f} x the trajectory')
     assert ratio < MAX_COST_RATIO
     assert path_ratio < 1.0
+
+
+def stamp_ns(header):
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+def assert_samples_match(messages, rows, frame_id):
+    """``messages`` (decoded JointStates) hold ``rows`` (forecast rows) exactly, one each."""
+    assert len(messages) == len(rows)
+    for msg, row in zip(messages, rows):
+        assert stamp_ns(msg.header) == int(np.rint(row[0] * 1e9))
+        assert msg.header.frame_id == frame_id
+        assert list(msg.name) == list(FORECAST_COLUMNS[1:])
+        assert np.array_equal(np.asarray(msg.position), row[1:])
+        assert len(msg.velocity) == len(msg.effort) == 0
+
+
+def test_replay_records_every_forecast_row_as_a_sample_at_the_forecast_input_time(recorded):
+    assert recorded.channels[FORECAST_SAMPLES_TOPIC] == 'sensor_msgs/msg/JointState'
+    arrays, samples = {}, {}
+    for message in recorded.messages(topics=[FORECAST_TOPIC, FORECAST_SAMPLES_TOPIC]):
+        if message.topic == FORECAST_TOPIC:
+            msg = decode(message.data, OUTPUT_TYPES[FORECAST_TOPIC])
+            arrays[message.log_time_ns] = np.asarray(msg.data).reshape(-1, 6)
+        else:
+            samples.setdefault(message.log_time_ns, []).append(
+                decode(message.data, OUTPUT_TYPES[FORECAST_SAMPLES_TOPIC]))
+    assert sorted(samples) == sorted(arrays) and len(arrays) > 10
+    # the bundled forecasts are all shorter than the thinning limit: every row is a sample
+    assert 50 < max(len(rows) for rows in arrays.values()) <= MAX_FORECAST_SAMPLES
+    frame_id = recorded_frame(recorded)
+    for log_time_ns, rows in arrays.items():
+        assert_samples_match(samples[log_time_ns], rows, frame_id)
+
+
+@pytest.mark.parametrize('frame_id', ['', 'a', 'abc', 'odom', 'payload_ned'])
+@pytest.mark.parametrize('joints', [1, 2, 5])
+def test_joint_states_decode_exactly_for_every_alignment(frame_id, joints):
+    # frame ids and names of each length modulo 8 move the positions on and off the 8-byte grid
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    names = [n * (i + 1) for i, n in enumerate('abcde'[:joints])]
+    stamps = [0, 1, 1_999_999_999, 1_750_000_001_317_000_000]
+    values = np.random.default_rng(joints).normal(scale=1e3, size=(len(stamps), joints))
+    raw = encode_joint_states(stamps_ns=stamps, frame_id=frame_id, names=names, positions=values)
+    decoded = [deserialize_message(m, JointState) for m in raw]
+    assert [stamp_ns(m.header) for m in decoded] == stamps
+    assert all(m.header.frame_id == frame_id and list(m.name) == names for m in decoded)
+    assert [list(m.position) for m in decoded] == values.tolist()
+    assert all(len(m.velocity) == len(m.effort) == 0 for m in decoded)
+
+
+@pytest.mark.parametrize('n', [1, MAX_FORECAST_SAMPLES, MAX_FORECAST_SAMPLES + 1, 1501, 6001])
+def test_a_long_forecast_is_thinned_evenly_to_at_most_the_limit(n):
+    rows = forecast_sample_rows(n)
+    assert rows[0] == 0 and rows[-1] == n - 1 and len(rows) <= MAX_FORECAST_SAMPLES
+    if n <= MAX_FORECAST_SAMPLES:
+        assert rows.tolist() == list(range(n))
+    else:
+        steps = set(np.diff(rows[:-1]).tolist())
+        assert len(steps) == 1 and 0 < rows[-1] - rows[-2] <= steps.pop()
+        assert len(rows) > MAX_FORECAST_SAMPLES // 2
+    points = long_forecast(n)
+    output = ForecastOutput(stamp=float(points[0, 0]), points=points, downrange=np.zeros(n),
+                            frame_id='odom')
+    decoded = [decode(m, OUTPUT_TYPES[FORECAST_SAMPLES_TOPIC])
+               for m in forecast_samples_messages(output)]
+    assert_samples_match(decoded, points[rows], 'odom')

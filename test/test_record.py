@@ -29,6 +29,7 @@ NODE_OUTPUTS = {'/decel_drag/drag': 'geometry_msgs/msg/WrenchStamped',
                 '/decel_drag/forecast': 'std_msgs/msg/Float64MultiArray',
                 '/decel_drag/trajectory': 'nav_msgs/msg/Path',
                 '/decel_drag/forecast_points': 'trajectory_msgs/msg/JointTrajectory',
+                '/decel_drag/forecast_samples': 'sensor_msgs/msg/JointState',
                 '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
                 '/decel_drag/estimate': 'std_msgs/msg/Float64MultiArray'}
 

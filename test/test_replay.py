@@ -93,6 +93,7 @@ def test_output_mcap_holds_every_output_at_its_input_time(synthetic, tmp_path):
         '/decel_drag/forecast': 'std_msgs/msg/Float64MultiArray',
         '/decel_drag/trajectory': 'nav_msgs/msg/Path',
         '/decel_drag/forecast_points': 'trajectory_msgs/msg/JointTrajectory',
+        '/decel_drag/forecast_samples': 'sensor_msgs/msg/JointState',
         '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
         '/decel_drag/estimate': 'std_msgs/msg/Float64MultiArray'}
     assert sum(recording.message_counts().values()) == result.summary['messages_out']
@@ -466,8 +467,9 @@ def test_the_drag_output_waits_for_no_later_input_and_precedes_the_forecasts(syn
     pipeline.build_messages = True
     pipeline._convert([ForecastOutput(stamp=1.0, compute=compute),
                        DragOutput(1.001, -1.0, 0.0, 0.0, 'drop')])
+    samples = len(pipeline.estimator.first_forecast.points)
     assert sent == [DRAG_TOPIC, 'integrated', FORECAST_TOPIC, '/decel_drag/trajectory',
-                    '/decel_drag/forecast_points']
+                    '/decel_drag/forecast_points'] + ['/decel_drag/forecast_samples'] * samples
 
 
 def test_a_forecast_is_integrated_once_when_read_and_a_failed_one_is_withheld():
