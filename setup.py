@@ -14,7 +14,7 @@ setup(
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', sorted(glob('config/*.yaml'))),
         (f'share/{PACKAGE}/launch', sorted(glob('launch/*.launch.py'))),
-        (f'share/{PACKAGE}/layouts', sorted(glob('layouts/*.json'))),
+        (f'share/{PACKAGE}/layouts', sorted(glob('layouts/*.json') + glob('layouts/*.xml'))),
     ],
     # the forecast's step loop in C; optional: without a compiler the package installs and
     # forecast.py runs the same steps in Python (no FMA contraction: the same bits as Python)

@@ -126,5 +126,6 @@ def test_every_panel_is_placed_in_the_layout():
 
 
 def test_setup_installs_the_layout():
-    assert "(f'share/{PACKAGE}/layouts', sorted(glob('layouts/*.json')))" in \
-        (REPO / 'setup.py').read_text()
+    installed = ("(f'share/{PACKAGE}/layouts', "
+                 "sorted(glob('layouts/*.json') + glob('layouts/*.xml')))")
+    assert installed in (REPO / 'setup.py').read_text()
