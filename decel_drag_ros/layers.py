@@ -13,13 +13,13 @@ LAYERS = {
     'physics': ('model', 'inflation_law', 'trajectory', 'inflation', 'forecast', '_dopri'),
     'estimation': ('input_monitor', 'input_gate', 'phases', 'scheduler', 'drag_law',
                    'estimate_status', 'fusion', 'identification', 'estimator_config',
-                   'estimator', 'record_fit'),
+                   'estimator', 'record_fit', 'opening'),
     'recording': ('cdr', 'bag', 'field_log'),
     'simulation': ('simulator', 'presets'),
     'ros': ('parameters', 'ros_messages', 'node', 'play', 'record', 'bench_publisher',
             'bench_live', 'bench_counter'),
     'commands': ('replay', 'figures', 'report', 'demo', 'campaign', 'simulate', 'bench_offline',
-                 'bench', 'import_log', 'fit', 'cli'),
+                 'bench', 'import_log', 'fit', 'cli', 'opening_score'),
 }
 
 #: layers whose modules import neither rclpy, mcap nor a module of the ``commands`` layer

@@ -113,6 +113,10 @@ PARAMETERS: Dict[str, Spec] = {
     'gnss_latency': Spec('double', None, 's', (0.0, 2.0),
                          'how late the GNSS velocity is stamped after the motion it measures '
                          '(not set: 0, the sensor lag fit absorbs it)'),
+    'riser_limit_load': Spec('double', None, 'N', (0.0, 1.0e9),
+                             'rated total riser load: the decel_drag: opening status is ERROR '
+                             'while the 95 % bound of the predicted opening peak exceeds it '
+                             '(not set: no alarm)'),
     'forecast_rate': Spec('double', 20.0, 'Hz', (20.0, 1000.0),
                           'forecasts per second of input time (forecast_period = 1 / rate)'),
     'topic_poll_period': Spec('double', 0.5, 's', (0.05, 60.0),
@@ -139,7 +143,7 @@ PARAMETERS.update(_knob_specs())
 #: (every other change rebuilds the estimator)
 REPORTING_ONLY = frozenset({'diagnostics_period', 'stale_timeout', 'forecast_rate',
                             'forecast_output_dt', 'forecast_horizon', 'topic_poll_period',
-                            'fault_hold'})
+                            'fault_hold', 'riser_limit_load'})
 _CHOICES = {'input_reliability': RELIABILITIES, 'load_source': LOAD_SOURCES,
             'speed_source': SPEED_SOURCES}
 _DROP_NAMES = tuple(f.name for f in fields(DropParameters))
@@ -188,6 +192,8 @@ class Settings:
         Wind, east, north, up, m/s (None: estimated in steady descent, zero before).
     gnss_latency : float
         Stamp delay of the GNSS velocity, s.
+    riser_limit_load : float or None
+        Rated total riser load of the opening alarm, N (None: no alarm).
     """
 
     drop: DropParameters
@@ -207,6 +213,7 @@ class Settings:
     payload_body_mass: Optional[float] = None
     wind_velocity: Optional[Tuple[float, float, float]] = None
     gnss_latency: float = 0.0
+    riser_limit_load: Optional[float] = None
 
     def input_type(self, topic: str) -> str:
         """The contract's message type of input ``topic``: the speed input, an IMU or a riser
@@ -379,7 +386,8 @@ def resolve(values: Mapping[str, object],
                                               'airspeed_merge_delay', 'riser_load_prefix',
                                               'load_source', 'speed_source', 'imu_range',
                                               'payload_drag_area', 'wind_velocity',
-                                              'gnss_latency', 'payload_body_mass')
+                                              'gnss_latency', 'payload_body_mass',
+                                              'riser_limit_load')
              if name in checked}
     if extra.get('payload_body_mass', 0.0) > drop.payload_mass:
         raise ValueError(f'payload_body_mass={extra["payload_body_mass"]!r} kg must not exceed '

@@ -31,7 +31,8 @@ NODE_OUTPUTS = {'/decel_drag/drag': 'geometry_msgs/msg/WrenchStamped',
                 '/decel_drag/forecast_points': 'trajectory_msgs/msg/JointTrajectory',
                 '/decel_drag/forecast_samples': 'sensor_msgs/msg/JointState',
                 '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
-                '/decel_drag/estimate': 'std_msgs/msg/Float64MultiArray'}
+                '/decel_drag/estimate': 'std_msgs/msg/Float64MultiArray',
+                '/decel_drag/opening': 'std_msgs/msg/Float64MultiArray'}
 
 
 class Recorder:

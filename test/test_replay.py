@@ -95,7 +95,8 @@ def test_output_mcap_holds_every_output_at_its_input_time(synthetic, tmp_path):
         '/decel_drag/forecast_points': 'trajectory_msgs/msg/JointTrajectory',
         '/decel_drag/forecast_samples': 'sensor_msgs/msg/JointState',
         '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
-        '/decel_drag/estimate': 'std_msgs/msg/Float64MultiArray'}
+        '/decel_drag/estimate': 'std_msgs/msg/Float64MultiArray',
+        '/decel_drag/opening': 'std_msgs/msg/Float64MultiArray'}
     assert sum(recording.message_counts().values()) == result.summary['messages_out']
     input_times = {m.log_time_ns for m in Recording(path).messages()}
     drags, estimates = 0, []
