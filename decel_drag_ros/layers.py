@@ -20,12 +20,12 @@ LAYERS = {
     'physics': ('model', 'inflation_law', 'trajectory', 'inflation', 'forecast', '_dopri'),
     'estimation': ('input_monitor', 'input_gate', 'phases', 'scheduler', 'drag_law',
                    'estimate_status', 'fusion', 'identification', 'estimator_config',
-                   'estimator', 'record_fit'),
+                   'estimator', 'record_fit', 'opening'),
     'recording': ('cdr', 'bag', 'field_log'),
     'sim': ('simulator', 'presets'),
     'ros': ('parameters', 'ros_messages', 'node', 'play', 'record'),
     'commands': ('replay', 'figures', 'report', 'demo', 'campaign', 'simulate', 'import_log',
-                 'fit', 'cli'),
+                 'fit', 'cli', 'opening_score'),
     'bench': ('bench', 'bench_offline', 'bench_publisher', 'bench_live', 'bench_counter'),
 }
 

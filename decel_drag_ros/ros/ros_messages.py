@@ -12,14 +12,17 @@ outputs into the ROS messages of the node's contract:
 - ``/decel_drag/trajectory`` ``nav_msgs/msg/Path``: the forecast as poses at their future stamps;
 - ``/decel_drag/forecast_points`` ``trajectory_msgs/msg/JointTrajectory``: the forecast per
   quantity, each point's ``positions`` against its ``time_from_start`` after the forecast start;
+- ``/decel_drag/forecast_samples`` ``sensor_msgs/msg/JointState``: a burst of one message per
+  forecast point (at most :data:`MAX_FORECAST_SAMPLES`), stamped at the point's time, ``name``
+  the quantities, for plotters that draw one value per message against ``header.stamp``;
 - ``/diagnostics`` ``diagnostic_msgs/msg/DiagnosticArray``.
 
-Drag, forecast, trajectory and forecast points are encoded straight to CDR bytes (:mod:`cdr`,
-fixed layouts and NumPy: no message object per trajectory point); diagnostics are message
-objects. The node publishes either as it comes (rclpy publishes ``bytes`` as serialized), the
-replay writes :func:`serialize` of the same value into MCAP, so both produce byte-identical
-content. Nothing non-finite is ever converted: an output holding NaN or Inf is dropped and
-counted in the inputs diagnostics.
+Drag, forecast, trajectory, forecast points and samples are encoded straight to CDR bytes
+(:mod:`cdr`, fixed layouts and NumPy: no message object per trajectory point); diagnostics are
+message objects. The node publishes either as it comes (rclpy publishes ``bytes`` as
+serialized), the replay writes :func:`serialize` of the same value into MCAP, so both produce
+byte-identical content. Nothing non-finite is ever converted: an output holding NaN or Inf
+is dropped and counted in the inputs diagnostics.
 
 Nothing physically absurd is published either: a drag output, or a forecast whose drag or
 riser-load column, exceeds :meth:`TelemetryPipeline.output_bound` (the smaller of
@@ -39,7 +42,8 @@ from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from diagnostic_msgs.msg import DiagnosticStatus as DiagnosticStatusMsg
 
 from ..recording.cdr import (CdrError, decode_imu, decode_stamped6, encode_float64_array,
-                             encode_joint_trajectory, encode_path, encode_stamped6)
+                             encode_joint_states, encode_joint_trajectory, encode_path,
+                             encode_stamped6)
 from ..estimation.estimator import DropEstimator
 from ..events import (ERROR, ESTIMATE_FIELDS, FORECAST_COLUMNS, OK, WARN, AirspeedSample,
                       DiagnosticsOutput, DiagnosticStatus, DragOutput, EstimateOutput,
@@ -52,6 +56,7 @@ DRAG_TOPIC = '/decel_drag/drag'
 FORECAST_TOPIC = '/decel_drag/forecast'
 TRAJECTORY_TOPIC = '/decel_drag/trajectory'
 FORECAST_POINTS_TOPIC = '/decel_drag/forecast_points'
+FORECAST_SAMPLES_TOPIC = '/decel_drag/forecast_samples'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 ESTIMATE_TOPIC = '/decel_drag/estimate'
 #: output topic -> message type, as the node publishes and the replay records them
@@ -60,6 +65,7 @@ OUTPUT_TYPES = {
     FORECAST_TOPIC: 'std_msgs/msg/Float64MultiArray',
     TRAJECTORY_TOPIC: 'nav_msgs/msg/Path',
     FORECAST_POINTS_TOPIC: 'trajectory_msgs/msg/JointTrajectory',
+    FORECAST_SAMPLES_TOPIC: 'sensor_msgs/msg/JointState',
     DIAGNOSTICS_TOPIC: 'diagnostic_msgs/msg/DiagnosticArray',
     ESTIMATE_TOPIC: 'std_msgs/msg/Float64MultiArray',
 }
@@ -85,8 +91,12 @@ BOUND_KEY, BOUND_COUNT_KEY = 'output bound', 'outputs above the physical bound w
 _FORECAST_LABEL = ','.join(FORECAST_COLUMNS)
 #: ``joint_names`` of ``/decel_drag/forecast_points``: the forecast columns after the time
 FORECAST_QUANTITIES = FORECAST_COLUMNS[1:]
-#: messages made of one forecast: forecast, trajectory and forecast points
+#: messages made of one forecast besides its samples: forecast, trajectory and forecast points
 _FORECAST_MESSAGES = 3
+#: most ``/decel_drag/forecast_samples`` messages per forecast: a longer forecast is thinned to
+#: every k-th point and its last one (the bundled drops' forecasts have at most 107 points; the
+#: default horizon and spacing allow 1501, which would be 30,000 messages/s at 20 forecasts/s)
+MAX_FORECAST_SAMPLES = 200
 _ESTIMATE_LABEL = ','.join(ESTIMATE_FIELDS)
 
 Message = object
@@ -161,6 +171,38 @@ def forecast_points_message(output: ForecastOutput) -> bytes:
     times = np.rint(points[:, 0] * 1e9).astype(np.int64) - start
     return encode_joint_trajectory(start, output.frame_id, FORECAST_QUANTITIES, times,
                                    points[:, 1:])
+
+
+def forecast_sample_rows(n: int) -> np.ndarray:
+    """Indices of the forecast rows published as samples: all ``n`` rows, or, above
+    :data:`MAX_FORECAST_SAMPLES`, every k-th row (k = ceil(n / (MAX - 1))) and the last one."""
+    if n <= MAX_FORECAST_SAMPLES:
+        return np.arange(n)
+    step = -(-n // (MAX_FORECAST_SAMPLES - 1))
+    return np.append(np.arange(0, n - 1, step), n - 1)
+
+
+def _forecast_messages(n: int) -> int:
+    """Messages made of one forecast of ``n`` rows, its samples included."""
+    samples = n if n <= MAX_FORECAST_SAMPLES else len(forecast_sample_rows(n))
+    return _FORECAST_MESSAGES + samples
+
+
+def forecast_samples_messages(output: ForecastOutput) -> List[bytes]:
+    """``/decel_drag/forecast_samples`` (``sensor_msgs/JointState`` CDR): one message per
+    forecast row of :func:`forecast_sample_rows`, in time order.
+
+    ``header.stamp`` is the row's time on the inputs' clock (the ``t`` column, rounded to the
+    nanosecond), ``header.frame_id`` the airspeed input's frame, ``name`` the
+    :data:`FORECAST_QUANTITIES` and ``position`` the row's values in that order (SI units as
+    in ``/decel_drag/forecast``); ``velocity`` and ``effort`` are empty. A plotter that puts
+    one value per message at its ``header.stamp`` draws each quantity against forecast time,
+    on the same axis as the measured inputs.
+    """
+    points = output.points
+    rows = points[forecast_sample_rows(len(points))]
+    stamps = np.rint(rows[:, 0] * 1e9).astype(np.int64)
+    return encode_joint_states(stamps, output.frame_id, FORECAST_QUANTITIES, rows[:, 1:])
 
 
 def diagnostics_message(output: DiagnosticsOutput) -> DiagnosticArray:
@@ -798,13 +840,19 @@ class TelemetryPipeline:
                 continue
             if self._above_bound(output):
                 continue
-            self.messages_out += _FORECAST_MESSAGES if isinstance(output, ForecastOutput) else 1
+            self.messages_out += _forecast_messages(len(output.points)) \
+                if isinstance(output, ForecastOutput) else 1
             if isinstance(output, DragOutput):
                 emit(DRAG_TOPIC, drag_message(output) if build else output)
             elif isinstance(output, ForecastOutput):
                 emit(FORECAST_TOPIC, forecast_message(output) if build else output)
                 emit(TRAJECTORY_TOPIC, trajectory_message(output) if build else output)
                 emit(FORECAST_POINTS_TOPIC, forecast_points_message(output) if build else output)
+                if build:
+                    for sample in forecast_samples_messages(output):
+                        emit(FORECAST_SAMPLES_TOPIC, sample)
+                else:
+                    emit(FORECAST_SAMPLES_TOPIC, output)
             elif type(output) is EstimateOutput:
                 emit(ESTIMATE_TOPIC, estimate_message(output) if build else output)
             elif isinstance(output, DiagnosticsOutput):
