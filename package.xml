@@ -38,6 +38,7 @@
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>ament_index_python</test_depend>
   <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
   <!-- pip-only: rosbags (PyPI rosbags, pinned in requirements.txt; the tests read the package's
        recordings with it) has no rosdep key -->
 

@@ -1,4 +1,5 @@
-"""Benchmark: the fast Eq. 19-20 forecast against scipy's solve_ivp (rtol 1e-9).
+"""
+Benchmark: the fast Eq. 19-20 forecast against scipy's solve_ivp (rtol 1e-9).
 
 Run from the repository root: ``.venv/bin/python bench/bench_forecast.py``. For each scenario it
 prints the best-of-N wall time of ``forecast.forecast`` and of ``forecast.forecast_reference``

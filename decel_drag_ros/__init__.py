@@ -1,4 +1,5 @@
-"""decel_drag_ros: real-time decelerating-parachute drag and riser-load prediction.
+"""
+decel_drag_ros: real-time decelerating-parachute drag and riser-load prediction.
 
 Implements Potvin et al., "New Model of Decelerating Bluff-Body Drag". The physics and
 estimation core (``model``, ``inflation``, ``forecast``, ``estimator``, ...) imports no rclpy;

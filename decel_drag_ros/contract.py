@@ -1,5 +1,8 @@
-"""The input contract, one source for each rule: topic names, message types, the input sources
-and how a riser-load or IMU message becomes a tension.
+"""
+The input contract, one source for each rule.
+
+Topic names, message types, the input sources and how a riser-load or IMU message becomes a
+tension.
 
 Names are relative to the node's namespace (at the root: ``/drop/airspeed``,
 ``/drop/riser_load/<cell>``, ``/drop/imu``, ``/drop/gnss/velocity``); recordings use the root
@@ -33,15 +36,21 @@ IMU_CELL = 'imu'
 
 
 def tension(x: float, y: float, z: float) -> float:
-    """A load cell's tension from its ``wrench.force``, N: the magnitude, negative when
-    ``force.z`` is (a cell's noise around zero keeps its sign)."""
+    """
+    Return a load cell's tension from its ``wrench.force``, N.
+
+    The magnitude, negative when ``force.z`` is (a cell's noise around zero keeps its sign).
+    """
     magnitude = math.sqrt(x * x + y * y + z * z)
     return -magnitude if z < 0.0 else magnitude
 
 
 def recording_type(topic: str) -> Optional[str]:
-    """The message type the contract requires for ``topic`` in a recording (root names), or
-    None for a topic outside the contract."""
+    """
+    Return the message type the contract requires for ``topic`` in a recording.
+
+    Types and topics are root names; None for a topic outside the contract.
+    """
     if topic == AIRSPEED_TOPIC or topic == GNSS_VELOCITY_TOPIC:
         return AIRSPEED_TYPE
     if topic.startswith(RISER_LOAD_PREFIX):

@@ -17,7 +17,8 @@ PARAMETER_RANGES = {
 
 @dataclass(frozen=True)
 class DropParameters:
-    """The constants of one drop (SI units).
+    """
+    The constants of one drop (SI units).
 
     Attributes
     ----------
@@ -33,6 +34,7 @@ class DropParameters:
         Steady-descent drag coefficient C_D^steady.
     air_density : float
         Air density rho, kg/m^3.
+
     """
 
     payload_mass: float
@@ -48,12 +50,14 @@ class DropParameters:
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, object]) -> 'DropParameters':
-        """Build from a mapping of names to numbers or decimal strings (MCAP ``drop`` metadata).
+        """
+        Build from a mapping of names to numbers or decimal strings (MCAP ``drop`` metadata).
 
         Raises
         ------
         ValueError
             Naming the first missing or non-physical parameter and its allowed range.
+
         """
         missing = [f.name for f in fields(cls) if f.name not in values]
         if missing:
@@ -68,7 +72,7 @@ class DropParameters:
         return cls(**parsed)
 
     def to_metadata(self) -> Dict[str, str]:
-        """The MCAP ``drop`` metadata record: names to decimal strings."""
+        """Return the MCAP ``drop`` metadata record: names to decimal strings."""
         return {k: repr(float(v)) for k, v in asdict(self).items()}
 
     @property
@@ -89,12 +93,14 @@ def describe_range(name: str) -> str:
 
 
 def check_parameter(name: str, value: float) -> float:
-    """Return ``value`` if it is a finite number inside ``name``'s physical range.
+    """
+    Return ``value`` if it is a finite number inside ``name``'s physical range.
 
     Raises
     ------
     ValueError
         ``"<name>=<value> is outside the allowed range <range>"``.
+
     """
     _, low, high, _ = PARAMETER_RANGES[name]
     if not isinstance(value, (int, float)) or not math.isfinite(value) or not low < value <= high:

@@ -1,4 +1,5 @@
-"""The package's exceptions: one hierarchy under :class:`DecelDragError`.
+"""
+The package's exceptions: one hierarchy under :class:`DecelDragError`.
 
 Imports nothing from the package, so every layer may raise and catch them.
 """

@@ -1,4 +1,5 @@
-"""What flows through the core: telemetry samples in, drag / forecast / diagnostics out.
+"""
+What flows through the core: telemetry samples in, drag / forecast / diagnostics out.
 
 Data flows one way: messages -> :class:`AirspeedSample` / :class:`RiserLoadSample` ->
 ``estimator.DropEstimator`` -> :class:`DragOutput` / :class:`ForecastOutput` /
@@ -24,7 +25,8 @@ ESTIMATE_FIELDS = ('c_init', 'beta', 'v_i', 't_inflation_end', 'v_terminal', 'cd
 
 
 class AirspeedSample(NamedTuple):
-    """One ``/drop/airspeed`` sample: payload velocity relative to the air.
+    """
+    One ``/drop/airspeed`` sample: payload velocity relative to the air.
 
     Attributes
     ----------
@@ -36,6 +38,7 @@ class AirspeedSample(NamedTuple):
         Velocity relative to the air in a local level frame (x along the track, z up), m/s.
     frame_id : str
         ``header.frame_id`` (the frame of the published trajectory).
+
     """
 
     topic: str
@@ -47,7 +50,8 @@ class AirspeedSample(NamedTuple):
 
 
 class RiserLoadSample(NamedTuple):
-    """One load-cell sample from ``/drop/riser_load/<cell>``.
+    """
+    One load-cell sample from ``/drop/riser_load/<cell>``.
 
     Attributes
     ----------
@@ -59,6 +63,7 @@ class RiserLoadSample(NamedTuple):
         Cell name (the last topic component, e.g. ``r0``).
     tension : float
         Cell tension |wrench.force| in N.
+
     """
 
     topic: str
@@ -68,7 +73,8 @@ class RiserLoadSample(NamedTuple):
 
 
 class DragOutput(NamedTuple):
-    """Model drag vector at an airspeed sample's stamp (``/decel_drag/drag``).
+    """
+    Model drag vector at an airspeed sample's stamp (``/decel_drag/drag``).
 
     ``fx, fy, fz`` in N, opposite the airspeed vector; ``frame_id`` as the airspeed input.
     """
@@ -81,8 +87,10 @@ class DragOutput(NamedTuple):
 
 
 class ForecastOutput:
-    """A forecast from the current state to terminal speed (``/decel_drag/forecast``,
-    ``/trajectory``).
+    """
+    A forecast from the current state to terminal speed.
+
+    (``/decel_drag/forecast``, ``/trajectory``).
 
     Either given its arrays, or lazily by ``compute``: the estimator snapshots the state a
     forecast starts from and the integration runs when ``points`` is first read, so that a
@@ -146,8 +154,10 @@ class ForecastOutput:
 
 
 class EstimateOutput(NamedTuple):
-    """The drag law as numbers, made when an estimate is first published and whenever it
-    changes (refined, or the next drop's).
+    """
+    The drag law as numbers, made when an estimate is first published and whenever it changes.
+
+    (refined, or the next drop's).
 
     Attributes
     ----------
@@ -155,6 +165,7 @@ class EstimateOutput(NamedTuple):
         Input time it was made at, s.
     values : tuple of float
         The :data:`ESTIMATE_FIELDS` of the :class:`Estimate`, SI units.
+
     """
 
     stamp: float
@@ -163,8 +174,12 @@ class EstimateOutput(NamedTuple):
 
 @dataclass
 class DiagnosticStatus:
-    """One ``diagnostic_msgs/DiagnosticStatus``: level (OK/WARN/ERROR/STALE), name, message,
-    values, and the ``hardware_id`` it reports on ('' = the node itself)."""
+    """
+    One ``diagnostic_msgs/DiagnosticStatus``.
+
+    Level (OK/WARN/ERROR/STALE), name, message, values, and the ``hardware_id`` it reports on ('' =
+    the node itself).
+    """
 
     name: str
     level: int
@@ -183,7 +198,8 @@ class DiagnosticsOutput:
 
 @dataclass
 class Estimate:
-    """The drop estimate, in the paper's symbols (SI units); ``None`` where not yet known.
+    """
+    The drop estimate, in the paper's symbols (SI units); ``None`` where not yet known.
 
     ``c_init`` is C(t_f) = 2 F_D(t_f) / (rho S V_i^2); ``beta`` from Eq. 10; ``delta_i`` from
     Eq. 6 at t_f; ``b0``, ``b1`` (m^2, m^2/s^6) and ``fill_time`` (s) the Eq. 18 inflation fit;

@@ -1,6 +1,7 @@
-"""Launch the ``decel_drag`` node (``decel-drag-node``) with a parameters file.
+"""
+Launch the ``decel_drag`` node (``decel-drag-node``) with a parameters file.
 
-Arguments:
+The launch arguments:
 
 - ``config``: parameters file (default: the package's ``config/half_scale_c9.yaml``; the
   package's files are keyed ``/**``, so they apply in any namespace);
@@ -30,7 +31,7 @@ def _true(text: str) -> bool:
 
 
 def _node(context):
-    """The node, its parameters taken from the arguments' values."""
+    """Return the node, its parameters taken from the arguments' values."""
     config = LaunchConfiguration('config').perform(context)
     topics = [topic.strip() for topic in
               LaunchConfiguration('riser_load_topics').perform(context).split(',')

@@ -44,5 +44,5 @@ def pytest_collection_modifyitems(items):
 
 @pytest.fixture
 def repo() -> Path:
-    """The repository root."""
+    """Return the repository root."""
     return REPO

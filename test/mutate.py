@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Mutation check: does the test suite notice realistic errors in the physics and estimates?
+"""
+Mutation check: whether the test suite notices realistic errors in the physics and estimates.
 
 Each mutation is a small text substitution in one file of ``decel_drag_ros/``, applied on a
 scratch copy of the package and the tests (the working tree is never touched). A chosen fast
@@ -59,8 +60,12 @@ TIMEOUT = 900
 
 @dataclass(frozen=True)
 class Mutation:
-    """One substitution: in ``path`` (relative to the repository), the single match of
-    ``anchor`` (a regex, multi-line mode) is replaced by ``replacement`` (``re.sub`` syntax)."""
+    """
+    One substitution.
+
+    In ``path`` (relative to the repository), the single match of ``anchor`` (a regex, multi-line
+    mode) is replaced by ``replacement`` (``re.sub`` syntax).
+    """
 
     name: str
     path: str
@@ -146,7 +151,11 @@ def apply(mutation: Mutation, root: Path) -> str:
 
 
 def scratch_tree(base: Path, name: str) -> Path:
-    """A copy of the package and tests under ``base/name``, the rest of the repository linked."""
+    """
+    Return a copy of the package and tests under ``base/name``.
+
+    The rest of the repository linked.
+    """
     root = base / name
     root.mkdir()
     ignore = shutil.ignore_patterns('__pycache__', '*.pyc', '.pytest_cache', '.hypothesis')
@@ -159,7 +168,8 @@ def scratch_tree(base: Path, name: str) -> Path:
 
 
 def run_tests(root: Path, tests, deselect=(), stop_first=True, timeout=TIMEOUT):
-    """Run ``tests`` against the tree at ``root`` (without the ``deselect`` node ids).
+    """
+    Run ``tests`` against the tree at ``root`` (without the ``deselect`` node ids).
 
     Returns ``(passed, failing node ids, output tail, seconds)``; with ``stop_first`` the run
     stops at the first failure (enough to call a mutation caught).
@@ -186,7 +196,7 @@ def run_tests(root: Path, tests, deselect=(), stop_first=True, timeout=TIMEOUT):
 
 
 def check_isolation(root: Path):
-    """The scratch tree's package is the one the tests import (not the installed one)."""
+    """Check that the tests import the scratch tree's package (not the installed one)."""
     env = dict(os.environ, PYTHONPATH=str(root))
     out = subprocess.run([sys.executable, '-c',
                           'import decel_drag_ros; print(decel_drag_ros.__file__)'],
@@ -198,7 +208,7 @@ def check_isolation(root: Path):
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('--list', action='store_true', help='list the mutations and exit')
     parser.add_argument('--only', action='append', metavar='NAME',
                         help='run only this mutation (repeatable)')

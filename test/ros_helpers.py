@@ -31,9 +31,12 @@ def script(name):
 
 
 def env(domain=None):
-    """The tests' environment for child processes: loopback DDS, this run's domain (set by
-    conftest) or ``domain``, the same ``decel_drag_ros`` as this process (installed, or
-    ``PYTHONPATH``)."""
+    """
+    Return the tests' environment for child processes.
+
+    Loopback DDS, this run's domain (set by conftest) or ``domain``, the same ``decel_drag_ros`` as
+    this process (installed, or ``PYTHONPATH``).
+    """
     result = dict(os.environ)
     result['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     result['PYTHONUNBUFFERED'] = '1'
@@ -49,9 +52,13 @@ ORDER_WINDOW = 5.0
 
 
 def quiet_domain(settle=1.5, tries=4):
-    """A ROS domain with no other node on it (this run's own first), for tests that count the
-    messages on the contract topics: another run on the same machine sharing the domain would
-    add its own. Each candidate is watched for ``settle`` s."""
+    """
+    Return a ROS domain with no other node on it.
+
+    (this run's own first), for tests that count the messages on the contract topics: another run
+    on the same machine sharing the domain would add its own. Each candidate is watched for
+    ``settle`` s.
+    """
     import random
     import rclpy
     candidates = [int(os.environ.get('ROS_DOMAIN_ID', '0'))]
@@ -172,5 +179,5 @@ class Listener:
 
 
 def finite(values):
-    """True when every value is a finite number."""
+    """Return True when every value is a finite number."""
     return all(math.isfinite(v) for v in values)

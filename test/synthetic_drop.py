@@ -1,4 +1,5 @@
-"""A small drop recording in the recording contract, for the node / replay / play tests.
+"""
+A small drop recording in the recording contract, for the node / replay / play tests.
 
 The motion is the paper's own model, integrated here independently of the package's physics
 (explicit Euler at 1 kHz): a payload falling freely until line stretch, the t^6 inflation of
@@ -78,7 +79,11 @@ def write_recording(path, cells=CELLS, duration=4.0, drop_metadata=True, airspee
 
 
 def write_params_file(path, drop=DROP, **extra):
-    """A ROS 2 parameters file for the ``decel_drag`` node holding ``drop`` (plus ``extra``)."""
+    """
+    Return a ROS 2 parameters file for the ``decel_drag`` node holding ``drop``.
+
+    (plus ``extra``).
+    """
     import yaml
     values = {k: float(v) for k, v in drop.to_metadata().items()}
     values.update(extra)
@@ -87,8 +92,12 @@ def write_params_file(path, drop=DROP, **extra):
 
 
 def bundled_or_synthetic(tmp_path, name='half_scale_cross'):
-    """(bag, params file): the bundled ``bags/<name>.mcap`` and ``config/<name>.yaml`` when they
-    exist, else the synthetic drop written into ``tmp_path``."""
+    """
+    (bag, params file).
+
+    The bundled ``bags/<name>.mcap`` and ``config/<name>.yaml`` when they exist, else the synthetic
+    drop written into ``tmp_path``.
+    """
     from conftest import BAGS, CONFIG
     bag, params = BAGS / f'{name}.mcap', CONFIG / f'{name}.yaml'
     if bag.exists() and params.exists():
@@ -123,8 +132,11 @@ FAULTS = (('/drop/airspeed', 'non-finite / zero / upward airspeed, zero stamp, 1
 
 
 def write_faulty_recording(path, duration=4.0):
-    """The synthetic drop with every injected fault, then the clean drop again with the
-    stamps jumping back to the start (log times keep increasing, as in a looped replay).
+    """
+    Return the synthetic drop with every injected fault.
+
+    Then the clean drop again with the stamps jumping back to the start (log times keep increasing,
+    as in a looped replay).
 
     Returns {topic: message count}.
     """

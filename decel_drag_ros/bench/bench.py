@@ -1,4 +1,5 @@
-"""``decel-drag bench``: the node and the replay measured against rclpy and mcap in the same run.
+"""
+``decel-drag bench``: the node and the replay measured against rclpy and mcap in the same run.
 
 Absolute times on a shared machine are noisy, so every figure is a ratio against the limit
 measured on the same machine in the same run:
@@ -71,7 +72,7 @@ def add_arguments(parser) -> None:
 
 
 def _sizes(args) -> dict:
-    """The effective sizes: explicit options, else the --quick or the full defaults."""
+    """Return the effective sizes: explicit options, else the --quick or the full defaults."""
     sizes = {}
     for name, _, full, quick, _ in SIZES:
         value = getattr(args, name)
@@ -99,7 +100,7 @@ def _sizes(args) -> dict:
 
 
 def machine() -> str:
-    """``<n> cores, <CPU model>`` of this machine (from os.cpu_count and /proc/cpuinfo)."""
+    """Return this machine as ``<n> cores, <CPU model>`` (os.cpu_count, /proc/cpuinfo)."""
     model = 'unknown CPU'
     try:
         with open('/proc/cpuinfo') as f:
@@ -201,13 +202,15 @@ def live(bag: Path, sizes: dict, domain_id: int, progress) -> dict:
 
 
 def measure(bag: Path, sizes: dict, domain_id: int, progress):
-    """Every measurement.
+    """
+    Every measurement.
 
     Returns
     -------
     (dict, dict)
         The ``--json`` object (exactly :data:`KEYS`, in order; numbers, the scaling list, or None
         where nothing could be measured) and the steady run's details the table prints.
+
     """
     values = offline(bag, sizes, progress)
     values.update(live(bag, sizes, domain_id, progress))
@@ -226,7 +229,11 @@ def _fmt(value, spec='.3g') -> str:
 
 
 def format_table(result: dict, steady: dict, bag, sizes: dict) -> str:
-    """The printed table: each figure, its limit, the ratio, the target and whether it is met."""
+    """
+    Return the printed table.
+
+    Each figure, its limit, the ratio, the target and whether it is met.
+    """
     r = result
     scaling = ' / '.join(f'{s["seconds"]:.3g}' for s in r['replay_scaling'])
     factors = '/'.join(f'{s["factor"]}x' for s in r['replay_scaling'])

@@ -1,4 +1,5 @@
-"""Counting subscriber of ``decel-drag bench``: the rclpy limit the node is measured against.
+"""
+Counting subscriber of ``decel-drag bench``: the rclpy limit the node is measured against.
 
 Run as ``python -m decel_drag_ros.bench.bench_counter TOPIC:TYPE ... [--depth N]``.
 It subscribes to every topic with ``raw=True`` (the bytes are not even looked at), counts the
@@ -20,7 +21,7 @@ from ..ros.parameters import PARAMETERS
 def main(argv=None) -> int:
     """Entry point of the counting process (see the module docstring)."""
     parser = argparse.ArgumentParser(prog='python -m decel_drag_ros.bench.bench_counter',
-                                     description=__doc__.splitlines()[0])
+                                     description=__doc__.strip().splitlines()[0])
     parser.add_argument('topics', nargs='+', metavar='TOPIC:TYPE',
                         help='e.g. /drop/airspeed:geometry_msgs/msg/TwistStamped')
     parser.add_argument('--depth', type=int, default=PARAMETERS['input_queue_depth'].default,

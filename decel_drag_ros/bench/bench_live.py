@@ -1,4 +1,5 @@
-"""Live (DDS) part of ``decel-drag bench``: lossless input rate, latency and memory of the node.
+"""
+Live (DDS) part of ``decel-drag bench``: lossless input rate, latency and memory of the node.
 
 Every measurement runs separate processes on loopback DDS (``ROS_AUTOMATIC_DISCOVERY_RANGE=
 LOCALHOST``, the bench's own ``ROS_DOMAIN_ID``):
@@ -41,8 +42,12 @@ COUNTS_TIMEOUT = 5.0
 
 
 def ros_environment(domain_id: int) -> Dict[str, str]:
-    """The environment of every process the bench starts: loopback discovery, its own domain,
-    and this very package first on the path (the processes run the code the bench runs)."""
+    """
+    Return the environment of every process the bench starts.
+
+    Loopback discovery, its own domain, and this very package first on the path (the processes run
+    the code the bench runs).
+    """
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(domain_id)
@@ -54,7 +59,8 @@ def ros_environment(domain_id: int) -> Dict[str, str]:
 def search_max_rate(trial: Callable[[float], 'Trial'], start: float, cap: float, bisections: int,
                     on_trial: Callable[['Trial'], None] = lambda t: None,
                     attempts: int = 2) -> float:
-    """Highest lossless rate (the achieved msg/s of the best lossless trial).
+    """
+    Highest lossless rate (the achieved msg/s of the best lossless trial).
 
     Doubles from ``start`` while ``trial(rate)`` is lossless and ``rate <= cap``, then bisects
     ``bisections`` times between the last lossless and the first lossy rate (from 0 when
@@ -117,8 +123,12 @@ def rss_mb(pid: int) -> float:
 
 
 class Trial(NamedTuple):
-    """One fixed-rate run: target and achieved total input rate (msg/s), messages published and
-    lost, end-of-run backlog (s; None when unknown) and the verdict."""
+    """
+    One fixed-rate run.
+
+    Target and achieved total input rate (msg/s), messages published and lost, end-of-run backlog
+    (s; None when unknown) and the verdict.
+    """
 
     rate: float
     achieved: float
@@ -129,7 +139,8 @@ class Trial(NamedTuple):
 
 
 class Probe:
-    """The bench's own rclpy node (own context, background executor thread).
+    """
+    The bench's own rclpy node (own context, background executor thread).
 
     Receives ``/decel_drag/drag`` raw and records each arrival (``time.monotonic_ns``) by its
     stamp in microseconds; records each ``/diagnostics`` arrival with its stamp (s) and the
@@ -188,7 +199,11 @@ class Probe:
         self.diagnostics_arrivals = []
 
     def received(self, topics) -> Optional[Dict[str, int]]:
-        """The node's latest ``<topic> received`` counts for ``topics`` (None before any)."""
+        """
+        Return the node's latest ``<topic> received`` counts for ``topics``.
+
+        (None before any).
+        """
         if not self.diagnostics_arrivals:
             return None
         values = self.diagnostics_arrivals[-1][2]
@@ -198,12 +213,14 @@ class Probe:
             return None
 
     def wait_for_node(self, process: subprocess.Popen, timeout: float = START_TIMEOUT) -> None:
-        """Block until the node publishes ``/decel_drag/drag`` and ``/diagnostics`` to the probe.
+        """
+        Block until the node publishes ``/decel_drag/drag`` and ``/diagnostics`` to the probe.
 
         Raises
         ------
         RuntimeError
             The node exited, or did not appear within ``timeout`` s.
+
         """
         deadline = time.monotonic() + timeout
         while self.drag.get_publisher_count() < 1 or self.diagnostics.get_publisher_count() < 1:
@@ -222,7 +239,8 @@ class Probe:
 
 
 class LiveBench:
-    """Runs the live measurements against one drop recording.
+    """
+    Runs the live measurements against one drop recording.
 
     Parameters
     ----------
@@ -235,6 +253,7 @@ class LiveBench:
         Input queue depth of the node and of the counting subscriber.
     progress : callable
         ``progress(text)`` for one-line progress reports.
+
     """
 
     def __init__(self, bag, domain_id: int, queue_depth: int,
@@ -257,7 +276,8 @@ class LiveBench:
     # -- processes -------------------------------------------------------------------------
     def _publish(self, rate: float, duration: float, record_airspeed: bool = False,
                  while_running: Optional[Callable[[], None]] = None) -> dict:
-        """Run the publisher process to completion; returns its JSON report.
+        """
+        Run the publisher process to completion; returns its JSON report.
 
         ``while_running()`` is called about every 0.5 s while it publishes.
         """
@@ -315,7 +335,7 @@ class LiveBench:
 
     # -- trials ----------------------------------------------------------------------------
     def raw_trial(self, rate: float, duration: float) -> Trial:
-        """The bare counting subscriber fed at ``rate`` msg/s for ``duration`` s."""
+        """Return the bare counting subscriber fed at ``rate`` msg/s for ``duration`` s."""
         import json
         counter = self._start_counter()
         try:
@@ -332,7 +352,7 @@ class LiveBench:
         return self._verdict(rate, report, lost, backlog)
 
     def node_trial(self, rate: float, duration: float) -> Trial:
-        """The ``decel_drag`` node fed at ``rate`` msg/s for ``duration`` s."""
+        """Return the ``decel_drag`` node fed at ``rate`` msg/s for ``duration`` s."""
         node = self._start_node()
         try:
             report = self._publish(rate, duration, record_airspeed=True)
@@ -344,9 +364,12 @@ class LiveBench:
         return self._verdict(rate, report, max(lost, 0), median(lags) if lags else None)
 
     def _final_counts(self, report: dict) -> Optional[Dict[str, int]]:
-        """The node's input counts once they equal what was published, or once two
-        ``/diagnostics`` after the end of the run agree (nothing more is coming), or after
-        :data:`COUNTS_TIMEOUT` s."""
+        """
+        Return the node's input counts once they equal what was published.
+
+        Or once two ``/diagnostics`` after the end of the run agree (nothing more is coming), or
+        after :data:`COUNTS_TIMEOUT` s.
+        """
         deadline = time.monotonic() + COUNTS_TIMEOUT
         while True:
             received = self.probe.received(self.topics)
@@ -365,9 +388,13 @@ class LiveBench:
         return Trial(rate, report['achieved_rate'], report['published'], lost, backlog, ok)
 
     def _output_lags(self, report: dict) -> List[tuple]:
-        """(stamp s, lag s) of each output made during the run: the drag outputs (latency) and
-        each in-run ``/diagnostics`` (arrival minus the publication time of its stamp,
-        interpolated between the airspeed messages' stamps and publication times)."""
+        """
+        (stamp s, lag s) of each output made during the run.
+
+        The drag outputs (latency) and each in-run ``/diagnostics`` (arrival minus the publication
+        time of its stamp, interpolated between the airspeed messages' stamps and publication
+        times).
+        """
         lags = [(stamp_ns * 1e-9, latency * 1e-3)
                 for stamp_ns, latency in self._latencies(report, stamps=True)]
         times = np.asarray(report['airspeed_times'], dtype=float).reshape(-1, 2) * 1e-9
@@ -378,8 +405,11 @@ class LiveBench:
         return lags
 
     def _latencies(self, report: dict, stamps: bool = False) -> list:
-        """Drag-output latencies (ms) of the airspeed messages of ``report`` that got one
-        (with ``stamps``: (stamp ns, latency ms) pairs)."""
+        """
+        Drag-output latencies (ms) of the airspeed messages of ``report`` that got one.
+
+        (with ``stamps``: (stamp ns, latency ms) pairs).
+        """
         arrivals = self.probe.drag_arrivals
         out = []
         for stamp_ns, published_ns in report['airspeed_times']:
@@ -404,9 +434,13 @@ class LiveBench:
                       f'backlog {backlog}')
 
     def steady_run(self, duration: float, warmup: float) -> dict:
-        """The node at the recording's own input rate (4 cells x 500 Hz + airspeed: ~2 kHz)
-        for ``duration`` s: drag-output latency of every airspeed message (ms) and the node's
-        RSS (MiB) after ``warmup`` s and at the end."""
+        """
+        Run the node at the recording's own input rate for ``duration`` s.
+
+        The rate is the recording's (4 cells x 500 Hz + airspeed: ~2 kHz). Returns the
+        drag-output latency of every airspeed message (ms) and the node's RSS (MiB) after
+        ``warmup`` s and at the end.
+        """
         node = self._start_node()
         samples = []
 

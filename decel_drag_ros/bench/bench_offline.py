@@ -1,4 +1,5 @@
-"""Offline part of ``decel-drag bench`` (no DDS, no rclpy): replay, MCAP and forecast timings.
+"""
+Offline part of ``decel-drag bench`` (no DDS, no rclpy): replay, MCAP and forecast timings.
 
 - :func:`replay_seconds` against :func:`raw_mcap_seconds`: ``replay`` (read, decode, estimate,
   forecast; outputs discarded) of a recording versus a bare ``mcap`` iteration of the same file.
@@ -24,7 +25,8 @@ from ..recording.cdr import encode_stamped6
 
 
 def best_seconds(fns: Sequence[Callable[[], object]], repeat: int) -> List[float]:
-    """Best CPU time (s) of each of ``fns`` in this process over ``repeat`` rounds (at least one).
+    """
+    Best CPU time (s) of each of ``fns`` in this process over ``repeat`` rounds (at least one).
 
     Each round calls every function once, in turn, so that a measured function and its limit
     are sampled over the same stretch of time and so see the same conditions.
@@ -52,8 +54,10 @@ def replay_messages(path) -> int:
 
 
 def looped_recording(stream: InputStream, copies: int, path, drop_metadata: dict) -> int:
-    """Write ``copies`` passes of ``stream`` into the MCAP recording ``path``; returns its message
-    count.
+    """
+    Write ``copies`` passes of ``stream`` into the MCAP recording ``path``.
+
+    Returns its message count.
 
     Pass ``j`` has its log times and ``header.stamp`` s shifted by ``j * stream.period_ns``, so
     time only moves forward; the ``drop`` metadata is copied so that the replay configures itself.
@@ -74,12 +78,14 @@ def looped_recording(stream: InputStream, copies: int, path, drop_metadata: dict
 
 
 def scaling_exponent(lengths: Sequence[float], seconds: Sequence[float]) -> float:
-    """Slope p of the least-squares fit log(seconds) = p log(length) + c (1 = linear).
+    """
+    Slope p of the least-squares fit log(seconds) = p log(length) + c (1 = linear).
 
     Raises
     ------
     ValueError
         Fewer than two distinct lengths, or a non-positive length or time.
+
     """
     x, y = np.asarray(lengths, dtype=float), np.asarray(seconds, dtype=float)
     if len(set(x.tolist())) < 2 or not (np.all(x > 0) and np.all(y > 0)):
@@ -90,16 +96,18 @@ def scaling_exponent(lengths: Sequence[float], seconds: Sequence[float]) -> floa
 
 def forecast_seconds(drop, c_init: float, v_i: float, beta: float, t0: float, v0: float,
                      theta0: float, horizon: float, repeat: int) -> Tuple[float, float, float]:
-    """Time one ``horizon``-s forecast (Eqs. 19-20) with ``forecast.forecast`` and with
-    ``forecast.forecast_reference`` (scipy solve_ivp, rtol 1e-9) from the same state.
+    """
+    Time one ``horizon``-s forecast (Eqs. 19-20), fast and reference, from the same state.
 
-    Both run to the horizon (``stop_fraction=None``) on the same output grid; ``repeat``
-    rounds of :func:`best_seconds`.
+    The fast one is ``forecast.forecast``, the reference ``forecast.forecast_reference`` (scipy
+    solve_ivp, rtol 1e-9). Both run to the horizon (``stop_fraction=None``) on the same output
+    grid; ``repeat`` rounds of :func:`best_seconds`.
 
     Returns
     -------
     (fast_s, reference_s, max_rel_error)
         Best times, s, and the largest relative difference of V and of F_r over the grid.
+
     """
     from ..physics.forecast import forecast, forecast_reference
     args = (drop, c_init, v_i, beta, t0, v0, theta0)

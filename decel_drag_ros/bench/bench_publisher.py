@@ -1,4 +1,5 @@
-"""Publisher process of ``decel-drag bench``: a drop's input stream, looped, at a chosen rate.
+"""
+Publisher process of ``decel-drag bench``: a drop's input stream, looped, at a chosen rate.
 
 Run as ``python -m decel_drag_ros.bench.bench_publisher BAG --rate R --duration D``. It publishes
 the recording's contract inputs (``/drop/airspeed`` and every ``/drop/riser_load/<cell>``, raw
@@ -25,7 +26,8 @@ PUBLISHER_DEPTH = 100
 
 
 class InputStream(NamedTuple):
-    """One pass of a recording's contract inputs, ready to be re-stamped and published.
+    """
+    One pass of a recording's contract inputs, ready to be re-stamped and published.
 
     Attributes
     ----------
@@ -39,6 +41,7 @@ class InputStream(NamedTuple):
         so that consecutive passes neither overlap nor leave a gap.
     log_start_ns : int
         Log time of the first message, ns.
+
     """
 
     topics: List[Tuple[str, str]]
@@ -53,8 +56,10 @@ class InputStream(NamedTuple):
 
 
 def load_input_stream(path) -> InputStream:
-    """Read a recording's contract inputs (airspeed and riser-load topics) into an
-    :class:`InputStream`.
+    """
+    Read a recording's contract inputs into an :class:`InputStream`.
+
+    The contract inputs are the airspeed and riser-load topics.
 
     Raises
     ------
@@ -62,6 +67,7 @@ def load_input_stream(path) -> InputStream:
         Unreadable recording or one without the contract's inputs.
     ValueError
         Fewer than two input messages (no timing to repeat).
+
     """
     recording = Recording(path)
     recording.check_contract()
@@ -85,8 +91,8 @@ def load_input_stream(path) -> InputStream:
 
 def publish_stream(node, stream: InputStream, rate: float, duration: float, subscribers: int,
                    record_airspeed: bool, match_timeout: float = 20.0) -> dict:
-    """Publish ``stream`` at ``rate`` messages/s for ``duration`` s of wall time; return the
-    report.
+    """
+    Publish ``stream`` at ``rate`` messages/s for ``duration`` s of wall time; return the report.
 
     Message ``k`` of pass ``j`` is due ``(j * period + offset_k) * natural_rate / rate`` after
     the start; everything due is published at once, then the process sleeps until the next is
@@ -97,6 +103,7 @@ def publish_stream(node, stream: InputStream, rate: float, duration: float, subs
     TimeoutError
         When a topic has fewer than ``subscribers`` matched subscriptions after
         ``match_timeout`` s.
+
     """
     import rclpy
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -162,7 +169,7 @@ def publish_stream(node, stream: InputStream, rate: float, duration: float, subs
 def main(argv=None) -> int:
     """Entry point of the publisher process (see the module docstring)."""
     parser = argparse.ArgumentParser(prog='python -m decel_drag_ros.bench.bench_publisher',
-                                     description=__doc__.splitlines()[0])
+                                     description=__doc__.strip().splitlines()[0])
     parser.add_argument('bag', help='drop recording whose inputs are published')
     parser.add_argument('--rate', type=float, required=True, help='total input rate, messages/s')
     parser.add_argument('--duration', type=float, required=True, help='publishing time, s')

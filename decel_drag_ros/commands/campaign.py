@@ -1,5 +1,7 @@
-"""Campaigns: many simulated drops drawn across the variability of real test drops, and the
-accuracy distribution of the estimator over them (``decel-drag simulate --campaign``,
+"""
+Campaigns: many simulated drops drawn across the variability of real test drops.
+
+And the accuracy distribution of the estimator over them (``decel-drag simulate --campaign``,
 ``decel-drag campaign``).
 
 Generation (:func:`draw_values`, :func:`campaign_drop`, :func:`write_campaign`): drop k of a
@@ -81,8 +83,11 @@ CAMPAIGN_MIN_AFTER_INFLATION = 3.0
 
 
 def draw_values(seed: int, k: int, attempt: int = 0) -> Dict[str, float]:
-    """The drawn quantities (:data:`RANGES`) of drop ``k``, attempt ``attempt``, of campaign
-    ``seed``."""
+    """
+    Return the drawn quantities (:data:`RANGES`) of drop ``k``, attempt ``attempt``.
+
+    Of campaign ``seed``.
+    """
     rng = np.random.default_rng([int(seed), int(k), int(attempt)])
     out = {}
     for name, (low, high, kind, _, _) in RANGES.items():
@@ -112,13 +117,15 @@ def draw_values(seed: int, k: int, attempt: int = 0) -> Dict[str, float]:
 
 
 def scenario_from_values(values: Dict[str, float], name: str):
-    """The :class:`~decel_drag_ros.commands.simulate.DropScenario` of drawn ``values``.
+    """
+    Return the :class:`~decel_drag_ros.commands.simulate.DropScenario` of drawn ``values``.
 
     Returns
     -------
     (DropScenario, dict)
         The scenario and the derived quantities (S, D, C_D^steady, v_chute, canopy mass, b0,
         C_init, V_ls, fill time, ...) in SI units.
+
     """
     from dataclasses import replace
     from ..sim.presets import enclosed_volume
@@ -170,15 +177,19 @@ def scenario_from_values(values: Dict[str, float], name: str):
 
 
 def riser_stiffness(scenario) -> float:
-    """The simulated riser's stiffness k = mu (2 pi f)^2, N/m (mu the reduced mass of payload
-    and bare canopy)."""
+    """
+    Return the simulated riser's stiffness k = mu (2 pi f)^2, N/m.
+
+    (mu the reduced mass of payload and bare canopy).
+    """
     m, m_c = scenario.drop.payload_mass, scenario.canopy_mass
     mu = (m - m_c) * m_c / m
     return mu * (2.0 * math.pi * scenario.riser_frequency) ** 2
 
 
 def campaign_drop(seed: int, k: int):
-    """Drop ``k`` of campaign ``seed``: the first attempt whose simulation succeeds.
+    """
+    Drop ``k`` of campaign ``seed``: the first attempt whose simulation succeeds.
 
     Returns
     -------
@@ -191,6 +202,7 @@ def campaign_drop(seed: int, k: int):
     ------
     RuntimeError
         No attempt of :data:`MAX_ATTEMPTS` simulated.
+
     """
     from ..sim.simulator import simulate_scenario
     rejected = []
@@ -239,7 +251,8 @@ def _line(k: int, record: dict, path: Path) -> str:
 
 
 def write_campaign(count: int, seed: int, directory, out=None) -> List[Path]:
-    """Write drops 0 .. count-1 of campaign ``seed`` as ``drop_NNN.mcap`` and ``drop_NNN.json``.
+    """
+    Write drops 0 .. count-1 of campaign ``seed`` as ``drop_NNN.mcap`` and ``drop_NNN.json``.
 
     Prints one line per drop on ``out`` (default stderr). Returns the recordings' paths.
     """
@@ -358,8 +371,10 @@ def _targets(first: Optional[dict], truth, summary) -> Dict[str, bool]:
 
 
 def score_result(result, truth: Optional[Dict[str, float]] = None) -> dict:
-    """One drop's row from a replay result (or anything with ``truth``, ``first_estimate``,
-    ``estimate`` and ``summary``).
+    """
+    One drop's row from a replay result.
+
+    (or anything with ``truth``, ``first_estimate``, ``estimate`` and ``summary``).
 
     Returns
     -------
@@ -368,6 +383,7 @@ def score_result(result, truth: Optional[Dict[str, float]] = None) -> dict:
         :data:`METRICS`); ``targets``: target -> met (:data:`TARGETS`, first estimate);
         ``meets_all``; ``within_bounds`` (the every-drop bounds); ``valid`` (inside the paper's
         validity); ``speed_ratio``.
+
     """
     truth = truth if truth is not None else result.truth
     if not truth:
@@ -394,8 +410,10 @@ def _stats(values: List[float], absolute: bool) -> dict:
 
 
 def distribution(rows: List[dict]) -> dict:
-    """The accuracy distribution of scored rows (those with an ``error`` count as failing every
-    target).
+    """
+    Return the accuracy distribution of scored rows.
+
+    (those with an ``error`` count as failing every target).
 
     Returns
     -------
@@ -404,6 +422,7 @@ def distribution(rows: List[dict]) -> dict:
         ``final``: metric -> {n, median, p90, max} (of |error|; of the value for the delay);
         ``targets``: target -> share of drops meeting it; ``bounds``: metric -> share within its
         every-drop bound; ``all_targets``: share meeting every target; ``all_within_bounds``.
+
     """
     n = len(rows)
     scored = [r for r in rows if r.get('error') is None]
@@ -438,8 +457,11 @@ ROW_SCENARIO_KEYS = ('riser_frequency', 'riser_damping', 'canopy_mass_fraction',
 
 
 def _scenario_of(path: Path, metadata: Optional[dict]) -> dict:
-    """The scenario values of a campaign recording: its ``.json`` sidecar, else the recording's
-    ``simulation`` metadata."""
+    """
+    Return the scenario values of a campaign recording.
+
+    Its ``.json`` sidecar, else the recording's ``simulation`` metadata.
+    """
     sidecar = path.with_suffix('.json')
     if sidecar.is_file():
         try:
@@ -517,7 +539,7 @@ class Progress:
 
 
 def campaign_paths(directory) -> List[Path]:
-    """The recordings of a campaign directory (``*.mcap``, sorted by name)."""
+    """Return the recordings of a campaign directory (``*.mcap``, sorted by name)."""
     directory = Path(directory)
     if not directory.is_dir():
         raise ValueError(f'{directory} is not a directory')
@@ -528,7 +550,8 @@ def campaign_paths(directory) -> List[Path]:
 
 
 def run_campaign(directory, jobs: int = 1, progress: bool = True) -> List[dict]:
-    """Replay and score every recording of ``directory``; rows sorted by drop name.
+    """
+    Replay and score every recording of ``directory``; rows sorted by drop name.
 
     ``jobs``: worker processes (0: one per core; 1: in this process).
     """
@@ -556,8 +579,11 @@ def run_campaign(directory, jobs: int = 1, progress: bool = True) -> List[dict]:
 
 
 def report(rows: List[dict]) -> dict:
-    """The campaign's JSON object: per-drop rows and the distribution (inside the paper's
-    validity and over all drops)."""
+    """
+    Return the campaign's JSON object.
+
+    Per-drop rows and the distribution (inside the paper's validity and over all drops).
+    """
     valid = [r for r in rows if r.get('valid')]
     return {'metrics': {k: {'label': v[0], 'unit': v[1], 'absolute': v[3]}
                         for k, v in METRICS.items()},
@@ -573,7 +599,7 @@ def _fmt(value, digits=3):
 
 
 def format_report(data: dict) -> str:
-    """The text output of ``decel-drag campaign`` from :func:`report`'s object."""
+    """Return the text output of ``decel-drag campaign`` from :func:`report`'s object."""
     lines = []
     for population, title in (('valid', f'inside the paper\'s validity ({VALIDITY[0]:g} <= '
                                f'V_i/V_T < {VALIDITY[1]:g})'),
@@ -620,8 +646,11 @@ PLOT_METRICS = ('c_init', 'v_i', 'beta')
 
 
 def plot(rows: List[dict], path) -> Path:
-    """First-published |error| of C_init, V_i and beta against riser frequency, cell rate and
-    airspeed lag, with the target lines (matplotlib Agg)."""
+    """
+    First-published |error| of C_init, V_i and beta against riser frequency.
+
+    Cell rate and airspeed lag, with the target lines (matplotlib Agg).
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt

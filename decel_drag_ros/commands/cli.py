@@ -1,4 +1,5 @@
-"""``decel-drag``: the command-line entry point and its subcommands.
+"""
+``decel-drag``: the command-line entry point and its subcommands.
 
 Each subcommand lives in the module named in :data:`SUBCOMMANDS`, which provides
 ``add_arguments(parser)`` and ``run(args) -> int``. Modules are imported only when their
@@ -34,8 +35,9 @@ SUBCOMMANDS = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``decel-drag`` argument parser with every subcommand registered."""
-    parser = argparse.ArgumentParser(prog='decel-drag', description=__doc__.splitlines()[0])
+    """Return the ``decel-drag`` argument parser with every subcommand registered."""
+    parser = argparse.ArgumentParser(prog='decel-drag',
+                                     description=__doc__.strip().splitlines()[0])
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
     for name, (module, help_text) in SUBCOMMANDS.items():
         sub.add_parser(name, help=help_text, add_help=False)

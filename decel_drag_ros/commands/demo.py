@@ -1,5 +1,8 @@
-"""``decel-drag demo``: replay the bundled drops, print each estimate beside its truth and the
-paper's Table 3 row, then write the report.
+"""
+``decel-drag demo``.
+
+Replay the bundled drops, print each estimate beside its truth and the paper's Table 3 row, then
+write the report.
 
 Run by ``make demo`` from the repository root (the recordings are in ``bags/``, their params
 files in ``config/``: ``NAME.mcap`` is replayed with ``config/NAME.yaml`` where there is one,
@@ -20,7 +23,7 @@ def _cell(value) -> str:
 
 
 def table3_lines(name: str, summary: dict, truth: dict) -> list:
-    """The drop's Table 3 row: paper, recording truth, live estimate."""
+    """Return the drop's Table 3 row: paper, recording truth, live estimate."""
     paper = PRESETS[name].paper if name in PRESETS else {}
     lines = [f'  {"Table 3":20s} {"paper":>8s} {"truth":>8s} {"estimate":>8s}']
     for label, key, of in TABLE3_COLUMNS:

@@ -1,4 +1,5 @@
-"""The report's per-recording figures, after the paper's Figs. 3-6 and 8-11 (matplotlib, headless).
+"""
+The report's per-recording figures, after the paper's Figs. 3-6 and 8-11 (matplotlib, headless).
 
 From one :class:`~decel_drag_ros.commands.replay.ReplayResult`:
 
@@ -61,14 +62,15 @@ SIZE = (7.5, 4.6)
 
 
 def parachute_title(name: str, canopy_diameter: float) -> str:
-    """"<name>: <parachute>, D = x ft (y m)" for a recording named ``name`` (its file stem)."""
+    """Return ``<name>: <parachute>, D = x ft (y m)`` for the recording ``name`` (file stem)."""
     chute = PARACHUTE_NAMES.get(name, name.replace('_', ' '))
     return f'{name}: {chute}, D = {canopy_diameter / FOOT:.1f} ft ({canopy_diameter:.2f} m)'
 
 
 @dataclass
 class Curves:
-    """Everything the figures draw, on a time axis relative to line stretch (s, SI units).
+    """
+    Everything the figures draw, on a time axis relative to line stretch (s, SI units).
 
     Attributes
     ----------
@@ -90,6 +92,7 @@ class Curves:
         (t, C) along the forecast speed (Eq. 9).
     notes : list of str
         What could not be drawn, and why.
+
     """
 
     t0: float
@@ -104,7 +107,8 @@ class Curves:
 
 
 def line_stretch_angle(path, t_line_stretch: float) -> Optional[float]:
-    """Flight-path angle from the vertical at line stretch, rad, from the airspeed sensor.
+    """
+    Flight-path angle from the vertical at line stretch, rad, from the airspeed sensor.
 
     theta = atan2(|v_horizontal|, -v_z) of the ``/drop/airspeed`` sample nearest
     ``t_line_stretch`` (the estimator's convention); None if the recording has none.
@@ -134,7 +138,7 @@ def _speed_at(result: ReplayResult, t: float) -> Optional[float]:
 
 
 def curves(result: ReplayResult) -> Curves:
-    """The curves of :data:`FIGURES` for one replayed recording."""
+    """Return the curves of :data:`FIGURES` for one replayed recording."""
     est, drop = result.estimate, result.drop
     t_ls = est.t_line_stretch
     if t_ls is None:
@@ -178,8 +182,12 @@ def curves(result: ReplayResult) -> Curves:
 
 
 def forecast_residual(t, predicted, measured_t, measured, t_start: float, t_end: float):
-    """Predicted minus measured at the measurement stamps in [t_start, t_end] (as ``replay``
-    scores: linear interpolation, the prediction held at its last value after its end)."""
+    """
+    Predicted minus measured at the measurement stamps in [t_start, t_end].
+
+    (as ``replay`` scores: linear interpolation, the prediction held at its last value after its
+    end).
+    """
     inside = (measured_t >= t_start) & (measured_t <= t_end) & np.isfinite(measured)
     return measured_t[inside], np.interp(measured_t[inside], t, predicted) - measured[inside]
 
@@ -221,7 +229,7 @@ def _notes(ax, c: Curves, extra: str = '') -> None:
 
 
 def _parameter_box(ax, result: ReplayResult) -> None:
-    """The paper's figures list their inputs; so does this one (SI units)."""
+    """Draw the box of the figure's inputs (SI units), as the paper's figures list theirs."""
     est, d = result.estimate, result.drop
 
     def g(x, fmt='.4g'):
@@ -353,11 +361,13 @@ _RENDERERS = {'riser_force': riser_force_figure, 'speed': speed_figure,
 
 def render_figures(result: ReplayResult, out_dir, stem: str,
                    name: Optional[str] = None) -> Tuple[Dict[str, Path], List[str]]:
-    """Write the :data:`FIGURES` of one recording as ``<out_dir>/<stem>_<figure>.png``.
+    """
+    Write the :data:`FIGURES` of one recording as ``<out_dir>/<stem>_<figure>.png``.
 
     Parameters
     ----------
     result : ReplayResult
+        The replayed recording.
     out_dir : str or Path
         Existing folder.
     stem : str
@@ -370,6 +380,7 @@ def render_figures(result: ReplayResult, out_dir, stem: str,
     -------
     (dict, list of str)
         Figure name -> PNG path, and the notes on what could not be drawn.
+
     """
     c = curves(result)
     title = parachute_title(name or stem, result.drop.canopy_diameter)

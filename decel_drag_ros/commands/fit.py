@@ -1,4 +1,5 @@
-"""``decel-drag fit``: the whole-record fit of a drop recording, for post-test analysis.
+"""
+``decel-drag fit``: the whole-record fit of a drop recording, for post-test analysis.
 
 The recording is first replayed (:func:`replay.replay_recording`: the estimator's riser-load
 sum, its line stretch and its online estimate); the riser loads and every airspeed sample are
@@ -36,8 +37,11 @@ FIT_KEYS = SUMMARY_KEYS + EXTRA_KEYS + tuple(f'{k}_std' for k in STD_SUMMARY_KEY
 
 
 def airspeed_angles(recording: Recording, topic: str):
-    """(stamps s, |velocity| m/s, flight-path angle from the vertical rad) of the recording's
-    decodable airspeed messages with finite values, in log-time order."""
+    """
+    Return the recording's airspeed as (stamps s, |velocity| m/s, angle from the vertical rad).
+
+    The decodable airspeed messages with finite values, in log-time order.
+    """
     rows = []
     for message in recording.messages(topics=[topic]):
         try:
@@ -55,8 +59,10 @@ def airspeed_angles(recording: Recording, topic: str):
 
 def fit_recording(path, overrides: Optional[dict] = None, replicates: int = REPLICATES,
                   seed: int = 0):
-    """Replay and fit a recording: (the summary with :data:`FIT_KEYS`, the RecordFit, the
-    ReplayResult).
+    """
+    Replay and fit a recording.
+
+    (the summary with :data:`FIT_KEYS`, the RecordFit, the ReplayResult).
 
     Raises
     ------
@@ -64,6 +70,7 @@ def fit_recording(path, overrides: Optional[dict] = None, replicates: int = REPL
         A damaged recording or one breaking the contract.
     ValueError
         A non-physical parameter, or nothing to fit (no line stretch, no inflation end).
+
     """
     result = replay_recording(path, overrides=overrides)
     recording = Recording(path)
@@ -91,13 +98,17 @@ def fit_recording(path, overrides: Optional[dict] = None, replicates: int = REPL
 
 
 def _settings(recording: Recording, overrides: Optional[dict]):
-    """The node settings the replay used: the drop metadata, overridden by ``overrides``."""
+    """Return the node settings the replay used: the drop metadata, overridden by ``overrides``."""
     explicit, _ = split_known(overrides or {})
     return resolve(merge(metadata_values(recording.metadata.get('drop', {})), explicit))
 
 
 def summary_of(fit: RecordFit, result: ReplayResult) -> Dict[str, object]:
-    """The ``fit --json`` object (:data:`FIT_KEYS`) from a fit and the replay it started from."""
+    """
+    Return the ``fit --json`` object from a fit and the replay it started from.
+
+    Its keys are :data:`FIT_KEYS`.
+    """
     online = result.summary
     summary = {key: online[key] for key in SUMMARY_KEYS}
     for key in FITTED_KEYS + EXTRA_KEYS:
@@ -130,8 +141,11 @@ ROWS = (('C_init', 'c_init', ''), ('beta', 'beta', ''), ('V_i', 'v_i', 'm/s'),
 
 
 def format_fit(summary: dict, truth: Optional[dict], name: str) -> str:
-    """The human summary: each fitted value +/- 1 sigma, beside the online estimate and the
-    truth where known."""
+    """
+    Return the human summary.
+
+    Each fitted value +/- 1 sigma, beside the online estimate and the truth where known.
+    """
     t_ls = summary['t_line_stretch']
     online = summary['online']
     truth = truth or {}

@@ -1,4 +1,5 @@
-"""``decel-drag import CSV -o OUT.mcap --params-file DROP.yaml``: a field log into a recording.
+"""
+``decel-drag import CSV -o OUT.mcap --params-file DROP.yaml``: a field log into a recording.
 
 The CSV (read with a map, :mod:`decel_drag_ros.recording.field_log`: ``--map preset:sensbox`` by
 default or a YAML map file) becomes a recording in the contract, so it replays, reports and plays
@@ -121,7 +122,8 @@ def _stamps(times_ns: np.ndarray, start_ns: int) -> np.ndarray:
 
 def write_recording(path, log: FieldLog, drop: DropParameters, loads, airspeed,
                     start_ns: int, cell: str, metadata: Dict[str, str]) -> Path:
-    """Write an imported field log as a recording in the contract.
+    """
+    Write an imported field log as a recording in the contract.
 
     Parameters
     ----------
@@ -152,6 +154,7 @@ def write_recording(path, log: FieldLog, drop: DropParameters, loads, airspeed,
     ------
     CliError
         Stamps outside 0 .. 2^31 s (nothing is written).
+
     """
     riser_topic = RISER_LOAD_PREFIX + cell
     events = [(int(t), 0, float(v)) for t, v in zip(_stamps(log.load_time_ns, start_ns), loads)]

@@ -1,6 +1,7 @@
-"""Scores the opening-load prediction (``/decel_drag/opening``) and the limit-load alarm on
-simulated drops against their truth.
+"""
+Score the opening-load prediction and the limit-load alarm on simulated drops.
 
+The prediction (``/decel_drag/opening``) and the alarm are scored against the drops' truth.
 Per drop (:func:`score_drop`): the recording is replayed with its outputs written to a
 temporary MCAP, the ``/decel_drag/opening`` values are read back, and, with the true peak
 (the truth's ``peak_riser_load``; its time the measured total riser load's maximum between
@@ -37,8 +38,11 @@ ALARM_Z = 1.645
 
 
 def opening_values(path) -> np.ndarray:
-    """The ``/decel_drag/opening`` messages of an output recording: rows of (log time s,
-    the :data:`~decel_drag_ros.estimation.opening.OPENING_FIELDS` values)."""
+    """
+    Return the ``/decel_drag/opening`` messages of an output recording.
+
+    Rows of (log time s, the :data:`~decel_drag_ros.estimation.opening.OPENING_FIELDS` values).
+    """
     from ..recording.bag import Recording
     from ..ros.ros_messages import OPENING_TOPIC
     rows = [(m.log_time_ns * 1e-9,) + struct.unpack('<4d', bytes(m.data)[-32:])
@@ -48,7 +52,8 @@ def opening_values(path) -> np.ndarray:
 
 def score_predictions(predictions: np.ndarray, *, t_line_stretch: float,
                       t_inflation_end: float, peak: float, t_peak: float) -> Dict[str, object]:
-    """One drop's scores from its predictions (rows of stamp, peak, peak time, sigma, end).
+    """
+    One drop's scores from its predictions (rows of stamp, peak, peak time, sigma, end).
 
     Returns a dict: ``ahead`` (the peak is still ahead at :data:`FILL_SHARE` of the fill),
     ``predicted`` (the prediction then, N, or None), ``error`` (its relative error), ``hit``;
@@ -75,8 +80,11 @@ def score_predictions(predictions: np.ndarray, *, t_line_stretch: float,
 
 
 def score_drop(path) -> Dict[str, object]:
-    """Replay a simulated drop (``drop_NNN.mcap`` with its ``.json`` truth) and score its
-    opening prediction (:func:`score_predictions`); ``failure`` names a failure."""
+    """
+    Replay a simulated drop and score its opening prediction (:func:`score_predictions`).
+
+    The drop is ``drop_NNN.mcap`` with its ``.json`` truth; ``failure`` names a failure.
+    """
     from .replay import replay_recording
     path = Path(path)
     row: Dict[str, object] = {'drop': path.stem}
@@ -100,9 +108,13 @@ def score_drop(path) -> Dict[str, object]:
 
 
 def summarize(rows: List[dict]) -> Dict[str, Optional[float]]:
-    """The campaign's shares: ``peak_within_10pct`` of the drops whose peak is still ahead at
-    :data:`FILL_SHARE` of the fill, ``alarm_before_peak`` at 0.9 x peak, ``false_alarm`` at
-    1.25 x peak (any alarm), with the drop counts."""
+    """
+    Return the campaign's shares.
+
+    ``peak_within_10pct`` of the drops whose peak is still ahead at :data:`FILL_SHARE` of the fill,
+    ``alarm_before_peak`` at 0.9 x peak, ``false_alarm`` at 1.25 x peak (any alarm), with the drop
+    counts.
+    """
     good = [r for r in rows if 'failure' not in r]
     ahead = [r for r in good if r['ahead']]
     low, high = (f'{f:g}' for f in ALARM_LIMITS)

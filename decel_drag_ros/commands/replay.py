@@ -1,4 +1,5 @@
-"""``decel-drag replay``: the node's estimator run offline over a recording, without DDS.
+"""
+``decel-drag replay``: the node's estimator run offline over a recording, without DDS.
 
 Each contract input message goes, in log-time order, through the same
 :class:`ros_messages.TelemetryPipeline` the live node uses (raw CDR decode, estimator, ROS
@@ -50,7 +51,8 @@ FIRST_PUBLISHED_KEYS = ('c_init', 'beta', 'v_i', 'delta_i', 't_inflation_end', '
 
 @dataclass
 class ReplayResult:
-    """What one replay produced: the JSON summary plus the series a report plots.
+    """
+    What one replay produced: the JSON summary plus the series a report plots.
 
     Attributes
     ----------
@@ -80,6 +82,7 @@ class ReplayResult:
         Survivable problems of the recording (e.g. truncation).
     truth : dict or None
         The recording's ``truth`` metadata (simulated drops).
+
     """
 
     path: Path
@@ -120,7 +123,8 @@ def _number(value) -> Optional[float]:
 
 def rms_error(predicted_t, predicted, measured_t, measured, t0: float,
               window: float = SCORE_WINDOW) -> Optional[float]:
-    """RMS (N) of a predicted series against the measurements in [t0, t0 + window].
+    """
+    RMS (N) of a predicted series against the measurements in [t0, t0 + window].
 
     The prediction is interpolated linearly at the measurement stamps and held at its last
     value after its end (a forecast stops once settled at terminal speed).
@@ -135,17 +139,20 @@ def rms_error(predicted_t, predicted, measured_t, measured, t0: float,
 
 def baseline_forecasts(drop: DropParameters, first: ForecastOutput, c_init: Optional[float],
                        horizon: float, output_dt: float) -> Dict[str, Forecast]:
-    """The constant-C_D^steady and constant-C_init (beta = 2) forecasts from ``first``'s start.
+    """
+    Return the constant-C_D^steady and constant-C_init (beta = 2) forecasts from ``first``'s start.
 
     Parameters
     ----------
     drop : DropParameters
+        The drop's constants.
     first : events.ForecastOutput
         Its first point gives the initial state (t, V, theta).
     c_init : float or None
         Estimated C_init; without it only the 'steady' baseline is made.
     horizon, output_dt : float
         Forecast length and output step, s.
+
     """
     t0, v0, theta0 = (float(first.points[0, i]) for i in (0, 1, 4))
     laws = {'steady': drop.cd_steady, 'cinit': c_init}
@@ -160,7 +167,8 @@ def baseline_forecasts(drop: DropParameters, first: ForecastOutput, c_init: Opti
 
 
 def replay_recording(path, overrides: Optional[dict] = None, output=None) -> ReplayResult:
-    """Run the node's pipeline offline over a recording.
+    """
+    Run the node's pipeline offline over a recording.
 
     Parameters
     ----------
@@ -183,6 +191,7 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
         the damage; ``warnings`` says how much was read).
     ValueError
         A missing or non-physical parameter, named with its allowed range.
+
     """
     recording = Recording(path)
     recording.check_contract()
@@ -290,8 +299,12 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
 
 
 def _drop_summary(record: DropRecord, settings, measured_t, measured_load, counts):
-    """(one drop's summary with :data:`DROP_KEYS`, its baseline forecasts) from its
-    :class:`estimator.DropRecord`, the measured total riser load and its [messages in, out]."""
+    """
+    Return one drop's summary (:data:`DROP_KEYS`) and its baseline forecasts.
+
+    Made from its :class:`estimator.DropRecord`, the measured total riser load and its
+    [messages in, out].
+    """
     estimate, first = record.estimate, record.first_forecast
     baselines, scores = {}, {'forecast': None, 'steady': None, 'cinit': None}
     if first is not None and len(first.points):
@@ -333,14 +346,15 @@ def _drop_summary(record: DropRecord, settings, measured_t, measured_load, count
 
 def _undecodable_notes(recording: Recording, pipeline: TelemetryPipeline, airspeed_topic: str,
                        risers: List[str]) -> List[str]:
-    """One warning per input topic with undecodable messages (topic, count of total, the last
-    reason).
+    """
+    One warning per input topic with undecodable messages (topic, count of total, the last reason).
 
     Raises
     ------
     bag.RecordingError
         When every airspeed message, or every riser-load message, was undecodable: nothing
         could be estimated.
+
     """
     bad = pipeline.undecodable
     counts = pipeline.counts
@@ -380,7 +394,7 @@ def _format(value, unit='') -> str:
 
 
 def format_summary(result: ReplayResult) -> str:
-    """The human summary: the estimate, beside the recording's truth where it has one."""
+    """Return the human summary: the estimate, beside the recording's truth where it has one."""
     s, truth = result.summary, result.truth or {}
     rows = [('C_init', 'c_init', ''), ('C_D_steady', 'cd_steady', ''), ('beta', 'beta', ''),
             ('V_i', 'v_i', 'm/s'), ('V_T', 'v_terminal', 'm/s'), ('delta(t_i)', 'delta_i', ''),

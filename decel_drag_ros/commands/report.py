@@ -1,5 +1,7 @@
-"""``decel-drag report BAG... -o DIR [--jobs N] [--config-dir DIR]``: the paper's figures and
-Table 3 from recordings.
+"""
+``decel-drag report BAG... -o DIR [--jobs N] [--config-dir DIR]``.
+
+The paper's figures and Table 3 from recordings.
 
 Every recording is replayed offline (:func:`replay.replay_recording`, the node's own pipeline)
 and gets the four figures of :mod:`decel_drag_ros.commands.figures` (after the paper's Figs. 3-6
@@ -75,13 +77,18 @@ def _fill_time(values: dict):
 
 
 def table_row(name: str, result: ReplayResult) -> Dict[str, object]:
-    """The campaign-table row of one replayed recording (:data:`CSV_COLUMNS`, None where unknown).
+    """
+    Return the campaign-table row of one replayed recording.
+
+    Its columns are :data:`CSV_COLUMNS`, None where unknown.
 
     Parameters
     ----------
     name : str
         The recording's name (file stem; a preset name brings the paper's Table 3 row).
     result : ReplayResult
+        The replayed recording.
+
     """
     s, truth = result.summary, result.truth or {}
     paper = PRESETS[name].paper if name in PRESETS else {}
@@ -113,7 +120,8 @@ def _one_line(exc: BaseException) -> str:
 
 
 def report_recording(path, figure_dir, stem: str, params_file=None) -> dict:
-    """Replay one recording and render its figures (runs in a worker process).
+    """
+    Replay one recording and render its figures (runs in a worker process).
 
     ``params_file`` (optional): a ROS 2 params file whose parameters win over the recording's
     ``drop`` metadata.
@@ -127,6 +135,7 @@ def report_recording(path, figure_dir, stem: str, params_file=None) -> dict:
         ``row`` (:func:`table_row`), ``figures`` (figure name -> PNG path), ``notes`` (what a
         figure could not draw), ``warnings`` (the replay's), ``checks`` (validity checks),
         ``params_file`` (the params file replayed with, or None).
+
     """
     path = Path(path)
     name = path.stem
@@ -151,7 +160,8 @@ def report_recording(path, figure_dir, stem: str, params_file=None) -> dict:
 
 
 class Progress:
-    """A progress bar on a text stream: ``report [######------] 3/5 name``.
+    """
+    A progress bar on a text stream: ``report [######------] 3/5 name``.
 
     On a terminal the bar is redrawn in place; otherwise (a log, a pipe) each step is a line.
     """
@@ -179,8 +189,11 @@ class Progress:
 
 
 def recording_paths(bags: Sequence) -> List[Path]:
-    """The recordings named by ``bags``: files and rosbag2 bag directories as given, other
-    folders expanded to their ``*.mcap``."""
+    """
+    Return the recordings named by ``bags``.
+
+    Files and rosbag2 bag directories as given, other folders expanded to their ``*.mcap``.
+    """
     paths = []
     for bag in bags:
         bag = Path(bag)
@@ -190,8 +203,11 @@ def recording_paths(bags: Sequence) -> List[Path]:
 
 
 def params_files(paths: List[Path], config_dir=None) -> List[Optional[Path]]:
-    """Per recording, ``config_dir/<stem>.yaml`` where ``config_dir`` is given and the file
-    exists, else None."""
+    """
+    Per recording, ``config_dir/<stem>.yaml`` where ``config_dir`` is given and the file exists.
+
+    Else None.
+    """
     if not config_dir:
         return [None] * len(paths)
     candidates = [Path(config_dir) / f'{p.stem}.yaml' for p in paths]
@@ -209,7 +225,8 @@ def _unique_stems(paths: List[Path]) -> List[str]:
 
 @dataclass
 class Report:
-    """What :func:`build_report` wrote.
+    """
+    What :func:`build_report` wrote.
 
     Attributes
     ----------
@@ -217,13 +234,14 @@ class Report:
         ``report.md``.
     results : list of dict
         Per recording, in the input order, as :func:`report_recording` returns.
+
     """
 
     index: Path
     results: List[dict]
 
     def count(self, status: str) -> int:
-        """Number of recordings with ``status``."""
+        """Return the number of recordings with ``status``."""
         return sum(r['row']['status'] == status for r in self.results)
 
 
@@ -254,8 +272,8 @@ def _process(paths: List[Path], stems: List[str], params: List[Optional[Path]],
 
 def build_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True,
                  config_dir=None) -> Report:
-    """Replay ``bags``, render their figures and write ``table3.csv``, ``table3.md``,
-    ``report.md``.
+    """
+    Replay ``bags``, render their figures and write ``table3.csv``, ``table3.md``, ``report.md``.
 
     Parameters
     ----------
@@ -275,6 +293,7 @@ def build_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True,
     ------
     ValueError
         No recording given, a bad ``jobs``, or an output folder that cannot be created.
+
     """
     paths = recording_paths(bags)
     if not paths:
@@ -308,8 +327,11 @@ def write_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True,
 
 
 def table_csv(rows: List[dict]) -> str:
-    """``table3.csv``: :data:`CSV_COLUMNS`, numbers as Python writes them (exact), '' for
-    unknown."""
+    """
+    Return ``table3.csv``: :data:`CSV_COLUMNS`, numbers as Python writes them.
+
+    Numbers are exact; '' stands for unknown.
+    """
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator='\n')
     writer.writerow(CSV_COLUMNS)
@@ -421,8 +443,11 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    """Write the report; prints the path of ``report.md``. 0 if any recording was replayed, else
-    1."""
+    """
+    Write the report; prints the path of ``report.md``.
+
+    0 if any recording was replayed, else 1.
+    """
     from ..errors import CliError
     try:
         report = build_report(args.bags, args.output, jobs=args.jobs, progress=not args.quiet,

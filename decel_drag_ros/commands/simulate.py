@@ -1,5 +1,7 @@
-"""``simulate_drop`` by preset name, YAML file or scenario, and the ``decel-drag simulate``
-subcommand.
+"""
+``simulate_drop`` by preset name, YAML file or scenario.
+
+And the ``decel-drag simulate`` subcommand.
 
 The simulator itself (the two-body drop, its sensors and faults, :class:`DropScenario`,
 :class:`SensorModel`, :class:`FaultModel`, :class:`SimulatedDrop`, the constants) is
@@ -19,7 +21,8 @@ from ..sim.simulator import (  # noqa: F401  (re-exported: the simulator's names
 
 
 def simulate_drop(scenario, seed: int = 0) -> SimulatedDrop:
-    """Simulate one drop.
+    """
+    Simulate one drop.
 
     Parameters
     ----------
@@ -53,6 +56,7 @@ def simulate_drop(scenario, seed: int = 0) -> SimulatedDrop:
         * ``t_line_stretch`` (riser taut, inflation starts), ``t_inflation_end`` = t_line_stretch
           + fill time;
         * ``peak_riser_load``: maximum true total riser tension, N.
+
     """
     if isinstance(scenario, DropParameters):
         scenario = load_scenario(scenario)
@@ -115,13 +119,16 @@ def _wind(text: str):
 
 
 def with_sensor_options(scenario: DropScenario, args) -> DropScenario:
-    """``scenario`` with the sensor options of ``decel-drag simulate`` applied (IMU and GNSS
-    streams added, the cells or the airspeed left out).
+    """
+    ``scenario`` with the sensor options of ``decel-drag simulate`` applied.
+
+    (IMU and GNSS streams added, the cells or the airspeed left out).
 
     Raises
     ------
     CliError
         An unreadable ``--wind`` or a sensor model the options make invalid (named).
+
     """
     changes = {field: getattr(args, option) for option, field in _SENSOR_OPTIONS.items()
                if getattr(args, option) is not None}

@@ -1,4 +1,5 @@
-"""The estimator's tests of an identified end of inflation and the drag law's delta(t_i).
+"""
+The estimator's tests of an identified end of inflation and the drag law's delta(t_i).
 
 Each test reads the fused history of the drop (a ``history`` with ``arrays(t0)`` returning
 the load sample times in s, the fused speed in m/s, the total riser load in N and the flight-
@@ -34,8 +35,11 @@ T_F_REPEATS, T_F_AGREEMENT = 2, 2.0
 
 
 def early_level(history, *, t_line_stretch: float) -> Optional[float]:
-    """Mean total load over :data:`EARLY_WINDOW` after line stretch at ``t_line_stretch`` s
-    (at least the first three samples), N; None until those samples are in."""
+    """
+    Mean total load over :data:`EARLY_WINDOW` after line stretch at ``t_line_stretch`` s.
+
+    (at least the first three samples), N; None until those samples are in.
+    """
     t_ls = t_line_stretch
     t, _, f, _ = history.arrays(t_ls)
     if len(t) == 0 or t[-1] < t_ls + EARLY_WINDOW[1]:
@@ -47,9 +51,12 @@ def early_level(history, *, t_line_stretch: float) -> Optional[float]:
 
 
 def drag_area_growing(history, *, now: float, window: float, t_line_stretch: float) -> bool:
-    """True while the measured drag area F_r / V^2 still grows over the last ``window`` s
-    before ``now`` s at half the t^6 rate 6 / tau or more (tau: the time since line stretch at
-    ``t_line_stretch`` s; inflation goes on, no identification is needed)."""
+    """
+    Return True while the measured drag area F_r / V^2 still grows at half the t^6 rate or more.
+
+    Over the last ``window`` s before ``now`` s, at 6 / tau or more (tau: the time since line
+    stretch at ``t_line_stretch`` s; inflation goes on, no identification is needed).
+    """
     t, v, f, _ = history.arrays(now - window)
     if len(t) < 3 or not np.all(v > 0.0) or not np.all(f > 0.0):
         return False
@@ -60,7 +67,8 @@ def drag_area_growing(history, *, now: float, window: float, t_line_stretch: flo
 
 def drag_area_stops_growing(history, *, t_f: float, t_line_stretch: float, peak_load: float,
                             min_slope_change: float) -> bool:
-    """True if the measured drag area stops growing at ``t_f`` s (Eq. 18 ends there).
+    """
+    Return True if the measured drag area stops growing at ``t_f`` s (Eq. 18 ends there).
 
     d ln(F_r / V^2)/dt over :data:`GROWTH_WINDOW` of the fill time (at least 30 ms) before
     ``t_f`` and over the data after it: before it, at least :data:`GROWTH_SHARE` of the t^6
@@ -83,13 +91,16 @@ def drag_area_stops_growing(history, *, t_f: float, t_line_stretch: float, peak_
 
 
 class TfVotes:
-    """Identifications in a row that agree on t_f: each within :data:`T_F_AGREEMENT` load
-    sample periods (at least 6 ms) of the one before.
+    """
+    Identifications in a row that agree on t_f.
+
+    Each within :data:`T_F_AGREEMENT` load sample periods (at least 6 ms) of the one before.
 
     Attributes
     ----------
     count : int
         Agreeing identifications in a row so far (0 after :meth:`clear`).
+
     """
 
     def __init__(self):
@@ -101,8 +112,11 @@ class TfVotes:
         self.count = 0
 
     def vote(self, t_f: float, *, load_period: float) -> int:
-        """Count an identification placing t_f at ``t_f`` s (``load_period``: the riser loads'
-        sample period, s); returns :attr:`count`."""
+        """
+        Count an identification placing t_f at ``t_f`` s.
+
+        (``load_period``: the riser loads' sample period, s); returns :attr:`count`.
+        """
         agree = max(0.006, T_F_AGREEMENT * load_period)
         if self.count and abs(self._last - t_f) <= agree:
             self.count += 1
@@ -114,9 +128,13 @@ class TfVotes:
 
 def acceleration_modulus_at_t_i(drop: DropParameters, *, c_init: float, v_i: float,
                                 theta_f: float) -> float:
-    """delta(t_i) by Eq. 6 with Eq. 20's a(t_i): (m + rho v_chute) a = W cos(theta) -
-    1/2 rho S C_init V_i^2, for ``c_init``, ``v_i`` (m/s) and the flight-path angle ``theta_f``
-    (rad from the vertical) at the end of inflation."""
+    """
+    Return delta(t_i) by Eq. 6 with Eq. 20's a(t_i).
+
+    Eq. 20 there: (m + rho v_chute) a = W cos(theta) - 1/2 rho S C_init V_i^2, for ``c_init``,
+    ``v_i`` (m/s) and the flight-path angle ``theta_f`` (rad from the vertical) at the end of
+    inflation.
+    """
     load_f = 0.5 * drop.air_density * drop.canopy_area * c_init * v_i * v_i
     a_i = (drop.weight * math.cos(theta_f) - load_f) / \
         (drop.payload_mass + drop.air_density * drop.chute_air_volume)

@@ -1,4 +1,5 @@
-"""The ``decel_drag: estimate`` diagnostic status: the estimate's values and its level and text.
+"""
+The ``decel_drag: estimate`` diagnostic status: the estimate's values and its level and text.
 
 Values are decimal strings (empty while unknown, never ``nan``); the level is the worst of the
 re-arm note, the estimate's validity checks, every riser cell dead and a withheld or degraded
@@ -21,7 +22,8 @@ def estimate_status(estimate: Estimate, *, airspeed_lag: Optional[float],
                     resets: int, drops: int, rearm_note: Optional[Tuple[int, str]],
                     check_messages: Mapping[str, str], every_cell_dead: bool,
                     drag_law_known: bool, withheld: str) -> DiagnosticStatus:
-    """The ``decel_drag: estimate`` status of ``estimate`` (its phase set).
+    """
+    Return the ``decel_drag: estimate`` status of ``estimate`` (its phase set).
 
     Parameters
     ----------
@@ -43,6 +45,7 @@ def estimate_status(estimate: Estimate, *, airspeed_lag: Optional[float],
         A drag law is published (the drag and forecasts come from it).
     withheld : str
         Why the estimate is withheld or degraded ('' = neither).
+
     """
     est = estimate
     values = {

@@ -1,4 +1,5 @@
-"""The online estimator: telemetry in, one message at a time; drag law, forecasts, diagnostics out.
+"""
+The online estimator: telemetry in, one message at a time; drag law, forecasts, diagnostics out.
 
 Pipeline (all times are input times, i.e. message stamps in s; all quantities SI):
 
@@ -126,7 +127,8 @@ JOINED_DESCENT = ('joined mid-drop: line stretch not seen (descending near V_T: 
 
 @dataclass
 class DropRecord:
-    """One drop's results, kept when the estimator re-arms (and for the drop under way).
+    """
+    One drop's results, kept when the estimator re-arms (and for the drop under way).
 
     Attributes
     ----------
@@ -142,6 +144,7 @@ class DropRecord:
         Why the estimator re-armed after it ('' for the drop under way).
     arming : int
         Number of the arming (0 first; each re-arm or reset starts the next).
+
     """
 
     estimate: Estimate
@@ -154,7 +157,8 @@ class DropRecord:
 
 
 class DropEstimator:
-    """Online estimator of the decelerating-parachute drag law (see the module docstring).
+    """
+    Online estimator of the decelerating-parachute drag law (see the module docstring).
 
     Parameters
     ----------
@@ -177,6 +181,7 @@ class DropEstimator:
         Resets (a fault: time jumped backwards) and re-arms for the next drop so far.
     arming : int
         Number of the current arming (each reset or re-arm starts the next).
+
     """
 
     def __init__(self, drop: DropParameters, config: Optional[EstimatorConfig] = None,
@@ -268,10 +273,14 @@ class DropEstimator:
         self._init_state()
 
     def rearm(self, reason: str) -> None:
-        """Forget the drop (estimate, fusion, phase; not the inputs' statistics nor the
-        learned cells) and wait for the next one; its summary is kept in :attr:`drops`.
-        ``reason`` (e.g. 'terminal descent') is said in the diagnostics, at OK (WARN when a
-        drop that had started ended by the quiet-load timeout without an estimate)."""
+        """
+        Forget the drop and wait for the next one; its summary is kept in :attr:`drops`.
+
+        Forgotten are the estimate, fusion and phase, not the inputs' statistics nor the
+        learned cells. ``reason`` (e.g. 'terminal descent') is said in the diagnostics, at OK
+        (WARN when a drop that had started ended by the quiet-load timeout without an
+        estimate).
+        """
         self._riser.flush()   # (the open sample time is the drop's, not the next one's)
         record = self._current_record()
         level = OK
@@ -298,7 +307,7 @@ class DropEstimator:
         self._riser, self._load_period = riser, load_period
 
     def _current_record(self) -> Optional[DropRecord]:
-        """The drop under way as a :class:`DropRecord`, or None before its line stretch."""
+        """Return the drop under way as a :class:`DropRecord`, or None before its line stretch."""
         if self._estimate.t_line_stretch is None:
             return None
         t_start = self._schedule.t_start
@@ -309,8 +318,11 @@ class DropEstimator:
 
     @property
     def drops(self) -> list:
-        """A :class:`DropRecord` per drop (line stretch seen) since the estimator was made:
-        those it re-armed after (at most :data:`MAX_DROPS`), then the one under way."""
+        """
+        Return a :class:`DropRecord` per drop (line stretch seen) since the estimator was made.
+
+        Those it re-armed after (at most :data:`MAX_DROPS`), then the one under way.
+        """
         current = self._current_record()
         return self._drops + ([current] if current is not None else [])
 
@@ -321,24 +333,27 @@ class DropEstimator:
 
     @property
     def estimate(self) -> Estimate:
-        """The current :class:`~decel_drag_ros.events.Estimate` (phase; drag law once found)."""
+        """Return the current :class:`~decel_drag_ros.events.Estimate` (phase, drag law)."""
         self._estimate.phase = self._phases.phase
         return self._estimate
 
     # ------------------------------------------------------------------ input
 
     def push(self, sample) -> list:
-        """Feed one input sample; return the outputs it produced.
+        """
+        Feed one input sample; return the outputs it produced.
 
         Parameters
         ----------
         sample : AirspeedSample or RiserLoadSample
+            The sample, in arrival order.
 
         Returns
         -------
         list
             :class:`DragOutput`, :class:`ForecastOutput` and :class:`DiagnosticsOutput` objects
             (often empty). Never raises: an internal failure becomes an ERROR diagnostic.
+
         """
         out = self._out = []
         try:
@@ -396,8 +411,11 @@ class DropEstimator:
         self._riser.add(s.cell, stamp, x)
 
     def _accept(self, ts, stamp: float, airspeed: bool) -> None:
-        """Take a sample of a topic (stats ``ts``) at ``stamp`` s (:meth:`StampGate.accept`),
-        counting the messages lost before it during the inflation."""
+        """
+        Take a sample of a topic (stats ``ts``) at ``stamp`` s.
+
+        (:meth:`StampGate.accept`), counting the messages lost before it during the inflation.
+        """
         lost = self._gate.accept(ts, stamp, airspeed=airspeed)
         if lost and self._phases.phase == INFLATION:
             self._lost_in_inflation += lost
@@ -442,11 +460,14 @@ class DropEstimator:
             self._out += self._drag_at(s, stamp, speed)
 
     def _is_spike(self, stamp: float, speed: float) -> bool:
-        """True if an airspeed of ``speed`` m/s at ``stamp`` s is a spike: far off the fused
-        speed while the lagged sensor can agree with it, and fewer than
+        """
+        Return True if an airspeed of ``speed`` m/s at ``stamp`` s is a spike.
+
+        Far off the fused speed while the lagged sensor can agree with it, and fewer than
         ``airspeed_spike_samples`` rejected in a row (then the sensor is believed again). Never
-        while no riser load is measured, nor after the inflation went unmeasured (the fused
-        speed is then no judge of the sensor)."""
+        while no riser load is measured, nor after the inflation went unmeasured (the fused speed
+        is then no judge of the sensor).
+        """
         cfg = self.config
         fusion = self._fusion
         if not (fusion.ready and self._riser.n_live and self._unmeasured_since is None
@@ -505,9 +526,12 @@ class DropEstimator:
             phases.watch_terminal(t, fusion.speed)
 
     def _unmeasured_load(self, t: float) -> float:
-        """The riser load at ``t`` s while every cell is dead (frozen or silent), N: the model
-        drag at the fused speed once a drag law is known (Eq. 17: the riser carries the drag),
-        else the last measured total (the time is counted during the inflation)."""
+        """
+        Return the riser load at ``t`` s while every cell is dead (frozen or silent), N.
+
+        The model drag at the fused speed once a drag law is known (Eq. 17: the riser carries the
+        drag), else the last measured total (the time is counted during the inflation).
+        """
         fusion = self._fusion
         if self._phases.phase == INFLATION:
             if self._unmeasured_since is None:
@@ -522,9 +546,12 @@ class DropEstimator:
                                       c_init=c_init, v_i=v_i, beta=beta)
 
     def _start_inflation(self, t: float, joined: bool) -> None:
-        """Line stretch at the last quiet total; the phase ``inflation`` from the total at
-        ``t`` s on. ``joined``: the first totals were already past line stretch, no
-        identification follows (check ``line_stretch`` WARN: :data:`JOINED`)."""
+        """
+        Line stretch at the last quiet total; the phase ``inflation`` from the total at ``t`` s on.
+
+        ``joined``: the first totals were already past line stretch, no identification follows
+        (check ``line_stretch`` WARN: :data:`JOINED`).
+        """
         self._estimate.checks.pop('line_stretch', None)
         self._estimate.t_line_stretch = self._phases.t_quiet
         self._rearm_note = None
@@ -534,7 +561,8 @@ class DropEstimator:
             self._check_messages['line_stretch'] = JOINED
 
     def _check_inflation_end(self, now: float) -> None:
-        """Identify t_f from the inflation history so far and publish the estimate once found.
+        """
+        Identify t_f from the inflation history so far and publish the estimate once found.
 
         The identification
         (:func:`~decel_drag_ros.estimation.identification.identify_inflation_end`) starts once the
@@ -585,20 +613,26 @@ class DropEstimator:
         self._finish_inflation(now, found)
 
     def _early_level(self) -> float:
-        """Mean total load just after line stretch
+        """
+        Mean total load just after line stretch.
+
         (:func:`~decel_drag_ros.estimation.drag_law.early_level`), N; inf until those samples are
-        in."""
+        in.
+        """
         if self._early_load is None:
             self._early_load = early_level(self._fusion,
                                            t_line_stretch=self._estimate.t_line_stretch)
         return math.inf if self._early_load is None else self._early_load
 
     def _inflation_timeout(self, now: float) -> None:
-        """No confirmed end of inflation ``max_inflation_time`` s after line stretch, or
-        :data:`UNCONFIRMED_REPEATS` identifications in a row agreeing on a t_f that the drag
+        """
+        No confirmed end of inflation ``max_inflation_time`` s after line stretch.
+
+        Or :data:`UNCONFIRMED_REPEATS` identifications in a row agreeing on a t_f that the drag
         area's stop does not confirm: publish the last identification flagged (check
-        ``inflation_end`` WARN), or withhold the estimate with an ERROR saying so; never wait
-        on at OK."""
+        ``inflation_end`` WARN), or withhold the estimate with an ERROR saying so; never wait on at
+        OK.
+        """
         cfg = self.config
         found = self._last_found
         if found is not None:
@@ -613,9 +647,13 @@ class DropEstimator:
 
     def _identify(self, fit_lag: bool, fixed_t_f: Optional[float] = None,
                   fit_scale: bool = False) -> Optional[InflationEnd]:
-        """One identification of the inflation history, after refitting the speed model to the
-        airspeed when ``fit_lag`` or ``fit_scale`` (thoroughly for the first estimate: see
-        :meth:`SpeedFusion.anchor`; the refinement at ``fixed_t_f`` keeps its sensor model)."""
+        """
+        One identification of the inflation history.
+
+        After refitting the speed model to the airspeed when ``fit_lag`` or ``fit_scale``
+        (thoroughly for the first estimate: see :meth:`SpeedFusion.anchor`; the refinement at
+        ``fixed_t_f`` keeps its sensor model).
+        """
         t_ls = self._estimate.t_line_stretch
         fusion = self._fusion
         if fit_lag or fit_scale:
@@ -632,8 +670,7 @@ class DropEstimator:
             fixed_t_f=fixed_t_f)
 
     def _finish_inflation(self, now: float, found: InflationEnd) -> None:
-        """Publish the first estimate from the identified end of inflation and make the first
-        forecast."""
+        """Publish the first estimate (from the identified t_f) and make the first forecast."""
         est = self._estimate
         if self._withheld == NO_INFLATION_END:
             self._withheld = ''
@@ -650,7 +687,8 @@ class DropEstimator:
         self._emit_diagnostics(now)
 
     def _drag_law(self, now: float, found: InflationEnd) -> bool:
-        """Set V_i, C_init, b0, b1, beta, delta_i and the checks from an identification.
+        """
+        Set V_i, C_init, b0, b1, beta, delta_i and the checks from an identification.
 
         Returns False (estimate withheld, ERROR) if Eq. 10 has no solution.
         """
@@ -694,10 +732,13 @@ class DropEstimator:
         return True
 
     def _input_checks(self) -> None:
-        """The estimate's checks of inputs missing during the inflation: messages lost
-        (``input_loss`` WARN; not when a riser-load gap already degraded it), every cell dead
-        for a while (``riser_dead`` ERROR) and cells first heard after line stretch
-        (``late_cell`` WARN)."""
+        """
+        Make the estimate's checks of inputs missing during the inflation.
+
+        Messages lost (``input_loss`` WARN; not when a riser-load gap already degraded it), every
+        cell dead for a while (``riser_dead`` ERROR) and cells first heard after line stretch
+        (``late_cell`` WARN).
+        """
         est = self._estimate
         lost = self._lost_in_inflation
         if lost and not self._withheld.startswith('riser-load gap'):
@@ -721,8 +762,11 @@ class DropEstimator:
     # ------------------------------------------------------------------ outputs
 
     def _periodic(self, now: float) -> None:
-        """Work due at the forecast period of the loads' clock (``now``, s): anchoring, the
-        drag-law refinement, the forecast."""
+        """
+        Work due at the forecast period of the loads' clock (``now``, s).
+
+        Anchoring, the drag-law refinement, the forecast.
+        """
         cfg = self.config
         schedule = self._schedule
         schedule.periodic_done(now, forecast_period=cfg.forecast_period)
@@ -749,8 +793,12 @@ class DropEstimator:
                 self._forecast(now)           # (the fused speed is anchored online meanwhile)
 
     def _refine(self, now: float) -> None:
-        """Refine the drag law at ``now`` s, once: the sensor has now seen the whole inflation
-        deceleration, so the lag and the load scale are observable (same t_f and F(t_f))."""
+        """
+        Refine the drag law at ``now`` s, once.
+
+        The sensor has now seen the whole inflation deceleration, so the lag and the load scale are
+        observable (same t_f and F(t_f)).
+        """
         cfg = self.config
         self._refined_stamp = now
         found = self._identify(fit_lag=cfg.airspeed_lag is None, fit_scale=True,
@@ -760,8 +808,12 @@ class DropEstimator:
             self._estimate.estimate_stamp = now
 
     def _forecast(self, now: float) -> None:
-        """Forecast Eqs. 19-20 from the fused state at ``now`` until 1 % of V_T (computed when
-        the output is first read: see :class:`~decel_drag_ros.events.ForecastOutput`)."""
+        """
+        Forecast Eqs. 19-20 from the fused state at ``now`` until 1 % of V_T.
+
+        (computed when the output is first read: see
+        :class:`~decel_drag_ros.events.ForecastOutput`).
+        """
         fusion = self._fusion
         if self._model is None or not fusion.ready or self._t_total is None:
             return
@@ -785,8 +837,10 @@ class DropEstimator:
         self._out.append(out)
 
     def nowcast(self, s: AirspeedSample) -> list:
-        """The drag vector at an airspeed sample, from the state now (see the module docstring
-        for each phase); reads the state, changes nothing.
+        """
+        Return the drag vector at an airspeed sample, from the state now.
+
+        (see the module docstring for each phase); reads the state, changes nothing.
 
         A pipeline that merges the airspeed into the stamp order behind the loads calls it on
         the sample's arrival (with :attr:`nowcast_on_push` False), so the drag output waits
@@ -808,8 +862,11 @@ class DropEstimator:
             return []
 
     def _drag_at(self, s: AirspeedSample, stamp: float, speed: float) -> list:
-        """[DragOutput] at an accepted airspeed sample (``stamp`` s corrected, ``speed`` m/s),
-        or [] when there is no fused state near it."""
+        """
+        [DragOutput] at an accepted airspeed sample.
+
+        (``stamp`` s corrected, ``speed`` m/s), or [] when there is no fused state near it.
+        """
         phase = self._phases.phase
         if phase == WAITING or self._t_total is None or \
                 abs(stamp - self._t_total) > self.config.stale_timeout:
@@ -838,7 +895,7 @@ class DropEstimator:
             self.first_estimate = copy.deepcopy(self.estimate)
 
     def diagnostics(self, stamp: float) -> DiagnosticsOutput:
-        """The ``decel_drag: estimate`` and ``decel_drag: inputs`` statuses at ``stamp`` (s)."""
+        """Return the statuses ``decel_drag: estimate`` and ``decel_drag: inputs`` at ``stamp``."""
         return DiagnosticsOutput(stamp, [self._estimate_status(), self._inputs_status(stamp)])
 
     def _estimate_status(self) -> DiagnosticStatus:

@@ -1,6 +1,10 @@
-"""The estimator's knobs as data: each field of :class:`EstimatorConfig` carries its unit, allowed
-range and one-line description (:func:`knob`), from which the range check, the class's attribute
-documentation and the ``decel_drag`` parameter table (``parameters.PARAMETERS``) are made."""
+"""
+The estimator's knobs as data.
+
+Each field of :class:`EstimatorConfig` carries its unit, allowed range and one-line description
+(:func:`knob`), from which the range check, the class's attribute documentation and the
+``decel_drag`` parameter table (``parameters.PARAMETERS``) are made.
+"""
 import math
 import textwrap
 from dataclasses import dataclass, field, fields
@@ -8,16 +12,20 @@ from typing import Optional, Tuple
 
 
 def knob(default, unit: str, limits: Optional[Tuple[float, float]], description: str):
-    """A dataclass field of :class:`EstimatorConfig` with its ``default``, ``unit`` ('' for a
-    number of samples or a ratio), ``limits`` (lower bound exclusive, upper bound inclusive;
-    None: not a number) and one-line ``description`` as the field's metadata."""
+    """
+    Return a dataclass field of :class:`EstimatorConfig` with its ``default`` and metadata.
+
+    The metadata: ``unit`` ('' for a number of samples or a ratio), ``limits`` (lower bound
+    exclusive, upper bound inclusive; None: not a number) and one-line ``description``.
+    """
     return field(default=default, metadata={'unit': unit, 'limits': limits,
                                             'description': description})
 
 
 @dataclass
 class EstimatorConfig:
-    """Every knob of the estimator (the node exposes each as a ROS parameter). SI units.
+    """
+    Every knob of the estimator (the node exposes each as a ROS parameter). SI units.
 
     Raises ``ValueError`` naming the first knob outside its range.
     """
@@ -138,7 +146,11 @@ class EstimatorConfig:
 
 
 def _attribute_docs() -> str:
-    """The NumPy-style ``Attributes`` section of :class:`EstimatorConfig`, from its fields."""
+    """
+    Return the NumPy-style ``Attributes`` section of :class:`EstimatorConfig`.
+
+    From its fields.
+    """
     lines = ['', '    Attributes', '    ----------']
     for f in fields(EstimatorConfig):
         kind = 'float or None' if f.default is None else getattr(f.type, '__name__', f.type)

@@ -1,4 +1,5 @@
-"""Sensor fusion of the estimator: riser cells into one total load, load cells with the airspeed.
+"""
+Sensor fusion of the estimator: riser cells into one total load, load cells with the airspeed.
 
 :class:`RiserSum` adds the load cells' tensions at matching sample times (the cells share
 500 Hz sample times up to jitter) and guards each cell against single-sample spikes and death
@@ -67,7 +68,8 @@ class Cell:
 
 
 class RiserSum:
-    """Total riser load from per-cell samples, one total per sample time.
+    """
+    Total riser load from per-cell samples, one total per sample time.
 
     A group collects the samples whose stamps are within ``tolerance`` of the group's first
     stamp; it is complete when every live cell has arrived, or when a sample of a newer time (or
@@ -98,6 +100,7 @@ class RiserSum:
         ``on_total(stamp, total)``.
     on_fault : callable
         ``on_fault(cell, reason, level_is_error, stamp)``.
+
     """
 
     def __init__(self, cells: Sequence[str], tolerance: float, weight: float, spike_jump: float,
@@ -250,7 +253,8 @@ class RiserSum:
 
 
 class SpeedFusion:
-    """Fused speed and flight-path angle from the riser load and the lagged airspeed.
+    """
+    Fused speed and flight-path angle from the riser load and the lagged airspeed.
 
     V(t) = V_off + I_g(t) - s I_F(t) + c K(t), with I_g = int g cos(theta) dt and
     I_F = int F_r/m dt integrated at each total load (trapezoid rule), i.e. Eq. 17's tangential
@@ -274,6 +278,7 @@ class SpeedFusion:
         Load samples kept (ring buffer), enough for the anchor window and the inflation.
     lags : sequence of float
         Candidate sensor lags tau, s (0 = no lag); a single one is the known lag (not fitted).
+
     """
 
     #: allowed range of the load scale s
@@ -327,7 +332,7 @@ class SpeedFusion:
 
     @property
     def ready(self) -> bool:
-        """True once an airspeed sample anchored the speed."""
+        """Return True once an airspeed sample anchored the speed."""
         return self.v_off is not None
 
     @property
@@ -344,13 +349,19 @@ class SpeedFusion:
 
     @property
     def accel(self) -> float:
-        """Load-derived tangential acceleration g cos(theta) - s F_r/m at the last sample,
-        m/s^2."""
+        """
+        Load-derived tangential acceleration g cos(theta) - s F_r/m at the last sample.
+
+        M/s^2.
+        """
         return self.g_last - self.scale * self.f_last * self.inv_mass
 
     def load(self, t: float, f: float) -> None:
-        """Integrate to the total riser load ``f`` (N) at ``t`` (s), trapezoid rule (a gap in the
-        loads is bridged linearly)."""
+        """
+        Integrate to the total riser load ``f`` (N) at ``t`` (s), trapezoid rule.
+
+        (a gap in the loads is bridged linearly).
+        """
         th = self.th_last + self.th_off
         gc = STANDARD_GRAVITY * math.cos(th)
         if self.t_last is None:
@@ -383,8 +394,11 @@ class SpeedFusion:
             self.yt.append(self.y_th)
 
     def airspeed(self, t: float, speed: float, theta: float) -> None:
-        """Record an accepted airspeed sample at ``t`` s: speed m/s, theta rad from the
-        vertical."""
+        """
+        Record an accepted airspeed sample at ``t`` s.
+
+        Speed m/s, theta rad from the vertical.
+        """
         self.at.append(t)
         self.av.append(speed)
         self.ath.append(theta)
@@ -400,8 +414,11 @@ class SpeedFusion:
         self.t_air = t
 
     def speed_at(self, t: float) -> float:
-        """Fused speed at ``t`` s, m/s: interpolated in the recent load samples, extrapolated
-        from the last one after it."""
+        """
+        Fused speed at ``t`` s, m/s.
+
+        Interpolated in the recent load samples, extrapolated from the last one after it.
+        """
         if self.v_off is None:
             return 0.0
         if self.t_last is None:
@@ -412,15 +429,23 @@ class SpeedFusion:
             self.scale * self._recent(t, self.if_, self.if_last)
 
     def sensor_at(self, t: float) -> float:
-        """What the lagged airspeed sensor should read at ``t`` s, m/s: the fused speed through
-        the fitted sensor lag (the fused speed itself until the lag model runs)."""
+        """
+        Return what the lagged airspeed sensor should read at ``t`` s, m/s.
+
+        The fused speed through the fitted sensor lag (the fused speed itself until the lag model
+        runs).
+        """
         if self.v_off is None or self.y_lag is None:
             return self.speed_at(t)
         return self.v_off + self._recent(t, self.yl, self.y_lag)
 
     def load_at(self, t: float) -> float:
-        """Total riser load at ``t`` s, N: interpolated in the recent load samples, after the
-        last one extrapolated with the mean slope of the last :data:`SLOPE_SAMPLES`."""
+        """
+        Total riser load at ``t`` s, N.
+
+        Interpolated in the recent load samples, after the last one extrapolated with the mean
+        slope of the last :data:`SLOPE_SAMPLES`.
+        """
         if self.t_last is None or t <= self.t_last or len(self.t) <= SLOPE_SAMPLES:
             return self._recent(t, self.f, self.f_last)
         t0 = self.t[-1 - SLOPE_SAMPLES]
@@ -429,9 +454,12 @@ class SpeedFusion:
         return self.f_last + slope * (t - self.t_last)
 
     def _recent(self, t: float, values: deque, current: float) -> float:
-        """``values`` (aligned with the last load sample times) at ``t`` s, linearly interpolated,
-        walking back at most :data:`RECENT` samples (the oldest kept before that; ``current``
-        at or after the last sample)."""
+        """
+        ``values`` (aligned with the last load sample times) at ``t`` s.
+
+        Linearly interpolated, walking back at most :data:`RECENT` samples (the oldest kept before
+        that; ``current`` at or after the last sample).
+        """
         times = self.t
         n = min(len(values), len(times))
         if t >= self.t_last or n == 0:
@@ -452,9 +480,13 @@ class SpeedFusion:
 
     def _knee_basis(self, lt: np.ndarray, t_knee: float, ig: np.ndarray,
                     i_f: np.ndarray) -> Optional[np.ndarray]:
-        """K(t) at the load sample times ``lt`` (see the class docstring), or None when no
-        sample is before ``t_knee``. V is the fused speed of the last fit with a knee (the
-        measured airspeed lags it), else the measured airspeed."""
+        """
+        K(t) at the load sample times ``lt``.
+
+        (see the class docstring), or None when no sample is before ``t_knee``. V is the fused
+        speed of the last fit with a knee (the measured airspeed lags it), else the measured
+        airspeed.
+        """
         before = lt < t_knee
         if not before.any() or len(self.at) < 2:
             return None
@@ -481,7 +513,8 @@ class SpeedFusion:
     def anchor(self, t_from: float, fit_lag: bool, fit_scale: bool,
                t_knee: Optional[float] = None, min_span: float = 2.0,
                thorough: bool = False) -> Optional[float]:
-        """Refit the speed model (and tau when ``fit_lag``) to the airspeed since ``t_from`` s.
+        """
+        Refit the speed model (and tau when ``fit_lag``) to the airspeed since ``t_from`` s.
 
         Parameters
         ----------
@@ -507,6 +540,7 @@ class SpeedFusion:
         float or None
             RMS residual of the airspeed against the lagged fused speed, m/s (None if too few
             samples).
+
         """
         if self.v_off is None or len(self.t) < 4:
             return None
@@ -571,9 +605,13 @@ class SpeedFusion:
 
     def _fit_all(self, *, t_knee, lags, at, av, ath, lt, ig, i_f, lth, dt, compare_models,
                  fit_scale):
-        """One fit of the speed model (both sensor models when ``compare_models``), with its robust
-        pass: ``(sse, tau, (V_off, s, c), residuals, kept samples or None, knee basis)``; sets
-        the model's parameters so that a further pass rebuilds the knee basis from them."""
+        """
+        One fit of the speed model.
+
+        (both sensor models when ``compare_models``), with its robust pass: ``(sse, tau, (V_off, s,
+        c), residuals, kept samples or None, knee basis)``; sets the model's parameters so that a
+        further pass rebuilds the knee basis from them.
+        """
         knee = None if t_knee is None else self._knee_basis(lt, t_knee, ig, i_f)
         if knee is not None and not knee.any():
             knee = None
@@ -604,9 +642,13 @@ class SpeedFusion:
         return best + (keep, knee)
 
     def _fit_lags(self, lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep):
-        """The best fit over the candidate lags (see :meth:`_fit_lag_grid`), searched coarse to
-        fine: every :data:`COARSE_STEP`-th candidate, then the candidates around the best of
-        those (the fit error is smooth in tau), then between the grid's lags."""
+        """
+        Return the best fit over the candidate lags.
+
+        (see :meth:`_fit_lag_grid`), searched coarse to fine: every :data:`COARSE_STEP`-th
+        candidate, then the candidates around the best of those (the fit error is smooth in tau),
+        then between the grid's lags.
+        """
         step = COARSE_STEP
         if len(lags) <= 2 * step:
             return self._fit_lag_grid(lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep)
@@ -635,9 +677,11 @@ class SpeedFusion:
         return best
 
     def _fit_lag_grid(self, lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep):
-        """Least squares of the lagged speed model for every candidate lag at once: the best
-        ``(sse, tau, (V_off, s, c), residuals)``; ``keep`` selects the airspeed samples (None =
-        all). A fitted s outside :attr:`SCALE_RANGE` is clamped and the rest refitted.
+        """
+        Least squares of the lagged speed model for every candidate lag at once.
+
+        The best ``(sse, tau, (V_off, s, c), residuals)``; ``keep`` selects the airspeed samples
+        (None = all). A fitted s outside :attr:`SCALE_RANGE` is clamped and the rest refitted.
 
         For each tau the sensor model av = V_off + L(I_g) - s L(I_F) + c L(knee) (L: the lag
         filter, linear and exact on constants) is linear in (V_off, c, s); the normal equations
@@ -687,11 +731,15 @@ class SpeedFusion:
 
 
 def _solve(columns, y, prior=None):
-    """Least squares y ~ sum_c coef_c columns_c, per row (one problem per candidate lag), by the
-    normal equations: (coef of shape (rows, columns), residuals of the shape of ``y``).
+    """
+    Least squares y ~ sum_c coef_c columns_c, per row.
+
+    (one problem per candidate lag), by the normal equations: (coef of shape (rows, columns),
+    residuals of the shape of ``y``).
 
     ``prior`` = (value, weight) adds the penalty weight * (coef_last - value)^2 (a Gaussian
-    prior on the last coefficient, weight = residual variance / prior variance)."""
+    prior on the last coefficient, weight = residual variance / prior variance).
+    """
     x = np.stack(columns, axis=-1)                        # (rows, samples, columns)
     gram = np.einsum('rsi,rsj->rij', x, x)
     rhs = np.einsum('rsi,rs->ri', x, y)
@@ -704,7 +752,7 @@ def _solve(columns, y, prior=None):
 
 
 def _tail(d: deque, n: Optional[int]) -> np.ndarray:
-    """The last ``n`` items of deque ``d`` (all if None) as a float array."""
+    """Return the last ``n`` items of deque ``d`` (all if None) as a float array."""
     if n is None or n >= len(d):
         return np.fromiter(d, float, len(d))
     out = np.fromiter(islice(reversed(d), n), float, n)
@@ -712,7 +760,9 @@ def _tail(d: deque, n: Optional[int]) -> np.ndarray:
 
 
 def _lag_filter(x: np.ndarray, tau: float, dt: float) -> np.ndarray:
-    """First-order lag y' = (x - y)/tau on a uniform grid of step ``dt``, at rest at x[0]
+    """
+    First-order lag y' = (x - y)/tau on a uniform grid of step ``dt``, at rest at x[0].
+
     (along the last axis of ``x``: one signal per row).
 
     The exact recursion y[n] = r y[n-1] + (1 - r) x[n], r = exp(-dt/tau).

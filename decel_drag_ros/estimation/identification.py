@@ -1,4 +1,5 @@
-"""End of inflation, C_init and V_i from the whole inflation history, on elastic risers.
+"""
+End of inflation, C_init and V_i from the whole inflation history, on elastic risers.
 
 The riser load T carries the canopy's drag, but the payload's speed V_p (what the fused airspeed
 and load integral give) is not the canopy's speed V_c: on an elastic riser of stiffness k they
@@ -55,7 +56,8 @@ MIN_C_INIT, MAX_C_INIT = 0.1, 10.0
 
 @dataclass(frozen=True)
 class InflationEnd:
-    """The identified end of inflation (SI units).
+    """
+    The identified end of inflation (SI units).
 
     Attributes
     ----------
@@ -75,6 +77,7 @@ class InflationEnd:
         Root-mean-square residual of the drag-area fit, m^2.
     post_samples : int
         Load samples after t_f that the fit used.
+
     """
 
     t_inflation_end: float
@@ -89,8 +92,11 @@ class InflationEnd:
 
 
 def _window(t: np.ndarray, width: float) -> int:
-    """Odd Savitzky-Golay window of about ``width`` s on the grid of ``t`` (5 samples or more,
-    at most the data)."""
+    """
+    Odd Savitzky-Golay window of about ``width`` s on the grid of ``t``.
+
+    (5 samples or more, at most the data).
+    """
     n = len(t)
     dt = float(t[-1] - t[0]) / max(n - 1, 1)
     window = max(int(round(width / max(dt, 1e-9))) | 1, 5)
@@ -99,7 +105,8 @@ def _window(t: np.ndarray, width: float) -> int:
 
 def smoothed_load(t: np.ndarray, load: np.ndarray,
                   width: float = SMOOTHING_WIDTH) -> np.ndarray:
-    """Savitzky-Golay smoothed load (quadratic, about ``width`` s), N, on a near-uniform grid.
+    """
+    Savitzky-Golay smoothed load (quadratic, about ``width`` s), N, on a near-uniform grid.
 
     Parameters
     ----------
@@ -109,6 +116,7 @@ def smoothed_load(t: np.ndarray, load: np.ndarray,
         Total riser load, N.
     width : float
         Window length, s (at least 5 samples, odd).
+
     """
     window = _window(t, width)
     if window < 3:
@@ -117,8 +125,12 @@ def smoothed_load(t: np.ndarray, load: np.ndarray,
 
 
 def causal_load_rate(t: np.ndarray, load: np.ndarray, width: float = SMOOTHING_WIDTH):
-    """dT/dt from a quadratic fitted to the ``width`` s up to each sample (no later sample is
-    used, so the fall of the load after a kink does not reach back before it), N/s."""
+    """
+    dT/dt from a quadratic fitted to the ``width`` s up to each sample.
+
+    (no later sample is used, so the fall of the load after a kink does not reach back before it),
+    N/s.
+    """
     window = _window(t, width)
     if window < 3:
         return np.gradient(load, t) if len(t) > 1 else np.zeros(len(t))
@@ -135,7 +147,8 @@ def identify_inflation_end(*, t: np.ndarray, load: np.ndarray, payload_speed: np
                            t_line_stretch: float, air_density: float, canopy_area: float,
                            min_post: float,
                            fixed_t_f: Optional[float] = None) -> Optional[InflationEnd]:
-    """Fit the inflation history and locate t_f (see the module docstring).
+    """
+    Fit the inflation history and locate t_f (see the module docstring).
 
     Parameters
     ----------
@@ -156,6 +169,7 @@ def identify_inflation_end(*, t: np.ndarray, load: np.ndarray, payload_speed: np
     -------
     InflationEnd or None
         None when there is not yet enough data (or no physical speed) to fit.
+
     """
     sel = t >= t_line_stretch
     t, load, v_p = t[sel], load[sel], payload_speed[sel]
@@ -217,8 +231,12 @@ def identify_inflation_end(*, t: np.ndarray, load: np.ndarray, payload_speed: np
 
 
 def _best_fit(history: dict, *, compliances: np.ndarray, cand: np.ndarray):
-    """The best riser compliance and candidate time: ``(compliance, mean squared residual, b0,
-    b1, t_f)``, or None (no physical speed, no valid fit)."""
+    """
+    Return the best riser compliance and candidate time.
+
+    ``(compliance, mean squared residual, b0, b1, t_f)``, or None (no physical speed, no valid
+    fit).
+    """
     h = history
     v_c = h['v_p'][None, :] - h['rate'][None, :] * compliances[:, None]
     physical = np.all(v_c[:, h['pre_from']:] >= 1.0, axis=1)
@@ -240,16 +258,22 @@ def _csum(values):
 
 
 def _time_sums(x: np.ndarray) -> dict:
-    """What :func:`_score_candidates` needs of the sample times x = tau alone: x, x^6 and the
-    cumulative sums of 1, x^6, x^12 and of x^k, k <= 4."""
+    """
+    Return what :func:`_score_candidates` needs of the sample times x = tau alone.
+
+    X, x^6 and the cumulative sums of 1, x^6, x^12 and of x^k, k <= 4.
+    """
     x6 = x ** 6
     return dict(x=x, x6=x6, c6=_csum(x6), c12=_csum(x6 * x6),
                 px=[_csum(x ** k) for k in range(5)])
 
 
 def _score_candidates(*, area, t, sums, cand, pre_from):
-    """Best compliance and candidate: ``(row of area, index into cand, mean squared residual,
-    b0, b1)``; ``area`` holds one drag-area series per compliance (rows).
+    """
+    Best compliance and candidate.
+
+    ``(row of area, index into cand, mean squared residual, b0, b1)``; ``area`` holds one drag-area
+    series per compliance (rows).
 
     For a candidate time t_f (tau_f after line stretch) the residual is that of the least
     squares A[i] ~ b0 + b1 tau[i]^6 (samples from pre_from up to t_f) and

@@ -1,4 +1,5 @@
-"""The estimator's input gate: which samples are taken, at which stamp, and which are rejected.
+"""
+The estimator's input gate: which samples are taken, at which stamp, and which are rejected.
 
 - :func:`load_reject_reason` and :func:`airspeed_value`: the value checks of a riser-load and of
   an airspeed sample (non-finite, strongly negative and absurd loads; non-finite, zero,
@@ -43,8 +44,11 @@ def load_bounds(*, weight: float, negative_load_limit: float,
 
 def load_reject_reason(tension: float, *, weight: float, negative_load_limit: float,
                        max_load: float) -> str:
-    """Why a cell's ``tension`` (N) is rejected ('' = it is taken): non-finite, below
-    ``-negative_load_limit * weight`` (N) or at least ``max_load`` (N)."""
+    """
+    Why a cell's ``tension`` (N) is rejected ('' = it is taken).
+
+    Non-finite, below ``-negative_load_limit * weight`` (N) or at least ``max_load`` (N).
+    """
     x = tension
     low, high = load_bounds(weight=weight, negative_load_limit=negative_load_limit,
                             max_load=max_load)
@@ -59,8 +63,11 @@ def load_reject_reason(tension: float, *, weight: float, negative_load_limit: fl
 
 def airspeed_value(sample: AirspeedSample, *, min_airspeed: float,
                    max_airspeed: float) -> Tuple[float, str]:
-    """(speed in m/s, '') of an airspeed sample, or (nan, why it is rejected): non-finite,
-    outside ``min_airspeed`` ... ``max_airspeed`` (m/s) or pointing upwards."""
+    """
+    (speed in m/s, '') of an airspeed sample, or (nan, why it is rejected).
+
+    Non-finite, outside ``min_airspeed`` ... ``max_airspeed`` (m/s) or pointing upwards.
+    """
     vx, vy, vz = sample.vx, sample.vy, sample.vz
     speed = math.sqrt(vx * vx + vy * vy + vz * vz) if all(
         -math.inf < c < math.inf for c in (vx, vy, vz)) else math.nan
@@ -76,7 +83,8 @@ def airspeed_value(sample: AirspeedSample, *, min_airspeed: float,
 
 
 class StampGate:
-    """The stamp checks of the estimator's inputs (see the module docstring).
+    """
+    The stamp checks of the estimator's inputs (see the module docstring).
 
     Parameters
     ----------
@@ -98,6 +106,7 @@ class StampGate:
         Running mean airspeed sample period, s.
     loads_since_airspeed : int
         Riser samples accepted since the last airspeed one.
+
     """
 
     def __init__(self, *, monitor, time_jump_threshold: float, reset: Callable[[str], None],
@@ -118,9 +127,11 @@ class StampGate:
         self.loads_since_airspeed = 0
 
     def check(self, ts, topic: str, sample, now: float, airspeed: bool = False) -> Optional[float]:
-        """The accepted stamp of ``sample`` of ``topic`` (stats ``ts``; ``now`` the latest input
-        time, s), or None to drop it (counted) or hold it; ``airspeed``: the stamp is corrected
-        by :attr:`airspeed_offset`.
+        """
+        Return the accepted stamp of ``sample`` of ``topic``.
+
+        (stats ``ts``; ``now`` the latest input time, s), or None to drop it (counted) or hold it;
+        ``airspeed``: the stamp is corrected by :attr:`airspeed_offset`.
 
         Behind is judged on each topic's own clock, ahead on every input's, so topics delivered
         with different latencies, or one resuming after a dropout, are never held. A sample on
@@ -149,9 +160,12 @@ class StampGate:
         return stamp
 
     def accept(self, ts, stamp: float, airspeed: bool = False) -> int:
-        """Take the sample of a topic (stats ``ts``) at its checked ``stamp`` (s); returns the
-        messages inferred lost before it, counted on the topic: a stamp interval above
-        :data:`LOSS_GAP` times the topic's running mean period (which it does not update)."""
+        """
+        Take the sample of a topic (stats ``ts``) at its checked ``stamp`` (s).
+
+        Returns the messages inferred lost before it, counted on the topic: a stamp interval above
+        :data:`LOSS_GAP` times the topic's running mean period (which it does not update).
+        """
         lost = 0
         if ts.count:
             dt = stamp - ts.last_stamp
@@ -174,9 +188,13 @@ class StampGate:
         return lost
 
     def ahead_limit(self, ts) -> float:
-        """How far ahead of the latest input time a stamp of the topic (stats ``ts``) may be
-        before it is held, s: :data:`AHEAD_PERIODS` of its periods, within :data:`AHEAD_MIN`
-        and ``time_jump_threshold`` (the threshold while its period is not known)."""
+        """
+        Return how far ahead of the latest input time a stamp of the topic may be, s.
+
+        A stamp further ahead is held. The limit is :data:`AHEAD_PERIODS` periods of the topic
+        (stats ``ts``), within :data:`AHEAD_MIN` and ``time_jump_threshold`` (the threshold
+        while its period is not known).
+        """
         threshold = self.time_jump_threshold
         if ts.period <= 0.0:
             return threshold
@@ -189,9 +207,12 @@ class StampGate:
         self.monitor.fault(topic, reason, WARN, stamp)
 
     def _hold(self, ts, topic: str, stamp: float, sample, now: float) -> None:
-        """Hold ``sample`` of ``topic`` (at ``stamp`` s, off the topic's clock); the
-        :data:`JUMP_SAMPLES`-th in a row on one new clock makes the jump real
-        (:meth:`_clock_jump`)."""
+        """
+        Hold ``sample`` of ``topic`` (at ``stamp`` s, off the topic's clock).
+
+        The :data:`JUMP_SAMPLES`-th in a row on one new clock makes the jump real
+        (:meth:`_clock_jump`).
+        """
         chain = self._chains.get(topic)
         if chain is not None and not chain[1] < stamp <= chain[1] + self.time_jump_threshold:
             self._drop_held(ts, topic, now)   # not one new clock: the held ones were outliers
@@ -214,10 +235,13 @@ class StampGate:
             self.monitor.fault(topic, STAMP_AHEAD if offset > 0.0 else STAMP_BEHIND, WARN, now)
 
     def _clock_jump(self, ts, topic: str, ahead: bool) -> None:
-        """The clock of ``topic`` jumped for good: ahead, its held samples are taken as they
-        are (a gap); behind, an airspeed clock is re-based on the loads' (while they stream),
-        any other resets the estimator. Then every held sample is pushed again, in arrival
-        order (the jump's first one first)."""
+        """
+        Take the jump of the clock of ``topic`` as real.
+
+        Ahead, its held samples are taken as they are (a gap); behind, an airspeed clock is
+        re-based on the loads' (while they stream), any other resets the estimator. Then every held
+        sample is pushed again, in arrival order (the jump's first one first).
+        """
         held = self._held
         self._held, self._chains = [], {}
         first = next(h for h in held if h.topic == topic)

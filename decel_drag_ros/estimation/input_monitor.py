@@ -1,4 +1,5 @@
-"""Per-topic input health: message rates, staleness and the faults found in the telemetry.
+"""
+Per-topic input health: message rates, staleness and the faults found in the telemetry.
 
 The estimator records every accepted message (:meth:`InputMonitor.seen`) and every fault it
 finds (:meth:`InputMonitor.fault`: rejected values, spikes, gaps, dead cells, ...). The
@@ -47,7 +48,8 @@ class TopicStats:
 
 
 class InputMonitor:
-    """Rates, staleness and recent faults of the input topics.
+    """
+    Rates, staleness and recent faults of the input topics.
 
     Parameters
     ----------
@@ -55,6 +57,7 @@ class InputMonitor:
         A topic without an accepted message for this long (s of input time) is stale (WARN).
     hold : float
         A fault stays in the status for this long after its last occurrence, s.
+
     """
 
     def __init__(self, stale_timeout: float, hold: float):
@@ -66,7 +69,11 @@ class InputMonitor:
         self._rate_stamp: Optional[float] = None
 
     def stats(self, topic: str) -> Optional[TopicStats]:
-        """The counters of ``topic``, created on first use (None beyond :data:`MAX_TOPICS`)."""
+        """
+        Return the counters of ``topic``, created on first use.
+
+        (None beyond :data:`MAX_TOPICS`).
+        """
         ts = self.topics.get(topic)
         if ts is None and len(self.topics) < MAX_TOPICS:
             ts = self.topics[topic] = TopicStats(topic)
@@ -97,7 +104,8 @@ class InputMonitor:
                 if now - e[1] <= self.hold]
 
     def status(self, now: float, expected: Iterable[str] = ()) -> DiagnosticStatus:
-        """The ``decel_drag: inputs`` status at input time ``now``.
+        """
+        Return the ``decel_drag: inputs`` status at input time ``now``.
 
         Parameters
         ----------
@@ -106,6 +114,7 @@ class InputMonitor:
         expected : iterable of str
             Topics that must publish: one never seen is an ERROR. Any topic silent for more
             than ``stale_timeout`` is a WARN.
+
         """
         span = None if self._rate_stamp is None else now - self._rate_stamp
         values = {}
@@ -137,7 +146,8 @@ class InputMonitor:
         return DiagnosticStatus(INPUTS_STATUS, level, message, values)
 
     def topic_statuses(self, now: float, expected: Iterable[str] = ()) -> List[DiagnosticStatus]:
-        """One status per input topic (those seen and ``expected``) at input time ``now``.
+        """
+        One status per input topic (those seen and ``expected``) at input time ``now``.
 
         Each is named :data:`TOPIC_STATUS_PREFIX` + topic with ``hardware_id`` = the topic:
         STALE when the topic never published or has been silent for more than

@@ -1,4 +1,5 @@
-"""The opening load predicted during the inflation: peak total riser load, its time and 1 sigma.
+"""
+The opening load predicted during the inflation: peak total riser load, its time and 1 sigma.
 
 From line stretch (tau = 0) to the end of inflation t_fill the drag area follows Eq. 18,
 S C = b0 + b1 tau^6, and the riser carries the drag (Eq. 17: F_r = 1/2 rho S C V^2, with
@@ -73,7 +74,8 @@ OPENING_FIELDS = ('peak_riser_load', 'peak_time', 'peak_riser_load_std', 't_infl
 
 
 class OpeningPrediction(NamedTuple):
-    """The predicted opening (SI units, times on the inputs' clock).
+    """
+    The predicted opening (SI units, times on the inputs' clock).
 
     Attributes
     ----------
@@ -85,6 +87,7 @@ class OpeningPrediction(NamedTuple):
         Mean predicted end of inflation t_line_stretch + t_fill, s.
     b0, b1 : float
         Eq. 18 fit of the most probable hypothesis, m^2 and m^2/s^6.
+
     """
 
     stamp: float
@@ -97,17 +100,18 @@ class OpeningPrediction(NamedTuple):
 
     @property
     def values(self) -> Tuple[float, float, float, float]:
-        """The :data:`OPENING_FIELDS` values."""
+        """Return the :data:`OPENING_FIELDS` values."""
         return (self.peak_riser_load, self.peak_time, self.peak_riser_load_std,
                 self.t_inflation_end)
 
     def bound(self, z: float = 1.645) -> float:
-        """The peak's one-sided bound mean + z sigma, N (95 % for the default z)."""
+        """Return the peak's one-sided bound mean + z sigma, N (95 % for the default z)."""
         return self.peak_riser_load + z * self.peak_riser_load_std
 
 
 class OpeningPredictor:
-    """Predicts the opening load from the inflation so far (see the module docstring).
+    """
+    Predicts the opening load from the inflation so far (see the module docstring).
 
     Parameters
     ----------
@@ -119,6 +123,7 @@ class OpeningPredictor:
         Flight-path angle from the vertical at line stretch, rad.
     gravity : float, optional
         g, m/s^2.
+
     """
 
     def __init__(self, drop: DropParameters, t_line_stretch: float, theta0: float,
@@ -134,9 +139,12 @@ class OpeningPredictor:
         self._n = np.linspace(*FILL_CONSTANT_RANGE, HYPOTHESES)
 
     def add(self, stamp: float, load: float, speed: float) -> None:
-        """One total riser load (N) at ``stamp`` (s) with the fused payload speed (m/s);
-        samples before line stretch, out of order or not finite are ignored. Eq. 19 carries
-        theta along."""
+        """
+        One total riser load (N) at ``stamp`` (s) with the fused payload speed (m/s).
+
+        Samples before line stretch, out of order or not finite are ignored. Eq. 19 carries theta
+        along.
+        """
         if not (stamp >= self.t_line_stretch and stamp > self._last and -math.inf < load < math.inf
                 and 0.0 < speed < math.inf):
             return
@@ -154,9 +162,12 @@ class OpeningPredictor:
         return self._count
 
     def predict(self) -> Optional[OpeningPrediction]:
-        """The prediction from the samples so far, or None while they do not determine one
-        (fewer than :data:`MIN_SAMPLES`, no t^6 growth of :data:`MIN_GROWTH` b0 yet, or a
-        non-finite result)."""
+        """
+        Return the prediction from the samples so far.
+
+        Or None while they do not determine one (fewer than :data:`MIN_SAMPLES`, no t^6 growth of
+        :data:`MIN_GROWTH` b0 yet, or a non-finite result).
+        """
         count = self._count
         if count < MIN_SAMPLES:
             return None
@@ -237,9 +248,12 @@ class OpeningPredictor:
         return out
 
     def _ahead(self, b0, b1, t_fill, now, v_now, m, rho, g):
-        """Peak load (N) and its time (s after line stretch) from ``now`` to each ``t_fill``:
-        Eqs. 17-19 by two Picard iterations of du/dtau = rho S C / (2 m) - g cos(theta) u^2
-        (u = 1/V) on a :data:`GRID` point grid, theta turning by Eq. 19 to first order."""
+        """
+        Peak load (N) and its time (s after line stretch) from ``now`` to each ``t_fill``.
+
+        Eqs. 17-19 by two Picard iterations of du/dtau = rho S C / (2 m) - g cos(theta) u^2 (u =
+        1/V) on a :data:`GRID` point grid, theta turning by Eq. 19 to first order.
+        """
         x = np.linspace(0.0, 1.0, GRID)
         tau = now + (t_fill - now)[:, None] * x[None, :]
         h = np.diff(tau, axis=1)
@@ -267,16 +281,18 @@ class OpeningPredictor:
 
 
 class OpeningOutput(NamedTuple):
-    """``/decel_drag/opening``: a prediction's :data:`OPENING_FIELDS` values at input time
-    ``stamp`` (s)."""
+    """Return ``/decel_drag/opening``: a prediction's :data:`OPENING_FIELDS` at ``stamp`` s."""
 
     stamp: float
     values: Tuple[float, float, float, float]
 
 
 class OpeningWatch:
-    """Runs an :class:`OpeningPredictor` from each drop's line stretch to its end of inflation
-    and raises the limit-load alarm (the ``decel_drag: opening`` status).
+    """
+    Run an :class:`OpeningPredictor` through each drop's inflation; raise the limit-load alarm.
+
+    The predictor runs from line stretch to the end of inflation; the alarm is the
+    ``decel_drag: opening`` status.
 
     Fed every total riser load (:meth:`observe`) and the airspeed's direction
     (:meth:`note_airspeed`, for theta at line stretch); every :data:`OPENING_PERIOD` s of
@@ -295,6 +311,7 @@ class OpeningWatch:
         ``riser_limit_load``, N (None: no alarm).
     max_load : float
         A predicted peak whose 95 % bound is above this (N) is withheld as absurd.
+
     """
 
     def __init__(self, drop: DropParameters, estimate, limit: Optional[float] = None,
@@ -321,14 +338,13 @@ class OpeningWatch:
         self.measured_peak = 0.0
 
     def note_airspeed(self, vx: float, vy: float, vz: float) -> None:
-        """The latest airspeed vector (m/s, z up): its flight-path angle from the vertical."""
+        """Note the latest airspeed vector (m/s, z up): its flight-path angle from the vertical."""
         theta = math.atan2(math.sqrt(vx * vx + vy * vy), -vz)
         if 0.0 <= theta < math.pi:
             self._theta = theta
 
     def observe(self, stamp: float, load: float, speed: float) -> None:
-        """One total riser load (N) at ``stamp`` (s) with the fused speed (m/s, NaN if
-        unknown)."""
+        """One total riser load (N) at ``stamp`` (s) with the fused speed (m/s, NaN if unknown)."""
         self._recent.append((stamp, load, speed))
         predictor = self._predictor
         if predictor is not None:
@@ -380,16 +396,22 @@ class OpeningWatch:
                     self.alarms.append((t_ls, prediction.stamp))
 
     def take(self) -> Tuple[list, bool]:
-        """(the :class:`OpeningOutput` s queued since the last call, whether the alarm's level
-        changed since then)."""
+        """
+        Return the :class:`OpeningOutput` s queued since the last call, and an alarm change.
+
+        The second value says whether the alarm's level changed since then.
+        """
         outputs, changed = self._outputs, self._level_changed
         self._outputs, self._level_changed = [], False
         return outputs, changed
 
     def status(self) -> DiagnosticStatus:
-        """The ``decel_drag: opening`` status: ERROR while the last prediction's 95 % bound
-        exceeds ``limit`` (naming the predicted peak, its time and the limit), else OK with the
-        prediction or what it waits for."""
+        """
+        Return the ``decel_drag: opening`` status.
+
+        ERROR while the last prediction's 95 % bound exceeds ``limit`` (naming the predicted peak,
+        its time and the limit), else OK with the prediction or what it waits for.
+        """
         p, limit = self.last, self.limit
         values = {'riser_limit_load': '' if limit is None else f'{limit:.6g}',
                   'measured_peak_riser_load': f'{self.measured_peak:.6g}',

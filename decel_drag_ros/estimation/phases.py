@@ -1,4 +1,5 @@
-"""The estimator's phase detector: the drop's phase from the total riser load and the fused speed.
+"""
+The estimator's phase detector: the drop's phase from the total riser load and the fused speed.
 
 ``waiting`` until line stretch: the total load leaves the pre-deployment noise by
 ``line_stretch_threshold`` W for good (:meth:`PhaseDetector.watch_line_stretch`; the first three
@@ -33,7 +34,8 @@ JOINED_DESCENT_TIME, JOINED_DESCENT_SPEED, JOINED_DESCENT_ANGLE = 1.0, 0.1, 0.5
 
 
 class PhaseDetector:
-    """The phase of one drop (see the module docstring); the estimator makes one per arming.
+    """
+    The phase of one drop (see the module docstring); the estimator makes one per arming.
 
     Parameters
     ----------
@@ -61,6 +63,7 @@ class PhaseDetector:
         A terminal descent may still be joined (no drop seen yet).
     t_terminal, t_unquiet : float or None
         Input time the phase became ``terminal``, and the last one the total was not quiet, s.
+
     """
 
     def __init__(self, *, weight: float, v_terminal: float, line_stretch_threshold: float,
@@ -82,9 +85,12 @@ class PhaseDetector:
         self._t_descent = None          # input time the joined-descent test started to hold, s
 
     def watch_line_stretch(self, t: float, f: float) -> str:
-        """Take the total load ``f`` (N) at ``t`` s while waiting; returns :data:`LINE_STRETCH`
-        or :data:`JOINED_AFTER_LINE_STRETCH` when the phase becomes ``inflation`` (line stretch
-        at :attr:`t_quiet`), else ''."""
+        """
+        Take the total load ``f`` (N) at ``t`` s while waiting.
+
+        Returns :data:`LINE_STRETCH` or :data:`JOINED_AFTER_LINE_STRETCH` when the phase becomes
+        ``inflation`` (line stretch at :attr:`t_quiet`), else ''.
+        """
         w = self.weight
         if self.base is None:
             if f > JOINED_LOAD * w:
@@ -127,28 +133,38 @@ class PhaseDetector:
         self.phase = INFLATION
 
     def note_total(self, t: float, f: float) -> None:
-        """Take the total load ``f`` (N) at ``t`` s after line stretch: not quiet (off the
-        weight and off zero by more than :data:`QUIET_BAND` W), it puts the re-arm off."""
+        """
+        Take the total load ``f`` (N) at ``t`` s after line stretch.
+
+        Not quiet (off the weight and off zero by more than :data:`QUIET_BAND` W), it puts the
+        re-arm off.
+        """
         w = self.weight
         if abs(f - w) > QUIET_BAND * w and abs(f) > QUIET_BAND * w:
             self.t_unquiet = t
 
     def end_inflation(self) -> None:
-        """The end of inflation is identified: the phase ``deceleration``."""
+        """Enter the phase ``deceleration``: the end of inflation is identified."""
         self.phase = DECELERATION
 
     def watch_terminal(self, t: float, speed: float) -> None:
-        """The phase ``terminal`` from ``t`` s on once the fused ``speed`` (m/s) is within 1 % of
-        V_T during the deceleration."""
+        """
+        Enter the phase ``terminal`` at ``t`` s once the fused speed is within 1 % of V_T.
+
+        Watched during the deceleration; ``speed`` is the fused speed, m/s.
+        """
         if self.phase == DECELERATION and abs(speed - self.v_terminal) <= 0.01 * self.v_terminal:
             self.phase = TERMINAL
             self.t_terminal = t
 
     def joined_descent(self, now: float, fusion) -> bool:
-        """True (once) when, waiting with no drop seen since the start, the inputs have said
-        terminal descent for :data:`JOINED_DESCENT_TIME` s at input time ``now`` (s): the loads'
-        level near the weight, the fused speed (``fusion``: ``ready``, ``speed`` m/s, ``theta``
-        rad from the vertical) near V_T and steep."""
+        """
+        Return True (once) when, waiting with no drop seen since the start.
+
+        The inputs have said terminal descent for :data:`JOINED_DESCENT_TIME` s at input time
+        ``now`` (s): the loads' level near the weight, the fused speed (``fusion``: ``ready``,
+        ``speed`` m/s, ``theta`` rad from the vertical) near V_T and steep.
+        """
         w, v_t = self.weight, self.v_terminal
         if not self.descent_open or self.base is None or not fusion.ready:
             return False
@@ -165,9 +181,12 @@ class PhaseDetector:
         return True
 
     def rearm_due(self, stamp: float, refining: bool) -> str:
-        """Why the estimator re-arms before a riser sample at ``stamp`` s ('' = it does not):
-        terminal descent held :data:`TERMINAL_HOLD` s (and no drag-law refinement pending:
-        ``refining`` False), or ``rearm_timeout`` s of quiet loads (:data:`QUIET_BAND`)."""
+        """
+        Why the estimator re-arms before a riser sample at ``stamp`` s ('' = it does not).
+
+        Terminal descent held :data:`TERMINAL_HOLD` s (and no drag-law refinement pending:
+        ``refining`` False), or ``rearm_timeout`` s of quiet loads (:data:`QUIET_BAND`).
+        """
         if self.phase == TERMINAL and not refining and \
                 self.t_terminal is not None and stamp - self.t_terminal >= TERMINAL_HOLD:
             return f'terminal descent for {stamp - self.t_terminal:.1f} s'

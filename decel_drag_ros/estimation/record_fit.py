@@ -1,4 +1,5 @@
-"""The whole-record fit of a drop: inflation, drag law, sensor lag and riser, with standard errors.
+"""
+The whole-record fit of a drop: inflation, drag law, sensor lag and riser, with standard errors.
 
 Offline the whole recording is known, so nothing has to be decided from the data so far:
 
@@ -74,7 +75,8 @@ class RecordFitError(ValueError):
 
 @dataclass(frozen=True)
 class RecordFit:
-    """The whole-record fit of one drop (SI units).
+    """
+    The whole-record fit of one drop (SI units).
 
     Attributes
     ----------
@@ -100,6 +102,7 @@ class RecordFit:
         :data:`STD_KEYS` -> 1-sigma standard error (same unit as the value).
     replicates : int
         Bootstrap replicates that gave a fit.
+
     """
 
     c_init: float
@@ -122,9 +125,13 @@ class RecordFit:
 
 @dataclass(frozen=True)
 class _Speed:
-    """A fitted speed model: load times t (s), payload speed v (m/s), flight-path angle theta
-    (rad), sensor lag (s), load scale, airspeed residuals (m/s), the sensor model at the
-    airspeed times (m/s) and the airspeed samples the fit kept (bool)."""
+    """
+    A fitted speed model.
+
+    Load times t (s), payload speed v (m/s), flight-path angle theta (rad), sensor lag (s), load
+    scale, airspeed residuals (m/s), the sensor model at the airspeed times (m/s) and the airspeed
+    samples the fit kept (bool).
+    """
 
     t: np.ndarray
     v: np.ndarray
@@ -141,7 +148,8 @@ def fit_record(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
                t_inflation_end: float, drop: DropParameters,
                lags: Optional[Sequence[float]] = None,
                replicates: int = REPLICATES, seed: int = 0) -> RecordFit:
-    """Fit the whole record of one drop (see the module docstring).
+    """
+    Fit the whole record of one drop (see the module docstring).
 
     Parameters
     ----------
@@ -156,6 +164,7 @@ def fit_record(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
         The end of inflation found online, s: t_f is searched around it
         (:func:`identify_record`).
     drop : DropParameters
+        The drop's constants.
     lags : sequence of float, optional
         Candidate sensor lags, s (one: the known lag); None: SpeedFusion's grid.
     replicates : int
@@ -171,6 +180,7 @@ def fit_record(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
     ------
     RecordFitError
         No airspeed or loads around line stretch, or no inflation identified.
+
     """
     load_t, load = np.asarray(load_t, float), np.asarray(load, float)
     air_t, air_speed = np.asarray(air_t, float), np.asarray(air_speed, float)
@@ -205,8 +215,12 @@ def fit_record(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
 
 
 def _fit_once(*, load_t, load, air_t, air_speed, air_theta, t_ls, drop, lags, near):
-    """Steps 1-2 of the module docstring (t_f searched around ``near`` s): (dict of RecordFit's
-    values, the speed model), or None when no inflation end is identified."""
+    """
+    Run steps 1-2 of the module docstring (t_f searched around ``near`` s).
+
+    Returns (dict of RecordFit's values, the speed model), or None when no inflation end is
+    identified.
+    """
     speed = fit_speed(load_t=load_t, load=load, air_t=air_t, air_speed=air_speed,
                       air_theta=air_theta, t_line_stretch=t_ls, mass=drop.payload_mass,
                       lags=lags)
@@ -225,7 +239,8 @@ def _fit_once(*, load_t, load, air_t, air_speed, air_theta, t_ls, drop, lags, ne
 def fit_speed(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
               air_speed: np.ndarray, air_theta: np.ndarray, t_line_stretch: float,
               mass: float, lags: Optional[Sequence[float]] = None) -> Optional[_Speed]:
-    """The payload speed fitted to all the airspeed samples through the sensor's lag.
+    """
+    Return the payload speed fitted to all the airspeed samples through the sensor's lag.
 
     Parameters
     ----------
@@ -242,6 +257,7 @@ def fit_speed(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
     -------
     _Speed or None
         None when the airspeed cannot anchor the speed.
+
     """
     keep = np.ones(len(air_t), bool)
     lag, fusion = 0.0, None
@@ -274,16 +290,23 @@ def fit_speed(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
 
 
 def _sensor(fusion: SpeedFusion, *, t0: float, air_t: np.ndarray):
-    """((load times s, payload speed m/s, flight-path angle rad) since ``t0`` s, what the
-    lagged sensor reads at ``air_t`` s in m/s) of a fitted speed model."""
+    """
+    Return a fitted speed model's motion since ``t0`` s and what its lagged sensor reads.
+
+    The motion is (load times s, payload speed m/s, flight-path angle rad); the sensor reading
+    is at ``air_t`` s, in m/s.
+    """
     t, v, _, theta = fusion.arrays(t0)
     return (t, v, theta), np.interp(air_t, t, lag_filter(values=v, tau=fusion.lag, t=t))
 
 
 def _inliers(residual: np.ndarray) -> np.ndarray:
-    """The samples whose residual is within :data:`OUTLIER_MADS` scaled median absolute
-    deviations (and at least :data:`OUTLIER_FLOOR` m/s) of the median: faults and spikes
-    out."""
+    """
+    Return the samples whose residual is near the median: faults and spikes out.
+
+    Near is within :data:`OUTLIER_MADS` scaled median absolute deviations (and at least
+    :data:`OUTLIER_FLOOR` m/s).
+    """
     centre = float(np.median(residual))
     mad = MAD_TO_SIGMA * float(np.median(np.abs(residual - centre)))
     return np.abs(residual - centre) <= max(OUTLIER_MADS * mad, OUTLIER_FLOOR)
@@ -291,12 +314,15 @@ def _inliers(residual: np.ndarray) -> np.ndarray:
 
 def _fed_fusion(*, load_t, load, air_t, air_speed, air_theta, t_line_stretch, mass, lags,
                 lag_guess=0.0):
-    """A :class:`fusion.SpeedFusion` fed every sample in stamp order, anchored to the airspeed
-    every :data:`FEED_ANCHOR_PERIOD` s on the way with the sensor lag ``lag_guess`` s (as the
-    estimator does: the flight-path angle, and with it the gravity integral, follows the
-    anchored speed), then fitted to every airspeed sample from :data:`ANCHOR_BEFORE` s before
-    line stretch on (the lag among ``lags``, SpeedFusion's grid if None); None when that fit
-    fails."""
+    """
+    Return a :class:`fusion.SpeedFusion` fed every sample in stamp order.
+
+    Anchored to the airspeed every :data:`FEED_ANCHOR_PERIOD` s on the way with the sensor lag
+    ``lag_guess`` s (as the estimator does: the flight-path angle, and with it the gravity
+    integral, follows the anchored speed), then fitted to every airspeed sample from
+    :data:`ANCHOR_BEFORE` s before line stretch on (the lag among ``lags``, SpeedFusion's grid if
+    None); None when that fit fails.
+    """
     history = 8 * (len(load_t) + len(air_t)) + 64
     fusion = SpeedFusion(mass, history=history) if lags is None else \
         SpeedFusion(mass, history=history, lags=tuple(lags))
@@ -323,8 +349,12 @@ def _fed_fusion(*, load_t, load, air_t, air_speed, air_theta, t_line_stretch, ma
 
 
 def _anchor(fusion: SpeedFusion, **fit) -> Optional[float]:
-    """:meth:`fusion.SpeedFusion.anchor` with ``fit``'s arguments: its airspeed RMS residual
-    (m/s), or None when the window's airspeed samples cannot determine the sensor model."""
+    """
+    :meth:`fusion.SpeedFusion.anchor` with ``fit``'s arguments.
+
+    Its airspeed RMS residual (m/s), or None when the window's airspeed samples cannot determine
+    the sensor model.
+    """
     t_from = fit.pop('t_from')
     try:
         return fusion.anchor(t_from, **fit)
@@ -333,8 +363,11 @@ def _anchor(fusion: SpeedFusion, **fit) -> Optional[float]:
 
 
 def lag_filter(*, values: np.ndarray, tau: float, t: np.ndarray) -> np.ndarray:
-    """First-order lag y' = (x - y)/tau of ``values`` on the near-uniform grid ``t`` (s), at
-    rest at the first value; tau in s (0: no lag)."""
+    """
+    First-order lag y' = (x - y)/tau of ``values`` on the near-uniform grid ``t`` (s).
+
+    At rest at the first value; tau in s (0: no lag).
+    """
     if tau <= 0.0 or len(values) < 2:
         return values.copy()
     dt = float(t[-1] - t[0]) / (len(t) - 1)
@@ -344,8 +377,11 @@ def lag_filter(*, values: np.ndarray, tau: float, t: np.ndarray) -> np.ndarray:
 
 def identify_record(*, t: np.ndarray, load: np.ndarray, payload_speed: np.ndarray,
                     t_line_stretch: float, drop: DropParameters, near: float):
-    """t_f searched around ``near``, and the drag law fitted at it on the load history up to
-    t_f + :data:`REFINE_POST` s (an :class:`identification.InflationEnd`, or None).
+    """
+    Search t_f around ``near`` and fit the drag law at it.
+
+    The fit is on the load history up to t_f + :data:`REFINE_POST` s; returns an
+    :class:`identification.InflationEnd`, or None.
 
     The candidates are ``near`` +/- :data:`NEAR_SPAN` s (or :data:`NEAR_PERIODS` load
     periods) in steps of :data:`NEAR_STEP` s (or half a load period), each fitted by
@@ -359,8 +395,10 @@ def identify_record(*, t: np.ndarray, load: np.ndarray, payload_speed: np.ndarra
     t_line_stretch : float
         Line stretch, s.
     drop : DropParameters
+        The drop's constants.
     near : float
         The end of inflation found so far (the online estimate's), s.
+
     """
     if (t >= t_line_stretch).sum() < 20:
         return None
@@ -387,9 +425,11 @@ def identify_record(*, t: np.ndarray, load: np.ndarray, payload_speed: np.ndarra
 
 def refit_at(*, t: np.ndarray, load: np.ndarray, payload_speed: np.ndarray,
              t_line_stretch: float, drop: DropParameters, t_f: float):
-    """The drag law fitted at ``t_f`` s on the load history up to t_f + :data:`REFINE_POST`
-    s (an :class:`identification.InflationEnd`, or None); arguments as
-    :func:`identify_record`'s."""
+    """
+    Return the drag law fitted at ``t_f`` s on the load history up to t_f + :data:`REFINE_POST` s.
+
+    (an :class:`identification.InflationEnd`, or None); arguments as :func:`identify_record`'s.
+    """
     post = _min_post(_load_period(t, t_line_stretch))
     return _identify(t=t, load=load, payload_speed=payload_speed, t_ls=t_line_stretch,
                      drop=drop, end=t_f + max(REFINE_POST, post), post=post, fixed_t_f=t_f)
@@ -401,7 +441,7 @@ def _load_period(t: np.ndarray, t_line_stretch: float) -> float:
 
 
 def _min_post(period: float) -> float:
-    """Data after a candidate t_f needed to score it, s, for a load period s."""
+    """Return data after a candidate t_f needed to score it, s, for a load period s."""
     return max(MIN_POST, MIN_POST_SAMPLES * period)
 
 
@@ -420,8 +460,11 @@ def _identify(*, t, load, payload_speed, t_ls, drop, end, post, fixed_t_f=None):
 
 
 def _drag_law(*, found, speed: _Speed, drop: DropParameters) -> dict:
-    """RecordFit's drag-law values from an identification (beta None when Eq. 10 has no
-    solution: V_i at or below V_T)."""
+    """
+    Return the drag-law values of a RecordFit from an identification.
+
+    Beta is None when Eq. 10 has no solution (V_i at or below V_T).
+    """
     v_t = model.terminal_speed(drop.payload_mass, drop.air_density, drop.canopy_area,
                                drop.cd_steady)
     c_init, v_i = found.c_init, found.v_i
@@ -443,12 +486,14 @@ def _drag_law(*, found, speed: _Speed, drop: DropParameters) -> dict:
 
 
 def _with_speed_error(*, std: dict, values: dict, speed: _Speed, load, t_ls, drop) -> dict:
-    """``std`` with the error that the speed's model error adds, in quadrature.
+    """
+    ``std`` with the error that the speed's model error adds, in quadrature.
 
     The airspeed residual is mostly model error (correlated over the deceleration, not the
     sensor's noise), so the fitted speed at t_f is known to about that RMS whatever the
     bootstrap says: the drag law is refitted at the same t_f with the speed shifted by +/- the
-    RMS, and half the difference of each value is its share."""
+    RMS, and half the difference of each value is its share.
+    """
     rms = values['rms']
     shifted = []
     for sign in (1.0, -1.0):
@@ -466,7 +511,7 @@ def _with_speed_error(*, std: dict, values: dict, speed: _Speed, load, t_ls, dro
 
 
 def _blocks(residual: np.ndarray, block: int, rng: np.random.Generator) -> np.ndarray:
-    """A moving-block bootstrap resample of ``residual`` (blocks of ``block`` samples)."""
+    """Return a moving-block bootstrap resample of ``residual`` (blocks of ``block`` samples)."""
     n = len(residual)
     block = int(min(max(block, 1), n))
     starts = rng.integers(0, n - block + 1, size=-(-n // block))
@@ -476,8 +521,11 @@ def _blocks(residual: np.ndarray, block: int, rng: np.random.Generator) -> np.nd
 
 def _bootstrap(*, speed: _Speed, load_t, load, air_t, air_theta, t_ls, drop, lags,
                replicates: int, seed: int, near: float):
-    """(:data:`STD_KEYS` -> bootstrap standard error, replicates that gave a fit); NaN-free:
-    a value without two replicates gets no entry."""
+    """
+    (:data:`STD_KEYS` -> bootstrap standard error, replicates that gave a fit); NaN-free.
+
+    A value without two replicates gets no entry.
+    """
     if replicates <= 0:
         return {}, 0
     rng = np.random.default_rng(seed)

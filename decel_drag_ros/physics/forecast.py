@@ -1,4 +1,5 @@
-"""Post-inflation forecast: Eqs. 19-20 integrated from "now" to terminal speed.
+"""
+Post-inflation forecast: Eqs. 19-20 integrated from "now" to terminal speed.
 
 State along the ballistic trajectory: speed V, flight-path angle theta from the vertical,
 altitude h and downrange x, with
@@ -70,7 +71,8 @@ _DENSE_P = np.array([
 
 @dataclass(frozen=True)
 class Forecast:
-    """Predicted motion on an output grid (SI units).
+    """
+    Predicted motion on an output grid (SI units).
 
     Attributes
     ----------
@@ -92,6 +94,7 @@ class Forecast:
         V_eq, the speed where the model drag equals the weight, m/s (0 without gravity).
     reached_terminal : bool
         True if the forecast ended because the motion settled, False if at the horizon.
+
     """
 
     t: np.ndarray
@@ -110,7 +113,8 @@ class Forecast:
 
 
 class _Problem:
-    """Validated constants of one forecast: F_D = f_i (V/V_i)^beta, effective mass, weight.
+    """
+    Validated constants of one forecast: F_D = f_i (V/V_i)^beta, effective mass, weight.
 
     The drag law is kept as f_i (V/V_i)^beta, f_i = 1/2 rho S C_init V_i^2 (Eqs. 1, 9), rather
     than k V^beta: with a large beta (V_i close to V_T) V_i^-beta would underflow.
@@ -173,7 +177,7 @@ class _Problem:
         return (abs(v - self.v_eq) <= tol * self.v_eq) & (abs(a) <= tol * self.gravity)
 
     def finish(self, rel, speed, theta, altitude, downrange):
-        """Derived outputs on the grid, truncated at the first settled point."""
+        """Derive the outputs on the grid, truncated at the first settled point."""
         drag = self.f_i * (speed * self.inv_v_i) ** self.beta
         w_cos = self.weight * np.cos(theta)
         accel = (w_cos - drag) * self.inv_total_mass
@@ -187,7 +191,7 @@ class _Problem:
 
 
 def _next_grid_time(t, output_dt):
-    """The first output time (multiple of ``output_dt``) at or after ``t``, s."""
+    """Return the first output time (multiple of ``output_dt``) at or after ``t``, s."""
     return output_dt * math.ceil(t / output_dt - 1e-9)
 
 
@@ -196,9 +200,12 @@ class _StepFailed(Exception):
 
 
 def _without_float_warnings(function):
-    """Run ``function`` with NumPy's overflow and invalid-value warnings off: a drag law that
-    overflows (F_D ~ (V/V_i)^beta at a large beta) gives a non-finite forecast, which its
-    callers withhold and diagnose, not a warning on stderr."""
+    """
+    Run ``function`` with NumPy's overflow and invalid-value warnings off.
+
+    A drag law that overflows (F_D ~ (V/V_i)^beta at a large beta) gives a non-finite forecast,
+    which its callers withhold and diagnose, not a warning on stderr.
+    """
     @functools.wraps(function)
     def quiet(*args, **kwargs):
         with np.errstate(over='ignore', invalid='ignore'):
@@ -210,7 +217,8 @@ def _without_float_warnings(function):
 def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: float, v0: float,
              theta0: float, horizon=None, output_dt: float = 0.02, stop_fraction: float = 0.01,
              gravity: float = STANDARD_GRAVITY) -> Forecast:
-    """Integrate Eqs. 19-20 from (t0, v0, theta0) until the motion settles or ``horizon`` s.
+    """
+    Integrate Eqs. 19-20 from (t0, v0, theta0) until the motion settles or ``horizon`` s.
 
     Parameters
     ----------
@@ -247,6 +255,7 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
     ------
     ValueError
         Naming the first non-physical argument.
+
     """
     p = _Problem(drop, c_init, v_i, beta, t0, v0, theta0, horizon, output_dt, stop_fraction,
                  gravity)
@@ -279,8 +288,12 @@ def forecast(drop: DropParameters, c_init: float, v_i: float, beta: float, t0: f
 
 
 def _rhs(f_i, inv_v_i, b, w, g, inv_m, v, th):
-    """Eqs. 19-20 and the altitude / downrange rates at (V, theta): (dV/dt, dtheta/dt, dh/dt,
-    dx/dt); raises _StepFailed when V <= 0 (OverflowError when the drag overflows)."""
+    """
+    Eqs. 19-20 and the altitude / downrange rates at (V, theta).
+
+    Returns (dV/dt, dtheta/dt, dh/dt, dx/dt); raises _StepFailed when V <= 0 (OverflowError
+    when the drag overflows).
+    """
     if v <= 0.0:
         raise _StepFailed
     s = math.sin(th)
@@ -290,16 +303,19 @@ def _rhs(f_i, inv_v_i, b, w, g, inv_m, v, th):
 
 def _steps_python(f_i, inv_v_i, b, w, g, inv_m, v, th, f1, end, dt, output_dt, v_scale,
                   th_scale, rtol, settling, v_eq, v_tol, a_tol, max_steps):
-    """The adaptive Dormand-Prince 5(4) steps of :func:`forecast` from (V, theta) = (v, th)
-    with derivatives ``f1``, first step ``dt``, until ``end`` s (or the first output time
-    after the motion settles, when ``settling``); the reference of the compiled
-    ``_dopri.steps``, which does the same operations in C.
+    """
+    Return the adaptive Dormand-Prince 5(4) steps of :func:`forecast`.
+
+    From (V, theta) = (v, th) with derivatives ``f1``, first step ``dt``, until ``end`` s (or
+    the first output time after the motion settles, when ``settling``); the reference of the
+    compiled ``_dopri.steps``, which does the same operations in C.
 
     Returns
     -------
     tuple
         ``(t_end, t_olds, dts, y_olds, stages)``: the time reached and, per accepted step, its
         start, length, state (V, theta, h, x) and seven stage derivatives, flat float64 buffers.
+
     """
     # the tableau as locals (a local is read faster than a module global in the step loop)
     (A21, A31, A32, A41, A42, A43, A51, A52, A53, A54, A61, A62, A63, A64, A65,
@@ -366,7 +382,8 @@ except ImportError:   # the C extension was not built (no compiler): the same st
 
 
 def _dense_output(t_old, dt, y_old, stages, rel):
-    """Dormand-Prince 4th-order continuous extension evaluated at times ``rel``.
+    """
+    Dormand-Prince 4th-order continuous extension evaluated at times ``rel``.
 
     ``t_old``, ``dt``: step starts and lengths (n,); ``y_old``: states at the step starts
     (n, 4); ``stages``: the seven stage derivatives of each step, flat (n * 28).
@@ -384,7 +401,8 @@ def forecast_reference(drop: DropParameters, c_init: float, v_i: float, beta: fl
                        v0: float, theta0: float, horizon=None, output_dt: float = 0.02,
                        stop_fraction: float = 0.01, gravity: float = STANDARD_GRAVITY,
                        rtol: float = 1e-9, method: str = 'RK45') -> Forecast:
-    """:func:`forecast` computed by scipy's ``solve_ivp`` (``method``, ``rtol``) on its grid.
+    """
+    :func:`forecast` computed by scipy's ``solve_ivp`` (``method``, ``rtol``) on its grid.
 
     The default is solve_ivp's own default method (RK45) at rtol 1e-9, the reference the tests and
     benchmarks compare with; ``method='DOP853'`` is the stronger 8th-order alternative.

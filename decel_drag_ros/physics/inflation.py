@@ -1,4 +1,5 @@
-"""Parachute inflation, Eqs. 17-19: drag area S C = b1 tau^6 + b0 along a ballistic trajectory.
+"""
+Parachute inflation, Eqs. 17-19: drag area S C = b1 tau^6 + b0 along a ballistic trajectory.
 
 From line stretch (tau = 0) to the end of inflation (tau = t_fill):
 
@@ -28,7 +29,8 @@ from .trajectory import paper_drop
 
 @dataclass(frozen=True)
 class InflationFit:
-    """Least-squares fit of the Eq. 18 inflation to a measured riser load (SI units).
+    """
+    Least-squares fit of the Eq. 18 inflation to a measured riser load (SI units).
 
     Attributes
     ----------
@@ -50,6 +52,7 @@ class InflationFit:
         The line-stretch time used, on the input's clock, s.
     success : bool
         ``scipy.optimize.least_squares`` convergence flag.
+
     """
 
     b0: float
@@ -67,7 +70,8 @@ class InflationFit:
 
 def model_riser_load(drop: DropParameters, b0: float, sc_f: float, t_fill: float, v0: float,
                      theta0: float, tau, gravity: float = STANDARD_GRAVITY) -> np.ndarray:
-    """Riser load of the paper's chained model at times ``tau`` since line stretch, N.
+    """
+    Riser load of the paper's chained model at times ``tau`` since line stretch, N.
 
     Eqs. 17-19 up to t_fill, then Eq. 20 with C_init, V_i, beta from the end of inflation
     (:func:`trajectory.paper_drop`). If V(t_fill) <= V_T (no post-inflation deceleration, beta
@@ -89,8 +93,12 @@ def model_riser_load(drop: DropParameters, b0: float, sc_f: float, t_fill: float
 
 
 def _initial_guesses(tau, load, drop, theta0, v0_guess, gravity):
-    """Starting points from the data: for candidate (V(0), t_fill), integrate V from the
-    measured load (m dV/dt = W cos(theta0) - F_r) and solve the then linear fit of b0, b1."""
+    """
+    Return starting points from the data.
+
+    For candidate (V(0), t_fill), integrate V from the measured load (m dV/dt = W cos(theta0) -
+    F_r) and solve the then linear fit of b0, b1.
+    """
     m, rho = drop.payload_mass, drop.air_density
     dtau = np.diff(tau, prepend=tau[0])
     # cumulative speed loss from the measured load (trapezoid), theta held at theta0
@@ -123,7 +131,8 @@ def _initial_guesses(tau, load, drop, theta0, v0_guess, gravity):
 def fit_inflation(t, riser_load, drop: DropParameters, theta0: Optional[float] = None,
                   v0_guess: Optional[float] = None, t_line_stretch: Optional[float] = None,
                   gravity: float = STANDARD_GRAVITY, starts: int = 3) -> InflationFit:
-    """Fit b0, S C_f, t_fill and V(0) (and theta(0) if not given) to a measured riser load.
+    """
+    Fit b0, S C_f, t_fill and V(0) (and theta(0) if not given) to a measured riser load.
 
     The model is the paper's: Eqs. 17-19 up to t_fill, Eq. 20 after (:func:`model_riser_load`),
     so the series should run from line stretch to a little after the end of inflation. Starting
@@ -158,6 +167,7 @@ def fit_inflation(t, riser_load, drop: DropParameters, theta0: Optional[float] =
     ------
     ValueError
         Too few samples, non-finite data, or no usable starting point.
+
     """
     t = np.asarray(t, dtype=float)
     load = np.asarray(riser_load, dtype=float)

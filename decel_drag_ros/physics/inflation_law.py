@@ -1,5 +1,8 @@
-"""Parachute inflation, Eqs. 17-19: drag area S C = b1 tau^6 + b0 along a ballistic
-trajectory, integrated from line stretch (:func:`integrate_inflation`).
+"""
+Parachute inflation, Eqs. 17-19.
+
+Drag area S C = b1 tau^6 + b0 along a ballistic trajectory, integrated from line stretch
+(:func:`integrate_inflation`).
 
 The equations are in :mod:`decel_drag_ros.physics.inflation`, which re-exports these names and
 holds the inflation fit (it builds on :mod:`decel_drag_ros.physics.trajectory`, which builds on
@@ -20,7 +23,8 @@ STEPS_PER_FILL = 400
 
 @dataclass(frozen=True)
 class InflationTrajectory:
-    """Eqs. 17-19 evaluated at the requested times (SI units).
+    """
+    Eqs. 17-19 evaluated at the requested times (SI units).
 
     Attributes
     ----------
@@ -35,6 +39,7 @@ class InflationTrajectory:
         F_r = W cos(theta) - m dV/dt = 1/2 rho S C V^2, N.
     acceleration : numpy.ndarray
         dV/dt, m/s^2.
+
     """
 
     t: np.ndarray
@@ -60,7 +65,8 @@ def drag_area(tau, b0, b1, t_fill):
 
 
 def _rk4_hermite(half_rho_over_m, b0, b1, t_fill, v0, theta0, t, gravity):
-    """Fixed-step RK4 of Eqs. 17-19 (state V, theta, h, x), cubic Hermite output at ``t``.
+    """
+    Fixed-step RK4 of Eqs. 17-19 (state V, theta, h, x), cubic Hermite output at ``t``.
 
     Returns the (4, len(t)) states. Steps are t_fill / STEPS_PER_FILL, so one lands on t_fill.
     """
@@ -105,7 +111,8 @@ def _rk4_hermite(half_rho_over_m, b0, b1, t_fill, v0, theta0, t, gravity):
 def integrate_inflation(drop: DropParameters, b0: float, b1: float, t_fill: float, v0: float,
                         theta0: float, t,
                         gravity: float = STANDARD_GRAVITY) -> InflationTrajectory:
-    """Integrate Eqs. 17-19 from line stretch and evaluate at times ``t``.
+    """
+    Integrate Eqs. 17-19 from line stretch and evaluate at times ``t``.
 
     Parameters
     ----------
@@ -130,6 +137,7 @@ def integrate_inflation(drop: DropParameters, b0: float, b1: float, t_fill: floa
     Returns
     -------
     InflationTrajectory
+
     """
     b0 = _check_positive('b0', b0)
     if not (isinstance(b1, (int, float, np.floating)) and math.isfinite(b1) and b1 >= 0):

@@ -1,4 +1,5 @@
-"""The closed-form decelerating bluff-body drag model, Eqs. 1-16 of Potvin et al.
+"""
+The closed-form decelerating bluff-body drag model, Eqs. 1-16 of Potvin et al.
 
 "New Model of Decelerating Bluff-Body Drag": after the end of parachute inflation the drag
 function decays as a power of the speed, C(t) = C_init |V/V_i|^(beta-2) (Eq. 9), with the
@@ -86,14 +87,15 @@ def _non_negative(name: str, value):
 
 
 def _out(result):
-    """A 0-d result as a Python float, arrays unchanged."""
+    """Return a 0-d result as a Python float, arrays unchanged."""
     return float(result) if np.ndim(result) == 0 else result
 
 
 # --------------------------------------------------------------------------- Eqs. 1, 5, 6
 
 def drag_force(v, air_density, area, c):
-    """Drag force from the drag function, Eq. 1: F_D = 1/2 C rho S V^2.
+    """
+    Drag force from the drag function, Eq. 1: F_D = 1/2 C rho S V^2.
 
     Parameters
     ----------
@@ -110,6 +112,7 @@ def drag_force(v, air_density, area, c):
     -------
     float or array
         F_D, N (same sign as C).
+
     """
     v = _finite('v', v)
     rho = _positive('air_density', air_density)
@@ -119,7 +122,8 @@ def drag_force(v, air_density, area, c):
 
 
 def drag_function_from_force(force, v, air_density, area):
-    """Drag function from a measured drag force, Eq. 1 inverted: C = 2 F_D / (rho S V^2).
+    """
+    Drag function from a measured drag force, Eq. 1 inverted: C = 2 F_D / (rho S V^2).
 
     Parameters
     ----------
@@ -136,6 +140,7 @@ def drag_function_from_force(force, v, air_density, area):
     -------
     float or array
         C(t), dimensionless.
+
     """
     force = _finite('force', force)
     speed = np.abs(_finite('v', v))
@@ -147,7 +152,8 @@ def drag_function_from_force(force, v, air_density, area):
 
 
 def galilean_speed(v, v_ref):
-    """Speed seen from a frame moving at constant V_ref along the motion, Eq. 2: V' = V - V_ref.
+    """
+    Speed seen from a frame moving at constant V_ref along the motion, Eq. 2: V' = V - V_ref.
 
     Speeds in m/s; returns V', m/s.
     """
@@ -155,7 +161,8 @@ def galilean_speed(v, v_ref):
 
 
 def galilean_drag_function(c, v, v_prime):
-    """Drag function in another Galilean frame, Eq. 5: C' V'^2 = C V^2, so C' = C V^2 / V'^2.
+    """
+    Drag function in another Galilean frame, Eq. 5: C' V'^2 = C V^2, so C' = C V^2 / V'^2.
 
     Parameters
     ----------
@@ -171,6 +178,7 @@ def galilean_drag_function(c, v, v_prime):
     float or array
         C', dimensionless. With ``(c, v)`` in still air and ``v_prime`` in the wind frame this
         gives the wind drifter's drag function, and vice versa.
+
     """
     c = _finite('c', c)
     v = _finite('v', v)
@@ -181,7 +189,8 @@ def galilean_drag_function(c, v, v_prime):
 
 
 def acceleration_modulus(diameter, acceleration, v_rel):
-    """Acceleration modulus, Eq. 6: delta = D |a| / V_rel^2 (a Galilean invariant).
+    """
+    Acceleration modulus, Eq. 6: delta = D |a| / V_rel^2 (a Galilean invariant).
 
     Parameters
     ----------
@@ -196,6 +205,7 @@ def acceleration_modulus(diameter, acceleration, v_rel):
     -------
     float or array
         delta, dimensionless.
+
     """
     d = _positive('diameter', diameter)
     a = _finite('acceleration', acceleration)
@@ -208,7 +218,8 @@ def acceleration_modulus(diameter, acceleration, v_rel):
 # --------------------------------------------------------------------------- Eqs. 7-10
 
 def drag_function(v, c_init, v_i, beta):
-    """Decelerating-body drag function, Eq. 9: C(V) = C_init |V / V_i|^(beta - 2).
+    """
+    Decelerating-body drag function, Eq. 9: C(V) = C_init |V / V_i|^(beta - 2).
 
     Parameters
     ----------
@@ -225,6 +236,7 @@ def drag_function(v, c_init, v_i, beta):
     -------
     float or array
         C(V), dimensionless.
+
     """
     c_init = _finite('c_init', c_init)
     v_i = _positive('v_i', v_i)
@@ -242,7 +254,8 @@ def drag_function(v, c_init, v_i, beta):
 
 
 def model_drag_force(v, air_density, area, c_init, v_i, beta):
-    """Decelerating-body drag force, Eqs. 1 + 9: F_D = 1/2 rho S C_init (V/V_i)^(beta-2) V^2.
+    """
+    Decelerating-body drag force, Eqs. 1 + 9: F_D = 1/2 rho S C_init (V/V_i)^(beta-2) V^2.
 
     F_D grows as V^beta.
 
@@ -252,7 +265,8 @@ def model_drag_force(v, air_density, area, c_init, v_i, beta):
 
 
 def beta_exponent(c_init, cd_steady, v_i, v_terminal):
-    """Drag-force exponent, Eq. 10: beta = 2 + ln(C_init / C_D^steady) / ln(V_i / V_T).
+    """
+    Drag-force exponent, Eq. 10: beta = 2 + ln(C_init / C_D^steady) / ln(V_i / V_T).
 
     Parameters
     ----------
@@ -269,6 +283,7 @@ def beta_exponent(c_init, cd_steady, v_i, v_terminal):
     -------
     float or array
         beta, dimensionless; F_D ∝ V^beta.
+
     """
     c_init = _positive('c_init', c_init)
     cd = _positive('cd_steady', cd_steady)
@@ -280,7 +295,8 @@ def beta_exponent(c_init, cd_steady, v_i, v_terminal):
 
 
 def terminal_speed(mass, air_density, area, cd_steady, gravity=STANDARD_GRAVITY):
-    """Terminal speed, drag balancing the weight (Eq. 4, a = 0): V_T = sqrt(2 m g / rho S C_D).
+    """
+    Terminal speed, drag balancing the weight (Eq. 4, a = 0): V_T = sqrt(2 m g / rho S C_D).
 
     Parameters
     ----------
@@ -299,6 +315,7 @@ def terminal_speed(mass, air_density, area, cd_steady, gravity=STANDARD_GRAVITY)
     -------
     float or array
         V_T, m/s.
+
     """
     m = _positive('mass', mass)
     rho = _positive('air_density', air_density)
@@ -311,7 +328,8 @@ def terminal_speed(mass, air_density, area, cd_steady, gravity=STANDARD_GRAVITY)
 # ------------------------------------------------------------------------ Eqs. 11-13, Tables 1-2
 
 def disk_drag_coefficient(delta, cd_steady=DISK_CD_STEADY):
-    """Accelerating-disk drag function from the acceleration modulus, Eqs. 11-12.
+    """
+    Accelerating-disk drag function from the acceleration modulus, Eqs. 11-12.
 
     C_disk = C_D^steady 4.67^(delta^0.65) for 0 <= delta < 0.3 (Eq. 11) and
     C_disk = (20 delta)^0.46 for 0.3 <= delta <= 10 (Eq. 12). The two meet near delta = 0.3
@@ -328,6 +346,7 @@ def disk_drag_coefficient(delta, cd_steady=DISK_CD_STEADY):
     -------
     float or array
         C_disk, dimensionless.
+
     """
     d = _non_negative('delta', delta)
     cd = _positive('cd_steady', cd_steady)
@@ -344,7 +363,8 @@ def disk_drag_coefficient(delta, cd_steady=DISK_CD_STEADY):
 
 
 def disk_drag_coefficient_eq13(delta, k, v_disk, area, diameter, cd_steady=DISK_CD_STEADY):
-    """Accelerating-disk drag function at large modulus, Eq. 13.
+    """
+    Accelerating-disk drag function at large modulus, Eq. 13.
 
     C_disk = C_D^steady + 2 K (v_disk / S D) delta.
 
@@ -367,6 +387,7 @@ def disk_drag_coefficient_eq13(delta, k, v_disk, area, diameter, cd_steady=DISK_
     -------
     float or array
         C_disk, dimensionless.
+
     """
     d = _non_negative('delta', delta)
     k = _positive('k', k)
@@ -379,7 +400,8 @@ def disk_drag_coefficient_eq13(delta, k, v_disk, area, diameter, cd_steady=DISK_
 
 def towed_c_init(delta_before, cd_steady=DISK_CD_STEADY, k=None, v_disk=None, area=None,
                  diameter=None):
-    """C_init after a constant-thrust acceleration with a disk in tow, Table 2.
+    """
+    C_init after a constant-thrust acceleration with a disk in tow, Table 2.
 
     C_init = C_disk(delta(t_i - eps)): Eq. 11 for delta <= 0.3, Eq. 12 for 0.3 < delta <= 10,
     Eq. 13 above 10 (then ``k``, ``v_disk``, ``area`` and ``diameter`` are required). Table 2's
@@ -399,6 +421,7 @@ def towed_c_init(delta_before, cd_steady=DISK_CD_STEADY, k=None, v_disk=None, ar
     -------
     float
         C_init, dimensionless.
+
     """
     d = _non_negative('delta_before', delta_before)
     if np.max(d) <= DISK_DELTA_MAX:
@@ -413,7 +436,8 @@ def towed_c_init(delta_before, cd_steady=DISK_CD_STEADY, k=None, v_disk=None, ar
 
 def towed_beta_minus_2(delta_before, v_i, v_terminal, cd_steady=DISK_CD_STEADY, k=None,
                        v_disk=None, area=None, diameter=None):
-    """beta - 2 after a constant-thrust acceleration with a disk in tow, Table 1.
+    """
+    Return beta - 2 after a constant-thrust acceleration with a disk in tow, Table 1.
 
     beta - 2 = ln(C_init / C_D^steady) / ln(V_i / V_T) with C_init from Table 2
     (:func:`towed_c_init`), i.e. Eq. 10.
@@ -431,6 +455,7 @@ def towed_beta_minus_2(delta_before, v_i, v_terminal, cd_steady=DISK_CD_STEADY, 
     -------
     float or array
         beta - 2, dimensionless.
+
     """
     c_init = towed_c_init(delta_before, cd_steady, k, v_disk, area, diameter)
     return _out(beta_exponent(c_init, cd_steady, v_i, v_terminal) - 2.0)
@@ -439,7 +464,8 @@ def towed_beta_minus_2(delta_before, v_i, v_terminal, cd_steady=DISK_CD_STEADY, 
 # --------------------------------------------------------------------------- Eqs. 14-16
 
 def free_deceleration_speed(t, v_i, air_density, area, c_init, mass):
-    """Speed of a freely decelerating body (F_ext -> 0, beta = 2), Eq. 15.
+    """
+    Speed of a freely decelerating body (F_ext -> 0, beta = 2), Eq. 15.
 
     V(t) = V_i [1 + V_i rho S C_init t / (2 m)]^-1, the solution of Eq. 14
     m a = -1/2 C_init S rho V^2.
@@ -463,6 +489,7 @@ def free_deceleration_speed(t, v_i, air_density, area, c_init, mass):
     -------
     float or array
         V(t), m/s.
+
     """
     t = _non_negative('t', t)
     return _out(v_i / (1.0 + t / deceleration_timescale(v_i, air_density, area, c_init, mass)))
@@ -479,7 +506,8 @@ def deceleration_timescale(v_i, air_density, area, c_init, mass):
 
 
 def free_deceleration_modulus(c_init, diameter, area, air_density, mass):
-    """Constant acceleration modulus of a free deceleration, Eq. 16: delta_i = C_init D S rho / 2m.
+    """
+    Constant acceleration modulus of a free deceleration, Eq. 16: delta_i = C_init D S rho / 2m.
 
     Parameters
     ----------
@@ -498,6 +526,7 @@ def free_deceleration_modulus(c_init, diameter, area, air_density, mass):
     -------
     float or array
         delta_i, dimensionless.
+
     """
     c_init = _positive('c_init', c_init)
     d = _positive('diameter', diameter)
@@ -519,7 +548,8 @@ ISA_ALTITUDE_RANGE = (-610.0, 20000.0)
 
 
 def isa_density(altitude):
-    """Air density of the International Standard Atmosphere, kg/m^3.
+    """
+    Air density of the International Standard Atmosphere, kg/m^3.
 
     The geometric altitude z is converted to geopotential height H = r0 z / (r0 + z). Troposphere:
     rho = rho0 (T/T0)^(g/(R L) - 1) with T = T0 - L H; above 11 km (isothermal lower
@@ -534,6 +564,7 @@ def isa_density(altitude):
     -------
     float or array
         rho, kg/m^3 (1.225 at sea level; 1.1861 at 335 m, the paper's drop altitude).
+
     """
     h = _finite('altitude', altitude)
     lo, hi = ISA_ALTITUDE_RANGE
@@ -555,7 +586,8 @@ def isa_density(altitude):
 # --------------------------------------------------------------------------- validity requirements
 
 class Check(NamedTuple):
-    """One of the paper's validity requirements, evaluated.
+    """
+    One of the paper's validity requirements, evaluated.
 
     Attributes
     ----------
@@ -566,6 +598,7 @@ class Check(NamedTuple):
         ``"ok"``, ``"warn"`` or ``"error"``.
     message : str
         Human-readable statement with the values.
+
     """
 
     name: str
@@ -575,7 +608,8 @@ class Check(NamedTuple):
 
 def validity_checks(c_init: float, v_i: float, v_f: float,
                     delta_i: Optional[float] = None) -> List[Check]:
-    """The paper's requirements on a deceleration, as structured checks.
+    """
+    Return the paper's requirements on a deceleration, as structured checks.
 
     - ``v_i_above_v_terminal``: V_i > V_T, a deceleration (after Eq. 10); error otherwise.
     - ``c_init_positive``: C_init > 0, no drag reversal (after Eq. 10); error otherwise.
@@ -602,6 +636,7 @@ def validity_checks(c_init: float, v_i: float, v_f: float,
     Returns
     -------
     list of Check
+
     """
     def finite(x):
         return isinstance(x, (int, float, np.floating, np.integer)) and math.isfinite(x)
@@ -646,5 +681,5 @@ def validity_checks(c_init: float, v_i: float, v_f: float,
 
 
 def worst_level(checks: List[Check]) -> str:
-    """The most severe level among ``checks`` (``"ok"`` if empty)."""
+    """Return the most severe level among ``checks`` (``"ok"`` if empty)."""
     return max((c.level for c in checks), key=LEVELS.index, default='ok')

@@ -1,4 +1,5 @@
-"""The paper's ideal drop: inflation (Eqs. 17-19) chained into the deceleration of Eq. 20.
+"""
+The paper's ideal drop: inflation (Eqs. 17-19) chained into the deceleration of Eq. 20.
 
 Inflation runs from line stretch to t_fill with S C = b1 tau^6 + b0. Its end fixes, with no
 further tuning (as in the paper), the post-inflation drag law of Eqs. 9-10:
@@ -18,7 +19,8 @@ from .inflation_law import integrate_inflation
 
 
 class Table3Row(NamedTuple):
-    """One column of the paper's Table 3.
+    """
+    One column of the paper's Table 3.
 
     C_init/C_D^steady, V_i/V_f (V_f = V_T), beta, delta(t_i).
     """
@@ -31,7 +33,8 @@ class Table3Row(NamedTuple):
 
 @dataclass(frozen=True)
 class DropTrajectory:
-    """Time series of a chained drop (SI units), time since line stretch.
+    """
+    Time series of a chained drop (SI units), time since line stretch.
 
     ``t`` holds t_fill twice (end of inflation, start of Eq. 20): the riser load is
     discontinuous there, as the added air mass of Eq. 20 starts to act.
@@ -53,6 +56,7 @@ class DropTrajectory:
     table3 : Table3Row
     checks : list of model.Check
         The paper's validity requirements for this drop.
+
     """
 
     t: np.ndarray
@@ -79,7 +83,8 @@ class DropTrajectory:
 def paper_drop(drop: DropParameters, b0: float, sc_f: float, t_fill: float, v0: float,
                theta0: float, t_end: Optional[float] = None, dt: float = 0.002,
                gravity: float = STANDARD_GRAVITY) -> DropTrajectory:
-    """Simulate the ideal drop of the paper from line stretch.
+    """
+    Simulate the ideal drop of the paper from line stretch.
 
     Parameters
     ----------
@@ -111,6 +116,7 @@ def paper_drop(drop: DropParameters, b0: float, sc_f: float, t_fill: float, v0: 
     ------
     ValueError
         Non-physical parameters, or V(t_fill) <= V_T (no deceleration: beta undefined, Eq. 10).
+
     """
     if not (np.isfinite(sc_f) and np.isfinite(b0) and sc_f > b0 > 0):
         raise ValueError(f'sc_f={sc_f!r} must exceed b0={b0!r} > 0 m^2')

@@ -1,4 +1,5 @@
-"""Drop recordings: MCAP files in the project's recording contract, read fast and written exactly.
+"""
+Drop recordings: MCAP files in the project's recording contract, read fast and written exactly.
 
 The contract (see the README, "Recordings"): MCAP profile ``ros2``, schemas ``ros2msg`` with the
 full definition and its dependencies as rosbag2 writes them, messages ``cdr``, channel
@@ -116,7 +117,8 @@ def _interface_file(msgtype: str, suffix: str) -> Path:
 
 
 def schema_text(msgtype: str) -> str:
-    """The ``ros2msg`` schema of ``msgtype`` exactly as rosbag2 (Jazzy) writes it into MCAP.
+    """
+    Return the ``ros2msg`` schema of ``msgtype`` exactly as rosbag2 (Jazzy) writes it into MCAP.
 
     The type's ``.msg`` text, then for each dependency not yet written (depth first, in the
     sorted order of each definition's field types) a newline, 80 ``=``, ``MSG: pkg/Type`` and
@@ -126,6 +128,7 @@ def schema_text(msgtype: str) -> str:
     ------
     RecordingError
         When a definition is not installed.
+
     """
     seen = set()
 
@@ -148,8 +151,11 @@ def schema_text(msgtype: str) -> str:
 
 
 def type_hash(msgtype: str) -> Optional[str]:
-    """The ``RIHS01_...`` type hash of ``msgtype`` from its installed ``.json`` description, or
-    None."""
+    """
+    Return the ``RIHS01_...`` type hash of ``msgtype`` from its installed ``.json`` description.
+
+    Or None.
+    """
     try:
         description = json.loads(_interface_file(msgtype, '.json').read_text(encoding='utf-8'))
     except (RecordingError, OSError, ValueError):
@@ -161,7 +167,8 @@ def type_hash(msgtype: str) -> Optional[str]:
 
 
 def offered_qos_profiles(reliability: str = 'reliable', durability: str = 'volatile') -> str:
-    """One publisher's offered QoS as rosbag2 (Jazzy, metadata version 9) writes it: YAML text.
+    """
+    One publisher's offered QoS as rosbag2 (Jazzy, metadata version 9) writes it: YAML text.
 
     History is ``unknown`` with depth 0 (DDS discovery does not carry them) and the durations
     are ``RMW_DURATION_INFINITE``, as for any default publisher.
@@ -178,8 +185,11 @@ def offered_qos_profiles(reliability: str = 'reliable', durability: str = 'volat
 
 def rosbag2_metadata(file_name: str, topics: List[tuple], start_ns: int, end_ns: int,
                      ros_distro: str) -> str:
-    """The bag metadata of one MCAP file as rosbag2 (Jazzy) serializes it into its ``rosbag2``
-    record (the ``rosbag2_bagfile_information`` of a ``metadata.yaml``, version 9): YAML text.
+    """
+    Return the bag metadata of one MCAP file as rosbag2 (Jazzy) serializes it: YAML text.
+
+    It goes into the file's ``rosbag2`` record (the ``rosbag2_bagfile_information`` of a
+    ``metadata.yaml``, version 9).
 
     Parameters
     ----------
@@ -191,6 +201,7 @@ def rosbag2_metadata(file_name: str, topics: List[tuple], start_ns: int, end_ns:
         Log times of the first and last message, ns since the epoch.
     ros_distro : str
         The ROS distribution recorded (``$ROS_DISTRO`` of the recorder).
+
     """
     import yaml
     count = sum(t[4] for t in topics)
@@ -215,7 +226,8 @@ def rosbag2_metadata(file_name: str, topics: List[tuple], start_ns: int, end_ns:
 
 
 class RecordingWriter:
-    """Write an MCAP recording in the contract (deterministic: same calls, same bytes).
+    """
+    Write an MCAP recording in the contract (deterministic: same calls, same bytes).
 
     Parameters
     ----------
@@ -229,6 +241,7 @@ class RecordingWriter:
         When given, :meth:`close` writes rosbag2's ``rosbag2`` metadata record as rosbag2
         (Jazzy) does: key ``serialized_metadata``, the bag's metadata (:func:`rosbag2_metadata`)
         naming this ROS distribution.
+
     """
 
     def __init__(self, path, compression: str = 'zstd', chunk_size: int = 1 << 20,
@@ -340,15 +353,20 @@ class _Chunk(NamedTuple):
 
 
 def is_bag_directory(path) -> bool:
-    """True when ``path`` is a directory holding a rosbag2 bag: a ``metadata.yaml`` or a
-    ``.db3`` file (one recording; a directory of ``.mcap`` files alone may hold several)."""
+    """
+    Return True when ``path`` is a directory holding a rosbag2 bag.
+
+    A ``metadata.yaml`` or a ``.db3`` file (one recording; a directory of ``.mcap`` files alone may
+    hold several).
+    """
     path = Path(path)
     return path.is_dir() and ((path / BAG_METADATA_FILE).is_file()
                               or any(path.glob('*' + STORAGE_SUFFIXES['sqlite3'])))
 
 
 def bag_files(path) -> Tuple[str, List[Path]]:
-    """The storage id (``mcap`` or ``sqlite3``) and the storage files of the recording ``path``.
+    """
+    Return the storage id (``mcap`` or ``sqlite3``) and the storage files of recording ``path``.
 
     ``path`` is a ``.mcap`` or ``.db3`` file, a rosbag2 bag directory (its ``metadata.yaml``
     lists the files, in order) or a directory holding a single ``.mcap`` or ``.db3`` file.
@@ -358,6 +376,7 @@ def bag_files(path) -> Tuple[str, List[Path]]:
     RecordingError
         No bag in the directory, a bad ``metadata.yaml``, a listed file missing, an unknown
         storage id.
+
     """
     path = Path(path)
     if not path.is_dir():
@@ -408,9 +427,13 @@ def _listed_files(metadata_file: Path) -> Tuple[str, List[Path]]:
 
 
 class _Sqlite3File:
-    """One file of rosbag2's ``sqlite3`` storage (tables ``topics`` and ``messages``), with the
-    message interface :class:`Recording` merges (``channels``, ``_channel_ids``, ``_counts``,
-    ``_blocks``). Publish times are the log times (the storage keeps one time stamp)."""
+    """
+    One file of rosbag2's ``sqlite3`` storage.
+
+    (tables ``topics`` and ``messages``), with the message interface :class:`Recording` merges
+    (``channels``, ``_channel_ids``, ``_counts``, ``_blocks``). Publish times are the log times
+    (the storage keeps one time stamp).
+    """
 
     def __init__(self, path: Path):
         self.path = path
@@ -442,8 +465,11 @@ class _Sqlite3File:
             raise RecordingError(f'cannot read {self.path}: {exc}') from None
 
     def _blocks(self, wanted, ordered: bool = True) -> Iterator[list]:
-        """Lists of (log_ns, topic_id, publish_ns, data) on the topics ``wanted``, in log-time
-        order (ties in storage order, as rosbag2 plays them), or storage order."""
+        """
+        Yield lists of (log_ns, topic_id, publish_ns, data) on the topics ``wanted``.
+
+        In log-time order (ties in storage order, as rosbag2 plays them), or storage order.
+        """
         ids = sorted(wanted)
         if not ids:
             return
@@ -462,7 +488,8 @@ class _Sqlite3File:
 
 
 class Recording:
-    """A drop recording, opened and indexed: an MCAP file or a rosbag2 bag.
+    """
+    A drop recording, opened and indexed: an MCAP file or a rosbag2 bag.
 
     Parameters
     ----------
@@ -490,6 +517,7 @@ class Recording:
         Missing file, not MCAP, corrupted summary or records, a length field beyond the file;
         for a bag: see :func:`bag_files`, a file that is not rosbag2 sqlite3 storage, a topic
         whose type differs between the files.
+
     """
 
     def __init__(self, path):
@@ -527,8 +555,12 @@ class Recording:
 
     # -- opening
     def _open_parts(self, parts: list) -> None:
-        """Unify the channels and metadata of several storage files (a topic is one channel;
-        a later file's metadata record wins over an earlier one of the same name)."""
+        """
+        Unify the channels and metadata of several storage files.
+
+        (a topic is one channel; a later file's metadata record wins over an earlier one of the
+        same name).
+        """
         self._parts, self._part_ids, self._counts = parts, [], {}
         ids: Dict[str, int] = {}
         for part in parts:
@@ -560,8 +592,11 @@ class Recording:
         return streams
 
     def _merged_parts(self, wanted, ordered: bool) -> Iterator[list]:
-        """The messages of every storage file (each in log-time order) merged in log-time order
-        (ties in file order), in blocks; file after file when not ``ordered``."""
+        """
+        Yield the messages of every storage file (each in log-time order) merged in log-time order.
+
+        (ties in file order), in blocks; file after file when not ``ordered``.
+        """
         streams = self._part_blocks(wanted, ordered)
         if not ordered or len(streams) == 1:
             for stream in streams:
@@ -797,8 +832,11 @@ class Recording:
                     yield offset, _OPLEN.pack(op, len(content)) + content, True
 
     def _chunk_messages(self, offset: int, buf, complete: bool, wanted) -> list:
-        """(log_ns, channel_id, publish_ns, data) of one chunk's messages on channels ``wanted``,
-        sorted by log time."""
+        """
+        (log_ns, channel_id, publish_ns, data) of one chunk's messages on channels ``wanted``.
+
+        Sorted by log time.
+        """
         out = []
         append = out.append
         unpack_head, unpack_msg = _OPLEN.unpack_from, _MSG.unpack_from
@@ -829,8 +867,10 @@ class Recording:
         return out
 
     def _blocks(self, wanted, ordered: bool = True) -> Iterator[list]:
-        """Lists of (log_ns, channel_id, publish_ns, data) that concatenate in log-time order
-        (in file order when not ``ordered``).
+        """
+        Yield lists of (log_ns, channel_id, publish_ns, data) that concatenate in log-time order.
+
+        In file order when not ``ordered``.
 
         Chunks that follow one another in log time are read one after the other; chunks that
         overlap in log time (or come out of log-time order in the file) are merged by
@@ -844,7 +884,8 @@ class Recording:
         return (self._chunk_messages(o, b, c, wanted) for o, b, c in self._chunk_buffers())
 
     def _merged(self, wanted) -> Iterator[list]:
-        """The messages of overlapping chunks in log-time order, with bounded memory.
+        """
+        Yield the messages of overlapping chunks in log-time order, with bounded memory.
 
         Chunks are read by their offsets in the order of their start times; a chunk is read
         only once the merge has reached its start time, and dropped once its last message is
@@ -886,7 +927,7 @@ class Recording:
                     push(batches)
 
     def _read_chunk(self, f, offset: int, wanted) -> list:
-        """The messages (see :meth:`_chunk_messages`) of the chunk record at ``offset``."""
+        """Return the messages (see :meth:`_chunk_messages`) of the chunk record at ``offset``."""
         limit = self._data_end if self._data_end is not None else self._size
         f.seek(offset)
         head = f.read(9)
@@ -903,7 +944,7 @@ class Recording:
         return [] if records is None else self._chunk_messages(offset, records, complete, wanted)
 
     def _loose_batches(self, f, wanted) -> Iterator[list]:
-        """Runs of the messages stored outside chunks, in file order (chunks are skipped)."""
+        """Yield runs of the messages stored outside chunks, in file order (chunks skipped)."""
         limit = self._data_end if self._data_end is not None else self._size
         offset = len(_MAGIC)
         f.seek(offset)
@@ -928,8 +969,11 @@ class Recording:
             yield sorted(run, key=lambda m: m[0])
 
     def _index_chunks(self, f) -> None:
-        """The chunks' offsets and log-time spans from their own headers (a summary without
-        chunk indexes), reading no chunk content."""
+        """
+        Read the chunks' offsets and log-time spans from their own headers.
+
+        For a summary without chunk indexes; no chunk content is read.
+        """
         limit = self._data_end if self._data_end is not None else self._size
         offset = len(_MAGIC)
         f.seek(offset)
@@ -957,12 +1001,14 @@ class Recording:
         return counts
 
     def messages(self, topics=None) -> Iterator[RawMessage]:
-        """The stored messages (all, or those on ``topics``) in log-time order.
+        """
+        Yield the stored messages in log-time order: all, or those on ``topics``.
 
         Raises
         ------
         RecordingError
             On corrupted data met while reading (a truncated end just stops the stream).
+
         """
         ids = self._channel_ids
         chosen = None if topics is None else set(topics)
@@ -973,12 +1019,16 @@ class Recording:
                 yield RawMessage(topic, msgtype, log_ns, pub_ns, data)
 
     def riser_topics(self) -> List[str]:
-        """The contract's riser load topics present, sorted."""
+        """Return the contract's riser load topics present, sorted."""
         return sorted(t for t in self.channels if t.startswith(RISER_LOAD_PREFIX))
 
     def check_contract(self) -> None:
-        """Raise :class:`RecordingError` unless the contract topics have the contract's types and
-        a riser load topic or the payload IMU topic exists."""
+        """
+        Raise :class:`RecordingError` unless the recording keeps the contract.
+
+        The contract topics must have the contract's types, and a riser load topic or the
+        payload IMU topic must exist.
+        """
         for topic, msgtype in sorted(self.channels.items()):
             required = recording_type(topic)
             if required and msgtype != required:
@@ -989,7 +1039,8 @@ class Recording:
                                  f'nor {IMU_TOPIC} in the recording')
 
     def events(self) -> Iterator[Union[AirspeedSample, RiserLoadSample]]:
-        """The contract topics' messages as core input events, in log-time order.
+        """
+        Yield the contract topics' messages as core input events, in log-time order.
 
         ``/drop/airspeed`` -> :class:`AirspeedSample` (``twist.linear``, m/s);
         ``/drop/riser_load/<cell>`` -> :class:`RiserLoadSample` with tension |force| (N), negative
@@ -1000,6 +1051,7 @@ class Recording:
         ------
         RecordingError
             Contract violations (:meth:`check_contract`), undecodable messages, corrupted data.
+
         """
         self.check_contract()
         dispatch = {}
@@ -1032,12 +1084,14 @@ class Recording:
 
     # -- metadata
     def drop_parameters(self, overrides: Optional[dict] = None) -> DropParameters:
-        """The drop parameters from the ``drop`` metadata; ``overrides`` (name -> value) win.
+        """
+        Return the drop parameters from the ``drop`` metadata; ``overrides`` (name -> value) win.
 
         Raises
         ------
         RecordingError
             No ``drop`` metadata and incomplete overrides, or a non-physical value (named).
+
         """
         values = dict(self.metadata.get('drop', {}))
         values.update({k: v for k, v in (overrides or {}).items() if v is not None})
@@ -1052,7 +1106,7 @@ class Recording:
             raise RecordingError(f'{self.path}: {exc}{where}') from None
 
     def truth(self) -> Optional[Dict[str, float]]:
-        """The ``truth`` metadata as floats (simulated recordings), else None."""
+        """Return the ``truth`` metadata as floats (simulated recordings), else None."""
         values = self.metadata.get('truth')
         if values is None:
             return None

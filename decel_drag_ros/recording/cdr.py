@@ -1,4 +1,5 @@
-"""Fixed-layout CDR codecs for the contract's message types, without a dynamic decoder.
+"""
+Fixed-layout CDR codecs for the contract's message types, without a dynamic decoder.
 
 ``geometry_msgs/msg/TwistStamped`` and ``geometry_msgs/msg/WrenchStamped`` share one layout:
 a 4-byte encapsulation header, ``std_msgs/Header`` (int32 sec, uint32 nanosec, string frame_id),
@@ -27,7 +28,8 @@ class CdrError(ValueError):
 
 
 def decode_stamped6(raw):
-    """Decode a TwistStamped / WrenchStamped CDR buffer.
+    """
+    Decode a TwistStamped / WrenchStamped CDR buffer.
 
     Parameters
     ----------
@@ -44,6 +46,7 @@ def decode_stamped6(raw):
     ------
     CdrError
         When the buffer is too short or its string length is inconsistent.
+
     """
     try:   # (inline: the node and the replay decode every input message here)
         little = raw[1] & 1
@@ -57,14 +60,17 @@ def decode_stamped6(raw):
 
 
 def _decode_stamped(raw, little_struct, big_struct, offset: int, what: str, size: int = 0):
-    """``(stamp_s, frame_id, *values)`` of a CDR message made of a ``std_msgs/Header`` and
-    float64 fields: ``values`` unpacked by the struct for the buffer's byte order, ``offset``
-    bytes into the fields (8-aligned after the header), which take at least ``size`` bytes.
+    """
+    Return ``(stamp_s, frame_id, *values)`` of a CDR ``std_msgs/Header`` and float64 fields.
+
+    ``values`` are unpacked by the struct for the buffer's byte order, ``offset`` bytes into
+    the fields (8-aligned after the header), which take at least ``size`` bytes.
 
     Raises
     ------
     CdrError
         Naming ``what`` the buffer is not.
+
     """
     try:
         little = raw[1] & 1
@@ -81,7 +87,8 @@ def _decode_stamped(raw, little_struct, big_struct, offset: int, what: str, size
 
 
 def encode_stamped6(stamp_ns: int, frame_id: str, values) -> bytes:
-    """Encode a TwistStamped / WrenchStamped (little-endian CDR).
+    """
+    Encode a TwistStamped / WrenchStamped (little-endian CDR).
 
     Parameters
     ----------
@@ -91,6 +98,7 @@ def encode_stamped6(stamp_ns: int, frame_id: str, values) -> bytes:
         ``header.frame_id``.
     values : sequence of 6 float
         ``linear.xyz, angular.xyz`` or ``force.xyz, torque.xyz``.
+
     """
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
     name = frame_id.encode('utf-8') + b'\x00'
@@ -109,7 +117,8 @@ _BE_3D = struct.Struct('>3d')
 
 
 def decode_imu(raw):
-    """Decode the stamp and specific force of a ``sensor_msgs/msg/Imu`` CDR buffer.
+    """
+    Decode the stamp and specific force of a ``sensor_msgs/msg/Imu`` CDR buffer.
 
     Parameters
     ----------
@@ -126,6 +135,7 @@ def decode_imu(raw):
     ------
     CdrError
         When the buffer is too short or its string length is inconsistent.
+
     """
     return _decode_stamped(raw, _LE_3D, _BE_3D, 8 * _IMU_ACCELERATION, 'an Imu',
                            size=8 * _IMU_DOUBLES)
@@ -133,8 +143,11 @@ def decode_imu(raw):
 
 def encode_imu(stamp_ns: int, frame_id: str, acceleration, orientation=(0.0, 0.0, 0.0, 1.0),
                angular_velocity=(0.0, 0.0, 0.0)) -> bytes:
-    """Encode a ``sensor_msgs/msg/Imu`` (little-endian CDR); covariances are zero except
-    ``orientation_covariance[0] = -1`` when no orientation is given (REP 145: "no estimate").
+    """
+    Encode a ``sensor_msgs/msg/Imu`` (little-endian CDR).
+
+    Covariances are zero except ``orientation_covariance[0] = -1`` when no orientation is given
+    (REP 145: "no estimate").
 
     Parameters
     ----------
@@ -148,6 +161,7 @@ def encode_imu(stamp_ns: int, frame_id: str, acceleration, orientation=(0.0, 0.0
         ``orientation`` quaternion (x, y, z, w).
     angular_velocity : sequence of 3 float, optional
         rad/s.
+
     """
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
     name = frame_id.encode('utf-8') + b'\x00'
@@ -172,7 +186,11 @@ _LE_2U32 = struct.Struct('<II')
 
 
 def _string(text: str, offset: int) -> bytes:
-    """A CDR string (uint32 length incl. NUL, bytes, NUL) at ``offset``, padded before to 4."""
+    """
+    Return a CDR string (uint32 length incl. NUL, bytes, NUL) at ``offset``.
+
+    Padded before to 4.
+    """
     name = text.encode('utf-8') + b'\x00'
     return b'\x00' * (-offset % 4) + _LE_U32.pack(len(name)) + name
 
@@ -182,7 +200,8 @@ def _stamp_parts(stamp_ns: int):
 
 
 def encode_float64_array(dims, data, data_offset: int = 0) -> bytes:
-    """Encode a ``std_msgs/msg/Float64MultiArray`` (little-endian CDR).
+    """
+    Encode a ``std_msgs/msg/Float64MultiArray`` (little-endian CDR).
 
     Parameters
     ----------
@@ -192,6 +211,7 @@ def encode_float64_array(dims, data, data_offset: int = 0) -> bytes:
         ``data``, flattened in C order.
     data_offset : int
         ``layout.data_offset``.
+
     """
     values = np.ascontiguousarray(data, dtype='<f8').ravel()
     out = bytearray(_LE_U32.pack(len(dims)))
@@ -204,7 +224,8 @@ def encode_float64_array(dims, data, data_offset: int = 0) -> bytes:
 
 
 def encode_path(stamp_ns: int, frame_id: str, pose_stamps_ns, poses) -> bytes:
-    """Encode a ``nav_msgs/msg/Path`` whose poses share the path's frame (little-endian CDR).
+    """
+    Encode a ``nav_msgs/msg/Path`` whose poses share the path's frame (little-endian CDR).
 
     Parameters
     ----------
@@ -216,6 +237,7 @@ def encode_path(stamp_ns: int, frame_id: str, pose_stamps_ns, poses) -> bytes:
         Each pose's ``header.stamp``, integer ns.
     poses : array_like of float, shape (N, 7)
         Each pose's ``position.xyz`` (m) and ``orientation.xyzw``.
+
     """
     stamps = np.asarray(pose_stamps_ns, dtype=np.int64)
     values = np.asarray(poses, dtype='<f8').reshape(len(stamps), 7)
@@ -246,7 +268,9 @@ def encode_path(stamp_ns: int, frame_id: str, pose_stamps_ns, poses) -> bytes:
 
 def encode_joint_trajectory(stamp_ns: int, frame_id: str, joint_names, times_ns,
                             positions) -> bytes:
-    """Encode a ``trajectory_msgs/msg/JointTrajectory`` whose points carry positions only
+    """
+    Encode a ``trajectory_msgs/msg/JointTrajectory`` whose points carry positions only.
+
     (little-endian CDR).
 
     Parameters
@@ -261,6 +285,7 @@ def encode_joint_trajectory(stamp_ns: int, frame_id: str, joint_names, times_ns,
         Each point's ``time_from_start``, integer ns (at least 0).
     positions : array_like of float, shape (N, J)
         Each point's ``positions``; ``velocities``, ``accelerations`` and ``effort`` are empty.
+
     """
     times = np.asarray(times_ns, dtype=np.int64)
     values = np.asarray(positions, dtype='<f8').reshape(len(times), len(joint_names))
@@ -284,8 +309,10 @@ def encode_joint_trajectory(stamp_ns: int, frame_id: str, joint_names, times_ns,
 
 
 def encode_joint_states(stamps_ns, frame_id: str, names, positions) -> list:
-    """Encode one ``sensor_msgs/msg/JointState`` per row of ``positions`` (little-endian CDR),
-    positions only.
+    """
+    Encode one ``sensor_msgs/msg/JointState`` per row of ``positions``.
+
+    (little-endian CDR), positions only.
 
     The messages share ``frame_id`` and ``names``, so they share one layout: a template row
     is copied N times and each row's stamp and positions written in place.
@@ -305,6 +332,7 @@ def encode_joint_states(stamps_ns, frame_id: str, names, positions) -> list:
     -------
     list of bytes
         The N serialized messages, in row order.
+
     """
     stamps = np.asarray(stamps_ns, dtype=np.int64)
     values = np.asarray(positions, dtype='<f8').reshape(len(stamps), len(names))
@@ -329,10 +357,13 @@ def encode_joint_states(stamps_ns, frame_id: str, names, positions) -> list:
 
 
 def _joint_trajectory_points(times, values) -> bytes:
-    """The CDR of ``JointTrajectoryPoint`` items starting 4 bytes off the 8-byte grid: each
-    one a uint32 count, its float64 positions (on the grid), three empty sequences and the
-    ``time_from_start``, ``24 + 8 J`` bytes. Written into float64 rows of that size which
-    start 4 bytes before the first item, so the positions are one aligned strided copy."""
+    """
+    Return the CDR of ``JointTrajectoryPoint`` items starting 4 bytes off the 8-byte grid.
+
+    Each one a uint32 count, its float64 positions (on the grid), three empty sequences and the
+    ``time_from_start``, ``24 + 8 J`` bytes. Written into float64 rows of that size which start 4
+    bytes before the first item, so the positions are one aligned strided copy.
+    """
     n, joints = values.shape
     width = 3 + joints   # float64 words per item
     grid = np.zeros((n + 1, width))

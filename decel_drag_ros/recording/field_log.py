@@ -1,4 +1,5 @@
-"""Field logs: CSV telemetry of a drop (accelerometer and GNSS speeds) read into SI samples.
+"""
+Field logs: CSV telemetry of a drop (accelerometer and GNSS speeds) read into SI samples.
 
 A :class:`LogMap` says how to read one kind of CSV log: the separator, the decimal mark, the
 header line, the column of each quantity and its unit. :func:`load_map` gives a preset
@@ -63,7 +64,8 @@ class FieldLogError(ValueError):
 
 @dataclass(frozen=True)
 class LogMap:
-    """How to read one kind of CSV field log.
+    """
+    How to read one kind of CSV field log.
 
     Attributes
     ----------
@@ -83,6 +85,7 @@ class LogMap:
         ``keep``: every row's speeds are a sample; ``skip``: a row repeating the previous
         speed row's ground speed, vertical speed and heading exactly carries no new sample (a
         logger holding the last GNSS fix in every row).
+
     """
 
     separator: str = ','
@@ -121,8 +124,11 @@ def _preset(name) -> LogMap:
 
 
 def _string_mapping(what: str, value, allowed, optional=()) -> Dict[str, Optional[str]]:
-    """A map's ``columns`` or ``units``: keys from ``allowed`` to names (None: an ``optional``
-    key removed)."""
+    """
+    Return a map's ``columns`` or ``units``.
+
+    Keys from ``allowed`` to names (None: an ``optional`` key removed).
+    """
     if not isinstance(value, dict):
         raise FieldLogError(f'map {what}: expected a mapping of {" / ".join(allowed)} to names')
     for key, text in value.items():
@@ -133,15 +139,18 @@ def _string_mapping(what: str, value, allowed, optional=()) -> Dict[str, Optiona
 
 
 def map_from_mapping(values: Mapping, where: str = 'map') -> LogMap:
-    """A :class:`LogMap` from a YAML map's mapping: ``preset`` (the base, else plain SI units
-    and no columns) overridden by the other keys (:data:`MAP_KEYS`; ``columns`` and ``units``
-    key by key).
+    """
+    Return a :class:`LogMap` from a YAML map's mapping.
+
+    ``preset`` (the base, else plain SI units and no columns) overridden by the other keys
+    (:data:`MAP_KEYS`; ``columns`` and ``units`` key by key).
 
     Raises
     ------
     FieldLogError
         An unknown key, preset, quantity, unit, separator or decimal mark, or a required
         column missing (named).
+
     """
     if not isinstance(values, Mapping):
         raise FieldLogError(f'{where}: expected a mapping of {", ".join(MAP_KEYS)}')
@@ -169,8 +178,12 @@ def map_from_mapping(values: Mapping, where: str = 'map') -> LogMap:
 
 
 def check_map(log_map: LogMap, where: str = 'map') -> LogMap:
-    """``log_map`` if its units are known, its required columns named and its separator and
-    decimal mark distinct (FieldLogError naming the first problem)."""
+    """
+    ``log_map`` if its units are known.
+
+    Its required columns named and its separator and decimal mark distinct (FieldLogError naming
+    the first problem).
+    """
     for group, unit in log_map.units.items():
         if unit not in UNITS[group] and not (group == 'time_fraction' and _count_unit(unit)):
             known = (*UNITS[group], *(('1/N (N a count, e.g. 1/20)',)
@@ -192,18 +205,20 @@ def _count_unit(unit: str) -> Optional[int]:
 
 
 def _fraction_ns(unit: str) -> Decimal:
-    """ns per unit of the time fraction column."""
+    """Return the nanoseconds per unit of the time fraction column."""
     count = _count_unit(unit)
     return Decimal(_NS) / count if count else Decimal(UNITS['time_fraction'][unit])
 
 
 def load_map(spec: str) -> LogMap:
-    """The map ``preset:NAME`` or the YAML map file ``spec``.
+    """
+    Return the map ``preset:NAME`` or the YAML map file ``spec``.
 
     Raises
     ------
     FieldLogError
         An unknown preset, an unreadable file or a bad map (named).
+
     """
     if spec.startswith('preset:'):
         return _preset(spec[len('preset:'):])
@@ -220,7 +235,8 @@ def load_map(spec: str) -> LogMap:
 
 @dataclass
 class FieldLog:
-    """A field log's usable samples (SI) and what was left out.
+    """
+    A field log's usable samples (SI) and what was left out.
 
     Attributes
     ----------
@@ -237,6 +253,7 @@ class FieldLog:
         Data rows read (blank lines not counted).
     unparsable : list of (int, str)
         (line number, reason) of every data row left out.
+
     """
 
     load_time_ns: np.ndarray
@@ -259,7 +276,7 @@ class _RowError(ValueError):
 
 
 def _number(text: str, decimal: str, name: str) -> float:
-    """A measured value: finite, at most :data:`MAX_VALUE` in magnitude."""
+    """Return a measured value: finite, at most :data:`MAX_VALUE` in magnitude."""
     try:
         value = float(text.replace(decimal, '.') if decimal != '.' else text)
     except ValueError:
@@ -272,7 +289,7 @@ def _number(text: str, decimal: str, name: str) -> float:
 
 
 def _decimal(text: str, decimal: str, name: str) -> Decimal:
-    """A time field, exact: finite, below 10^:data:`MAX_TIME_DIGITS` in magnitude."""
+    """Return a time field, exact: finite, below 10^:data:`MAX_TIME_DIGITS` in magnitude."""
     try:
         value = Decimal(text.replace(decimal, '.') if decimal != '.' else text)
     except InvalidOperation:
@@ -298,7 +315,7 @@ def _clock_seconds(text: str, decimal: str, name: str) -> Decimal:
 
 
 def _time_ns(fields: Dict[str, str], log_map: LogMap) -> int:
-    """The row's time, integer ns on the log's origin (GPS times: UNIX)."""
+    """Return the row's time, integer ns on the log's origin (GPS times: UNIX)."""
     unit, name = log_map.units['time'], log_map.columns['time']
     text = fields['time']
     if not text:
@@ -325,7 +342,10 @@ def _time_ns(fields: Dict[str, str], log_map: LogMap) -> int:
 
 
 def _group(fields: Dict[str, str], names: Tuple[str, ...], log_map: LogMap):
-    """The group's values (the map's units, not yet SI), or None when all its fields are empty.
+    """
+    Return the group's values.
+
+    (the map's units, not yet SI), or None when all its fields are empty.
     """
     present = [q for q in names if fields.get(q)]
     if not present:
@@ -338,8 +358,11 @@ def _group(fields: Dict[str, str], names: Tuple[str, ...], log_map: LogMap):
 
 def _column_indices(header: List[str], line: int, log_map: LogMap,
                     source: str) -> Dict[str, int]:
-    """Quantity -> index of its column in ``header`` (the file's ``line``; FieldLogError for
-    a missing column)."""
+    """
+    Quantity -> index of its column in ``header``.
+
+    (the file's ``line``; FieldLogError for a missing column).
+    """
     indices = {}
     for quantity, name in log_map.columns.items():
         if name not in header:
@@ -351,8 +374,11 @@ def _column_indices(header: List[str], line: int, log_map: LogMap,
 
 
 def _split_rows(lines: Iterable[str], log_map: LogMap):
-    """(line number, fields or the reason the line cannot be split) of every non-blank line;
-    whitespace around fields stripped."""
+    """
+    (line number, fields or the reason the line cannot be split) of every non-blank line.
+
+    Whitespace around fields stripped.
+    """
     separator = SEPARATORS[log_map.separator]
     if separator is None:
         for number, line in enumerate(lines, 1):
@@ -422,13 +448,15 @@ class _Parser:
 
 
 def parse_log(lines: Iterable[str], log_map: LogMap, source: str = 'log') -> FieldLog:
-    """Read a CSV field log.
+    """
+    Read a CSV field log.
 
     Parameters
     ----------
     lines : iterable of str
         The log's lines.
     log_map : LogMap
+        The map of the log's columns onto the contract's quantities.
     source : str
         The log's name in messages.
 
@@ -445,6 +473,7 @@ def parse_log(lines: Iterable[str], log_map: LogMap, source: str = 'log') -> Fie
     ------
     FieldLogError
         No header line, an unreadable one, or a column the map names missing from it.
+
     """
     rows = _split_rows(lines, log_map)
     header = None
@@ -487,18 +516,24 @@ def read_log(path, log_map: LogMap) -> FieldLog:
 # ----------------------------------------------------------------------------- conversion
 
 def airspeeds(log: FieldLog, wind=(0.0, 0.0)) -> np.ndarray:
-    """Airspeed vectors (N, 3), m/s: the ground velocity less the horizontal ``wind`` (the
-    air's velocity over the ground, m/s, in the same level frame)."""
+    """
+    Airspeed vectors (N, 3), m/s.
+
+    The ground velocity less the horizontal ``wind`` (the air's velocity over the ground, m/s, in
+    the same level frame).
+    """
     return log.ground_velocity - np.array([wind[0], wind[1], 0.0])
 
 
 def riser_loads(log: FieldLog, drop: DropParameters, airspeed: np.ndarray,
                 payload_drag_area: float = 0.0) -> np.ndarray:
-    """Riser tension at each acceleration sample, N: m |f| - 1/2 rho (C_D A)_payload V^2.
+    """
+    Riser tension at each acceleration sample, N: m |f| - 1/2 rho (C_D A)_payload V^2.
 
     Parameters
     ----------
     log : FieldLog
+        The read log.
     drop : DropParameters
         m = ``payload_mass`` (the total suspended mass), rho = ``air_density``.
     airspeed : numpy.ndarray, shape (M, 3)
@@ -507,6 +542,7 @@ def riser_loads(log: FieldLog, drop: DropParameters, airspeed: np.ndarray,
         last).
     payload_drag_area : float
         The payload's own drag area (C_D A), m^2; 0: no drag subtracted.
+
     """
     loads = drop.payload_mass * log.specific_force
     if payload_drag_area > 0.0 and len(airspeed):

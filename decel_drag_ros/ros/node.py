@@ -1,4 +1,5 @@
-"""The ``decel_drag`` ROS 2 node (console script ``decel-drag-node``).
+"""
+The ``decel_drag`` ROS 2 node (console script ``decel-drag-node``).
 
 A thin rclpy shell around :class:`ros_messages.TelemetryPipeline`, the code path the offline
 replay runs too: raw CDR subscriptions (``raw=True``, decoded by ``cdr.decode_stamped6``) on the
@@ -117,9 +118,12 @@ _KINDS = {'int': Parameter.Type.INTEGER, 'string': Parameter.Type.STRING,
 
 
 class _DecelDrag:
-    """What the plain and the managed (lifecycle) node share: parameters, inputs, outputs,
-    timers and the reset service, set up in three steps (:meth:`_declare`, :meth:`_configure`,
-    :meth:`_activate`) and torn down by :meth:`_deactivate`."""
+    """
+    What the plain and the managed (lifecycle) node share.
+
+    Parameters, inputs, outputs, timers and the reset service, set up in three steps
+    (:meth:`_declare`, :meth:`_configure`, :meth:`_activate`) and torn down by :meth:`_deactivate`.
+    """
 
     def _declare(self) -> None:
         """Declare the parameters (warning about unknown ones); nothing runs yet."""
@@ -137,12 +141,14 @@ class _DecelDrag:
         self._reset_service = None
 
     def _configure(self) -> None:
-        """Validate the parameters and build the pipeline.
+        """
+        Validate the parameters and build the pipeline.
 
         Raises
         ------
         ValueError
             Naming the first missing or non-physical parameter and its range.
+
         """
         try:
             self.settings: Settings = self._resolve(self._values())
@@ -152,8 +158,11 @@ class _DecelDrag:
         self.pipeline = TelemetryPipeline(self.settings)
 
     def _activate(self) -> None:
-        """Create the publishers, subscriptions, timers, parameter callback and the
-        ``~/reset`` service."""
+        """
+        Create the publishers, subscriptions, timers.
+
+        Parameter callback and the ``~/reset`` service.
+        """
         self._started = time.monotonic()
         # no QoS event handlers on the outputs: every handler is one more entity the executor
         # rebuilds its wait set with for every input message
@@ -177,8 +186,11 @@ class _DecelDrag:
         self._reset_service = self.create_service(Trigger, '~/reset', self._on_reset)
 
     def _deactivate(self) -> None:
-        """Undo :meth:`_activate`: no input is taken, nothing is published (the pipeline and
-        its estimate are kept)."""
+        """
+        Undo :meth:`_activate`.
+
+        No input is taken, nothing is published (the pipeline and its estimate are kept).
+        """
         for subscription in self._inputs.values():
             self.destroy_subscription(subscription)
         self._inputs = {}
@@ -247,8 +259,11 @@ class _DecelDrag:
         return values
 
     def _check_topic_types(self, settings: Settings, previous: Settings = None) -> None:
-        """Raise ValueError when a topic parameter names a topic the graph already shows with
-        another type (only topics not named by ``previous``, when given)."""
+        """
+        Raise ValueError when a topic parameter names a topic the graph shows with another type.
+
+        Only topics not named by ``previous`` are checked, when it is given.
+        """
         def inputs(s: Settings):
             return [('airspeed_topic', s.airspeed_topic, AIRSPEED_TYPE)] + [
                 ('riser_load_topics', topic, s.input_type(topic)) for topic in s.riser_load_topics]
@@ -263,8 +278,11 @@ class _DecelDrag:
                                  f'expected {expected}')
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
-        """Refuse a bad value with its reason (nothing changes); apply a good set atomically:
-        reporting parameters in place (the estimate is kept), any other by a new estimator."""
+        """
+        Refuse a bad value with its reason (nothing changes); apply a good set atomically.
+
+        Reporting parameters in place (the estimate is kept), any other by a new estimator.
+        """
         if not any(p.name in PARAMETERS for p in parameters):
             return SetParametersResult(successful=True)
         current = self._values()
@@ -294,8 +312,11 @@ class _DecelDrag:
         return SetParametersResult(successful=True)
 
     def _on_reset(self, request, response):
-        """``~/reset``: re-arm the estimator for the next drop (the drop's summary is kept)
-        and publish the diagnostics saying so."""
+        """
+        Serve ``~/reset``: re-arm the estimator for the next drop and say so in the diagnostics.
+
+        The drop's summary is kept.
+        """
         try:
             estimator = self.pipeline.estimator
             phase = estimator.estimate.phase
@@ -383,8 +404,11 @@ class _DecelDrag:
         self._poll_graph()
 
     def _poll_graph(self) -> None:
-        """Subscribe to new riser-load topics; check the types the contract topics are published
-        with."""
+        """
+        Subscribe to new riser-load topics.
+
+        Check the types the contract topics are published with.
+        """
         try:
             auto = not self.settings.riser_load_topics
             prefix = self.settings.riser_load_prefix
@@ -422,11 +446,14 @@ class _DecelDrag:
         self.pipeline.flag(topic, ERROR, reason)
 
     def _keep_diagnostics(self) -> None:
-        """When no input came for a period: publish ``/diagnostics`` (the estimator publishes it
-        only as inputs arrive); when none came for ``input_order_window`` and at least two
-        periods (the input has ended or paused, not the node: a node resumed after a stall
-        first runs this overdue timer, then the backlog), also release the samples held for
-        ordering."""
+        """
+        When no input came for a period.
+
+        Publish ``/diagnostics`` (the estimator publishes it only as inputs arrive); when none came
+        for ``input_order_window`` and at least two periods (the input has ended or paused, not the
+        node: a node resumed after a stall first runs this overdue timer, then the backlog), also
+        release the samples held for ordering.
+        """
         try:
             seen = self.pipeline.counts_total()
             if seen == self._seen_at_last_tick:
@@ -446,10 +473,13 @@ class _DecelDrag:
     _idle_ticks = 0
 
     def _idle_stamp(self) -> float:
-        """Input time now, while no input comes: the newest accepted input time plus the wall
-        time since the last message arrived (the estimator compares it with input stamps, so
-        never the wall or ROS clock itself: a recording's stamps may be years old). Before
-        any input, the ROS time."""
+        """
+        Input time now, while no input comes.
+
+        The newest accepted input time plus the wall time since the last message arrived (the
+        estimator compares it with input stamps, so never the wall or ROS clock itself: a
+        recording's stamps may be years old). Before any input, the ROS time.
+        """
         latest = self.pipeline.estimator.monitor.latest_stamp()
         arrival = self.pipeline.last_arrival
         if latest is not None and math.isfinite(latest) and arrival is not None:
@@ -459,13 +489,16 @@ class _DecelDrag:
 
 
 class DecelDragNode(_DecelDrag, Node):
-    """Node ``decel_drag``: telemetry in, drag law, forecast and diagnostics out; running from
-    construction.
+    """
+    Node ``decel_drag``.
+
+    Telemetry in, drag law, forecast and diagnostics out; running from construction.
 
     Raises
     ------
     ValueError
         At construction, naming the first missing or non-physical parameter and its range.
+
     """
 
     def __init__(self, **kwargs):
@@ -476,7 +509,8 @@ class DecelDragNode(_DecelDrag, Node):
 
 
 class DecelDragLifecycleNode(_DecelDrag, LifecycleNode):
-    """The same node as a managed lifecycle node (``decel-drag-node --lifecycle``).
+    """
+    The same node as a managed lifecycle node (``decel-drag-node --lifecycle``).
 
     Unconfigured at start (parameters declared, nothing subscribed); *configure* validates
     the parameters and builds the estimator (a bad value fails the transition with its reason
@@ -514,7 +548,7 @@ class DecelDragLifecycleNode(_DecelDrag, LifecycleNode):
 
 
 def _params_files(argv) -> list:
-    """The ``--params-file`` arguments among the ``--ros-args`` of ``argv``."""
+    """Return the ``--params-file`` arguments among the ``--ros-args`` of ``argv``."""
     files, ros_args = [], False
     for i, arg in enumerate(argv):
         if arg == '--ros-args':
@@ -529,8 +563,11 @@ def _params_files(argv) -> list:
 
 
 def _init_quietly(args) -> None:
-    """``rclpy.init(args=args)`` with what rcl writes to stderr held back: shown when it
-    succeeds, dropped when it fails (the caller reports the failure in one line)."""
+    """
+    ``rclpy.init(args=args)`` with what rcl writes to stderr held back.
+
+    Shown when it succeeds, dropped when it fails (the caller reports the failure in one line).
+    """
     import tempfile
     sys.stderr.flush()
     saved = os.dup(2)
@@ -549,16 +586,18 @@ def _init_quietly(args) -> None:
 
 
 def _one_line(exc: Exception) -> str:
-    """An rcl error as one line, without its C source locations."""
+    """Return an rcl error as one line, without its C source locations."""
     text = ' '.join(str(exc).split())
     return text.split(', at /')[0]
 
 
 def main(args=None) -> int:
-    """Run the node until Ctrl-C / shutdown; returns the exit status (2: bad configuration).
+    """
+    Run the node until Ctrl-C / shutdown; returns the exit status (2: bad configuration).
 
     With ``--lifecycle`` (before any ``--ros-args``) it is a managed lifecycle node
-    (:class:`DecelDragLifecycleNode`), waiting unconfigured for its transitions."""
+    (:class:`DecelDragLifecycleNode`), waiting unconfigured for its transitions.
+    """
     argv = sys.argv if args is None else args
     try:
         for path in _params_files(argv):

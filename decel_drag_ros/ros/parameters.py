@@ -1,4 +1,5 @@
-"""The ``decel_drag`` parameters, shared by the node (ROS parameters) and ``replay --params-file``.
+"""
+The ``decel_drag`` parameters, shared by the node (ROS parameters) and ``replay --params-file``.
 
 One table, :data:`PARAMETERS`, describes every parameter (type, default, unit, allowed range,
 description); :func:`resolve` turns a mapping of values into validated settings, raising a
@@ -34,8 +35,12 @@ NODE_NAME = 'decel_drag'
 
 
 class Spec(NamedTuple):
-    """One parameter: kind ('double', 'int', 'string', 'string_array'), default (None = required
-    or automatic), unit, inclusive range (low, high) or None, description."""
+    """
+    One parameter.
+
+    Kind ('double', 'int', 'string', 'string_array'), default (None = required or automatic), unit,
+    inclusive range (low, high) or None, description.
+    """
 
     kind: str
     default: object
@@ -125,8 +130,12 @@ PARAMETERS: Dict[str, Spec] = {
 
 
 def _knob_specs() -> Dict[str, Spec]:
-    """One parameter per EstimatorConfig knob, its unit, range and description from the field's
-    data (riser_cells comes from the topics, and forecast_period from forecast_rate)."""
+    """
+    One parameter per EstimatorConfig knob, its unit.
+
+    Range and description from the field's data (riser_cells comes from the topics, and
+    forecast_period from forecast_rate).
+    """
     specs = {}
     for f in fields(EstimatorConfig):
         if f.name in ('riser_cells', 'forecast_period'):
@@ -153,7 +162,8 @@ _CONFIG_NAMES = tuple(f.name for f in fields(EstimatorConfig) if f.name in PARAM
 
 @dataclass(frozen=True)
 class Settings:
-    """Validated node / replay settings.
+    """
+    Validated node / replay settings.
 
     Attributes
     ----------
@@ -194,6 +204,7 @@ class Settings:
         Stamp delay of the GNSS velocity, s.
     riser_limit_load : float or None
         Rated total riser load of the opening alarm, N (None: no alarm).
+
     """
 
     drop: DropParameters
@@ -216,15 +227,18 @@ class Settings:
     riser_limit_load: Optional[float] = None
 
     def input_type(self, topic: str) -> str:
-        """The contract's message type of input ``topic``: the speed input, an IMU or a riser
-        load cell."""
+        """
+        Return the contract's message type of input ``topic``.
+
+        The speed input, an IMU or a riser load cell.
+        """
         if topic == self.airspeed_topic:
             return AIRSPEED_TYPE
         return IMU_TYPE if self.load_source == 'imu' else RISER_LOAD_TYPE
 
 
 def describe(name: str) -> str:
-    """Allowed values of parameter ``name`` in words, e.g. ``0 < payload_mass <= 100000 kg``."""
+    """Describe the allowed values of parameter ``name``: ``0 < payload_mass <= 100000 kg``."""
     if name in PARAMETER_RANGES:
         return describe_range(name)
     spec = PARAMETERS[name]
@@ -239,8 +253,12 @@ def describe(name: str) -> str:
 
 
 def _number(name: str, value) -> float:
-    """A numeric parameter's value: an int or a float, never a bool or a string (``true`` or
-    ``"45.3"`` in a parameters file is refused, not read as 1 or 45.3)."""
+    """
+    Return a numeric parameter's value.
+
+    An int or a float, never a bool or a string (``true`` or ``"45.3"`` in a parameters file is
+    refused, not read as 1 or 45.3).
+    """
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ValueError(f'{name}={value!r} is not a number (allowed {describe(name)})')
     value = float(value)
@@ -250,13 +268,16 @@ def _number(name: str, value) -> float:
 
 
 def check_value(name: str, value) -> object:
-    """Validate one parameter value; returns it normalised (ints to float for doubles, lists to
-    tuples).
+    """
+    Validate one parameter value.
+
+    Returns it normalised (ints to float for doubles, lists to tuples).
 
     Raises
     ------
     ValueError
         ``"<name>=<value> is outside the allowed range <range>"`` or an unknown parameter.
+
     """
     if name not in PARAMETERS:
         raise ValueError(f'unknown parameter {name!r} (known: {", ".join(sorted(PARAMETERS))})')
@@ -304,7 +325,7 @@ _TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*\Z')
 
 
 def _check_topic(name: str, topic: str) -> None:
-    """A ROS topic name: absolute (``/a/b``), relative (``a/b``) or private (``~/a``)."""
+    """Check a ROS topic name: absolute (``/a/b``), relative (``a/b``) or private (``~/a``)."""
     body = topic[2:] if topic.startswith('~/') else topic[1:] if topic.startswith('/') else topic
     if not body or not all(_TOKEN.match(token) for token in body.split('/')):
         raise ValueError(f'{name}: {topic!r} is not a ROS topic name (absolute /a/b, relative '
@@ -312,9 +333,12 @@ def _check_topic(name: str, topic: str) -> None:
 
 
 def expand_topic_name(topic: str, namespace: str = '/', node_name: str = NODE_NAME) -> str:
-    """The fully qualified name of ``topic`` for node ``node_name`` in ``namespace``: an
-    absolute name as it is, a relative one in the namespace, ``~/x`` under the node's name
-    (rcl's expansion, without remapping)."""
+    """
+    Return the fully qualified name of ``topic`` for node ``node_name`` in ``namespace``.
+
+    An absolute name as it is, a relative one in the namespace, ``~/x`` under the node's name
+    (rcl's expansion, without remapping).
+    """
     base = namespace.rstrip('/')
     if topic.startswith('/'):
         return topic
@@ -324,7 +348,7 @@ def expand_topic_name(topic: str, namespace: str = '/', node_name: str = NODE_NA
 
 
 def _check_inputs_apart(checked: Mapping[str, object], riser_prefix: str) -> None:
-    """The airspeed topic is neither a riser-load topic nor one of ``riser_load_topics``."""
+    """Check that the airspeed topic is neither a riser-load topic nor in ``riser_load_topics``."""
     airspeed = checked['airspeed_topic']
     if airspeed.startswith(riser_prefix):
         raise ValueError(f'airspeed_topic: {airspeed} is a riser-load topic '
@@ -336,7 +360,8 @@ def _check_inputs_apart(checked: Mapping[str, object], riser_prefix: str) -> Non
 
 def resolve(values: Mapping[str, object],
             resolve_topic: Optional[Callable[[str], str]] = None) -> Settings:
-    """Validate a mapping of parameter values (missing = default) into :class:`Settings`.
+    """
+    Validate a mapping of parameter values (missing = default) into :class:`Settings`.
 
     Topic names are made fully qualified by ``resolve_topic`` (the node's
     ``resolve_topic_name``: its namespace and remappings); by default they are expanded
@@ -350,6 +375,7 @@ def resolve(values: Mapping[str, object],
     ------
     ValueError
         Naming the first missing, unknown or non-physical parameter and its allowed range.
+
     """
     given = {k: v for k, v in values.items() if v is not None}
     checked = {name: check_value(name, value) for name, value in given.items()}
@@ -396,8 +422,11 @@ def resolve(values: Mapping[str, object],
 
 
 def parameter_table() -> List[str]:
-    """The parameter table of ``docs/parameters.md`` (Markdown rows, header included), made
-    from :data:`PARAMETERS`."""
+    """
+    Return the parameter table of ``docs/parameters.md``.
+
+    (Markdown rows, header included), made from :data:`PARAMETERS`.
+    """
     rows = ['| parameter | type | default | range | meaning |', '|---|---|---|---|---|']
     for name, spec in PARAMETERS.items():
         if spec.default is not None:
@@ -412,9 +441,11 @@ def parameter_table() -> List[str]:
 
 
 def metadata_values(record: Mapping[str, str]) -> Dict[str, object]:
-    """A recording's ``drop`` metadata record (names to decimal strings) as parameter values:
-    each decimal string as a float (anything else is left as it is, for :func:`resolve` to
-    name)."""
+    """
+    Return a recording's ``drop`` metadata record (names to decimal strings) as parameter values.
+
+    Each decimal string as a float (anything else is left as it is, for :func:`resolve` to name).
+    """
     values: Dict[str, object] = {}
     for name, text in record.items():
         try:
@@ -425,13 +456,14 @@ def metadata_values(record: Mapping[str, str]) -> Dict[str, object]:
 
 
 def split_known(values: Mapping[str, object]) -> Tuple[Dict[str, object], List[str]]:
-    """(the values of known parameters, the sorted names of unknown ones)."""
+    """Return (the values of known parameters, the sorted names of unknown ones)."""
     known = {k: v for k, v in values.items() if k in PARAMETERS}
     return known, sorted(k for k in values if k not in PARAMETERS)
 
 
 def merge(base: Mapping[str, object], explicit: Mapping[str, object]) -> Dict[str, object]:
-    """``base`` (e.g. a recording's ``drop`` metadata) overridden by ``explicit`` parameters.
+    """
+    Return ``base`` (e.g. a recording's ``drop`` metadata) overridden by ``explicit`` parameters.
 
     An explicit ``altitude`` without an explicit ``air_density`` replaces the base's density.
     """
@@ -442,7 +474,11 @@ def merge(base: Mapping[str, object], explicit: Mapping[str, object]) -> Dict[st
 
 
 def read_params_document(path):
-    """The YAML document of parameters file ``path`` (ValueError naming why it is unreadable)."""
+    """
+    Return the YAML document of parameters file ``path``.
+
+    (ValueError naming why it is unreadable).
+    """
     import yaml
     try:
         return yaml.safe_load(Path(path).read_text())
@@ -451,7 +487,8 @@ def read_params_document(path):
 
 
 def node_sections(document) -> List[Tuple[str, dict]]:
-    """The node sections of a parameters file, in file order: (node name, ``ros__parameters``).
+    """
+    Return the node sections of a parameters file, in file order: (node name, ``ros__parameters``).
 
     A key holding ``ros__parameters`` is a node; any other mapping is a namespace whose keys
     are joined to the names inside it with ``/`` (``t1: {decel_drag: ...}`` is
@@ -473,9 +510,12 @@ def node_sections(document) -> List[Tuple[str, dict]]:
 
 
 def node_pattern(name: str) -> 're.Pattern':
-    """The regular expression rclpy matches a node's fully qualified name against, for the
-    node name ``name`` of a parameters file: a leading ``/`` added when missing, each ``/*``
-    one name token (``/**``: any number of them)."""
+    """
+    Return the regular expression rclpy matches a node's fully qualified name against.
+
+    For the node name ``name`` of a parameters file: a leading ``/`` added when missing, each
+    ``/*`` one name token (``/**``: any number of them).
+    """
     if not name.startswith('/'):
         name = '/' + name
     return re.compile(name.replace('/*', r'(/\w+)'))
@@ -499,7 +539,8 @@ def _flatten(values: Mapping, prefix: str = '') -> Dict[str, object]:
 
 def load_params_file(path, node_name: str = NODE_NAME,
                      namespace: Optional[str] = None) -> Dict[str, object]:
-    """The parameters a ROS 2 parameters YAML file gives node ``node_name`` in ``namespace``.
+    """
+    Return the parameters a ROS 2 parameters YAML file gives node ``node_name`` in ``namespace``.
 
     Every node section that applies to the node's fully qualified name (:func:`applies_to`:
     ``/**``, ``/*``, ``decel_drag``, ``/t1/decel_drag``, nested namespace keys) contributes, in
@@ -512,6 +553,7 @@ def load_params_file(path, node_name: str = NODE_NAME,
     ValueError
         When the file cannot be read, holds no parameters for the node, or (``namespace``
         None) names the node in several namespaces and none applies at the root.
+
     """
     document = read_params_document(path)
     if not isinstance(document, dict):
@@ -552,13 +594,17 @@ def _read_error(exc: Exception) -> str:
 
 
 def check_params_file(path) -> None:
-    """Check a ROS 2 parameters file before ROS reads it: readable, valid YAML, a mapping of
-    node names (or namespaces holding them) to ``ros__parameters`` mappings, any node's.
+    """
+    Check a ROS 2 parameters file before ROS reads it.
+
+    Readable, valid YAML, a mapping of node names (or namespaces holding them) to
+    ``ros__parameters`` mappings, any node's.
 
     Raises
     ------
     ValueError
         ``"cannot read parameters file <path>: <reason>"`` or ``"parameters file <path> ..."``.
+
     """
     document = read_params_document(path)
     if not isinstance(document, dict) or not document:

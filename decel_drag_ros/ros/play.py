@@ -1,4 +1,5 @@
-"""``decel-drag play``: publish a recording over DDS, paced by its log times.
+"""
+``decel-drag play``: publish a recording over DDS, paced by its log times.
 
 Messages go out raw (their stored CDR bytes, on publishers of their recorded types), so a
 subscriber receives exactly what was recorded. With ``--clock``, ``rosgraph_msgs/Clock`` at the
@@ -33,12 +34,14 @@ QUEUE_DEPTH = 1000
 
 
 def message_class(msgtype: str):
-    """The Python class of a ROS message type name such as ``geometry_msgs/msg/TwistStamped``.
+    """
+    Return the Python class of a ROS message type name such as ``geometry_msgs/msg/TwistStamped``.
 
     Raises
     ------
     ValueError
         When the type is malformed or its package is not installed.
+
     """
     parts = msgtype.split('/')
     if len(parts) != 3 or parts[1] != 'msg':
@@ -50,8 +53,11 @@ def message_class(msgtype: str):
 
 
 def select_topics(recording: Recording, topics) -> List[str]:
-    """The recording's topics to play (all, or those named); raises ValueError for unknown
-    names."""
+    """
+    Return the recording's topics to play (all, or those named).
+
+    Raises ValueError for unknown names.
+    """
     if not topics:
         return sorted(recording.channels)
     unknown = [t for t in topics if t not in recording.channels]
@@ -68,12 +74,14 @@ def namespaced(topic: str, namespace: str = '') -> str:
 
 
 def check_namespace(namespace: str) -> str:
-    """``namespace`` as an absolute ROS namespace (``t1`` and ``/t1/`` are ``/t1``).
+    """
+    ``namespace`` as an absolute ROS namespace (``t1`` and ``/t1/`` are ``/t1``).
 
     Raises
     ------
     ValueError
         When it is not made of ROS name tokens.
+
     """
     tokens = namespace.strip('/').split('/') if namespace.strip('/') else []
     for token in tokens:
@@ -87,13 +95,17 @@ def check_namespace(namespace: str) -> str:
 def play(recording: Recording, node, topics: List[str], rate: float = 1.0, clock: bool = False,
          loop: bool = False, start_offset: float = 0.0, wait: float = WAIT_FOR_SUBSCRIBERS,
          namespace: str = '') -> int:
-    """Publish ``topics`` of ``recording`` through ``node``; returns the number of messages sent.
+    """
+    Publish ``topics`` of ``recording`` through ``node``; returns the number of messages sent.
 
     Parameters
     ----------
     recording : bag.Recording
+        The recording played.
     node : rclpy.node.Node
+        The node whose publishers send the messages.
     topics : list of str
+        The recorded topics to publish.
     rate : float
         Playback speed factor (> 0): log-time intervals are divided by it.
     clock : bool
@@ -106,6 +118,7 @@ def play(recording: Recording, node, topics: List[str], rate: float = 1.0, clock
         Longest wait for subscribers, s.
     namespace : str
         Publish every topic under this namespace ('' = as recorded).
+
     """
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
@@ -171,8 +184,12 @@ def _play_once(recording, publishers, clock_publisher, rate, start_offset) -> in
 
 
 def add_arguments(parser) -> None:
-    """``decel-drag play BAG [--rate R] [--clock] [--loop] [--start-offset S] [--topics T...]
-    [--namespace NS]``."""
+    """
+    Add the arguments of ``decel-drag play``.
+
+    ``decel-drag play BAG [--rate R] [--clock] [--loop] [--start-offset S] [--topics T...]
+    [--namespace NS]``.
+    """
     parser.add_argument('bag', help='recording: an .mcap file or a rosbag2 bag directory')
     parser.add_argument('--rate', type=float, default=1.0,
                         help='playback speed factor, finite and > 0 (default 1)')

@@ -1,4 +1,5 @@
-"""``decel-drag record``: live topics into an MCAP recording in the recording contract.
+"""
+``decel-drag record``: live topics into an MCAP recording in the recording contract.
 
 A small rclpy node subscribes with ``raw=True`` to the recording contract's topics as they
 appear on the ROS graph (polled every :data:`POLL_PERIOD` s): ``/drop/airspeed``, every
@@ -53,20 +54,24 @@ DEFAULT_ROS_DISTRO = 'jazzy'
 
 
 def recorded_by_default(topic: str) -> bool:
-    """True for the topics recorded without ``--topics``: the contract's inputs and the node's
-    outputs."""
+    """
+    Return True for the topics recorded without ``--topics``.
+
+    The contract's inputs and the node's outputs.
+    """
     return (recording_type(topic) is not None or topic.startswith(OUTPUT_PREFIX)
             or topic == DIAGNOSTICS_TOPIC)
 
 
 def _make_node_class():
-    """The recorder node class (rclpy is imported only when recording)."""
+    """Return the recorder node class (rclpy is imported only when recording)."""
     from rclpy.clock import Clock, ClockType
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     class RecorderNode(Node):
-        """Node ``decel_drag_record``: subscribes to topics as they appear, writes every message.
+        """
+        Node ``decel_drag_record``: subscribes to topics as they appear, writes every message.
 
         Parameters
         ----------
@@ -74,6 +79,7 @@ def _make_node_class():
             Where the messages go (written from the executor's thread only).
         topics : sequence of str
             Exactly these topics; empty = :func:`recorded_by_default`.
+
         """
 
         def __init__(self, writer: RecordingWriter, topics: Sequence[str] = ()):
@@ -92,7 +98,7 @@ def _make_node_class():
             self.poll()
 
         def wanted(self, topic: str) -> bool:
-            """Is ``topic`` to be recorded?"""
+            """Return whether ``topic`` is to be recorded."""
             return topic in self.topics if self.topics else recorded_by_default(topic)
 
         def poll(self) -> None:
@@ -150,8 +156,11 @@ def _make_node_class():
 
 
 def _spin(executor, failure: list) -> None:
-    """Spin ``executor`` until it is shut down; an exception out of a callback goes to
-    ``failure``."""
+    """
+    Spin ``executor`` until it is shut down.
+
+    An exception out of a callback goes to ``failure``.
+    """
     from rclpy.executors import ExternalShutdownException
     try:
         executor.spin()
@@ -162,8 +171,12 @@ def _spin(executor, failure: list) -> None:
 
 
 class StopRequests:
-    """A signal handler counting Ctrl-C / SIGTERM: the first stops the recording, the second
-    the draining too. (It only counts: a lock taken in a signal handler can deadlock.)"""
+    """
+    A signal handler counting Ctrl-C / SIGTERM.
+
+    The first stops the recording, the second the draining too. (It only counts: a lock taken in a
+    signal handler can deadlock.)
+    """
 
     def __init__(self):
         self.count = 0
@@ -174,7 +187,8 @@ class StopRequests:
 
 def record(writer: RecordingWriter, topics: Sequence[str] = (), duration: Optional[float] = None,
            stop: Optional[StopRequests] = None) -> Dict[str, int]:
-    """Record into ``writer`` until a stop is requested or ``duration`` s (wall clock) passed.
+    """
+    Record into ``writer`` until a stop is requested or ``duration`` s (wall clock) passed.
 
     ``rclpy`` must be initialised, preferably without its signal handlers (they would shut the
     context down before the executor has taken what was already received). Returns the number of
@@ -184,6 +198,7 @@ def record(writer: RecordingWriter, topics: Sequence[str] = (), duration: Option
     ------
     RecordingError
         When writing failed.
+
     """
     from rclpy.executors import SingleThreadedExecutor
     stop = stop or StopRequests()
@@ -231,7 +246,7 @@ def add_arguments(parser) -> None:
 
 
 def _drop_metadata(path) -> Dict[str, str]:
-    """The ``drop`` metadata record of the drop parameters in the parameters file ``path``."""
+    """Return the ``drop`` metadata record of the drop parameters in the params file ``path``."""
     known, _ = split_known(load_params_file(path))
     return resolve(known).drop.to_metadata()
 

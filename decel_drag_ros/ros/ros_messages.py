@@ -1,4 +1,5 @@
-"""Raw input messages -> estimator -> ROS output messages: the one code path of node and replay.
+"""
+Raw input messages -> estimator -> ROS output messages: the one code path of node and replay.
 
 :class:`TelemetryPipeline` decodes each raw CDR input (``cdr.decode_stamped6``; a load cell's
 tension is |force| with the sign of ``force.z``, so the small negative readings of an unloaded
@@ -115,30 +116,43 @@ def _ns(stamp: float) -> int:
 
 
 def drag_message(output: DragOutput) -> bytes:
-    """``/decel_drag/drag`` (``WrenchStamped`` CDR): the model drag vector (N) at the airspeed
-    sample's stamp."""
+    """
+    ``/decel_drag/drag`` (``WrenchStamped`` CDR).
+
+    The model drag vector (N) at the airspeed sample's stamp.
+    """
     return encode_stamped6(_ns(output.stamp), output.frame_id,
                            (float(output.fx), float(output.fy), float(output.fz), 0.0, 0.0, 0.0))
 
 
 def forecast_message(output: ForecastOutput) -> bytes:
-    """``/decel_drag/forecast`` (``Float64MultiArray`` CDR): row-major N x 6 points,
-    ``layout.dim`` = [points (N, stride 6N), columns (6, stride 6)], ``data_offset`` 0."""
+    """
+    ``/decel_drag/forecast`` (``Float64MultiArray`` CDR).
+
+    Row-major N x 6 points, ``layout.dim`` = [points (N, stride 6N), columns (6, stride 6)],
+    ``data_offset`` 0.
+    """
     n = output.points.shape[0]
     return encode_float64_array((('points', n, 6 * n), (_FORECAST_LABEL, 6, 6)), output.points)
 
 
 def estimate_message(output: EstimateOutput) -> bytes:
-    """``/decel_drag/estimate`` (``Float64MultiArray`` CDR): one value per estimate field,
-    ``layout.dim`` = [(the :data:`~decel_drag_ros.events.ESTIMATE_FIELDS` comma-separated,
-    N, N)], SI units (stamps in s on the inputs' clock)."""
+    """
+    ``/decel_drag/estimate`` (``Float64MultiArray`` CDR).
+
+    One value per estimate field, ``layout.dim`` = [(the
+    :data:`~decel_drag_ros.events.ESTIMATE_FIELDS` comma-separated, N, N)], SI units (stamps in s
+    on the inputs' clock).
+    """
     n = len(output.values)
     return encode_float64_array(((_ESTIMATE_LABEL, n, n),), output.values)
 
 
 def trajectory_message(output: ForecastOutput) -> bytes:
-    """``/decel_drag/trajectory`` (``nav_msgs/Path`` CDR): the forecast as poses stamped at
-    their future times.
+    """
+    ``/decel_drag/trajectory`` (``nav_msgs/Path`` CDR).
+
+    The forecast as poses stamped at their future times.
 
     Frame of the airspeed input, origin at the payload at the forecast start: x, y = downrange
     times the horizontal heading, z = altitude (m). Each orientation turns the x axis onto the
@@ -157,8 +171,10 @@ def trajectory_message(output: ForecastOutput) -> bytes:
 
 
 def forecast_points_message(output: ForecastOutput) -> bytes:
-    """``/decel_drag/forecast_points`` (``trajectory_msgs/JointTrajectory`` CDR): the forecast
-    per quantity, plottable against forecast time.
+    """
+    ``/decel_drag/forecast_points`` (``trajectory_msgs/JointTrajectory`` CDR).
+
+    The forecast per quantity, plottable against forecast time.
 
     ``header.stamp`` is the forecast start (the first point's time), ``joint_names`` are
     :data:`FORECAST_QUANTITIES` and each point's ``positions`` the row's values in that order
@@ -174,8 +190,12 @@ def forecast_points_message(output: ForecastOutput) -> bytes:
 
 
 def forecast_sample_rows(n: int) -> np.ndarray:
-    """Indices of the forecast rows published as samples: all ``n`` rows, or, above
-    :data:`MAX_FORECAST_SAMPLES`, every k-th row (k = ceil(n / (MAX - 1))) and the last one."""
+    """
+    Return the indices of the forecast rows published as samples.
+
+    All ``n`` rows, or, above :data:`MAX_FORECAST_SAMPLES`, every k-th row (k = ceil(n / (MAX -
+    1))) and the last one.
+    """
     if n <= MAX_FORECAST_SAMPLES:
         return np.arange(n)
     step = -(-n // (MAX_FORECAST_SAMPLES - 1))
@@ -189,8 +209,10 @@ def _forecast_messages(n: int) -> int:
 
 
 def forecast_samples_messages(output: ForecastOutput) -> List[bytes]:
-    """``/decel_drag/forecast_samples`` (``sensor_msgs/JointState`` CDR): one message per
-    forecast row of :func:`forecast_sample_rows`, in time order.
+    """
+    ``/decel_drag/forecast_samples`` (``sensor_msgs/JointState`` CDR).
+
+    One message per forecast row of :func:`forecast_sample_rows`, in time order.
 
     ``header.stamp`` is the row's time on the inputs' clock (the ``t`` column, rounded to the
     nanosecond), ``header.frame_id`` the airspeed input's frame, ``name`` the
@@ -242,7 +264,8 @@ def _finite_output(output) -> bool:
 
 
 class StampOrder:
-    """Re-sequences input samples into stamp order before the estimator (a watermark merge).
+    """
+    Re-sequences input samples into stamp order before the estimator (a watermark merge).
 
     DDS keeps each topic in order, but an executor serving several subscriptions does not keep
     the order between topics: with a backlog it takes one message per topic per round, so the
@@ -282,6 +305,7 @@ class StampOrder:
         s of input time (see above).
     delays : dict, optional
         Topic -> delay of its keys, s (>= 0; topics not named: 0).
+
     """
 
     #: bound on the samples held (memory stays bounded whatever the stamps)
@@ -317,8 +341,11 @@ class StampOrder:
             self._waiting.add(topic)
 
     def push(self, sample, arrival: float) -> list:
-        """Add one sample that arrived at ``arrival`` (s); returns the samples now due, in
-        order."""
+        """
+        Add one sample that arrived at ``arrival`` (s).
+
+        Returns the samples now due, in order.
+        """
         stamp = sample.stamp
         if not 0.0 < stamp < math.inf or self.hold <= 0.0:
             return [sample]   # (invalid stamps go straight on: the estimator rejects them)
@@ -382,8 +409,11 @@ class StampOrder:
         entry[2] = max(entry[2], lateness)
 
     def take_late(self) -> Dict[str, Tuple[int, float]]:
-        """Topic -> (samples that arrived too late for the order, largest lateness in s)
-        since the last call; counting starts over."""
+        """
+        Return the late samples since the last call, per topic; counting starts over.
+
+        Topic -> (samples that arrived too late for the order, largest lateness in s).
+        """
         late = {}
         for topic, entry in self.late.items():
             if entry[1]:
@@ -406,7 +436,8 @@ class StampOrder:
 
 
 class FieldInputs:
-    """Riser load and airspeed from field telemetry: a payload IMU and a GNSS velocity.
+    """
+    Riser load and airspeed from field telemetry: a payload IMU and a GNSS velocity.
 
     Riser load = payload body mass (``payload_body_mass``, else ``payload_mass``) x
     |specific force| less the payload's own drag, 1/2 rho (payload_drag_area) V^2 at the
@@ -434,6 +465,7 @@ class FieldInputs:
         [samples rejected as saturated, of which since the last diagnostics].
     wind : tuple of 3 float
         Wind in use, east, north, up, m/s.
+
     """
 
     #: averaging time of the wind estimate in terminal descent, s of input time
@@ -471,8 +503,12 @@ class FieldInputs:
             - self._half_rho_area * self._speed * self._speed
 
     def airspeed(self, stamp: float, ve: float, vn: float, vu: float, phase: str):
-        """(stamp, vx, vy, vz) of the airspeed from one GNSS ground velocity (ENU, m/s) at
-        ``stamp`` s; ``phase`` is the estimator's (the wind is learned after the inflation)."""
+        """
+        Return (stamp, vx, vy, vz) of the airspeed from one GNSS ground velocity (ENU, m/s).
+
+        The velocity is at ``stamp`` s; ``phase`` is the estimator's (the wind is learned after
+        the inflation).
+        """
         last, self._last_gnss = self._last_gnss, stamp
         steady = phase in ('deceleration', 'terminal') and \
             abs(vu + self._v_terminal) <= self.STEADY_BAND * self._v_terminal
@@ -492,8 +528,11 @@ class FieldInputs:
             self._speed = speed
 
     def report(self, values: Dict[str, str], problems: Dict[str, Tuple[int, str]]) -> None:
-        """Add the saturated-sample count and the wind to an inputs status's ``values``; a
-        WARN to ``problems`` for samples saturated since the last call."""
+        """
+        Add the saturated-sample count and the wind to an inputs status's ``values``.
+
+        A WARN to ``problems`` for samples saturated since the last call.
+        """
         if self.imu_topic is not None:
             values[f'{self.imu_topic} saturated'] = str(self.saturated[0])
             if self.saturated[1] and self.imu_topic not in problems:
@@ -507,7 +546,8 @@ class FieldInputs:
 
 
 class TelemetryPipeline:
-    """Raw input messages in, ROS output messages out; owns the estimator.
+    """
+    Raw input messages in, ROS output messages out; owns the estimator.
 
     Every sample goes through :class:`StampOrder` (the airspeed ``airspeed_merge_delay``
     behind its stamps) into ``DropEstimator.push``. The drag output of an airspeed sample is
@@ -533,6 +573,7 @@ class TelemetryPipeline:
         Input topic -> messages received (decodable or not).
     messages_out : int
         Output messages produced.
+
     """
 
     def __init__(self, settings: Settings, observer: Optional[Callable] = None,
@@ -563,12 +604,14 @@ class TelemetryPipeline:
 
     # -- configuration -------------------------------------------------------------------
     def configure(self, settings: Settings) -> None:
-        """(Re)build the estimator for ``settings``; input counts and problems are kept.
+        """
+        (Re)build the estimator for ``settings``; input counts and problems are kept.
 
         Raises
         ------
         ValueError
             From the estimator; the pipeline is then unchanged.
+
         """
         cells = tuple(topic.rsplit('/', 1)[-1] for topic in settings.riser_load_topics)
         config = settings.config
@@ -597,8 +640,10 @@ class TelemetryPipeline:
             if settings.load_source == 'imu' or settings.speed_source == 'gnss' else None
 
     def retune(self, settings: Settings) -> None:
-        """Apply ``settings`` that differ from the current ones only in reporting parameters
-        (``parameters.REPORTING_ONLY``) to the running estimator: its estimate, state and
+        """
+        Apply ``settings`` that differ only in reporting parameters to the running estimator.
+
+        The reporting parameters are ``parameters.REPORTING_ONLY``. The estimate, state and
         input order are kept; each new value is used from the estimator's next use of it (a
         period already scheduled ends first).
 
@@ -606,6 +651,7 @@ class TelemetryPipeline:
         ------
         ValueError
             When ``settings`` change more than the reporting parameters; nothing changes.
+
         """
         current = self.settings
         # forecast_rate is the config's forecast_period; riser_cells follow riser_load_topics
@@ -626,9 +672,12 @@ class TelemetryPipeline:
         self.settings = settings
 
     def rearm(self, reason: str) -> Outgoing:
-        """Re-arm the estimator for the next drop on demand (``DropEstimator.rearm``; the
-        drop's summary is kept); returns the diagnostics saying so, stamped with the latest
-        input time (none before any input)."""
+        """
+        Re-arm the estimator for the next drop on demand.
+
+        (``DropEstimator.rearm``; the drop's summary is kept); returns the diagnostics saying so,
+        stamped with the latest input time (none before any input).
+        """
         self.estimator.rearm(reason)
         latest = self.estimator.monitor.latest_stamp()
         if latest is None or not math.isfinite(latest):
@@ -636,14 +685,15 @@ class TelemetryPipeline:
         return self.diagnostics(latest)
 
     def _observe(self, stamp, total_riser_load, fused_speed) -> None:
-        """The estimator's per-riser-sum observer: tracks the peak load, then the caller's."""
+        """Observe each riser sum for the estimator: track the peak load, then the caller's."""
         if total_riser_load > self.peak_riser_load and total_riser_load < math.inf:
             self.peak_riser_load = total_riser_load
         if self._observer is not None:
             self._observer(stamp, total_riser_load, fused_speed)
 
     def output_bound(self) -> Tuple[float, str]:
-        """(bound, what it is): the largest drag or riser load that may be published, N.
+        """
+        (bound, what it is): the largest drag or riser load that may be published, N.
 
         The smaller of :data:`OUTPUT_LOAD_FACTOR` x max(largest total riser load measured so
         far, weight) and the drag at ``max_airspeed`` with :data:`OUTPUT_AREA_FACTOR` x the
@@ -695,7 +745,7 @@ class TelemetryPipeline:
 
     @property
     def problems(self) -> Dict[str, Tuple[int, str]]:
-        """Flagged problems: topic -> (level, reason)."""
+        """Return the flagged problems: topic -> (level, reason)."""
         return dict(self._problems)
 
     @property
@@ -709,7 +759,8 @@ class TelemetryPipeline:
 
     # -- data ----------------------------------------------------------------------------
     def handle(self, topic: str, raw, arrival: Optional[float] = None) -> Outgoing:
-        """Feed one raw CDR input message; returns the output messages it produced.
+        """
+        Feed one raw CDR input message; returns the output messages it produced.
 
         ``arrival`` is when it arrived, s (monotonic wall time live, log time in a replay;
         default: its stamp), for :class:`StampOrder`.
@@ -771,10 +822,13 @@ class TelemetryPipeline:
         return self._convert(events) if events else []
 
     def _due_nowcasts(self, arrival: float, every: bool = False) -> list:
-        """The drag outputs of the waiting airspeed samples whose stamps the loads have now
-        reached (within :data:`NOWCAST_SLACK`); of every waiting one when ``every``, when no
-        load arrived for ``input_order_window`` (silent loads), or when the estimator has
-        reset (a looped replay: the samples waiting are from the previous lap)."""
+        """
+        Return the drag outputs of the waiting airspeed samples the loads have now reached.
+
+        Reached within :data:`NOWCAST_SLACK`; every waiting one when ``every``, when no load
+        arrived for ``input_order_window`` (silent loads), or when the estimator has reset (a
+        looped replay: the samples waiting are from the previous lap).
+        """
         reached = self.estimator.loads_time + NOWCAST_SLACK
         resets = self.estimator.resets
         every = every or arrival - self._load_arrival >= self.settings.input_order_window \
@@ -792,14 +846,21 @@ class TelemetryPipeline:
         return outputs
 
     def flush(self) -> Outgoing:
-        """Feed the estimator every sample still held for ordering (input ended or paused) and
-        make the drag outputs still waiting."""
+        """
+        Feed the estimator every sample still held for ordering; make the waiting drag outputs.
+
+        For input that ended or paused.
+        """
         events = self._feed(self._order.flush()) + self._due_nowcasts(math.inf, every=True)
         return self._convert(events)
 
     def _feed(self, samples) -> list:
-        """The estimator's output events for ``samples`` (in order), and an
-        :class:`~decel_drag_ros.events.EstimateOutput` when they changed the estimate."""
+        """
+        Return the estimator's output events for ``samples``.
+
+        (in order), and an :class:`~decel_drag_ros.events.EstimateOutput` when they changed the
+        estimate.
+        """
         push = self.estimator.push
         events = []
         for sample in samples:
@@ -822,7 +883,7 @@ class TelemetryPipeline:
         return sum(self.counts.values())
 
     def diagnostics(self, stamp: float) -> Outgoing:
-        """The ``/diagnostics`` message for ``stamp`` (s), outside the estimator's own period."""
+        """Return the ``/diagnostics`` message for ``stamp`` s, outside the estimator's period."""
         return self._convert([self.estimator.diagnostics(stamp)])
 
     def _convert(self, outputs) -> Outgoing:
@@ -862,16 +923,23 @@ class TelemetryPipeline:
         return messages
 
     def _with_topic_statuses(self, output: DiagnosticsOutput) -> DiagnosticsOutput:
-        """Append one status per input topic (``InputMonitor.topic_statuses`` at the output's
-        stamp: ``hardware_id`` = the topic, STALE while it is silent, every input the pipeline
-        knows included)."""
+        """
+        Append one status per input topic.
+
+        (``InputMonitor.topic_statuses`` at the output's stamp: ``hardware_id`` = the topic, STALE
+        while it is silent, every input the pipeline knows included).
+        """
         monitor = self.estimator.monitor
         output.statuses.extend(monitor.topic_statuses(output.stamp, expected=self.counts))
         return output
 
     def _with_inputs(self, output: DiagnosticsOutput) -> DiagnosticsOutput:
-        """Add per-topic counts, silent topics, withheld outputs and flagged problems to the inputs
-        status (the estimator's, whose per-topic rates and faults it keeps)."""
+        """
+        Add per-topic counts, silent topics.
+
+        Withheld outputs and flagged problems to the inputs status (the estimator's, whose
+        per-topic rates and faults it keeps).
+        """
         inputs = next((s for s in output.statuses if s.name == INPUTS_STATUS), None)
         if inputs is None:
             inputs = DiagnosticStatus(INPUTS_STATUS, OK, 'inputs ok')

@@ -1,5 +1,7 @@
-"""The paper's four test drops, a beta = 2 control, a fault-injection drop and field-input drops
-(payload IMU + GNSS velocity); YAML scenarios.
+"""
+The paper's four test drops, a beta = 2 control, a fault-injection drop and field-input drops.
+
+The field-input drops carry a payload IMU and a GNSS velocity. Scenarios also load from YAML.
 
 Paper inputs (section "Experimental Conditions", SI from the paper's ft / lb):
 
@@ -55,8 +57,11 @@ SENSOR_FIELDS = ('cell_rate', 'share_variation', 'cell_noise_fraction', 'cell_no
 
 
 def cross_area(width: float, length: float) -> float:
-    """Cloth area of a cruciform canopy of two ``width`` x ``length`` panels sewn into a cross,
-    m^2."""
+    """
+    Cloth area of a cruciform canopy of two ``width`` x ``length`` panels sewn into a cross.
+
+    M^2.
+    """
     return 2.0 * width * length - width * width
 
 
@@ -133,8 +138,11 @@ ALL_PRESETS = {**PRESETS, **FAULT_PRESETS}
 
 
 def _field_drop(name: str, sensors: SensorModel) -> DropScenario:
-    """The field-log-class drop with ``sensors``: a 100 kg dummy released at 40 m/s under a
-    6.5 m round canopy (V_T 5.5 m/s), a 25 Hz riser."""
+    """
+    Return the field-log-class drop with ``sensors``.
+
+    A 100 kg dummy released at 40 m/s under a 6.5 m round canopy (V_T 5.5 m/s), a 25 Hz riser.
+    """
     mass, diameter, v_t = 100.0, 6.5, 5.5
     area = disk_area(diameter)
     drop = DropParameters(payload_mass=mass, canopy_area=area, canopy_diameter=diameter,
@@ -150,7 +158,8 @@ def _field_drop(name: str, sensors: SensorModel) -> DropScenario:
 
 
 def _field_log_presets():
-    """Field-log-class drops:
+    """
+    Field-log-class drops.
 
     * ``field_log_20hz`` (:func:`_field_drop`): a reserve-parachute drop test of the EN 12491
       kind logged as one riser load channel at 20 Hz (a payload accelerometer converted to
@@ -189,8 +198,10 @@ EXTRA_PRESETS = {name: s for name, s in _FIELD_PRESETS.items() if name not in FI
 
 
 def load_scenario(spec):
-    """A :class:`~decel_drag_ros.commands.simulate.DropScenario` from a preset, a YAML file or drop
-    parameters.
+    """
+    Return a :class:`~decel_drag_ros.commands.simulate.DropScenario` from a preset.
+
+    A YAML file or drop parameters.
 
     The YAML file is either a ROS 2 params file (``/**: {ros__parameters: {...}}``, as in
     ``config/``) or a flat mapping, holding the six drop parameters and optionally any of
@@ -205,6 +216,7 @@ def load_scenario(spec):
     ------
     ValueError
         Unknown preset, unreadable file, a missing or non-physical value (named).
+
     """
     if isinstance(spec, DropParameters):
         return _with_defaults('custom', spec, {})
@@ -270,14 +282,19 @@ def _with_defaults(name: str, drop: DropParameters, extra: Dict[str, float], sen
 
 
 def _yaml_value(value) -> str:
-    """A parameter value as YAML text: a list of numbers in brackets, anything else as is."""
+    """
+    Return a parameter value as YAML text.
+
+    A list of numbers in brackets, anything else as is.
+    """
     if isinstance(value, (list, tuple)):
         return '[' + ', '.join(repr(float(v)) for v in value) + ']'
     return repr(float(value)) if isinstance(value, float) else str(value)
 
 
 def write_params_file(drop: DropParameters, path, inputs=None) -> Path:
-    """Write ``drop`` as a ROS 2 params file for the ``decel_drag`` node (deterministic text).
+    """
+    Write ``drop`` as a ROS 2 params file for the ``decel_drag`` node (deterministic text).
 
     Keyed ``/**``, so the parameters apply to the node in any namespace (``-r __ns:=/t1``).
     ``inputs`` (a mapping, e.g. ``SimulatedDrop.field_parameters()``) adds the input
@@ -293,7 +310,8 @@ def write_params_file(drop: DropParameters, path, inputs=None) -> Path:
 
 
 def calibrate(scenario, speed_ratio: float, delta_i=None, seed: int = 0):
-    """Fill time (and v_chute) reproducing a Table 3 row's V_i/V_T (and delta(t_i)).
+    """
+    Fill time (and v_chute) reproducing a Table 3 row's V_i/V_T (and delta(t_i)).
 
     The fill time is found by bisection on the simulated inflation (V_i decreases with it);
     v_chute then follows in closed form from delta_i = D (1/2 rho S C_init V_i^2 - W cos theta)
@@ -303,6 +321,7 @@ def calibrate(scenario, speed_ratio: float, delta_i=None, seed: int = 0):
     -------
     DropScenario
         ``scenario`` with the calibrated ``fill_time`` (and ``chute_air_volume``).
+
     """
     d = scenario.drop
     v_t = model.terminal_speed(d.payload_mass, d.air_density, d.canopy_area, d.cd_steady)

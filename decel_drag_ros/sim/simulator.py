@@ -1,5 +1,5 @@
-"""A sensor-realistic parachute drop simulator (``decel_drag_ros.commands.simulate`` re-exports
-it).
+"""
+A sensor-realistic parachute drop simulator (``decel_drag_ros.commands.simulate`` re-exports it).
 
 The simulator is deliberately richer than the predictor's own equations (Eqs. 17-20), so that a
 predictor cannot pass by re-running them:
@@ -72,7 +72,8 @@ ENU_FRAME = 'enu'
 
 @dataclass(frozen=True)
 class SensorModel:
-    """Sensor errors (SI units). Defaults: the paper's instrumentation class.
+    """
+    Sensor errors (SI units). Defaults: the paper's instrumentation class.
 
     Attributes
     ----------
@@ -137,6 +138,7 @@ class SensorModel:
     track_heading : float
         Azimuth of the release track (the horizontal air velocity), degrees clockwise from
         north.
+
     """
 
     cells: tuple = ('r0', 'r1', 'r2', 'r3')
@@ -220,7 +222,8 @@ SENSOR_SETTINGS_FIELDS = ('cell_rate', 'cell_gain_sigma', 'share_variation', 'ai
 
 @dataclass(frozen=True)
 class FaultModel:
-    """Telemetry faults injected into the sensor streams (none by default).
+    """
+    Telemetry faults injected into the sensor streams (none by default).
 
     Times are relative to the end of inflation t_f, in s.
 
@@ -242,6 +245,7 @@ class FaultModel:
     airspeed_clock_jump : tuple
         ``(at, jump)``: from ``at`` on the airspeed stamps are offset by ``jump`` s (a sensor
         clock reset when negative); log times stay true. () for none.
+
     """
 
     dead_cell: str = ''
@@ -256,7 +260,8 @@ class FaultModel:
 
 @dataclass(frozen=True)
 class DropScenario:
-    """Everything that defines one simulated drop (SI units unless stated).
+    """
+    Everything that defines one simulated drop (SI units unless stated).
 
     Attributes
     ----------
@@ -298,6 +303,7 @@ class DropScenario:
         Injected telemetry faults (none by default).
     paper : dict
         The Table 3 row this drop reproduces (for docs and tests), or empty.
+
     """
 
     name: str
@@ -340,7 +346,7 @@ class DropScenario:
 
     @property
     def release_speed(self) -> float:
-        """True airspeed at release, m/s."""
+        """Return the true airspeed at release, m/s."""
         return self.release_kias * KNOT * math.sqrt(RHO_SEA_LEVEL / self.drop.air_density)
 
     @property
@@ -351,7 +357,8 @@ class DropScenario:
 
 @dataclass
 class SimulatedDrop:
-    """One simulated drop: the recording's content, its truth and the true time series.
+    """
+    One simulated drop: the recording's content, its truth and the true time series.
 
     Attributes
     ----------
@@ -370,6 +377,7 @@ class SimulatedDrop:
         and angular velocity.
     faults : dict
         The ``faults`` metadata (empty without faults).
+
     """
 
     scenario: DropScenario
@@ -381,12 +389,16 @@ class SimulatedDrop:
 
     @property
     def drop(self) -> DropParameters:
-        """The drop parameters the recording announces (``drop`` metadata)."""
+        """Return the drop parameters the recording announces (``drop`` metadata)."""
         return self.scenario.drop
 
     def events(self) -> List[Union[AirspeedSample, RiserLoadSample]]:
-        """The cells' and the airspeed's samples, in the recording's order, exactly as it
-        holds them (the IMU and GNSS messages, which the node converts, are left out)."""
+        """
+        Return the cells' and the airspeed's samples, in the recording's order.
+
+        Exactly as it holds them (the IMU and GNSS messages, which the node converts, are left
+        out).
+        """
         out = []
         for _, stamp_ns, topic, values, frame_id in self.messages:
             stamp = stamp_ns // 1_000_000_000 + (stamp_ns % 1_000_000_000) * 1e-9
@@ -431,9 +443,13 @@ class SimulatedDrop:
         return float(self.drop.payload_mass - self.scenario.canopy_mass)
 
     def drop_metadata(self) -> Dict[str, str]:
-        """The ``drop`` metadata: the drop parameters, and the input parameters a replay needs
-        when the recording carries no cells (``load_source: imu``, ``imu_range``,
-        ``payload_body_mass``) or no airspeed (``speed_source: gnss``, ``gnss_latency``)."""
+        """
+        Return the ``drop`` metadata.
+
+        The drop parameters, and the input parameters a replay needs when the recording carries no
+        cells (``load_source: imu``, ``imu_range``, ``payload_body_mass``) or no airspeed
+        (``speed_source: gnss``, ``gnss_latency``).
+        """
         values = self.drop.to_metadata()
         sensors = self.scenario.sensors
         if 'cells' not in sensors.topics:
@@ -444,10 +460,12 @@ class SimulatedDrop:
         return values
 
     def field_parameters(self, wind: bool = True) -> Dict[str, object]:
-        """Node parameters for the IMU and GNSS inputs of this drop (empty without them):
-        ``load_source: imu``, ``imu_range`` and ``payload_body_mass`` with an IMU,
-        ``speed_source: gnss``, ``gnss_latency`` and (``wind``) the true ``wind_velocity`` with
-        a GNSS."""
+        """
+        Node parameters for the IMU and GNSS inputs of this drop (empty without them).
+
+        ``load_source: imu``, ``imu_range`` and ``payload_body_mass`` with an IMU, ``speed_source:
+        gnss``, ``gnss_latency`` and (``wind``) the true ``wind_velocity`` with a GNSS.
+        """
         sensors = self.scenario.sensors
         values: Dict[str, object] = {}
         if 'imu' in sensors.topics:
@@ -460,7 +478,11 @@ class SimulatedDrop:
         return values
 
     def settings(self) -> Dict[str, str]:
-        """The ``simulation`` metadata: scenario name, seed and the simulator's own inputs."""
+        """
+        Return the ``simulation`` metadata.
+
+        Scenario name, seed and the simulator's own inputs.
+        """
         s = self.scenario
         values = {'scenario': s.name, 'seed': str(self.seed),
                   'simulator': 'decel_drag_ros.simulate'}
@@ -490,7 +512,8 @@ def _flutter(rng, amplitude: float):
 
 
 def _integrate(s: DropScenario, flutter, until: Optional[float] = None):
-    """Integrate the two-body drop from release (time in s from release).
+    """
+    Integrate the two-body drop from release (time in s from release).
 
     Both bodies fly along one flight path of angle theta from the vertical (the canopy trails
     the payload on the riser, so drag, tension and the along-path weight components act
@@ -518,6 +541,7 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None):
         The true series (state at each grid time t, before that step's update) and the drag
         law's variables ``v_i`` (V_ic, m/s), ``beta`` and ``t_switch`` (s from release), or an
         empty dict when the integration stopped before t_f.
+
     """
     d = s.drop
     g, rho = STANDARD_GRAVITY, d.air_density
@@ -569,8 +593,11 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None):
         return tension, half_rho * drag_area * v_c * v_c * (1.0 + eps), m_canopy
 
     def law_from(t, v_ic):
-        """The post-inflation drag law's variables, the canopy at speed v_ic taking it over at
-        t."""
+        """
+        Return the post-inflation drag law's variables.
+
+        The canopy at speed v_ic taking it over at t.
+        """
         if v_ic <= v_t:
             raise ValueError(f'the canopy reached terminal speed ({v_t:.2f} m/s) during '
                              f'inflation; shorten fill_time={t_fill!r} s')
@@ -647,7 +674,8 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None):
 
 def _substeps(riser_substeps: int, damping: float, drag: float, v_c: float,
               m_canopy: float) -> int:
-    """Sub-steps for the next 0.5 ms step after line stretch.
+    """
+    Sub-steps for the next 0.5 ms step after line stretch.
 
     Semi-implicit Euler is stable while the riser's natural frequency times the step and the
     rate (c + dD/dV_c) / m_canopy times the step (the canopy's velocity relaxation: riser damping
@@ -674,7 +702,8 @@ def _at_inflation_end(s: DropScenario, series) -> Tuple[float, float]:
 
 
 def inflation_end_state(scenario: DropScenario, seed: int = 0) -> Tuple[float, float]:
-    """Simulate only up to the end of inflation: (payload V_i in m/s, cos theta(t_f)).
+    """
+    Simulate only up to the end of inflation: (payload V_i in m/s, cos theta(t_f)).
 
     V_i is the payload's airspeed at t_f (the truth ``v_i_payload``: what the paper's
     instrumentation measured, so the presets are calibrated on it). The fast path for
@@ -685,6 +714,7 @@ def inflation_end_state(scenario: DropScenario, seed: int = 0) -> Tuple[float, f
     ------
     ValueError
         When the canopy reaches terminal speed before the end of inflation.
+
     """
     flutter = _flutter(np.random.default_rng([int(seed), 0x5eed]), scenario.flutter_amplitude)
     until = _line_stretch_time(scenario) + scenario.fill_time + 0.005
@@ -693,7 +723,8 @@ def inflation_end_state(scenario: DropScenario, seed: int = 0) -> Tuple[float, f
 
 
 def line_stretch_speed(scenario: DropScenario) -> float:
-    """True airspeed at line stretch, m/s (for a fill time n D / V given the fill constant n).
+    """
+    Return True airspeed at line stretch, m/s (for a fill time n D / V given the fill constant n).
 
     Only the deployment phase is integrated (flutter plays no part in it).
     """
@@ -703,7 +734,7 @@ def line_stretch_speed(scenario: DropScenario) -> float:
 
 
 def _truth(s: DropScenario, series, law) -> Dict[str, float]:
-    """The truth record from the simulated series (definitions in :func:`simulate_drop`)."""
+    """Return the truth record from the simulated series (definitions in :func:`simulate_drop`)."""
     d = s.drop
     t0 = T0_NS * 1e-9
     t_ls = _line_stretch_time(s)
@@ -732,7 +763,8 @@ def _quantise(x, quantum):
 
 
 def _sample_times(t, rate: float, offset: float):
-    """Sample times (s, relative) of a sensor at ``rate`` Hz starting ``offset`` s after t[0].
+    """
+    Sample times (s, relative) of a sensor at ``rate`` Hz starting ``offset`` s after t[0].
 
     Returns (times, indices): the grid indices where the period is a whole number of
     integration steps (the samples are then exact), else None (interpolate).
@@ -754,8 +786,11 @@ def _sample(values, t, times, idx):
 
 
 def _sensors(s: DropScenario, series, rng) -> Dict[str, list]:
-    """Sample the sensors and truth topics: topic -> [log_ns, stamp_ns, values (N, 6),
-    frame_id]."""
+    """
+    Sample the sensors and truth topics.
+
+    Topic -> [log_ns, stamp_ns, values (N, 6), frame_id].
+    """
     sen = s.sensors
     t, tension = series['t'], series['tension']
     n = len(t)
@@ -820,18 +855,24 @@ def _sensors(s: DropScenario, series, rng) -> Dict[str, list]:
 
 
 def _specific_force(s: DropScenario, series):
-    """The payload's specific force magnitude on the grid, m/s^2: the riser tension over the
-    payload body's mass (the tension acts along the flight path, so gravity's normal component
-    turns the path and leaves no normal specific force). The payload body has no drag of its
-    own in this model and the pack's drag during deployment is not passed on by the slack
-    riser, so the IMU reads free fall until line stretch, as the cells read zero.
+    """
+    Return the payload's specific force magnitude on the grid, m/s^2.
+
+    The riser tension over the payload body's mass (the tension acts along the flight path, so
+    gravity's normal component turns the path and leaves no normal specific force). The payload
+    body has no drag of its own in this model and the pack's drag during deployment is not passed
+    on by the slack riser, so the IMU reads free fall until line stretch, as the cells read zero.
     """
     return series['tension'] / (s.drop.payload_mass - s.canopy_mass)
 
 
 def _swing(rng, amplitude: float, times):
-    """Seeded payload swing at ``times``: (angle, angular rate, angular acceleration) of the
-    main (x) and the lateral (y) swing, rad, rad/s, rad/s^2."""
+    """
+    Seeded payload swing at ``times``.
+
+    (angle, angular rate, angular acceleration) of the main (x) and the lateral (y) swing, rad,
+    rad/s, rad/s^2.
+    """
     omega = 2.0 * math.pi * rng.uniform(0.3, 0.9, 2)
     phase = rng.uniform(0.0, 2.0 * math.pi, 2)
     amp = amplitude * np.array([1.0, 1.0 / 3.0])
@@ -841,8 +882,10 @@ def _swing(rng, amplitude: float, times):
 
 
 def _field_sensors(s: DropScenario, series, rng) -> Dict[str, list]:
-    """The payload IMU and GNSS streams ``s.sensors.topics`` asks for: topic -> [log_ns,
-    stamp_ns, values (N, 6), frame_id].
+    """
+    Return the payload IMU and GNSS streams ``s.sensors.topics`` asks for.
+
+    Topic -> [log_ns, stamp_ns, values (N, 6), frame_id].
 
     IMU: the specific force along the riser line, turned into the body frame by the swing
     (angles phi about y, chi about x), plus the swing's tangential and centripetal
@@ -951,9 +994,12 @@ def _messages(streams) -> list:
 
 
 def simulate_scenario(scenario: DropScenario, seed: int = 0) -> SimulatedDrop:
-    """Simulate the drop of ``scenario``: :func:`decel_drag_ros.commands.simulate.simulate_drop`
-    once
-    the scenario is resolved (same seed, same recording)."""
+    """
+    Simulate the drop of ``scenario``.
+
+    :func:`decel_drag_ros.commands.simulate.simulate_drop` once the scenario is resolved (same
+    seed, same recording).
+    """
     seed = int(seed)
     rng = np.random.default_rng([seed, 0x5eed])
     flutter = _flutter(rng, scenario.flutter_amplitude)

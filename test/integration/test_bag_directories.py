@@ -1,6 +1,10 @@
-"""rosbag2 bag directories: a recording split over several .mcap files and rosbag2's sqlite3
-storage (.db3), written by an independent writer (rosbags), read as the single file they came
-from; rosbag2's ``rosbag2`` metadata record in the recordings the package writes."""
+"""
+rosbag2 bag directories.
+
+A recording split over several .mcap files and rosbag2's sqlite3 storage (.db3), written by an
+independent writer (rosbags), read as the single file they came from; rosbag2's ``rosbag2``
+metadata record in the recordings the package writes.
+"""
 import csv
 import json
 import shutil
@@ -35,7 +39,7 @@ def _stored(recording):
 
 
 def _rosbags_bag(out, messages, channels, storage):
-    """A one-file rosbag2 bag written by rosbags at ``out`` (its metadata.yaml and file)."""
+    """Return a one-file rosbag2 bag written by rosbags at ``out`` (its metadata.yaml and file)."""
     with Writer(out, version=9, storage_plugin=storage) as writer:
         connections = {topic: writer.add_connection(topic, msgtype, typestore=STORE)
                        for topic, msgtype in sorted(channels.items())}
@@ -45,9 +49,12 @@ def _rosbags_bag(out, messages, channels, storage):
 
 
 def _split_bag(tmp, name, parts, channels):
-    """A bag directory ``tmp/name`` whose metadata.yaml lists one .mcap file per message list
-    in ``parts`` (as ``ros2 bag record --max-bag-size`` leaves it: every file declares every
-    topic)."""
+    """
+    Return a bag directory ``tmp/name`` with one .mcap file per message list in ``parts``.
+
+    Its metadata.yaml lists them as ``ros2 bag record --max-bag-size`` leaves it: every file
+    declares every topic.
+    """
     bag = tmp / name
     bag.mkdir()
     information, counts, files = None, {}, []
@@ -197,8 +204,11 @@ def test_replay_of_a_bag_directory_equals_the_single_file(replays, kind):
 
 
 def test_report_takes_a_bag_directory_as_one_recording(tmp_path, single):
-    """A bag directory split by the package's own writer (each file with the drop
-    metadata) is one row of the report, with the single file's values."""
+    """
+    A bag directory split by the package's own writer is one row of the report.
+
+    Each file carries the drop metadata; the row has the single file's values.
+    """
     bag = tmp_path / 'written_split'
     bag.mkdir()
     messages = list(single.messages())

@@ -250,7 +250,7 @@ def test_the_small_campaign_replays_and_scores_every_drop(small_campaign):
 
 
 def small_campaign_misses(rows):
-    """The thresholds the estimator must meet on the drops inside the paper's validity."""
+    """Return the thresholds the estimator must meet on the drops inside the paper's validity."""
     valid = [r for r in rows if r['valid']]
     d = campaign.distribution(valid)
     misses = []

@@ -1,6 +1,9 @@
-"""Field inputs on simulated drops: a payload IMU (``load_source: imu``) and a GNSS velocity
-(``speed_source: gnss``) written by the simulator, replayed with ``decel-drag replay
---params-file`` and played live into the node, against the simulator's truth.
+"""
+Field inputs on simulated drops.
+
+A payload IMU (``load_source: imu``) and a GNSS velocity (``speed_source: gnss``) written by the
+simulator, replayed with ``decel-drag replay --params-file`` and played live into the node, against
+the simulator's truth.
 
 The drops are written to tmp_path, with fresh seeds, not those the presets were developed
 with; the bundled ``bags/imu_gnss_200hz.mcap`` is replayed with its ``config/`` params file.
@@ -37,8 +40,12 @@ WIND_KEY = 'wind (east, north, up)'
 
 
 def _write(tmp_path, scenario, seed, wind=True, **params):
-    """(recording, params file, drop) of one simulated drop; the params file holds the drop
-    and its field-input parameters (``wind``: the true wind), updated by ``params``."""
+    """
+    Write one simulated drop: return (recording, params file, drop).
+
+    The params file holds the drop and its field-input parameters (``wind``: the true wind),
+    updated by ``params``.
+    """
     sim = simulate_drop(scenario, seed=seed)
     bag = sim.write(tmp_path / f'{sim.scenario.name}_{seed}.mcap')
     values = {k: float(v) for k, v in sim.drop.to_metadata().items()}
@@ -73,7 +80,7 @@ def _statuses(output):
 
 
 def _params(path):
-    """The node parameters of a params file written by :func:`_write`."""
+    """Return the node parameters of a params file written by :func:`_write`."""
     return yaml.safe_load(path.read_text(encoding='utf-8'))['/**']['ros__parameters']
 
 
@@ -101,8 +108,11 @@ def test_imu_200hz_gnss_5hz_first_and_final_estimates_within_the_targets(tmp_pat
 
 
 def test_bundled_imu_gnss_bag_replayed_with_its_config_meets_the_targets():
-    """``decel-drag replay bags/imu_gnss_200hz.mcap --params-file config/imu_gnss_200hz.yaml``:
-    the first and final estimates against the recording's stored truth."""
+    """
+    ``decel-drag replay bags/imu_gnss_200hz.mcap --params-file config/imu_gnss_200hz.yaml``.
+
+    The first and final estimates against the recording's stored truth.
+    """
     bag = BAGS / 'imu_gnss_200hz.mcap'
     truth = Recording(bag).truth()
     summary = _replay_json(bag, CONFIG / 'imu_gnss_200hz.yaml')
@@ -115,9 +125,12 @@ def test_bundled_imu_gnss_bag_replayed_with_its_config_meets_the_targets():
 
 
 def test_the_recording_carries_what_the_replay_needs(tmp_path):
-    """No cells, no airspeed: the ``drop`` metadata says where the load and the speed come
-    from, so a replay without a params file gives the same first estimate as one with the
-    field parameters but the wind."""
+    """
+    No cells, no airspeed.
+
+    The ``drop`` metadata says where the load and the speed come from, so a replay without a params
+    file gives the same first estimate as one with the field parameters but the wind.
+    """
     bag, params, _ = _write(tmp_path, 'imu_gnss_200hz', SEEDS[0], wind=False)
     recording = Recording(bag)
     assert set(recording.channels) == {IMU_TOPIC, GNSS_VELOCITY_TOPIC, '/truth/drag',
@@ -136,9 +149,12 @@ def test_the_recording_carries_what_the_replay_needs(tmp_path):
 
 
 def test_imu_and_gnss_samples_are_the_simulated_motion(tmp_path):
-    """The IMU's |specific force| is the true riser tension over the payload body's mass (to
-    the noise and the swing), the GNSS velocity the true air velocity plus the wind, stamped
-    gnss_latency late."""
+    """
+    The IMU's |specific force| is the true riser tension over the payload body's mass.
+
+    (to the noise and the swing), the GNSS velocity the true air velocity plus the wind, stamped
+    gnss_latency late.
+    """
     sim = simulate_drop('imu_gnss_200hz', seed=SEEDS[1])
     sensors, scenario = sim.scenario.sensors, sim.scenario
     t = sim.series['t']
@@ -174,8 +190,12 @@ def test_imu_and_gnss_samples_are_the_simulated_motion(tmp_path):
 
 @pytest.mark.parametrize('seed', (64, 65))
 def test_imu_20hz_gnss_2hz_within_15_percent_and_the_rate_limit_named(tmp_path, seed):
-    """IMU 20 Hz + GNSS 2 Hz: C_init, V_i, beta within 15 %; the estimate's status names the
-    riser-load rate that limits t_f (+/-25 ms)."""
+    """
+    IMU 20 Hz + GNSS 2 Hz.
+
+    C_init, V_i, beta within 15 %; the estimate's status names the riser-load rate that limits t_f
+    (+/-25 ms).
+    """
     bag, params, sim = _write(tmp_path, 'imu_gnss_20hz', seed)
     summary = _replay_json(bag, params)
     for which, estimate in (('first', summary['first_published']), ('final', summary)):
@@ -192,9 +212,12 @@ def test_imu_20hz_gnss_2hz_within_15_percent_and_the_rate_limit_named(tmp_path, 
 
 
 def test_without_the_payload_body_mass_the_imu_load_overstates_the_tension(tmp_path):
-    """payload_mass x |specific force| counts the canopy's mass too: the load's impulse over
-    the inflation is too large by m_canopy / m_body, the speed at t_f too low by about that
-    share of the speed drop (here 3 % of 30 m/s: V_i 10 % low)."""
+    """
+    payload_mass x |specific force| counts the canopy's mass too.
+
+    The load's impulse over the inflation is too large by m_canopy / m_body, the speed at t_f too
+    low by about that share of the speed drop (here 3 % of 30 m/s: V_i 10 % low).
+    """
     bag, params, sim = _write(tmp_path, 'imu_gnss_20hz', 64)
     values = _params(params)
     assert values['payload_body_mass'] == 97.0
@@ -297,8 +320,12 @@ def test_simulate_option_errors_are_one_line(args, message):
 
 @pytest.mark.system
 def test_live_node_with_imu_and_gnss_gives_the_replay_estimate(tmp_path):
-    """The node with load_source:=imu and speed_source:=gnss (its params file) and the IMU +
-    GNSS recording played over DDS under use_sim_time publishes the replay's estimate."""
+    """
+    The node on IMU and GNSS inputs publishes the replay's estimate.
+
+    The node runs with load_source:=imu and speed_source:=gnss (its params file), the IMU +
+    GNSS recording played over DDS under use_sim_time.
+    """
     from test_live import live_session
     bag, params, _ = _write(tmp_path, 'imu_gnss_200hz', SEEDS[1])
     run = live_session(bag, params)

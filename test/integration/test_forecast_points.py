@@ -1,8 +1,12 @@
-"""``/decel_drag/forecast_points``: the forecast per quantity as a
+"""
+The forecast as ``/decel_drag/forecast_points`` and as ``/decel_drag/forecast_samples``.
+
+``/decel_drag/forecast_points``: the forecast per quantity as a
 ``trajectory_msgs/msg/JointTrajectory``, each quantity against ``time_from_start``; its CDR
 decodes to the forecast rows, the replay records one per forecast, and it costs little more
 than the forecast array. ``/decel_drag/forecast_samples``: one ``sensor_msgs/msg/JointState``
-per forecast row, stamped at the row's time, recorded at the forecast's input time."""
+per forecast row, stamped at the row's time, recorded at the forecast's input time.
+"""
 import contextlib
 import importlib
 import io
@@ -61,7 +65,7 @@ def assert_points_match(msg, points, frame_id):
 
 @pytest.fixture(scope='module')
 def recorded(tmp_path_factory):
-    """The replay's output recording of the bundled half-scale C-9 drop."""
+    """Return the replay's output recording of the bundled half-scale C-9 drop."""
     out = tmp_path_factory.mktemp('forecast_points') / 'out.mcap'
     with contextlib.redirect_stdout(io.StringIO()):
         status = cli.main(['replay', str(BAG), '--params-file', str(PARAMS), '-o', str(out)])
@@ -70,8 +74,11 @@ def recorded(tmp_path_factory):
 
 
 def forecasts(recording):
-    """[(forecast rows N x 6, decoded forecast points)] pairing each forecast with the
-    forecast points of the same input time."""
+    """
+    Pair each forecast with the forecast points of the same input time.
+
+    Returns [(forecast rows N x 6, decoded forecast points)].
+    """
     arrays, trajectories = {}, {}
     for message in recording.messages(topics=[FORECAST_TOPIC, FORECAST_POINTS_TOPIC]):
         if message.topic == FORECAST_TOPIC:
@@ -146,7 +153,7 @@ def best_time(function, output, repeats=200):
 
 
 def long_forecast(n=3000, step=0.005):
-    """A forecast of ``n`` points ``step`` s apart (a long horizon at a fine step)."""
+    """Return a forecast of ``n`` points ``step`` s apart (a long horizon at a fine step)."""
     rng = np.random.default_rng(3)
     t = 1750000000.0 + step * np.arange(n)
     points = np.column_stack((t, rng.uniform(1.0, 2e3, size=(n, 5))))

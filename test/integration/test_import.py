@@ -1,5 +1,9 @@
-"""``decel-drag import``: a SensBox-style CSV made from a simulated drop replays, reports and
-fails cleanly; the field-log reader's units, separators and row accounting."""
+"""
+``decel-drag import``.
+
+A SensBox-style CSV made from a simulated drop replays, reports and fails cleanly; the field-log
+reader's units, separators and row accounting.
+"""
 import contextlib
 import csv
 import io
@@ -38,12 +42,15 @@ def _gps_time(stamp_ns):
 
 
 def sensbox_rows(sim, wind=(0.0, 0.0), heading=None):
-    """The simulated drop's contract samples as SensBox-style rows (g, km/h, m/s), one row per
-    sample, time order: a riser load T as a specific force T / m (in g) tilted by a swinging
-    angle (its magnitude is what the load is); an airspeed (vx, vz) as Vario = vz and the
-    ground speed of vx + the wind along the track or, with ``heading`` (the air track, degrees
-    from north), the ground velocity of vx along it + the wind (east, north) as its speed and
-    its course over ground (an eighth column, deci-degrees)."""
+    """
+    Return the simulated drop's contract samples as SensBox-style rows.
+
+    (g, km/h, m/s), one row per sample, time order: a riser load T as a specific force T / m (in g)
+    tilted by a swinging angle (its magnitude is what the load is); an airspeed (vx, vz) as Vario =
+    vz and the ground speed of vx + the wind along the track or, with ``heading`` (the air track,
+    degrees from north), the ground velocity of vx along it + the wind (east, north) as its speed
+    and its course over ground (an eighth column, deci-degrees).
+    """
     m = sim.drop.payload_mass
     rows = []
     for _, stamp_ns, topic, values, _ in sim.messages:
@@ -121,7 +128,7 @@ def replay_json(capsys, path, params):
 
 @pytest.fixture(scope='module')
 def drop(tmp_path_factory):
-    """The simulated 20 Hz field-log drop, its own recording, params file and map file."""
+    """Return the simulated 20 Hz field-log drop, its own recording, params file and map file."""
     folder = tmp_path_factory.mktemp('import')
     sim = simulate_drop('field_log_20hz', seed=0)
     params = write_params_file(sim.drop, folder / 'drop.yaml')
@@ -150,12 +157,15 @@ def import_cli(capsys, drop, csv_path, out_name, *extra):
 
 
 def assert_same_estimate(imported, reference):
-    """The imported log's estimate is the simulated recording's: the CSV holds 7 significant
-    digits of each specific force (5e-7 relative load), 0.1 mm/s of each speed and the stamps
-    to 1 us. Measured on this drop, with the garbage rows or the wind and heading: C_init,
-    beta, V_i within 5e-6, delta(t_i) within 1.1e-5 relative, t_f within 0.5 us. 1e-3 and
-    1 ms leave room for the estimator's numerics, 100 times tighter than the estimate's own
-    error here (C_init 13 % below the truth) and than what a forgotten wind makes (40 %)."""
+    """
+    Assert that the imported log's estimate is the simulated recording's.
+
+    The CSV holds 7 significant digits of each specific force (5e-7 relative load), 0.1 mm/s of
+    each speed and the stamps to 1 us. Measured on this drop, with the garbage rows or the wind and
+    heading: C_init, beta, V_i within 5e-6, delta(t_i) within 1.1e-5 relative, t_f within 0.5 us.
+    1e-3 and 1 ms leave room for the estimator's numerics, 100 times tighter than the estimate's
+    own error here (C_init 13 % below the truth) and than what a forgotten wind makes (40 %).
+    """
     assert imported['c_init'] is not None
     for key in ESTIMATE_KEYS:
         assert imported[key] == pytest.approx(reference[key], rel=1e-3), key
@@ -192,8 +202,11 @@ def test_a_sensbox_log_with_garbage_rows_replays_like_the_simulated_recording(
 
 
 def test_the_loads_and_airspeeds_are_the_simulated_ones(drop, capsys):
-    """Sample by sample: |force| = m |f| and the airspeed = (ground speed, 0, Vario) at the
-    simulated stamps (to 1 us)."""
+    """
+    Sample by sample.
+
+    |force| = m |f| and the airspeed = (ground speed, 0, Vario) at the simulated stamps (to 1 us).
+    """
     path = write_csv(drop['folder'] / 'plain.csv', sensbox_rows(drop['sim']))
     status, _, err, mcap = import_cli(capsys, drop, path, 'plain.mcap')
     assert status == 0 and err == ''
@@ -209,10 +222,14 @@ def test_the_loads_and_airspeeds_are_the_simulated_ones(drop, capsys):
 
 
 def test_wind_and_heading_are_taken_out_of_the_ground_speed(drop, reference, capsys):
-    """A heading column (course over ground in deci-degrees, the preset's unit) and a 4 m/s
-    wind from the south-west across a 30 deg air track: the ground velocity is the simulated
-    airspeed plus that wind, --wind takes it out again and the estimate is the simulated
-    recording's; without --wind it is not."""
+    """
+    A heading column and a 4 m/s wind: --wind takes the wind out of the ground velocity.
+
+    The heading is the course over ground in deci-degrees (the preset's unit), the wind from
+    the south-west across a 30 deg air track: the ground velocity is the simulated airspeed
+    plus that wind, --wind takes it out again and the estimate is the simulated recording's;
+    without --wind it is not.
+    """
     wind = (4.0 * math.sin(math.radians(45.0)), 4.0 * math.cos(math.radians(45.0)))
     rows = sensbox_rows(drop['sim'], wind=wind, heading=30.0)
     path = write_csv(drop['folder'] / 'wind.csv', rows, header=HEADER + ('Heading',))

@@ -10,8 +10,11 @@ pytestmark = pytest.mark.integration
 
 
 def _inflation():
-    """The synthetic drop's (t, V, theta, riser load) from line stretch to the end of
-    inflation (its own Euler integration of Eqs. 17-19, independent of the package)."""
+    """
+    Return the synthetic drop's (t, V, theta, riser load) from line stretch to full inflation.
+
+    Its own Euler integration of Eqs. 17-19, independent of the package.
+    """
     return [row for row in motion(duration=1.0)
             if T_LINE_STRETCH <= row[0] <= T_LINE_STRETCH + FILL_TIME]
 
@@ -49,8 +52,11 @@ def test_no_prediction_before_the_t6_growth_is_seen():
 
 
 def _opening_statuses(path, tmp_path, limit):
-    """(stamp, level, message) of each ``decel_drag: opening`` status of a replay with
-    ``riser_limit_load`` = ``limit``."""
+    """
+    Return (stamp, level, message) of each ``decel_drag: opening`` status of a replay.
+
+    The replay runs with ``riser_limit_load`` = ``limit``.
+    """
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.serialization import deserialize_message
 

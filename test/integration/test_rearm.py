@@ -1,4 +1,5 @@
-"""Re-arming for the next drop: after terminal descent, after quiet loads, and on ``~/reset``.
+"""
+Re-arming for the next drop: after terminal descent, after quiet loads, and on ``~/reset``.
 
 A node left running into a second drop must give that drop its own estimate, never apply the
 first drop's drag law to it, and ``replay --json`` of a multi-drop recording reports each drop.
@@ -37,8 +38,11 @@ TOLERANCES = {'c_init': 0.05, 'v_i': 0.03, 'beta': 0.05}
 
 
 def _two_drops(path, bag=BAG, gap=GAP):
-    """The bag's inputs twice, the second pass stamped ``gap`` s after the first ends;
-    returns the shift of the second pass, s."""
+    """
+    Return the bag's inputs twice, the second pass stamped ``gap`` s after the first ends.
+
+    Returns the shift of the second pass, s.
+    """
     stream = load_input_stream(bag)
     recording = Recording(bag)
     shift = stream.period_ns + int(gap * 1e9)
@@ -125,8 +129,12 @@ def DROP_WEIGHT(result):
 
 
 def _samples(duration, hang_load, speed, start=None, cells=('r0',)):
-    """The synthetic drop (one cell, airspeed at 50 Hz), then ``duration`` s of a constant
-    total ``hang_load`` (N) and airspeed ``speed`` (m/s) with a little noise."""
+    """
+    Return the synthetic drop, then ``duration`` s of a hanging payload.
+
+    The drop has one cell and airspeed at 50 Hz; the hanging payload a constant total
+    ``hang_load`` (N) and airspeed ``speed`` (m/s) with a little noise.
+    """
     rng = np.random.default_rng(1)
     samples = []
     last = None
@@ -149,8 +157,11 @@ def _samples(duration, hang_load, speed, start=None, cells=('r0',)):
 
 @pytest.mark.parametrize('hang', ['weight', 'ground'])
 def test_quiet_loads_re_arm_after_rearm_timeout(hang):
-    """A drop that never reaches the estimator's terminal phase (the speed stays off V_T):
-    ``rearm_timeout`` s of loads near the weight (hanging) or near zero (on the ground)."""
+    """
+    A drop that never reaches the estimator's terminal phase (the speed stays off V_T).
+
+    ``rearm_timeout`` s of loads near the weight (hanging) or near zero (on the ground).
+    """
     est = DropEstimator(DROP, EstimatorConfig(**{'rearm_timeout': 3.0}))
     hang_load = DROP.weight if hang == 'weight' else 0.0
     outputs = []
@@ -170,8 +181,12 @@ def test_quiet_loads_re_arm_after_rearm_timeout(hang):
 
 
 def test_terminal_descent_re_arms_and_the_level_is_learned_anew():
-    """Hanging at the weight in terminal descent re-arms; a release from there (loads fall to
-    zero) is learned as the new pre-deployment level, not taken for a line stretch."""
+    """
+    Hanging at the weight in terminal descent re-arms.
+
+    A release from there (loads fall to zero) is learned as the new pre-deployment level, not taken
+    for a line stretch.
+    """
     est = DropEstimator(DROP)
     for sample in _samples(7.0, DROP.weight, speed=est.v_terminal):
         est.push(sample)

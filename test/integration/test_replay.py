@@ -240,9 +240,12 @@ def test_truncated_file_is_replayed_up_to_the_damage(synthetic, tmp_path):
 
 
 def _round_robin(messages, seed, stall_at=None):
-    """Interleave the topics as an executor does after stalls: per-topic order kept, topics
-    taken one message each per round from a backlog of bursty arrivals (so the 50 Hz airspeed
-    overtakes the cells)."""
+    """
+    Interleave the topics as an executor does after stalls.
+
+    Per-topic order kept, topics taken one message each per round from a backlog of bursty arrivals
+    (so the 50 Hz airspeed overtakes the cells).
+    """
     import random
     rng = random.Random(seed)
     queues, out, i = {}, [], 0
@@ -259,9 +262,13 @@ def _round_robin(messages, seed, stall_at=None):
 
 
 def test_stamp_order_makes_delivery_order_irrelevant(synthetic):
-    """The pipeline re-sequences cross-topic disorder: the estimator sees the same sequence, so
-    estimate, forecasts and diagnostics equal the replay's; the drag outputs, made on each
-    airspeed sample's arrival from the state then, agree closely."""
+    """
+    The pipeline re-sequences cross-topic disorder.
+
+    The estimator sees the same sequence, so estimate, forecasts and diagnostics equal the
+    replay's; the drag outputs, made on each airspeed sample's arrival from the state then, agree
+    closely.
+    """
     from decel_drag_ros.ros.parameters import metadata_values, resolve
     from decel_drag_ros.ros.ros_messages import DRAG_TOPIC, TelemetryPipeline
     path, _ = synthetic
@@ -368,9 +375,12 @@ def test_stamp_order_time_jump_with_stragglers():
 
 
 def test_stamp_order_survives_a_stall_and_counts_late_samples():
-    """A pause of every input (the node stalled) followed by the backlog one topic after the
-    other keeps the stamp order; a topic held up while the others flow for ``hold`` is passed
-    by them, and its samples then count as late."""
+    """
+    A stall followed by the backlog one topic after the other keeps the stamp order.
+
+    The stall pauses every input (the node stalled); a topic held up while the others flow for
+    ``hold`` is passed by them, and its samples then count as late.
+    """
     from decel_drag_ros.events import RiserLoadSample
     from decel_drag_ros.ros.ros_messages import StampOrder
     order = StampOrder(hold=0.25, jump=0.5)
@@ -405,8 +415,12 @@ def test_stamp_order_survives_a_stall_and_counts_late_samples():
 
 
 def test_stamp_order_delay_lets_the_loads_pass_a_slow_topic():
-    """With the airspeed merged 30 ms behind its stamps, the 500 Hz cells go on as they arrive
-    instead of waiting for the next 50 Hz airspeed sample; the airspeed follows in key order."""
+    """
+    With the airspeed merged 30 ms behind its stamps.
+
+    The 500 Hz cells go on as they arrive instead of waiting for the next 50 Hz airspeed sample;
+    the airspeed follows in key order.
+    """
     from decel_drag_ros.events import AirspeedSample, RiserLoadSample
     from decel_drag_ros.ros.ros_messages import StampOrder
     order = StampOrder(hold=0.25, jump=0.5, delays={'/a': 0.03})
@@ -435,8 +449,11 @@ def test_stamp_order_delay_lets_the_loads_pass_a_slow_topic():
 
 
 def test_the_drag_output_waits_for_no_later_input_and_precedes_the_forecasts(synthetic):
-    """In a steady stream an airspeed sample's drag output leaves with the sample itself; the
-    forecasts made by the same call come after it and are integrated only when read."""
+    """
+    In a steady stream an airspeed sample's drag output leaves with the sample itself.
+
+    The forecasts made by the same call come after it and are integrated only when read.
+    """
     from decel_drag_ros.ros.parameters import metadata_values, resolve
     from decel_drag_ros.ros.ros_messages import DRAG_TOPIC, FORECAST_TOPIC, TelemetryPipeline
     path, _ = synthetic

@@ -1,6 +1,9 @@
-"""Replay memory stays bounded for any chunk layout: chunks overlapping in log time are merged
-holding only the chunks that overlap the current time (target: <= 200 MB peak RSS for a
-10-minute recording)."""
+"""
+Replay memory stays bounded for any chunk layout.
+
+Chunks overlapping in log time are merged holding only the chunks that overlap the current time
+(target: <= 200 MB peak RSS for a 10-minute recording).
+"""
 import subprocess
 import sys
 
@@ -22,9 +25,12 @@ AIRSPEED_LAG_NS = 300_000_000
 
 
 def write_overlapping(path, seconds, source):
-    """``seconds`` of the drop in ``source`` looped (stamps continuing), the airspeed logged
-    :data:`AIRSPEED_LAG_NS` late beside the loads: each 64 KiB chunk overlaps the next in log
-    time (as from a recorder receiving one topic late)."""
+    """
+    ``seconds`` of the drop in ``source`` looped.
+
+    (stamps continuing), the airspeed logged :data:`AIRSPEED_LAG_NS` late beside the loads: each 64
+    KiB chunk overlaps the next in log time (as from a recorder receiving one topic late).
+    """
     stream = load_input_stream(source)
     names = [topic for topic, _ in stream.topics]
     airspeed = names.index('/drop/airspeed')

@@ -1,5 +1,8 @@
-"""``decel-drag replay`` on careless recordings: undecodable payloads, duplicated messages, and a
-truncated file that lost its ``drop`` metadata."""
+"""
+``decel-drag replay`` on careless recordings.
+
+Undecodable payloads, duplicated messages, and a truncated file that lost its ``drop`` metadata.
+"""
 import json
 
 import pytest
@@ -25,8 +28,11 @@ def synthetic(tmp_path_factory):
 
 
 def rewrite(source, target, transform, metadata_last=False, chunk_size=1 << 16):
-    """Copy ``source`` to ``target`` with each message replaced by ``transform(message)``
-    (a list of (log_ns, data)); the ``drop`` metadata first, or last with ``metadata_last``."""
+    """
+    Copy ``source`` to ``target`` with each message replaced by ``transform(message)``.
+
+    (a list of (log_ns, data)); the ``drop`` metadata first, or last with ``metadata_last``.
+    """
     recording = Recording(source)
     with RecordingWriter(target, chunk_size=chunk_size) as writer:
         for topic, msgtype in sorted(recording.channels.items()):

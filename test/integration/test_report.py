@@ -225,8 +225,12 @@ FIELD_TARGETS = {'c_init_error': 0.10, 'v_i_error': 0.05, 'beta_error': 0.10, 't
 
 
 def test_imu_gnss_bag_is_reported_with_its_config(tmp_path):
-    """``decel-drag report ... --config-dir config``: the bundled IMU + GNSS drop is replayed
-    with its wind and drawn; the inflation fit, which needs /drop/airspeed, is a note."""
+    """
+    ``decel-drag report ... --config-dir config``.
+
+    The bundled IMU + GNSS drop is replayed with its wind and drawn; the inflation fit, which needs
+    /drop/airspeed, is a note.
+    """
     out = tmp_path / 'out'
     proc = _cli('report', BAGS / 'imu_gnss_200hz.mcap', '-o', out, '--config-dir', CONFIG, '-q')
     assert proc.returncode == 0 and 'Traceback' not in proc.stderr, proc.stderr
@@ -245,8 +249,12 @@ def test_imu_gnss_bag_is_reported_with_its_config(tmp_path):
 
 
 def test_imu_gnss_bag_without_its_config_misses_the_wind(tmp_path):
-    """Without the params file the replay knows no wind: the first estimate is off by more
-    than the targets (so the report's --config-dir is what makes the row right)."""
+    """
+    Without the params file the replay knows no wind.
+
+    The first estimate is off by more than the targets (so the report's --config-dir is what makes
+    the row right).
+    """
     result = report.report_recording(BAGS / 'imu_gnss_200hz.mcap', tmp_path, 'imu_gnss_200hz')
     assert result['params_file'] is None and result['row']['status'] == 'ok'
     assert result['row']['c_init_error'] < -FIELD_TARGETS['c_init_error']

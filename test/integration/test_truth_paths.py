@@ -1,7 +1,10 @@
-"""Every bundled drop through ``decel-drag replay --json`` (the path other tools read) against
-the truth its recording stores, at the requirement tolerances, for the first published estimate
-(what a range engineer acts on) and the final one. The live node's path is checked against the
-same truth in ``test_live.py``; the report's tables in ``test_report.py``.
+"""
+Every bundled drop's ``decel-drag replay --json`` against the truth its recording stores.
+
+``replay --json`` is the path other tools read; the check is at the requirement tolerances,
+for the first published estimate (what a range engineer acts on) and the final one. The live
+node's path is checked against the same truth in ``test_live.py``; the report's tables in
+``test_report.py``.
 
 Tolerances are the requirements: C_init 5 %, V_i 3 %, beta 5 %, V_T 2 %, t_f 20 ms. delta(t_i)
 = D a_i / V_i^2 with the deceleration a_i proportional to C_init V_i^2 at a given drop, so it
@@ -37,7 +40,7 @@ NAMES = sorted(path.stem for path in BAGS.glob('*.mcap'))
 
 @pytest.fixture(scope='module')
 def replays():
-    """name -> (replay --json, stored truth) of every bundled drop."""
+    """Return name -> (replay --json, stored truth) of every bundled drop."""
     found = {}
     for name in NAMES:
         run = ros_helpers.run('decel-drag', 'replay', BAGS / f'{name}.mcap', '--params-file',

@@ -1,4 +1,5 @@
-"""decel-drag bench: the smoke run (tiny sizes, every result key finite) and its pure helpers.
+"""
+decel-drag bench: the smoke run (tiny sizes, every result key finite) and its pure helpers.
 
 The benchmark is a measurement, not a timed test: nothing here asserts a speed.
 """

@@ -1,6 +1,10 @@
-"""Diagnostics as diagnostic_updater gives them: one status per input topic with its own
-``hardware_id`` (each load cell its own), STALE for an input that has gone silent; the
-``decel_drag: estimate`` and ``decel_drag: inputs`` statuses are kept."""
+"""
+Diagnostics as diagnostic_updater gives them.
+
+One status per input topic with its own ``hardware_id`` (each load cell its own), STALE for an
+input that has gone silent; the ``decel_drag: estimate`` and ``decel_drag: inputs`` statuses are
+kept.
+"""
 import pytest
 
 from decel_drag_ros.recording.cdr import encode_stamped6
@@ -17,8 +21,11 @@ RISERS = [f'/drop/riser_load/{cell}' for cell in CELLS]
 
 
 def _samples(until, silent_cell_after=None):
-    """The synthetic drop's samples up to ``until`` (s from its start); the last cell stops
-    publishing after ``silent_cell_after``."""
+    """
+    Yield the synthetic drop's samples up to ``until`` (s from its start).
+
+    The last cell stops publishing after ``silent_cell_after``.
+    """
     for i, (t, v, theta, load) in enumerate(motion(until)):
         if i % 2 == 0:
             for topic in RISERS:
@@ -58,7 +65,11 @@ def test_monitor_gives_each_topic_its_status_and_stale_when_silent():
 
 @pytest.fixture
 def node():
-    """A DecelDragNode with the four cells configured (own context, callbacks called directly)."""
+    """
+    Yield a DecelDragNode with the four cells configured.
+
+    (own context, callbacks called directly).
+    """
     import rclpy
     from decel_drag_ros.ros.node import DecelDragNode
     context = rclpy.Context()

@@ -1,5 +1,9 @@
-"""``decel-drag-node --lifecycle``: a managed node over real DDS, driven through its
-``change_state`` service as a lifecycle manager drives it."""
+"""
+``decel-drag-node --lifecycle``.
+
+A managed node over real DDS, driven through its ``change_state`` service as a lifecycle manager
+drives it.
+"""
 import time
 
 import pytest
@@ -22,9 +26,12 @@ class Manager(ros_helpers.Listener):
         self.get = self.node.create_client(GetState, '/decel_drag/get_state')
 
     def _call(self, client, request, timeout=10.0, tries=1):
-        """The response to ``request``; an idempotent request is sent up to ``tries`` times
-        (a response can be lost while the service's writer has not yet discovered a client
-        that has just discovered the service)."""
+        """
+        Return the response to ``request``.
+
+        An idempotent request is sent up to ``tries`` times (a response can be lost while the
+        service's writer has not yet discovered a client that has just discovered the service).
+        """
         assert client.wait_for_service(timeout_sec=20.0), client.srv_name
         for _ in range(tries):
             future = client.call_async(request)

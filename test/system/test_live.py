@@ -1,6 +1,10 @@
-"""End to end over real DDS: ``decel-drag-node`` as its own process under
-``use_sim_time``, a drop played into it by ``decel-drag play --clock``, its outputs received by a
-separate subscriber; no input lost, and the live estimate equal to ``decel-drag replay``'s."""
+"""
+End to end over real DDS.
+
+``decel-drag-node`` as its own process under ``use_sim_time``, a drop played into it by
+``decel-drag play --clock``, its outputs received by a separate subscriber; no input lost, and the
+live estimate equal to ``decel-drag replay``'s.
+"""
 import json
 import math
 
@@ -23,8 +27,11 @@ QUEUE_DEPTH = 20000
 
 
 def live_session(bag, params, domain=None, order_window=ros_helpers.ORDER_WINDOW):
-    """Replay JSON, bag counts and the listener's messages of one live run of ``bag`` (the node
-    with ``input_order_window`` = ``order_window``)."""
+    """
+    Replay JSON, bag counts and the listener's messages of one live run of ``bag``.
+
+    (the node with ``input_order_window`` = ``order_window``).
+    """
     replay = ros_helpers.run('decel-drag', 'replay', bag, '--params-file', params, '--json')
     assert replay.returncode == 0, replay.stderr
     expected = json.loads(replay.stdout)
@@ -68,19 +75,23 @@ def live_session(bag, params, domain=None, order_window=ros_helpers.ORDER_WINDOW
 
 @pytest.fixture(scope='module')
 def domain():
-    """A domain no other run is using (the counts of the contract topics must be ours alone)."""
+    """
+    Return a domain no other run is using.
+
+    (the counts of the contract topics must be ours alone).
+    """
     return ros_helpers.quiet_domain()
 
 
 @pytest.fixture(scope='module')
 def live_run(tmp_path_factory, domain):
-    """A bundled drop (or the synthetic one) played into the node."""
+    """Return a bundled drop (or the synthetic one) played into the node."""
     return live_session(*bundled_or_synthetic(tmp_path_factory.mktemp('live')), domain=domain)
 
 
 @pytest.fixture(scope='module')
 def faulty_run(tmp_path_factory, domain):
-    """The synthetic drop with every fault it injects, then clean after a clock jump."""
+    """Return the synthetic drop with every fault it injects, then clean after a clock jump."""
     tmp_path = tmp_path_factory.mktemp('faulty')
     bag = tmp_path / 'faulty.mcap'
     write_faulty_recording(bag)
@@ -106,8 +117,11 @@ def test_live_estimate_agrees_with_replay(live_run):
 
 
 def test_live_estimate_meets_the_stored_truth(live_run):
-    """The node's /diagnostics estimate against the recording's truth at the requirements
-    (C_init 5 %, V_i 3 %, beta 5 %, V_T 2 %, t_f 20 ms; the bundled half_scale_cross drop)."""
+    """
+    The node's /diagnostics estimate against the recording's truth at the requirements.
+
+    (C_init 5 %, V_i 3 %, beta 5 %, V_T 2 %, t_f 20 ms; the bundled half_scale_cross drop).
+    """
     truth = Recording(live_run['bag']).truth()
     if truth is None:
         pytest.skip('the synthetic drop stores no truth')
@@ -163,8 +177,12 @@ def test_node_exits_cleanly(live_run):
 
 
 def test_faults_through_a_live_node(faulty_run):
-    """Never a non-finite output; each faulty topic named in a WARN/ERROR; recovery after the
-    clock jump: the final estimate equals the replay's (the clean second lap)."""
+    """
+    Never a non-finite output.
+
+    Each faulty topic named in a WARN/ERROR; recovery after the clock jump: the final estimate
+    equals the replay's (the clean second lap).
+    """
     messages = faulty_run['messages']
     for wrench in messages['drag']:
         force = wrench.wrench.force

@@ -1,6 +1,10 @@
-"""Namespaces: topic names relative to the node's namespace, parameters files read by rclpy's
-rules (``/**``, namespaced node names, wildcards) in the node and in ``replay --params-file``,
-and two nodes in two namespaces on one domain estimating two drops played at once."""
+"""
+Namespaces: topic names relative to the node's namespace.
+
+Parameters files read by rclpy's rules (``/**``, namespaced node names, wildcards) in the node and
+in ``replay --params-file``, and two nodes in two namespaces on one domain estimating two drops
+played at once.
+"""
 import json
 import threading
 
@@ -49,8 +53,11 @@ LIVE_TOLERANCE = 0.05
 
 
 def rclpy_overrides(path, namespace):
-    """The parameter values rclpy itself gives a node ``decel_drag`` in ``namespace`` from
-    ``--params-file path`` (its own context)."""
+    """
+    Return the parameter values rclpy itself gives a node ``decel_drag`` in ``namespace``.
+
+    From ``--params-file path``, in its own context.
+    """
     import rclpy
     context = rclpy.Context()
     rclpy.init(context=context, args=['--ros-args', '--params-file', str(path)])
@@ -89,8 +96,12 @@ def test_node_name_patterns():
 
 
 def test_replay_loader_without_a_namespace(tmp_path):
-    """``replay --params-file`` (no namespace given): the root when a section applies there,
-    else the single namespace the file names; several namespaces and no root is an error."""
+    """
+    ``replay --params-file`` (no namespace given).
+
+    The root when a section applies there, else the single namespace the file names; several
+    namespaces and no root is an error.
+    """
     one = tmp_path / 'one.yaml'
     one.write_text(yaml.safe_dump({'/t1/decel_drag': {'ros__parameters': DROP}}))
     assert load_params_file(one) == DROP
@@ -136,8 +147,12 @@ def test_config_files_are_the_presets_written_for_any_namespace(tmp_path):
 
 
 def test_node_under_a_namespace_takes_the_config(tmp_path):
-    """``-r __ns:=/t1`` with a config file: the node starts (a missing parameter would stop it
-    with exit status 2 at once); a file for another node says which sections it has."""
+    """
+    ``-r __ns:=/t1`` with a config file.
+
+    The node starts (a missing parameter would stop it with exit status 2 at once); a file for
+    another node says which sections it has.
+    """
     params = CONFIG / 'half_scale_c9.yaml'
     node = ros_helpers.start('decel-drag-node', '--ros-args', '-r', '__ns:=/t1',
                              '--params-file', params)

@@ -1,4 +1,5 @@
-"""The ``decel_drag`` node's configuration and its callbacks.
+"""
+The ``decel_drag`` node's configuration and its callbacks.
 
 Start-up errors run ``decel-drag-node`` as a process (exit status, one line on stderr); runtime
 ``set_parameters`` and the callbacks use a node in this process, in its own rclpy context.
@@ -117,7 +118,7 @@ def test_every_estimator_knob_is_a_parameter():
 
 @pytest.fixture
 def node():
-    """A DecelDragNode in its own context (not spun: callbacks are called directly)."""
+    """Yield a DecelDragNode in its own context (not spun: callbacks are called directly)."""
     import rclpy
     from decel_drag_ros.ros.node import DecelDragNode
     context = rclpy.Context()
@@ -236,8 +237,12 @@ def test_runtime_change_of_reporting_parameters_keeps_the_estimate(node):
 
 
 def test_idle_diagnostics_compare_input_time_with_input_time(node):
-    """Stamps from a recording (1970 here) and no use_sim_time: the idle diagnostics judge a
-    silent topic by the time since its last message arrived, not wall clock minus stamp."""
+    """
+    Stamps from a recording (1970 here) and no use_sim_time.
+
+    The idle diagnostics judge a silent topic by the time since its last message arrived, not wall
+    clock minus stamp.
+    """
     import time
     node._subscribe('/drop/riser_load/r0')
     for ns in (100_000_000_000, 100_002_000_000):
@@ -265,8 +270,12 @@ def test_descriptors_carry_ranges_and_descriptions(node):
 
 
 def _published(node, action):
-    """Run ``action()``; returns the (topic, message) pairs the node published meanwhile
-    (serialized ones read back as a subscriber would)."""
+    """
+    Run ``action()``.
+
+    Returns the (topic, message) pairs the node published meanwhile (serialized ones read back as a
+    subscriber would).
+    """
     published = []
     original = {t: p.publish for t, p in node._publishers_by_topic.items()}
 
@@ -284,8 +293,11 @@ def _published(node, action):
 
 
 def _feed(node, topic, raw):
-    """Call the subscription callback of ``topic`` as the executor would; returns what it
-    published."""
+    """
+    Call the subscription callback of ``topic`` as the executor would.
+
+    Returns what it published.
+    """
     return _published(node, lambda: node._inputs[topic].callback(raw))
 
 

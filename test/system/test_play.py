@@ -1,5 +1,9 @@
-"""``decel-drag play``: raw messages of their recorded types, paced by log time,
-``/clock`` at each message's log time; one-line errors for bad input and damaged recordings."""
+"""
+``decel-drag play``.
+
+Raw messages of their recorded types, paced by log time, ``/clock`` at each message's log time;
+one-line errors for bad input and damaged recordings.
+"""
 import threading
 import time
 
@@ -56,7 +60,7 @@ def clock_ns(raw):
 
 @pytest.fixture(scope='module')
 def domain():
-    """A domain no other run is using (the counts must be ours alone)."""
+    """Return a domain no other run is using (the counts must be ours alone)."""
     return ros_helpers.quiet_domain()
 
 

@@ -1,7 +1,10 @@
-"""``decel-drag record`` over real DDS: a drop played with ``decel-drag play`` and
-recorded live reads back, with the project's reader and with rosbags, as the played contract
-topics byte for byte; the node's outputs are recorded when present; SIGINT, SIGTERM and
-``--duration`` each close the file cleanly with exit status 0."""
+"""
+``decel-drag record`` over real DDS.
+
+A drop played with ``decel-drag play`` and recorded live reads back, with the project's reader and
+with rosbags, as the played contract topics byte for byte; the node's outputs are recorded when
+present; SIGINT, SIGTERM and ``--duration`` each close the file cleanly with exit status 0.
+"""
 import math
 import signal
 import subprocess
@@ -89,11 +92,13 @@ def decoded(path, topics):
 
 @pytest.fixture(scope='module')
 def recorded(tmp_path_factory):
-    """Two recorders (default topics with --drop-params; --topics of two cells) running while
-    ``decel-drag play`` plays the drop's contract topics.
+    """
+    Run two recorders while ``decel-drag play`` plays the drop's contract topics.
 
-    The player starts once each of its publishers has a subscriber, so the ``--topics`` recorder
-    must be subscribed before the default one (which subscribes to every cell) starts."""
+    One records the default topics with --drop-params, the other --topics of two cells. The
+    player starts once each of its publishers has a subscriber, so the ``--topics`` recorder
+    must be subscribed before the default one (which subscribes to every cell) starts.
+    """
     tmp = tmp_path_factory.mktemp('record')
     bag, params = BAGS / f'{DROP}.mcap', CONFIG / f'{DROP}.yaml'
     played = Recording(bag)
@@ -219,8 +224,12 @@ def test_records_the_nodes_outputs_and_stops_on_sigterm(tmp_path):
 
 
 def test_skips_wrong_types_and_follows_best_effort_publishers(tmp_path):
-    """A contract topic of the wrong type is skipped with a warning; a best-effort publisher is
-    recorded through a best-effort subscription; a topic outside the defaults is not recorded."""
+    """
+    A contract topic of the wrong type is skipped with a warning.
+
+    A best-effort publisher is recorded through a best-effort subscription; a topic outside the
+    defaults is not recorded.
+    """
     import rclpy
     from geometry_msgs.msg import TwistStamped, WrenchStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy

@@ -1,5 +1,8 @@
-"""decel_drag_ros.recording.bag: the recording contract written exactly, read fast, damage answered
-clearly."""
+"""
+decel_drag_ros.recording.bag: the recording contract written exactly, read fast.
+
+Damage answered clearly.
+"""
 import math
 import struct
 import tracemalloc
@@ -24,7 +27,7 @@ SEPARATOR = '\n' + '=' * 80 + '\n'
 
 def write_drop(path, n=3000, compression='zstd', cells=('r0', 'r1'), airspeed_type=AIRSPEED_TYPE,
                metadata=True, chunk_size=1 << 16):
-    """A small contract recording: n cell sample times at 500 Hz, airspeed every 10th."""
+    """Return a small contract recording: n cell sample times at 500 Hz, airspeed every 10th."""
     with RecordingWriter(path, compression=compression, chunk_size=chunk_size) as w:
         w.add_channel(AIRSPEED_TOPIC, airspeed_type)
         for c in cells:

@@ -27,7 +27,7 @@ def test_every_preset_has_a_bag():
 
 
 def _check_connections(reader, rec):
-    """rosbags sees the recording's channels, message counts and QoS (reliable, depth 0)."""
+    """Check that rosbags sees the recording's channels, message counts and QoS (reliable, 0)."""
     assert {c.topic: c.msgtype for c in reader.connections} == rec.channels
     assert {c.topic: c.msgcount for c in reader.connections} == rec.message_counts()
     for conn in reader.connections:
@@ -41,8 +41,11 @@ def _vector(v):
 
 @pytest.mark.parametrize('name', list(FIELD_BAG_PRESETS))
 def test_rosbags_decodes_the_imu_and_gnss_messages_we_wrote(name):
-    """Every Imu and TwistStamped message of the bundled IMU + GNSS drop, decoded by rosbags,
-    is the simulator's: log time, stamp, frame, specific force, angular rate, velocity."""
+    """
+    Every Imu and TwistStamped message of the bundled IMU + GNSS drop, decoded by rosbags.
+
+    Is the simulator's: log time, stamp, frame, specific force, angular rate, velocity.
+    """
     path = BAGS / f'{name}.mcap'
     written = sorted(m for m in simulate_drop(name).messages
                      if m[2] in (IMU_TOPIC, GNSS_VELOCITY_TOPIC))

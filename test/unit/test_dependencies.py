@@ -1,6 +1,10 @@
-"""package.xml is complete: every third-party module the package, its launch files and its tests
-import has its rosdep key (exec_depend for the package, test_depend or exec_depend for the
-tests), and the node does not load the MCAP stack."""
+"""
+package.xml is complete.
+
+Every third-party module the package, its launch files and its tests import has its rosdep key
+(exec_depend for the package, test_depend or exec_depend for the tests), and the node does not load
+the MCAP stack.
+"""
 import ast
 import subprocess
 import sys
@@ -29,7 +33,7 @@ MODULE_KEYS = {
         'rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'geometry_msgs', 'nav_msgs',
         'diagnostic_msgs', 'rosgraph_msgs', 'std_srvs', 'lifecycle_msgs', 'sensor_msgs',
         'ament_index_python',
-        'launch', 'launch_ros', 'ament_flake8')},
+        'launch', 'launch_ros', 'ament_flake8', 'ament_pep257')},
 }
 #: PyPI distribution of each pip-only module (as pinned in requirements.txt)
 PIP_DISTRIBUTIONS = {'mcap': 'mcap', 'rosbags': 'rosbags'}
@@ -38,8 +42,12 @@ LOCAL = {'decel_drag_ros', 'conftest', 'ros_helpers', 'synthetic_drop', 'mutate'
 
 
 def imported_modules(paths):
-    """{top-level module: sorted files importing it} for absolute imports in ``paths``
-    (every import statement, at module level or inside a function)."""
+    """
+    {top-level module.
+
+    Sorted files importing it} for absolute imports in ``paths`` (every import statement, at module
+    level or inside a function).
+    """
     found = {}
     for path in paths:
         for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
@@ -71,8 +79,11 @@ def declared(*kinds):
 
 
 def message_packages():
-    """Packages of the message types the node and the recordings use by name (imported
-    dynamically: ``importlib`` / ``__import__`` of ``<package>.msg``)."""
+    """
+    Return the packages of the message types the node and the recordings use by name.
+
+    They are imported dynamically: ``importlib`` / ``__import__`` of ``<package>.msg``.
+    """
     from decel_drag_ros.ros.parameters import AIRSPEED_TYPE, RISER_LOAD_TYPE
     from decel_drag_ros.ros.ros_messages import OUTPUT_TYPES
     types = [AIRSPEED_TYPE, RISER_LOAD_TYPE, 'rosgraph_msgs/msg/Clock', *OUTPUT_TYPES.values()]

@@ -1,5 +1,9 @@
-"""The online estimator and its pieces: config validation, cell sums, speed fusion, and the
-accuracy targets on every preset drop of the rich simulator (truth from the simulator)."""
+"""
+The online estimator and its pieces.
+
+Config validation, cell sums, speed fusion, and the accuracy targets on every preset drop of the
+rich simulator (truth from the simulator).
+"""
 import math
 
 import numpy as np
@@ -96,8 +100,11 @@ def test_lag_filter_is_the_first_order_recursion(tau):
 
 
 def _lagged_drop(lag=0.12, m=50.0, dt=0.002):
-    """A synthetic deceleration a = -F/m_p of a payload of m_p = m / 1.02 (a canopy of 2 % of
-    m) and a sensor with a first-order lag (10 x slower)."""
+    """
+    Return a synthetic deceleration a = -F/m_p and a sensor with a first-order lag.
+
+    The payload is m_p = m / 1.02 (a canopy of 2 % of m), the sensor 10 x slower.
+    """
     t = np.arange(0.0, 1.4, dt)
     load = np.where(t > 0.8, 2000.0 * np.sin(np.clip((t - 0.8) / 0.8, 0, 1) * math.pi), 0.0)
     m_p = m / 1.02
@@ -240,9 +247,12 @@ def _unseen(seed, name):
 @pytest.mark.parametrize('seed, name', [_unseen(seed, name) for seed in (1, 2)
                                         for name in ALL_PRESETS])
 def test_unseen_seeds_first_published_and_final_estimates(seed, name):
-    """Other seeds (unseen flutter, shares, sensor errors), at the requirement tolerances: the
-    first published estimate (what a range engineer acts on) and the final one within C_init
-    5 %, V_i 3 %, beta 5 %; t_f within 20 ms; published at most 50 ms after the true t_f."""
+    """
+    Other seeds (unseen flutter, shares, sensor errors), at the requirement tolerances.
+
+    The first published estimate (what a range engineer acts on) and the final one within C_init 5
+    %, V_i 3 %, beta 5 %; t_f within 20 ms; published at most 50 ms after the true t_f.
+    """
     sim = simulate_drop(name, seed=seed)
     truth = sim.truth
     est = DropEstimator(sim.drop)
@@ -262,8 +272,11 @@ def test_unseen_seeds_first_published_and_final_estimates(seed, name):
 
 @pytest.mark.parametrize('name', ['half_scale_c9', 'full_scale_navy', 'half_scale_cross'])
 def test_a_known_airspeed_lag_makes_the_first_estimate_accurate(name):
-    """With the sensor's time constant given (the simulator's 0.15 s), the first published
-    estimate needs no refinement: C_init and beta within 5 %, V_i within 3 %."""
+    """
+    With the sensor's time constant given, the first published estimate needs no refinement.
+
+    The time constant is the simulator's 0.15 s; C_init and beta within 5 %, V_i within 3 %.
+    """
     sim = simulate_drop(name, seed=0)
     truth = sim.truth
 

@@ -1,6 +1,10 @@
-"""Bad telemetry through the core: it never raises, never yields non-finite output, is named in
-the diagnostics (topic and reason), degrades or withholds the estimate, and recovery follows;
-stamp outliers and clock jumps, frozen cells, a drop joined mid-way and lost input."""
+"""
+Bad telemetry through the core.
+
+It never raises, never yields non-finite output, is named in the diagnostics (topic and reason),
+degrades or withholds the estimate, and recovery follows; stamp outliers and clock jumps, frozen
+cells, a drop joined mid-way and lost input.
+"""
 import math
 import re
 
@@ -275,9 +279,12 @@ def test_topics_delivered_with_different_latencies(sim, skew):
 
 
 def test_an_airspeed_believed_again_after_its_spike_limit_gets_a_drag_output(sim):
-    """A sensor that steps to +40 % for good (after the deceleration): the first
-    ``airspeed_spike_samples`` samples are rejected as spikes without a drag output, the next
-    one is believed again and gets one (at its stamp)."""
+    """
+    A sensor that steps to +40 % for good (after the deceleration).
+
+    The first ``airspeed_spike_samples`` samples are rejected as spikes without a drag output, the
+    next one is believed again and gets one (at its stamp).
+    """
     t_step = sim.truth['t_inflation_end'] + 3.0
     events = []
     for e in sim.events():
@@ -305,9 +312,12 @@ def _outliers(est, topic):
 
 @pytest.mark.parametrize('shift', [0.06, 0.3, 0.6, -0.8, 3.0, -1.7e9])
 def test_an_isolated_stamp_outlier_is_rejected_and_never_resets(sim, shift):
-    """One riser sample 0.3 s after t_f stamped ahead (by 30 or more of its periods), far
-    behind or in 1970: rejected, counted on its topic, no reset, the estimate as on the clean
-    drop."""
+    """
+    One riser sample stamped far ahead, far behind or in 1970 is rejected.
+
+    The sample is 0.3 s after t_f; ahead is by 30 or more of its periods. It is counted on its
+    topic, no reset, the estimate as on the clean drop.
+    """
     events = sim.events()
     k = _first_after(events, RiserLoadSample, sim.truth['t_inflation_end'] + 0.3)
     topic = events[k].topic
@@ -323,8 +333,11 @@ def test_an_isolated_stamp_outlier_is_rejected_and_never_resets(sim, shift):
 
 
 def test_one_percent_of_stamps_in_1970(sim):
-    """Every 100th sample of every topic stamped in 1970 (the epoch lost): each one rejected and
-    counted on its topic, no reset, the estimate as on the clean drop."""
+    """
+    Every 100th sample of every topic stamped in 1970 (the epoch lost).
+
+    Each one rejected and counted on its topic, no reset, the estimate as on the clean drop.
+    """
     events = sim.events()
     injected = {}
     for i in range(50, len(events), 100):
@@ -340,8 +353,11 @@ def test_one_percent_of_stamps_in_1970(sim):
 
 
 def test_a_sustained_forward_jump_of_every_input_is_a_gap_not_a_reset(sim):
-    """Every input 1 s ahead from 2 s after t_f on (the node paused): no reset, the estimate
-    kept, the gap reported."""
+    """
+    Every input 1 s ahead from 2 s after t_f on (the node paused).
+
+    No reset, the estimate kept, the gap reported.
+    """
     t_jump = sim.truth['t_inflation_end'] + 2.0
     events = [e._replace(stamp=e.stamp + 1.0) if e.stamp >= t_jump else e for e in sim.events()]
     est, outputs = _run(sim.drop, events)
@@ -353,8 +369,11 @@ def test_a_sustained_forward_jump_of_every_input_is_a_gap_not_a_reset(sim):
 
 
 def test_a_sustained_backward_jump_of_one_cell_resets_with_a_warning(sim):
-    """A riser clock that jumps 1 s back for good: after a few samples on the new clock the
-    estimator resets, at WARN, naming the jump."""
+    """
+    A riser clock that jumps 1 s back for good.
+
+    After a few samples on the new clock the estimator resets, at WARN, naming the jump.
+    """
     t_jump = sim.truth['t_inflation_end'] + 1.0
     events = sim.events()
     events = [e._replace(stamp=e.stamp - 1.0) if e.stamp >= t_jump and e.topic.endswith('r1')
@@ -370,8 +389,12 @@ def test_a_sustained_backward_jump_of_one_cell_resets_with_a_warning(sim):
 
 
 def _rewrite_stamps(source, target, shift):
-    """Copy the recording ``source`` to ``target`` with the header stamp of message number i of
-    the input topics moved by ``shift(i, message, stamp)`` s."""
+    """
+    Copy the recording ``source`` to ``target`` with the input topics' stamps moved.
+
+    The header stamp of message number i of the input topics moves by
+    ``shift(i, message, stamp)`` s.
+    """
     from decel_drag_ros.recording.bag import Recording, RecordingWriter
     from decel_drag_ros.recording.cdr import decode_stamped6, encode_stamped6
     recording = Recording(source)
@@ -390,8 +413,11 @@ def _rewrite_stamps(source, target, shift):
 
 @pytest.mark.integration
 def test_a_replay_with_one_percent_of_stamps_in_1970(tmp_path):
-    """A bundled drop with every 100th message stamped in 1970, replayed: the estimate within
-    0.2 % of the clean replay's, each outlier counted on its topic, no reset."""
+    """
+    A bundled drop with every 100th message stamped in 1970, replayed.
+
+    The estimate within 0.2 % of the clean replay's, each outlier counted on its topic, no reset.
+    """
     from conftest import BAGS, CONFIG
     from decel_drag_ros.ros.parameters import load_params_file
     from decel_drag_ros.commands.replay import replay_recording
@@ -418,8 +444,11 @@ def test_a_replay_with_one_percent_of_stamps_in_1970(tmp_path):
 
 
 def _frozen(sim, cells, start, seconds=1.0):
-    """The drop's events with ``cells`` stuck at their reading from ``start`` s after t_f on,
-    for ``seconds``; and that span."""
+    """
+    Return the drop's events with ``cells`` stuck at their reading from ``start`` s after t_f on.
+
+    For ``seconds``; and that span.
+    """
     t0 = sim.truth['t_inflation_end'] + start
     t1 = t0 + seconds
     stuck, events = {}, []
@@ -437,10 +466,13 @@ def _drag_magnitudes(outputs):
 
 @pytest.mark.parametrize('start', [0.1, 0.3])
 def test_every_cell_frozen_falls_back_to_the_model_drag(sim, start):
-    """All four cells stuck for 1 s after the estimate: named at ERROR, the estimate degraded
-    (WARN), every drag output there within 20 % of the clean drop's (the model at the fused
-    speed), no airspeed sample rejected, the final estimate within 3 % (the refinement fits
-    a history whose frozen part carries no information)."""
+    """
+    All four cells stuck for 1 s after the estimate.
+
+    Named at ERROR, the estimate degraded (WARN), every drag output there within 20 % of the clean
+    drop's (the model at the fused speed), no airspeed sample rejected, the final estimate within 3
+    % (the refinement fits a history whose frozen part carries no information).
+    """
     events, (t0, t1) = _frozen(sim, ('r0', 'r1', 'r2', 'r3'), start)
     clean, clean_out = _run(sim.drop, sim.events())
     est, outputs = _run(sim.drop, events)
@@ -460,8 +492,11 @@ def test_every_cell_frozen_falls_back_to_the_model_drag(sim, start):
 
 
 def test_one_frozen_cell_is_excluded_and_the_drag_kept(sim):
-    """One cell stuck for 1 s after t_f while the load changes: named dead at ERROR, its share
-    restored, the drag within 5 % of the clean drop's."""
+    """
+    One cell stuck for 1 s after t_f while the load changes.
+
+    Named dead at ERROR, its share restored, the drag within 5 % of the clean drop's.
+    """
     events, (t0, t1) = _frozen(sim, ('r1',), 0.3)
     clean, clean_out = _run(sim.drop, sim.events())
     est, outputs = _run(sim.drop, events)
@@ -479,9 +514,12 @@ def _estimate_statuses(outputs):
 
 @pytest.mark.parametrize('start', [-0.3, -0.1, 0.05])
 def test_joined_past_line_stretch_says_so_and_fits_no_drag_law(sim, start):
-    """A node started ``start`` s from t_f (the first loads far above the weight): WARN
-    'joined mid-drop: line stretch not seen', no drag law fitted to part of an inflation (it
-    would be tens of % off), the measured riser load as the drag output."""
+    """
+    A node started ``start`` s from t_f (the first loads far above the weight).
+
+    WARN 'joined mid-drop: line stretch not seen', no drag law fitted to part of an inflation (it
+    would be tens of % off), the measured riser load as the drag output.
+    """
     t0 = sim.truth['t_inflation_end'] + start
     est, outputs = _run(sim.drop, [e for e in sim.events() if e.stamp >= t0])
     status = est.diagnostics(est._now).statuses[0]
@@ -503,8 +541,12 @@ def test_joined_past_line_stretch_says_so_and_fits_no_drag_law(sim, start):
 
 
 def test_joined_in_the_terminal_descent_says_so(sim):
-    """A node started 0.5 s after t_f (loads near the weight, speed near V_T): within 2 s the
-    estimate status is WARN 'joined mid-drop: line stretch not seen', not OK 'waiting'."""
+    """
+    A node started 0.5 s after t_f (loads near the weight, speed near V_T).
+
+    Within 2 s the estimate status is WARN 'joined mid-drop: line stretch not seen', not OK
+    'waiting'.
+    """
     t0 = sim.truth['t_inflation_end'] + 0.5
     est, outputs = _run(sim.drop, [e for e in sim.events() if e.stamp >= t0])
     status = est.diagnostics(est._now).statuses[0]
@@ -533,9 +575,12 @@ def test_a_whole_drop_and_its_re_arm_never_say_joined(sim):
 
 
 def test_messages_lost_during_inflation_degrade_the_estimate_with_their_count(sim):
-    """Every 20th riser message lost during the inflation (as DDS loses them under load): the
-    estimate is published with the WARN check ``input_loss`` saying how many were lost; each
-    topic counts its own."""
+    """
+    Every 20th riser message lost during the inflation (as DDS loses them under load).
+
+    The estimate is published with the WARN check ``input_loss`` saying how many were lost; each
+    topic counts its own.
+    """
     t_ls, t_f = sim.truth['t_line_stretch'], sim.truth['t_inflation_end']
     events, lost = [], {}
     for i, e in enumerate(sim.events()):
@@ -564,8 +609,11 @@ def test_a_clean_drop_loses_no_message(sim):
 
 
 def test_a_cell_joining_mid_inflation_flags_the_estimate(sim):
-    """Cell r3 silent until 0.3 s before t_f: the estimate carries the WARN check
-    ``late_cell`` naming it."""
+    """
+    Cell r3 silent until 0.3 s before t_f.
+
+    The estimate carries the WARN check ``late_cell`` naming it.
+    """
     t_join = sim.truth['t_inflation_end'] - 0.3
     events = [e for e in sim.events() if not (isinstance(e, RiserLoadSample) and e.cell == 'r3'
                                               and e.stamp < t_join)]
@@ -579,8 +627,12 @@ def test_a_cell_joining_mid_inflation_flags_the_estimate(sim):
 
 @pytest.mark.parametrize('shift', [0.06, 0.3, 0.45])
 def test_one_sample_ahead_during_inflation_costs_no_good_sample(sim, shift):
-    """One riser sample stamped ``shift`` s ahead in mid-inflation: only it is rejected (not
-    the good samples after it, as out of order), and the estimate is the clean drop's."""
+    """
+    One riser sample stamped ``shift`` s ahead in mid-inflation.
+
+    Only it is rejected (not the good samples after it, as out of order), and the estimate is the
+    clean drop's.
+    """
     events = sim.events()
     k = _first_after(events, RiserLoadSample, sim.truth['t_line_stretch'] + 0.5)
     topic = events[k].topic
@@ -593,10 +645,13 @@ def test_one_sample_ahead_during_inflation_costs_no_good_sample(sim, shift):
 
 
 def test_every_cell_frozen_during_the_inflation_flags_the_estimate(sim):
-    """All four cells stuck for 1 s from 0.5 s before t_f: ERROR while nothing is measured (no
-    identification then), no airspeed sample rejected against the unmeasured speed, and the
-    estimate published afterwards carries the ERROR check ``riser_dead`` (its fit spans the
-    unmeasured part)."""
+    """
+    All four cells stuck for 1 s from 0.5 s before t_f.
+
+    ERROR while nothing is measured (no identification then), no airspeed sample rejected against
+    the unmeasured speed, and the estimate published afterwards carries the ERROR check
+    ``riser_dead`` (its fit spans the unmeasured part).
+    """
     events, (t0, t1) = _frozen(sim, ('r0', 'r1', 'r2', 'r3'), -0.5)
     est, outputs = _run(sim.drop, events)
     assert est.monitor.topics[AIR].invalid == 0
@@ -613,8 +668,12 @@ def test_every_cell_frozen_during_the_inflation_flags_the_estimate(sim):
 
 
 def test_a_sample_far_ahead_advances_no_clock(sim):
-    """A riser sample 0.6 s ahead after t_f is held: the input time, the loads' time and the
-    phase stay as they were until the next sample on the old clock rejects it."""
+    """
+    A riser sample 0.6 s ahead after t_f is held.
+
+    The input time, the loads' time and the phase stay as they were until the next sample on the
+    old clock rejects it.
+    """
     events = sim.events()
     k = _first_after(events, RiserLoadSample, sim.truth['t_inflation_end'] + 0.3)
     est, _ = _run(sim.drop, events[:k])

@@ -1,6 +1,9 @@
-"""The estimator's parts, each built alone with named arguments and fed a few samples: the knob
-table, the input gate (value and stamp checks, clock jumps), the phase detector, the output
-scheduler, the drag-law tests of an identified end of inflation and the estimate status."""
+"""
+The estimator's parts, each built alone with named arguments and fed a few samples.
+
+The knob table, the input gate (value and stamp checks, clock jumps), the phase detector, the
+output scheduler, the drag-law tests of an identified end of inflation and the estimate status.
+"""
 import math
 from dataclasses import fields
 from types import SimpleNamespace
@@ -89,8 +92,11 @@ def test_airspeed_values_are_checked(velocity, speed, reason):
 
 
 class _Gate:
-    """A StampGate on its own monitor, recording its resets and the samples it releases (each
-    pushed again, as the estimator does)."""
+    """
+    A StampGate on its own monitor, recording its resets and the samples it releases.
+
+    (each pushed again, as the estimator does).
+    """
 
     def __init__(self, threshold=0.5):
         self.monitor = InputMonitor(stale_timeout=0.5, hold=1.0)
@@ -111,8 +117,12 @@ class _Gate:
         self.push(sample, airspeed=type(sample) is AirspeedSample)
 
     def push(self, sample, airspeed=False):
-        """The stamp the gate takes ``sample`` at (None: dropped or held), taken as a consumer
-        would: accepted and the latest input time advanced."""
+        """
+        Return the stamp the gate takes ``sample`` at.
+
+        (None: dropped or held), taken as a consumer would: accepted and the latest input time
+        advanced.
+        """
         ts = self.monitor.stats(sample.topic)
         stamp = self.gate.check(ts, sample.topic, sample, self.now, airspeed=airspeed)
         if stamp is not None:
@@ -257,7 +267,7 @@ def _phases(threshold=0.1, timeout=10.0):
 
 
 def _feed(detector, loads, t0=1.0, dt=0.002):
-    """What watch_line_stretch says for each of ``loads`` (N), one every ``dt`` s."""
+    """Return what watch_line_stretch says for each of ``loads`` (N), one every ``dt`` s."""
     return [detector.watch_line_stretch(t0 + dt * k, f) for k, f in enumerate(loads)]
 
 
@@ -388,9 +398,12 @@ def test_the_refinement_is_due_once_and_waits_for_the_airspeed():
 # ----------------------------------------------------------------------------- drag-law tests
 
 class _History:
-    """A fused history: loads every ``dt`` s from line stretch at 0 s until ``end`` s (now) at a
-    constant 20 m/s, the drag area growing as t^6 until ``fill`` s, constant after (``load``
-    overrides F)."""
+    """
+    A fused history.
+
+    Loads every ``dt`` s from line stretch at 0 s until ``end`` s (now) at a constant 20 m/s, the
+    drag area growing as t^6 until ``fill`` s, constant after (``load`` overrides F).
+    """
 
     def __init__(self, fill=1.0, end=1.5, dt=0.002, load=None):
         self.t = np.arange(0.0, end + 1e-9, dt)

@@ -172,8 +172,12 @@ STEP_CASES = list(CASES.values()) + [
 
 
 def _require_compiled(module):
-    """Skip without a C compiler or in the working tree (not built in place); otherwise the
-    installed package must have its extension (setuptools' optional build fails silently)."""
+    """
+    Skip without a C compiler or in the working tree (not built in place).
+
+    Otherwise the installed package must have its extension (setuptools' optional build fails
+    silently).
+    """
     try:
         import decel_drag_ros.physics._dopri  # noqa: F401
     except ImportError:
@@ -186,8 +190,11 @@ def _require_compiled(module):
 
 @pytest.mark.parametrize('stop_fraction', [0.01, None])
 def test_compiled_steps_equal_the_python_steps(monkeypatch, stop_fraction):
-    """The C step loop (built with the package) does the Python loop's operations: the same
-    forecasts, to the last bit, including rejected steps and overflowing trial stages."""
+    """
+    The C step loop (built with the package) does the Python loop's operations.
+
+    The same forecasts, to the last bit, including rejected steps and overflowing trial stages.
+    """
     from decel_drag_ros.physics import forecast as module
     _require_compiled(module)
     assert module._STEPS is not module._steps_python

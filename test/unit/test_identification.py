@@ -1,5 +1,9 @@
-"""The end-of-inflation identification on elastic and stiff risers, against the two-body
-simulator's true series (its riser tension and payload speed; the truth is the canopy's)."""
+"""
+The end-of-inflation identification on elastic and stiff risers.
+
+Against the two-body simulator's true series (its riser tension and payload speed; the truth is the
+canopy's).
+"""
 import dataclasses
 import math
 
@@ -84,9 +88,13 @@ def test_smoothing_and_causal_rate_of_a_quadratic_are_exact():
 
 
 def test_a_field_log_rate_drop_gets_an_estimate_that_names_its_rate_limit():
-    """20 Hz riser loads and a 5 Hz speed (accelerometer-class telemetry): an estimate, with a
-    WARN saying how far the load rate limits t_f; at 20 Hz t_f is known to +/-25 ms, which by
-    Eq. 18 is +/-6 x 25 ms / t_fill of the drag area (about 11 % on this 1.4 s opening)."""
+    """
+    20 Hz riser loads and a 5 Hz speed (accelerometer-class telemetry).
+
+    An estimate, with a WARN saying how far the load rate limits t_f; at 20 Hz t_f is known to
+    +/-25 ms, which by Eq. 18 is +/-6 x 25 ms / t_fill of the drag area (about 11 % on this 1.4 s
+    opening).
+    """
     from decel_drag_ros.estimation.estimator import ESTIMATE_STATUS, DropEstimator
     from decel_drag_ros.events import WARN
     sim = simulate_drop('field_log_20hz', seed=0)

@@ -1,6 +1,9 @@
-"""launch/decel_drag.launch.py (``launch`` is not installable from PyPI, so it is read, not
-run): every executable, parameters file and launch argument it names exists, and setup.py
-installs it to share/decel_drag_ros/launch."""
+"""
+launch/decel_drag.launch.py (``launch`` is not installable from PyPI, so it is read, not run).
+
+Every executable, parameters file and launch argument it names exists, and setup.py installs it to
+share/decel_drag_ros/launch.
+"""
 import ast
 import xml.etree.ElementTree as ET
 
@@ -30,7 +33,7 @@ def constants():
 
 
 def value(node, names):
-    """A string argument: a constant, or a module constant by name."""
+    """Return a string argument: a constant, or a module constant by name."""
     if isinstance(node, ast.Constant):
         return node.value
     if isinstance(node, ast.Name):
@@ -48,7 +51,7 @@ def keywords(call, names):
 
 
 def console_scripts():
-    """The console script names setup.py declares."""
+    """Return the console script names setup.py declares."""
     setup = ast.parse((REPO / 'setup.py').read_text())
     for node in ast.walk(setup):
         if isinstance(node, ast.Dict):

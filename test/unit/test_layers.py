@@ -24,7 +24,11 @@ FORBIDDEN_IN_PURE = ('rclpy', 'mcap')
 
 
 def module_name(layer, name):
-    """The dotted name below the package of a listed module: ``errors``, ``physics.model``."""
+    """
+    Return the dotted name below the package of a listed module.
+
+    ``errors``, ``physics.model``.
+    """
     return name if layer == CORE else f'{layer}.{name}'
 
 
@@ -43,13 +47,16 @@ def modules():
 
 
 def path(name):
-    """The source path of a module below the package: ``physics/model.py``."""
+    """Return the source path of a module below the package: ``physics/model.py``."""
     return name.replace('.', '/') + '.py'
 
 
 def resolve(name, level, target):
-    """The dotted name below the package that ``from <level dots><target>`` means in ``name``,
-    or None outside the package."""
+    """
+    Return the dotted name below the package that ``from <level dots><target>`` means in ``name``.
+
+    Or None outside the package.
+    """
     package = name.split('.')[:-1]
     if level:
         base = package[:len(package) - (level - 1)]
@@ -120,7 +127,7 @@ def test_every_sub_package_says_what_it_holds_and_may_import():
 
 
 def upward(edges):
-    """The imports of a graph that go to a higher layer, one line each."""
+    """Return the imports of a graph that go to a higher layer, one line each."""
     return [f'{path(name)}:{line}: {LAYER_OF[name]} imports {target} ({LAYER_OF[target]})'
             for name, targets in edges.items() for target, line in targets.items()
             if RANK[LAYER_OF[target]] > RANK[LAYER_OF[name]]]

@@ -1,6 +1,10 @@
-"""layouts/decel_drag.foxglove.json: every topic a panel reads is one the node subscribes or
-publishes (at the root namespace), every message path names fields of that topic's type, and
-setup.py installs the layout to share/decel_drag_ros/layouts."""
+"""
+The Foxglove layout, layouts/decel_drag.foxglove.json, against the node's topics.
+
+Every topic a panel reads is one the node subscribes or publishes (at the root namespace),
+every message path names fields of that topic's type, and setup.py installs the layout to
+share/decel_drag_ros/layouts.
+"""
 import importlib
 import json
 import re
@@ -23,7 +27,7 @@ def layout():
 
 
 def node_topic_type(topic):
-    """The type of ``topic`` when the node subscribes or publishes it, else None."""
+    """Return the type of ``topic`` when the node subscribes or publishes it, else None."""
     if topic == AIRSPEED_TOPIC:
         return AIRSPEED_TYPE
     if (topic.startswith(RISER_LOAD_PREFIX)
@@ -52,8 +56,11 @@ def message_class(msgtype):
 
 
 def check_fields(msgtype, fields, path):
-    """Walk ``fields`` (names, each optionally followed by [..] / {field==...}) through
-    ``msgtype``; the message class the path ends on, None if it ends on a primitive."""
+    """
+    Walk ``fields`` (names, each optionally followed by [..] / {field==...}) through ``msgtype``.
+
+    The message class the path ends on, None if it ends on a primitive.
+    """
     cls = message_class(msgtype)
     for i, part in enumerate(fields):
         name = re.match(r'\w+', part).group(0)

@@ -1,4 +1,5 @@
-"""Property-based tests (hypothesis) of the closed-form model and the forecast.
+"""
+Property-based tests (hypothesis) of the closed-form model and the forecast.
 
 Valid input never gives NaN or Inf; invalid input raises ValueError naming the quantity; the
 speed of a free deceleration (Eq. 15) and of a forecast started above V_T (Eqs. 19-20) never
@@ -97,8 +98,12 @@ def test_beta_is_continuous_in_c_init(c_init, cd, v_t, ratio, eps):
 @FAST
 @given(c_init=CD, cd=CD, v_t=SPEED, ratio=WELL_POSED_RATIO, eps=between(-1e-3, 1e-3))
 def test_beta_is_continuous_in_v_i(c_init, cd, v_t, ratio, eps):
-    """beta - 2 = L / ln r, so moving V_i by a factor (1 + e) changes beta by
-    -(beta - 2) ln(1 + e) / (ln r + ln(1 + e)), which vanishes with e."""
+    """
+    Beta is continuous in V_i: beta - 2 = L / ln r.
+
+    So moving V_i by a factor (1 + e) changes beta by -(beta - 2) ln(1 + e) / (ln r + ln(1 + e)),
+    which vanishes with e.
+    """
     v_i = ratio * v_t
     beta = model.beta_exponent(c_init, cd, v_i, v_t)
     moved = model.beta_exponent(c_init, cd, v_i * (1.0 + eps), v_t)
@@ -291,8 +296,11 @@ def test_free_deceleration_speed_falls_monotonically_from_v_i(v_i, rho, area, c_
        u=between(1e-3, 100.0))
 def test_free_deceleration_obeys_eq14_at_the_constant_modulus_of_eq16(v_i, rho, area, c_init,
                                                                       mass, diameter, u):
-    """Eq. 15 differentiated numerically satisfies Eq. 14, m a = -1/2 C_init S rho V^2, and its
-    acceleration modulus (Eq. 6) is Eq. 16's constant delta_i = C_init D S rho / 2m."""
+    """
+    Eq. 15 differentiated numerically satisfies Eq. 14, m a = -1/2 C_init S rho V^2.
+
+    And its acceleration modulus (Eq. 6) is Eq. 16's constant delta_i = C_init D S rho / 2m.
+    """
     t_decel = model.deceleration_timescale(v_i, rho, area, c_init, mass)
     t, h = u * t_decel, 1e-4 * t_decel * (1.0 + u)
     speed = model.free_deceleration_speed(t, v_i, rho, area, c_init, mass)
@@ -375,8 +383,11 @@ def test_validity_checks_never_raise_and_judge_by_the_papers_bounds(c_init, v_i,
 
 @st.composite
 def decelerations(draw, theta0=st.just(0.0)):
-    """(drop, c_init, v_i, beta, v0, theta0): a post-inflation state above V_T, beta from Eq.
-    10."""
+    """
+    (drop, c_init, v_i, beta, v0, theta0).
+
+    A post-inflation state above V_T, beta from Eq. 10.
+    """
     mass, cd, rho = draw(between(1.0, 5000.0)), draw(between(0.3, 2.0)), draw(between(0.1, 1.3))
     # the canopy sized for a terminal speed of a parachute (2-50 m/s), Eq. 4 with a = 0
     v_t = draw(between(2.0, 50.0))
@@ -416,8 +427,11 @@ def test_vertical_forecast_from_above_v_t_falls_monotonically_to_v_t(case):
 @SLOW
 @given(case=decelerations(theta0=between(0.05, 1.5)))
 def test_inclined_forecast_falls_while_above_v_t_and_turns_downward(case):
-    """With theta > 0 the weight's component W cos(theta) < W, so above V_T the speed falls
-    (Eq. 20); the path turns towards the vertical (Eq. 19) and the altitude falls."""
+    """
+    With theta > 0 the weight's component W cos(theta) < W: above V_T the speed falls (Eq. 20).
+
+    The path turns towards the vertical (Eq. 19) and the altitude falls.
+    """
     drop, c_init, v_i, beta, v0, theta0 = case
     f = forecast(drop, c_init, v_i, beta, 0.0, v0, theta0, horizon=120.0)
     assert np.isfinite(f.points()).all()
@@ -441,7 +455,8 @@ def test_vertical_forecast_from_below_v_t_rises_monotonically(case, rate):
 
 
 def assert_same_motion(fast, ref, horizon, rtol=1e-4):
-    """Two integrations of one motion agree on their common time span.
+    """
+    Two integrations of one motion agree on their common time span.
 
     Both stop at the first output point where the motion has settled, so where the speed
     crosses the stop band between two output points one may stop a point before the other:

@@ -1,5 +1,9 @@
-"""``make mutate``'s mutations still apply: each anchor matches exactly one place of today's
-code and changes it (a refactoring that moves the mutated line must move its mutation too)."""
+"""
+``make mutate``'s mutations still apply.
+
+Each anchor matches exactly one place of today's code and changes it (a refactoring that moves the
+mutated line must move its mutation too).
+"""
 import shutil
 
 import pytest

@@ -1,5 +1,9 @@
-"""No absurd output: drag and forecast values beyond a physical bound are withheld, counted and
-named in the inputs diagnostics (``ros_messages.TelemetryPipeline``, shared by node and replay)."""
+"""
+No absurd output.
+
+Drag and forecast values beyond a physical bound are withheld, counted and named in the inputs
+diagnostics (``ros_messages.TelemetryPipeline``, shared by node and replay).
+"""
 import math
 
 import numpy as np
@@ -30,9 +34,13 @@ def _bag(tmp_path):
 
 
 def test_a_second_drop_in_one_recording_never_publishes_a_drag_above_the_bound(tmp_path):
-    """Two passes of a drop, the second's stamps continuing the first's: a drag law carried
-    over from the first drop, applied at the second's release speed, gives drag 70 times the
-    opening-shock load; no published drag may exceed 3 x the largest measured riser load."""
+    """
+    Two passes of a drop, the second's stamps continuing the first's.
+
+    A drag law carried over from the first drop, applied at the second's release speed, gives drag
+    70 times the opening-shock load; no published drag may exceed 3 x the largest measured riser
+    load.
+    """
     bag = _bag(tmp_path)
     looped = tmp_path / 'two_drops.mcap'
     looped_recording(load_input_stream(bag), 2, looped, Recording(bag).metadata['drop'])

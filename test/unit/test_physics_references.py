@@ -1,4 +1,5 @@
-"""The physics against references that share none of the package's code.
+"""
+The physics against references that share none of the package's code.
 
 Every expected value here is computed in this file from the paper's equations (closed forms,
 scipy's solve_ivp on right-hand sides written here) or taken from the paper's text (Table 3,
@@ -53,8 +54,11 @@ def _eq10_beta(c_init, cd, v_i, v_t):
 
 
 def _eq15(t, drop, c_init, v_i):
-    """Eq. 15, V(t) = V_i / (1 + V_i rho S C_init t / 2 M), and dV/dt, with M = m + rho v_chute
-    (Eq. 20 without weight at beta = 2 is M dV/dt = -1/2 rho S C_init V^2)."""
+    """
+    Eq. 15, V(t) = V_i / (1 + V_i rho S C_init t / 2 M), and dV/dt, with M = m + rho v_chute.
+
+    (Eq. 20 without weight at beta = 2 is M dV/dt = -1/2 rho S C_init V^2).
+    """
     big_m = drop.payload_mass + drop.air_density * drop.chute_air_volume
     k = v_i * drop.air_density * drop.canopy_area * c_init / (2.0 * big_m)
     return v_i / (1.0 + k * t), -v_i * k / (1.0 + k * t) ** 2
@@ -85,8 +89,12 @@ def _eq19_20_reference(drop, c_init, v_i, beta, v0, theta0, t, gravity=G):
 
 @pytest.mark.parametrize('drop', [NO_ADDED_MASS, C9], ids=['v_chute=0', 'with_added_mass'])
 def test_free_deceleration_follows_eq15_with_the_added_mass(drop):
-    """g = 0, theta = 0, beta = 2: the forecast is Eq. 15 with m -> m + rho v_chute, and the
-    riser, pulling the payload alone, carries F_r = -m dV/dt of that closed form."""
+    """
+    With g = 0, theta = 0 and beta = 2, the forecast is Eq. 15 with the added mass.
+
+    The forecast is Eq. 15 with m -> m + rho v_chute, and the riser, pulling the payload alone,
+    carries F_r = -m dV/dt of that closed form.
+    """
     c_init, v_i = 2.0, 30.0
     f = forecast(drop, c_init, v_i, 2.0, 5.0, v_i, 0.0, horizon=2.0, output_dt=0.005,
                  gravity=0.0)
@@ -119,8 +127,11 @@ def test_added_mass_slows_the_free_deceleration_by_the_papers_mass_ratio():
 # ------------------------------------------------------------------------------ terminal speed
 
 def test_model_terminal_speed_is_where_a_free_fall_settles():
-    """A constant-C_D body dropped from rest (m dV/dt = m g - 1/2 rho S C_D V^2, integrated
-    here) ends at model.terminal_speed."""
+    """
+    A constant-C_D body dropped from rest ends at model.terminal_speed.
+
+    Its motion, m dV/dt = m g - 1/2 rho S C_D V^2, is integrated here.
+    """
     cd = C9.cd_steady
     m, rho, s = C9.payload_mass, C9.air_density, C9.canopy_area
     sol = solve_ivp(lambda _t, y: [G - 0.5 * rho * s * cd * y[0] ** 2 / m], (0.0, 60.0), [0.0],
@@ -134,9 +145,12 @@ def test_model_terminal_speed_is_where_a_free_fall_settles():
     (100, 2 * (9.2 * FOOT) * (24.0 * FOOT) - (9.2 * FOOT) ** 2, 17.8),   # full-scale cross
     (120, math.pi * (28.0 * FOOT) ** 2 / 4, 16.6)])                      # full-scale Navy
 def test_forecast_settles_at_the_papers_terminal_speed(payload_lb, area, v_t_fts):
-    """The paper's drops: C_D^steady from their payload, area and V_T; a forecast from
-    V_i = 1.4 V_T with Eq. 10's beta (computed here) settles at that V_T, where the riser
-    carries the weight."""
+    """
+    The paper's drops.
+
+    C_D^steady from their payload, area and V_T; a forecast from V_i = 1.4 V_T with Eq. 10's beta
+    (computed here) settles at that V_T, where the riser carries the weight.
+    """
     v_t = v_t_fts * FOOT
     rho = 1.1861
     mass = payload_lb * POUND
@@ -158,9 +172,13 @@ def test_forecast_settles_at_the_papers_terminal_speed(payload_lb, area, v_t_fts
 @pytest.mark.parametrize('v0, theta0', [(1.33 * 6.7, 0.0), (14.0, 1.1), (3.0, 0.4)],
                          ids=['decelerating_vertical', 'fast_oblique', 'accelerating'])
 def test_momentum_balance_with_the_added_mass(v0, theta0):
-    """Along the forecast's own output: (m + rho v_chute) dV = (W cos(theta) - F_D) dt for the
-    payload with its co-moving air, and m dV = (W cos(theta) - F_r) dt for the payload alone, so
-    the riser load exceeds the drag by the force that accelerates the added air."""
+    """
+    The momentum balance holds along the forecast's own output.
+
+    (m + rho v_chute) dV = (W cos(theta) - F_D) dt for the payload with its co-moving air, and m dV
+    = (W cos(theta) - F_r) dt for the payload alone, so the riser load exceeds the drag by the
+    force that accelerates the added air.
+    """
     v_t = _v_t(C9, C9.cd_steady)
     c_init, v_i = 3.12 * C9.cd_steady, 1.33 * v_t
     beta = _eq10_beta(c_init, C9.cd_steady, v_i, v_t)
@@ -209,8 +227,12 @@ TABLE3 = {'half_scale_cross': (3.25, 1.43, 5.29), 'half_scale_c9': (3.12, 1.33, 
 
 @pytest.mark.parametrize('row', sorted(TABLE3))
 def test_beta_exponent_reproduces_table3(row):
-    """Eq. 10 on Table 3's rounded ratios gives its beta: the tabulated value lies within the
-    range beta takes over the rounding box of the two ratios (+-0.005 each, and of beta)."""
+    """
+    Eq. 10 on Table 3's rounded ratios gives its beta.
+
+    The tabulated value lies within the range beta takes over the rounding box of the two ratios
+    (+-0.005 each, and of beta).
+    """
     c_ratio, v_ratio, beta_table = TABLE3[row]
     cd, v_t = 1.3, 7.0
     beta = model.beta_exponent(c_ratio * cd, cd, v_ratio * v_t, v_t)
@@ -239,8 +261,11 @@ def test_forecast_with_table3_drag_law_ends_at_v_i_over_table3_ratio(row):
 # ------------------------------------------------------------------------------ Eqs. 17-19
 
 def _eq17_19_reference(drop, b0, b1, t_fill, v0, theta0, tau, gravity=G):
-    """solve_ivp of Eqs. 17-19 written here, in two pieces split at t_fill (where S C stops
-    growing); returns (V, theta, h, F_r = W cos(theta) - m dV/dt) at ``tau``."""
+    """
+    solve_ivp of Eqs. 17-19 written here, in two pieces split at t_fill.
+
+    (where S C stops growing); returns (V, theta, h, F_r = W cos(theta) - m dV/dt) at ``tau``.
+    """
     m, rho = drop.payload_mass, drop.air_density
 
     def area(t):
@@ -302,8 +327,11 @@ def test_inflation_at_constant_drag_area_without_gravity_is_eq15():
 
 @pytest.fixture(scope='module')
 def synthetic_replay(tmp_path_factory):
-    """The replay of the noise-free synthetic drop and that drop's truth at the end of inflation:
-    V_i, the acceleration there and the t^6 law it was simulated with."""
+    """
+    Return the replay of the noise-free synthetic drop and its truth at the end of inflation.
+
+    The truth is V_i, the acceleration there and the t^6 law it was simulated with.
+    """
     import synthetic_drop as sd
     path = tmp_path_factory.mktemp('references') / 'synthetic.mcap'
     sd.write_recording(path)
@@ -326,8 +354,11 @@ def _estimates(result):
 
 
 def test_replayed_v_i_and_beta_meet_their_requirements(synthetic_replay):
-    """V_i within 3 % of the airspeed at the end of inflation and beta within 5 % of the
-    simulated exponent, in the summary and the first published estimate."""
+    """
+    V_i is within 3 % of the airspeed at full inflation, beta within 5 % of the exponent.
+
+    The exponent is the simulated one; both in the summary and the first published estimate.
+    """
     import synthetic_drop as sd
     result, truth, _ = synthetic_replay
     for summary in (result.summary, result.summary['first_published']):
@@ -336,10 +367,13 @@ def test_replayed_v_i_and_beta_meet_their_requirements(synthetic_replay):
 
 
 def test_estimated_drag_area_history_follows_the_true_t6_law(synthetic_replay):
-    """The estimate's Eq. 18, b0 + b1 tau^6, stays within C_init's 5 % of S C_init of the
-    true drag area over the whole inflation (so b1 is held to 5 % of the area it builds), and
-    b0, measured where the load and speed give the area directly, is within 5 % of the true
-    drag area at line stretch."""
+    """
+    The estimate's Eq. 18, b0 + b1 tau^6.
+
+    Stays within C_init's 5 % of S C_init of the true drag area over the whole inflation (so b1 is
+    held to 5 % of the area it builds), and b0, measured where the load and speed give the area
+    directly, is within 5 % of the true drag area at line stretch.
+    """
     result, truth, drop = synthetic_replay
     area_f = truth['c_init'] * drop.canopy_area
     for label, est in _estimates(result):
@@ -356,10 +390,13 @@ def test_estimated_drag_area_history_follows_the_true_t6_law(synthetic_replay):
 
 
 def test_estimated_delta_i_tracks_c_init(synthetic_replay):
-    """delta(t_i) = D |a_i| / V_i^2 with |a_i| ~ rho S C_init V_i^2 / 2 M: once the drag
-    dominates the weight, delta(t_i) / C_init is a constant of the drop, so the estimate's
-    delta(t_i) must be off the truth by C_init's own relative error (within 1 %), and within
-    C_init's 5 % requirement of the truth."""
+    """
+    delta(t_i) = D |a_i| / V_i^2 with |a_i| ~ rho S C_init V_i^2 / 2 M.
+
+    Once the drag dominates the weight, delta(t_i) / C_init is a constant of the drop, so the
+    estimate's delta(t_i) must be off the truth by C_init's own relative error (within 1 %), and
+    within C_init's 5 % requirement of the truth.
+    """
     result, truth, _ = synthetic_replay
     for label, est in _estimates(result):
         assert est.delta_i == pytest.approx(truth['delta_i'], rel=0.05), label

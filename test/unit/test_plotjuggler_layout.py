@@ -1,7 +1,11 @@
-"""layouts/decel_drag.plotjuggler.xml: every curve is a series PlotJuggler's ROS 2 parser makes
-from a topic the node publishes (a ``sensor_msgs/JointState`` becomes
-``<topic>/<name>/position`` per joint name), every forecast quantity is plotted, and the ROS 2
-subscriber puts each message at its ``header.stamp`` (the forecast time)."""
+"""
+The PlotJuggler layout, layouts/decel_drag.plotjuggler.xml, against the node's topics.
+
+Every curve is a series PlotJuggler's ROS 2 parser makes from a topic the node publishes (a
+``sensor_msgs/JointState`` becomes ``<topic>/<name>/position`` per joint name), every
+forecast quantity is plotted, and the ROS 2 subscriber puts each message at its
+``header.stamp`` (the forecast time).
+"""
 import xml.etree.ElementTree as ElementTree
 
 import pytest
@@ -26,8 +30,11 @@ def curve_names():
 
 
 def series_source(name):
-    """(topic, joint name) of a PlotJuggler JointState series ``<topic>/<joint>/position``,
-    the topic being one the node publishes; fails for any other series."""
+    """
+    (topic, joint name) of a PlotJuggler JointState series ``<topic>/<joint>/position``.
+
+    The topic being one the node publishes; fails for any other series.
+    """
     topic, joint, field = name.rsplit('/', 2)
     assert OUTPUT_TYPES.get(topic) == 'sensor_msgs/msg/JointState', \
         f'{name}: {topic} is not a JointState topic the node publishes'

@@ -1,5 +1,9 @@
-"""README.md and docs/ stay true: every parameter, subcommand, topic and replay key documented
-where it belongs, the README short, and every relative link pointing at a file that exists."""
+"""
+README.md and docs/ stay true.
+
+Every parameter, subcommand, topic and replay key documented where it belongs, the README short,
+and every relative link pointing at a file that exists.
+"""
 import re
 import unicodedata
 
@@ -30,7 +34,7 @@ def _links(text: str):
 
 
 def _anchor(heading: str) -> str:
-    """GitHub's anchor of a heading: lower case, punctuation dropped, spaces to hyphens."""
+    """Return GitHub's anchor of a heading: lower case, punctuation dropped, spaces to hyphens."""
     text = unicodedata.normalize('NFC', heading.strip().lower())
     text = ''.join(c for c in text if c in ' -_' or unicodedata.category(c)[0] in 'LN')
     return text.replace(' ', '-')

@@ -116,8 +116,11 @@ def test_truth_definitions(drops, name):
 
 @pytest.mark.parametrize('name', ['half_scale_c9', 'full_scale_cross'])
 def test_drag_follows_the_papers_laws(drops, name):
-    """Eq. 18 during inflation, Eq. 9 after it, within the fabric flutter (and the payload/canopy
-    speed difference the elastic riser allows)."""
+    """
+    Eq. 18 during inflation, Eq. 9 after it, within the fabric flutter.
+
+    (and the payload/canopy speed difference the elastic riser allows).
+    """
     d, s = drops[name], PRESETS[name]
     truth, series, p = d.truth, d.series, d.drop
     t = series['t']
