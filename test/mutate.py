@@ -151,11 +151,7 @@ def apply(mutation: Mutation, root: Path) -> str:
 
 
 def scratch_tree(base: Path, name: str) -> Path:
-    """
-    Return a copy of the package and tests under ``base/name``.
-
-    The rest of the repository linked.
-    """
+    """Return a copy of the package and tests under ``base/name``, the rest linked."""
     root = base / name
     root.mkdir()
     ignore = shutil.ignore_patterns('__pycache__', '*.pyc', '.pytest_cache', '.hypothesis')

@@ -133,10 +133,10 @@ FAULTS = (('/drop/airspeed', 'non-finite / zero / upward airspeed, zero stamp, 1
 
 def write_faulty_recording(path, duration=4.0):
     """
-    Return the synthetic drop with every injected fault.
+    Write the synthetic drop with every injected fault, then the clean drop again.
 
-    Then the clean drop again with the stamps jumping back to the start (log times keep increasing,
-    as in a looped replay).
+    The clean drop comes again with the stamps jumping back to the start (log times keep
+    increasing, as in a looped replay).
 
     Returns {topic: message count}.
     """

@@ -365,10 +365,10 @@ class LiveBench:
 
     def _final_counts(self, report: dict) -> Optional[Dict[str, int]]:
         """
-        Return the node's input counts once they equal what was published.
+        Return the node's input counts once they equal what was published, or once stable.
 
-        Or once two ``/diagnostics`` after the end of the run agree (nothing more is coming), or
-        after :data:`COUNTS_TIMEOUT` s.
+        Stable is two ``/diagnostics`` after the end of the run agreeing (nothing more is
+        coming); at the latest after :data:`COUNTS_TIMEOUT` s.
         """
         deadline = time.monotonic() + COUNTS_TIMEOUT
         while True:

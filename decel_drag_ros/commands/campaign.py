@@ -1,8 +1,8 @@
 """
-Campaigns: many simulated drops drawn across the variability of real test drops.
+Campaigns: simulated drops drawn across real test drops' variability, and the accuracy there.
 
-And the accuracy distribution of the estimator over them (``decel-drag simulate --campaign``,
-``decel-drag campaign``).
+The drops come from ``decel-drag simulate --campaign``; ``decel-drag campaign`` gives the
+accuracy distribution of the estimator over them.
 
 Generation (:func:`draw_values`, :func:`campaign_drop`, :func:`write_campaign`): drop k of a
 campaign of seed S is drawn from a numpy Generator seeded by (S, k, attempt) only, so a drop
@@ -84,9 +84,9 @@ CAMPAIGN_MIN_AFTER_INFLATION = 3.0
 
 def draw_values(seed: int, k: int, attempt: int = 0) -> Dict[str, float]:
     """
-    Return the drawn quantities (:data:`RANGES`) of drop ``k``, attempt ``attempt``.
+    Return the drawn quantities (:data:`RANGES`) of drop ``k`` of campaign ``seed``.
 
-    Of campaign ``seed``.
+    The draw is attempt number ``attempt`` of that drop.
     """
     rng = np.random.default_rng([int(seed), int(k), int(attempt)])
     out = {}
@@ -647,9 +647,10 @@ PLOT_METRICS = ('c_init', 'v_i', 'beta')
 
 def plot(rows: List[dict], path) -> Path:
     """
-    First-published |error| of C_init, V_i and beta against riser frequency.
+    Plot the first-published |error| of C_init, V_i and beta against the drops' conditions.
 
-    Cell rate and airspeed lag, with the target lines (matplotlib Agg).
+    The conditions are riser frequency, cell rate and airspeed lag; with the target lines
+    (matplotlib Agg).
     """
     import matplotlib
     matplotlib.use('Agg')

@@ -204,9 +204,9 @@ def recording_paths(bags: Sequence) -> List[Path]:
 
 def params_files(paths: List[Path], config_dir=None) -> List[Optional[Path]]:
     """
-    Per recording, ``config_dir/<stem>.yaml`` where ``config_dir`` is given and the file exists.
+    Return each recording's params file: ``config_dir/<stem>.yaml``, or None.
 
-    Else None.
+    None where ``config_dir`` is not given or the file does not exist.
     """
     if not config_dir:
         return [None] * len(paths)

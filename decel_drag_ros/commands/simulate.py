@@ -1,7 +1,5 @@
 """
-``simulate_drop`` by preset name, YAML file or scenario.
-
-And the ``decel-drag simulate`` subcommand.
+``simulate_drop`` by preset name, YAML file or scenario, and ``decel-drag simulate``.
 
 The simulator itself (the two-body drop, its sensors and faults, :class:`DropScenario`,
 :class:`SensorModel`, :class:`FaultModel`, :class:`SimulatedDrop`, the constants) is

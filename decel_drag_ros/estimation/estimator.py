@@ -626,9 +626,10 @@ class DropEstimator:
 
     def _inflation_timeout(self, now: float) -> None:
         """
-        No confirmed end of inflation ``max_inflation_time`` s after line stretch.
+        Give up waiting for a confirmed end of inflation.
 
-        Or :data:`UNCONFIRMED_REPEATS` identifications in a row agreeing on a t_f that the drag
+        That is ``max_inflation_time`` s after line stretch, or after
+        :data:`UNCONFIRMED_REPEATS` identifications in a row agreeing on a t_f that the drag
         area's stop does not confirm: publish the last identification flagged (check
         ``inflation_end`` WARN), or withhold the estimate with an ERROR saying so; never wait on at
         OK.
@@ -648,7 +649,7 @@ class DropEstimator:
     def _identify(self, fit_lag: bool, fixed_t_f: Optional[float] = None,
                   fit_scale: bool = False) -> Optional[InflationEnd]:
         """
-        One identification of the inflation history.
+        Identify the end of inflation once on the inflation history.
 
         After refitting the speed model to the airspeed when ``fit_lag`` or ``fit_scale``
         (thoroughly for the first estimate: see :meth:`SpeedFusion.anchor`; the refinement at

@@ -146,11 +146,7 @@ class EstimatorConfig:
 
 
 def _attribute_docs() -> str:
-    """
-    Return the NumPy-style ``Attributes`` section of :class:`EstimatorConfig`.
-
-    From its fields.
-    """
+    """Return the NumPy-style ``Attributes`` section of :class:`EstimatorConfig`'s fields."""
     lines = ['', '    Attributes', '    ----------']
     for f in fields(EstimatorConfig):
         kind = 'float or None' if f.default is None else getattr(f.type, '__name__', f.type)

@@ -349,11 +349,7 @@ class SpeedFusion:
 
     @property
     def accel(self) -> float:
-        """
-        Load-derived tangential acceleration g cos(theta) - s F_r/m at the last sample.
-
-        M/s^2.
-        """
+        """Load-derived tangential acceleration g cos(theta) - s F_r/m, last sample, m/s^2."""
         return self.g_last - self.scale * self.f_last * self.inv_mass
 
     def load(self, t: float, f: float) -> None:
@@ -455,9 +451,9 @@ class SpeedFusion:
 
     def _recent(self, t: float, values: deque, current: float) -> float:
         """
-        ``values`` (aligned with the last load sample times) at ``t`` s.
+        Interpolate ``values`` (aligned with the last load sample times) at ``t`` s.
 
-        Linearly interpolated, walking back at most :data:`RECENT` samples (the oldest kept before
+        Linearly, walking back at most :data:`RECENT` samples (the oldest kept before
         that; ``current`` at or after the last sample).
         """
         times = self.t

@@ -163,9 +163,9 @@ class OpeningPredictor:
 
     def predict(self) -> Optional[OpeningPrediction]:
         """
-        Return the prediction from the samples so far.
+        Return the prediction from the samples so far, or None.
 
-        Or None while they do not determine one (fewer than :data:`MIN_SAMPLES`, no t^6 growth of
+        None while they do not determine one (fewer than :data:`MIN_SAMPLES`, no t^6 growth of
         :data:`MIN_GROWTH` b0 yet, or a non-finite result).
         """
         count = self._count

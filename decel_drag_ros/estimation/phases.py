@@ -159,9 +159,10 @@ class PhaseDetector:
 
     def joined_descent(self, now: float, fusion) -> bool:
         """
-        Return True (once) when, waiting with no drop seen since the start.
+        Return True (once) when the inputs say terminal descent before any drop was seen.
 
-        The inputs have said terminal descent for :data:`JOINED_DESCENT_TIME` s at input time
+        Waiting with no drop seen since the start, the inputs have said terminal descent for
+        :data:`JOINED_DESCENT_TIME` s at input time
         ``now`` (s): the loads' level near the weight, the fused speed (``fusion``: ``ready``,
         ``speed`` m/s, ``theta`` rad from the vertical) near V_T and steep.
         """

@@ -317,8 +317,8 @@ def _fed_fusion(*, load_t, load, air_t, air_speed, air_theta, t_line_stretch, ma
     """
     Return a :class:`fusion.SpeedFusion` fed every sample in stamp order.
 
-    Anchored to the airspeed every :data:`FEED_ANCHOR_PERIOD` s on the way with the sensor lag
-    ``lag_guess`` s (as the estimator does: the flight-path angle, and with it the gravity
+    It is anchored to the airspeed every :data:`FEED_ANCHOR_PERIOD` s on the way with the sensor
+    lag ``lag_guess`` s (as the estimator does: the flight-path angle, and with it the gravity
     integral, follows the anchored speed), then fitted to every airspeed sample from
     :data:`ANCHOR_BEFORE` s before line stretch on (the lag among ``lags``, SpeedFusion's grid if
     None); None when that fit fails.

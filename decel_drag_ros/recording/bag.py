@@ -151,11 +151,7 @@ def schema_text(msgtype: str) -> str:
 
 
 def type_hash(msgtype: str) -> Optional[str]:
-    """
-    Return the ``RIHS01_...`` type hash of ``msgtype`` from its installed ``.json`` description.
-
-    Or None.
-    """
+    """Return the ``RIHS01_...`` type hash of ``msgtype`` from its ``.json``, or None."""
     try:
         description = json.loads(_interface_file(msgtype, '.json').read_text(encoding='utf-8'))
     except (RecordingError, OSError, ValueError):
@@ -833,9 +829,9 @@ class Recording:
 
     def _chunk_messages(self, offset: int, buf, complete: bool, wanted) -> list:
         """
-        (log_ns, channel_id, publish_ns, data) of one chunk's messages on channels ``wanted``.
+        Return (log_ns, channel_id, publish_ns, data) of one chunk's messages on ``wanted``.
 
-        Sorted by log time.
+        The messages are on the channels ``wanted``, sorted by log time.
         """
         out = []
         append = out.append

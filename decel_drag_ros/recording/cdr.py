@@ -186,11 +186,7 @@ _LE_2U32 = struct.Struct('<II')
 
 
 def _string(text: str, offset: int) -> bytes:
-    """
-    Return a CDR string (uint32 length incl. NUL, bytes, NUL) at ``offset``.
-
-    Padded before to 4.
-    """
+    """Return a CDR string (uint32 length with NUL, bytes, NUL) 4-aligned at ``offset``."""
     name = text.encode('utf-8') + b'\x00'
     return b'\x00' * (-offset % 4) + _LE_U32.pack(len(name)) + name
 

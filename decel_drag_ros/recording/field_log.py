@@ -179,10 +179,10 @@ def map_from_mapping(values: Mapping, where: str = 'map') -> LogMap:
 
 def check_map(log_map: LogMap, where: str = 'map') -> LogMap:
     """
-    ``log_map`` if its units are known.
+    Return ``log_map`` if it is usable, else raise FieldLogError naming the first problem.
 
-    Its required columns named and its separator and decimal mark distinct (FieldLogError naming
-    the first problem).
+    Usable: its units known, its required columns named, its separator and decimal mark
+    distinct.
     """
     for group, unit in log_map.units.items():
         if unit not in UNITS[group] and not (group == 'time_fraction' and _count_unit(unit)):

@@ -158,11 +158,7 @@ class _DecelDrag:
         self.pipeline = TelemetryPipeline(self.settings)
 
     def _activate(self) -> None:
-        """
-        Create the publishers, subscriptions, timers.
-
-        Parameter callback and the ``~/reset`` service.
-        """
+        """Create the publishers, subscriptions, timers, parameter callback, ``~/reset``."""
         self._started = time.monotonic()
         # no QoS event handlers on the outputs: every handler is one more entity the executor
         # rebuilds its wait set with for every input message

@@ -131,10 +131,10 @@ PARAMETERS: Dict[str, Spec] = {
 
 def _knob_specs() -> Dict[str, Spec]:
     """
-    One parameter per EstimatorConfig knob, its unit.
+    Return one parameter per EstimatorConfig knob, from the field's data.
 
-    Range and description from the field's data (riser_cells comes from the topics, and
-    forecast_period from forecast_rate).
+    Its unit, range and description come from the field's data (riser_cells comes from the topics,
+    and forecast_period from forecast_rate).
     """
     specs = {}
     for f in fields(EstimatorConfig):

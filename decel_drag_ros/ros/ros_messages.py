@@ -935,10 +935,10 @@ class TelemetryPipeline:
 
     def _with_inputs(self, output: DiagnosticsOutput) -> DiagnosticsOutput:
         """
-        Add per-topic counts, silent topics.
+        Add per-topic counts, silent topics, withheld outputs and problems to the inputs status.
 
-        Withheld outputs and flagged problems to the inputs status (the estimator's, whose
-        per-topic rates and faults it keeps).
+        The inputs status is the estimator's, whose per-topic rates and faults it keeps; the
+        problems are those flagged.
         """
         inputs = next((s for s in output.statuses if s.name == INPUTS_STATUS), None)
         if inputs is None:

@@ -57,11 +57,7 @@ SENSOR_FIELDS = ('cell_rate', 'share_variation', 'cell_noise_fraction', 'cell_no
 
 
 def cross_area(width: float, length: float) -> float:
-    """
-    Cloth area of a cruciform canopy of two ``width`` x ``length`` panels sewn into a cross.
-
-    M^2.
-    """
+    """Cloth area of a cruciform canopy of two ``width`` x ``length`` panels in a cross, m^2."""
     return 2.0 * width * length - width * width
 
 
@@ -199,9 +195,9 @@ EXTRA_PRESETS = {name: s for name, s in _FIELD_PRESETS.items() if name not in FI
 
 def load_scenario(spec):
     """
-    Return a :class:`~decel_drag_ros.commands.simulate.DropScenario` from a preset.
+    Return a :class:`~decel_drag_ros.commands.simulate.DropScenario`.
 
-    A YAML file or drop parameters.
+    It comes from a preset, a YAML file or drop parameters.
 
     The YAML file is either a ROS 2 params file (``/**: {ros__parameters: {...}}``, as in
     ``config/``) or a flat mapping, holding the six drop parameters and optionally any of

@@ -396,8 +396,8 @@ class SimulatedDrop:
         """
         Return the cells' and the airspeed's samples, in the recording's order.
 
-        Exactly as it holds them (the IMU and GNSS messages, which the node converts, are left
-        out).
+        They are exactly as it holds them (the IMU and GNSS messages, which the node converts, are
+        left out).
         """
         out = []
         for _, stamp_ns, topic, values, frame_id in self.messages:
@@ -593,11 +593,7 @@ def _integrate(s: DropScenario, flutter, until: Optional[float] = None):
         return tension, half_rho * drag_area * v_c * v_c * (1.0 + eps), m_canopy
 
     def law_from(t, v_ic):
-        """
-        Return the post-inflation drag law's variables.
-
-        The canopy at speed v_ic taking it over at t.
-        """
+        """Return the variables of the drag law that takes over at t, the canopy at speed v_ic."""
         if v_ic <= v_t:
             raise ValueError(f'the canopy reached terminal speed ({v_t:.2f} m/s) during '
                              f'inflation; shorten fill_time={t_fill!r} s')

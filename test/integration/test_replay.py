@@ -416,7 +416,7 @@ def test_stamp_order_survives_a_stall_and_counts_late_samples():
 
 def test_stamp_order_delay_lets_the_loads_pass_a_slow_topic():
     """
-    With the airspeed merged 30 ms behind its stamps.
+    With the airspeed merged 30 ms behind its stamps, the cells go on as they arrive.
 
     The 500 Hz cells go on as they arrive instead of waiting for the next 50 Hz airspeed sample;
     the airspeed follows in key order.

@@ -1,8 +1,8 @@
 """
-Namespaces: topic names relative to the node's namespace.
+Namespaces: topic names relative to the node's namespace, parameters files by rclpy's rules.
 
-Parameters files read by rclpy's rules (``/**``, namespaced node names, wildcards) in the node and
-in ``replay --params-file``, and two nodes in two namespaces on one domain estimating two drops
+Parameters files are read by rclpy's rules (``/**``, namespaced node names, wildcards) in the node
+and in ``replay --params-file``, and two nodes in two namespaces on one domain estimating two drops
 played at once.
 """
 import json

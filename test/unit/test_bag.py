@@ -1,7 +1,7 @@
 """
 decel_drag_ros.recording.bag: the recording contract written exactly, read fast.
 
-Damage answered clearly.
+Damage is answered clearly.
 """
 import math
 import struct

@@ -42,9 +42,9 @@ def _vector(v):
 @pytest.mark.parametrize('name', list(FIELD_BAG_PRESETS))
 def test_rosbags_decodes_the_imu_and_gnss_messages_we_wrote(name):
     """
-    Every Imu and TwistStamped message of the bundled IMU + GNSS drop, decoded by rosbags.
+    Each Imu and TwistStamped message of the bundled IMU + GNSS drop is the simulator's.
 
-    Is the simulator's: log time, stamp, frame, specific force, angular rate, velocity.
+    Decoded by rosbags: log time, stamp, frame, specific force, angular rate, velocity.
     """
     path = BAGS / f'{name}.mcap'
     written = sorted(m for m in simulate_drop(name).messages

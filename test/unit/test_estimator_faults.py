@@ -445,9 +445,9 @@ def test_a_replay_with_one_percent_of_stamps_in_1970(tmp_path):
 
 def _frozen(sim, cells, start, seconds=1.0):
     """
-    Return the drop's events with ``cells`` stuck at their reading from ``start`` s after t_f on.
+    Return the drop's events with ``cells`` stuck, and the span they are stuck.
 
-    For ``seconds``; and that span.
+    They are stuck at their reading from ``start`` s after t_f on, for ``seconds``.
     """
     t0 = sim.truth['t_inflation_end'] + start
     t1 = t0 + seconds

@@ -1,8 +1,8 @@
 """
 The end-of-inflation identification on elastic and stiff risers.
 
-Against the two-body simulator's true series (its riser tension and payload speed; the truth is the
-canopy's).
+It is checked against the two-body simulator's true series (its riser tension and payload speed;
+the truth is the canopy's).
 """
 import dataclasses
 import math

@@ -53,9 +53,9 @@ def path(name):
 
 def resolve(name, level, target):
     """
-    Return the dotted name below the package that ``from <level dots><target>`` means in ``name``.
+    Return the dotted name below the package that ``from <level dots><target>`` means.
 
-    Or None outside the package.
+    In the module ``name``; None outside the package.
     """
     package = name.split('.')[:-1]
     if level:

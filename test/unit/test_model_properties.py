@@ -299,7 +299,7 @@ def test_free_deceleration_obeys_eq14_at_the_constant_modulus_of_eq16(v_i, rho, 
     """
     Eq. 15 differentiated numerically satisfies Eq. 14, m a = -1/2 C_init S rho V^2.
 
-    And its acceleration modulus (Eq. 6) is Eq. 16's constant delta_i = C_init D S rho / 2m.
+    Its acceleration modulus (Eq. 6) is Eq. 16's constant delta_i = C_init D S rho / 2m.
     """
     t_decel = model.deceleration_timescale(v_i, rho, area, c_init, mass)
     t, h = u * t_decel, 1e-4 * t_decel * (1.0 + u)

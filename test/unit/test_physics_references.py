@@ -368,10 +368,10 @@ def test_replayed_v_i_and_beta_meet_their_requirements(synthetic_replay):
 
 def test_estimated_drag_area_history_follows_the_true_t6_law(synthetic_replay):
     """
-    The estimate's Eq. 18, b0 + b1 tau^6.
+    The estimate's Eq. 18, b0 + b1 tau^6, follows the true drag area.
 
-    Stays within C_init's 5 % of S C_init of the true drag area over the whole inflation (so b1 is
-    held to 5 % of the area it builds), and b0, measured where the load and speed give the area
+    It stays within C_init's 5 % of S C_init of the true drag area over the whole inflation (so b1
+    is held to 5 % of the area it builds), and b0, measured where the load and speed give the area
     directly, is within 5 % of the true drag area at line stretch.
     """
     result, truth, drop = synthetic_replay

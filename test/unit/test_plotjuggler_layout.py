@@ -31,9 +31,9 @@ def curve_names():
 
 def series_source(name):
     """
-    (topic, joint name) of a PlotJuggler JointState series ``<topic>/<joint>/position``.
+    Return (topic, joint name) of a PlotJuggler JointState series ``<topic>/<joint>/position``.
 
-    The topic being one the node publishes; fails for any other series.
+    The topic must be one the node publishes; fails for any other series.
     """
     topic, joint, field = name.rsplit('/', 2)
     assert OUTPUT_TYPES.get(topic) == 'sensor_msgs/msg/JointState', \
