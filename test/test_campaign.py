@@ -1,15 +1,19 @@
 """Campaigns: drops drawn across the variability of real test drops, and their scoring."""
 import json
 import math
+from concurrent.futures import ThreadPoolExecutor
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+import ros_helpers
 from decel_drag_ros import campaign
+from decel_drag_ros.bag import Recording
 from decel_drag_ros.cli import main
 from decel_drag_ros.events import Estimate
 from decel_drag_ros.simulate import DT, _line_stretch_time
+from test_truth_paths import requirement_misses
 
 pytestmark = pytest.mark.integration
 
@@ -275,3 +279,64 @@ def test_the_small_campaign_meets_the_accuracy_targets(small_campaign):
     _, rows = small_campaign
     misses, d = small_campaign_misses(rows)
     assert misses == []
+
+
+# ------------------------------------------------- the small campaign through replay --json
+
+#: drops of the small campaign inside the paper's validity (V_i / V_T), among its first ten,
+#: replayed through ``decel-drag replay --json`` and judged against their stored truth at the
+#: requirements of ``test_truth_paths``
+JUDGED = ('drop_000', 'drop_003', 'drop_004', 'drop_006', 'drop_007', 'drop_009')
+#: (drop, estimate) -> the measured miss today (strict expected failures)
+CAMPAIGN_MISSES = {
+    ('drop_004', 'first'): 'measured: first V_i -3.1 %, beta +6.8 %',
+    ('drop_004', 'final'): 'measured: final C_init +5.3 %, V_i -6.0 %, beta +18.1 %',
+    ('drop_006', 'first'): 'measured: first C_init -10.4 %, V_i +7.3 %, beta -7.3 %, '
+                           'delta_i -10.3 %',
+    ('drop_006', 'final'): 'measured: final C_init -12.4 %, V_i +7.0 %, beta -7.9 %, '
+                           'delta_i -12.1 %',
+    ('drop_009', 'first'): 'measured: first C_init +27.3 %, V_i -10.8 %, beta +17.2 %, '
+                           'delta_i +27.5 %, t_f +43.8 ms',
+    ('drop_009', 'final'): 'measured: final C_init +27.3 %, V_i -10.8 %, beta +17.2 %, '
+                           'delta_i +27.5 %, t_f +43.8 ms',
+}
+
+
+@pytest.fixture(scope='module')
+def campaign_replays(small_campaign):
+    """drop -> (replay --json, stored truth, the campaign's row) of the :data:`JUDGED` drops
+    (two replays at a time)."""
+    directory, rows = small_campaign
+
+    def replay(drop):
+        run = ros_helpers.run('decel-drag', 'replay', directory / f'{drop}.mcap', '--json')
+        assert run.returncode == 0, run.stderr
+        return json.loads(run.stdout)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        replays = dict(zip(JUDGED, pool.map(replay, JUDGED)))
+    by_drop = {row['drop']: row for row in rows}
+    return {drop: (replays[drop], Recording(directory / f'{drop}.mcap').truth(), by_drop[drop])
+            for drop in JUDGED}
+
+
+def _judged_case(drop, which):
+    miss = CAMPAIGN_MISSES.get((drop, which))
+    marks = [pytest.mark.xfail(strict=True, reason=miss)] if miss else []
+    return pytest.param(drop, which, marks=marks, id=f'{drop}-{which}')
+
+
+@pytest.mark.parametrize('drop, which', [_judged_case(drop, which) for drop in JUDGED
+                                         for which in ('first', 'final')])
+def test_the_small_campaigns_replay_json_meets_the_stored_truth(campaign_replays, drop, which):
+    """``replay --json`` of a campaign drop against the truth its recording stores; the
+    campaign's own score of the drop is the error computed here from those two."""
+    summary, truth, row = campaign_replays[drop]
+    assert campaign.VALIDITY[0] <= truth['v_i'] / truth['v_terminal'] < campaign.VALIDITY[1]
+    values = summary['first_published'] if which == 'first' else summary
+    assert values is not None, 'no estimate published'
+    for key in ('c_init', 'v_i', 'beta'):
+        assert row[which][key] == pytest.approx(100.0 * (values[key] / truth[key] - 1.0),
+                                                abs=1e-9), key
+    assert row[which]['t_f'] == pytest.approx(
+        1e3 * (values['t_inflation_end'] - truth['t_inflation_end']), abs=1e-6)
+    assert not requirement_misses(values, truth, summary['v_terminal'])

@@ -4,10 +4,12 @@ import dataclasses
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 
 import pytest
+import test_truth_paths
 from conftest import BAGS, CONFIG, REPO
 from matplotlib import image
 
@@ -264,3 +266,93 @@ def test_demo_prints_the_imu_gnss_estimate_beside_the_truth(tmp_path, capsys):
     paper, truth, estimate = line.split()[1:]
     assert paper == '-' and float(truth) == pytest.approx(1.060, abs=1e-3)
     assert float(estimate) == pytest.approx(float(truth), rel=FIELD_TARGETS['c_init_error'])
+
+
+# ------------------------------------------------------------ every bundled drop against truth
+
+def markdown_tables(text):
+    """The Markdown tables of ``text`` as {'<first> <last header cell>': [{header: cell}, ...]}
+    (cells split on unescaped ``|``, stripped)."""
+    tables = {}
+    for block in text.split('\n\n'):
+        lines = [line for line in block.splitlines() if line.startswith('|')]
+        if len(lines) < 2:
+            continue
+        header, _, *body = [[cell.strip() for cell in re.split(r'(?<!\\)\|', line)[1:-1]]
+                            for line in lines]
+        tables[header[0] + ' ' + header[-1]] = [dict(zip(header, cells)) for cells in body]
+    return tables
+
+
+def printed(cell):
+    """A number as the report prints it: (value, half a unit of its last digit)."""
+    text = cell.replace('%', '').strip()
+    decimals = len(text.split('.')[1]) if '.' in text else 0
+    return float(text), 0.5 * 10.0 ** -decimals
+
+
+@pytest.fixture(scope='module')
+def every_drop_report(tmp_path_factory):
+    """``decel-drag report bags --config-dir config``: every bundled drop replayed with its
+    config; (table3.csv rows, table3.md tables), both by recording."""
+    out = tmp_path_factory.mktemp('every_drop') / 'out'
+    proc = _cli('report', BAGS, '--config-dir', CONFIG, '-o', out, '--jobs', '2', '--quiet')
+    assert proc.returncode == 0, proc.stderr
+    with open(out / 'table3.csv', newline='', encoding='utf-8') as f:
+        rows = {row['recording']: row for row in csv.DictReader(f)}
+    tables = markdown_tables((out / 'table3.md').read_text(encoding='utf-8'))
+    return rows, {key: {row['recording']: row for row in table}
+                  for key, table in tables.items()}
+
+
+#: Table 3's ratios and the relative tolerance of each: C_D^steady is the drop's parameter, so
+#: C_init/C_D^steady carries C_init's error; V_i/V_f the errors of V_i and V_T at worst
+TABLE3_TOLERANCES = {
+    'C_init/C_D^steady': ('c_init_ratio', test_truth_paths.RELATIVE['c_init']),
+    'V_i/V_f': ('speed_ratio', (1.0 + test_truth_paths.RELATIVE['v_i'])
+                / (1.0 - test_truth_paths.V_TERMINAL) - 1.0),
+    'β': ('beta', test_truth_paths.RELATIVE['beta']),
+    'δ(t_i)': ('delta_i', test_truth_paths.RELATIVE['delta_i']),
+}
+#: the relative error columns (%) of the second table and their estimate key
+ERROR_COLUMNS = {'error C_init': 'c_init', 'error β': 'beta', 'error V_i': 'v_i',
+                 'error δ(t_i)': 'delta_i'}
+
+
+@pytest.mark.parametrize('name, which', [test_truth_paths.truth_case(name, 'final')
+                                         for name in test_truth_paths.NAMES])
+def test_every_drops_report_tables_meet_the_stored_truth(every_drop_report, name, which):
+    """The report's rows read back as a reader would (the CSV's numbers, the Markdown's
+    printed cells) against the truth read from the recording: the estimate within the
+    requirements, the printed truth and errors equal to the truth and the errors computed
+    here, to the printed digits."""
+    rows, tables = every_drop_report
+    truth = Recording(BAGS / f'{name}.mcap').truth()
+    row = rows[name]
+    assert row['status'] == 'ok', row['reason']
+    estimate = {key: float(row[key]) for key in
+                ('c_init', 'v_i', 'beta', 'delta_i', 't_inflation_end', 'v_terminal')}
+    assert not test_truth_paths.requirement_misses(estimate, truth, estimate['v_terminal'])
+    assert float(row['cd_steady']) == truth['cd_steady']
+    truth_ratios = {'c_init_ratio': truth['c_init'] / truth['cd_steady'],
+                    'speed_ratio': truth['v_i'] / truth['v_terminal'],
+                    'beta': truth['beta'], 'delta_i': truth['delta_i']}
+    table3 = tables['recording status'][name]
+    for label, (key, tolerance) in TABLE3_TOLERANCES.items():
+        shown, shown_truth, _ = table3[label].split(' / ')
+        value, half = printed(shown)
+        true, half_true = printed(shown_truth)
+        assert abs(true - truth_ratios[key]) <= half_true * (1 + 1e-9), label
+        assert abs(value - truth_ratios[key]) <= tolerance * truth_ratios[key] + half, label
+    errors = tables['recording error t_f (ms)'][name]
+    for label, key in ERROR_COLUMNS.items():
+        value, half = printed(errors[label])
+        error = 100.0 * (estimate[key] / truth[key] - 1.0)
+        assert abs(value - error) <= half * (1 + 1e-9), label
+        assert abs(value) <= 100.0 * test_truth_paths.RELATIVE[key] + half, label
+    # t_f: the end of inflation since line stretch (the table's footnote)
+    value, half = printed(errors['error t_f (ms)'])
+    error = 1e3 * ((estimate['t_inflation_end'] - float(row['t_line_stretch']))
+                   - (truth['t_inflation_end'] - truth['t_line_stretch']))
+    assert abs(value - error) <= half * (1 + 1e-9)
+    assert abs(value) <= 1e3 * test_truth_paths.T_F + half

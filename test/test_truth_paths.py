@@ -1,7 +1,8 @@
 """Every bundled drop through ``decel-drag replay --json`` (the path other tools read) against
 the truth its recording stores, at the requirement tolerances, for the first published estimate
-(what a range engineer acts on) and the final one. The live node's path is checked against the
-same truth in ``test_live.py``; the report's tables in ``test_report.py``.
+(what a range engineer acts on) and the final one. The requirements and the measured misses are
+defined here once: the live node's ``/diagnostics`` (``test_live_truth.py``) and the report's
+tables (``test_report.py``) are checked against the same truth with them.
 
 Tolerances are the requirements: C_init 5 %, V_i 3 %, beta 5 %, V_T 2 %, t_f 20 ms. delta(t_i)
 = D a_i / V_i^2 with the deceleration a_i proportional to C_init V_i^2 at a given drop, so it
@@ -47,21 +48,48 @@ def replays():
     return found
 
 
-def _case(name, which):
+def requirement_misses(values, truth, v_terminal):
+    """The quantities outside their requirements, {name: signed miss as text, or 'unknown'}.
+
+    Parameters
+    ----------
+    values : mapping
+        An estimate: ``c_init``, ``v_i`` (m/s), ``beta``, ``delta_i`` and ``t_inflation_end``
+        (s, the recording's clock); None where unknown.
+    truth : mapping
+        The recording's stored truth (the same keys, and ``v_terminal``).
+    v_terminal : float or None
+        The estimated terminal speed, m/s.
+    """
+    estimate = {**values, 'v_terminal': v_terminal}
+    found = {key: 'unknown' for key in (*RELATIVE, 't_inflation_end', 'v_terminal')
+             if estimate[key] is None}
+    for key, tolerance in {**RELATIVE, 'v_terminal': V_TERMINAL}.items():
+        error = None if key in found else estimate[key] / truth[key] - 1.0
+        if error is not None and not abs(error) <= tolerance:
+            found[key] = f'{error:+.1%}'
+    if 't_inflation_end' not in found:
+        t_f_error = values['t_inflation_end'] - truth['t_inflation_end']
+        if not abs(t_f_error) <= T_F:
+            found['t_inflation_end'] = f'{1e3 * t_f_error:+.1f} ms'
+    return found
+
+
+def truth_case(name, which):
+    """The test case of drop ``name``'s ``which`` ('first' or 'final') estimate: a strict
+    expected failure where :data:`MISSES` states a measured miss."""
     miss = MISSES.get((name, which))
     marks = [pytest.mark.xfail(strict=True, reason=miss)] if miss else []
     return pytest.param(name, which, marks=marks, id=f'{name}-{which}')
 
 
-@pytest.mark.parametrize('name, which', [_case(name, which) for name in NAMES
-                                         for which in ('first', 'final')])
+#: every bundled drop's first published and final estimate
+CASES = [truth_case(name, which) for name in NAMES for which in ('first', 'final')]
+
+
+@pytest.mark.parametrize('name, which', CASES)
 def test_replay_json_meets_the_stored_truth(replays, name, which):
     summary, truth = replays[name]
     values = summary['first_published'] if which == 'first' else summary
     assert values is not None, 'no estimate published'
-    errors = {key: values[key] / truth[key] - 1.0 for key in RELATIVE}
-    misses = {key: f'{error:+.1%}' for key, error in errors.items()
-              if abs(error) > RELATIVE[key]}
-    assert not misses, misses
-    assert abs(values['t_inflation_end'] - truth['t_inflation_end']) <= T_F
-    assert summary['v_terminal'] == pytest.approx(truth['v_terminal'], rel=V_TERMINAL)
+    assert not requirement_misses(values, truth, summary['v_terminal'])
