@@ -6,23 +6,32 @@ m dV/dt = W cos(theta) - F_r and Eq. 19 for theta). :class:`OpeningPredictor` ta
 measured total riser load and the fused payload speed sample by sample and, at each
 :meth:`~OpeningPredictor.predict`:
 
-1. spans the fill time with hypotheses t_fill = n D / V(0) over the fill constant's prior
-   :data:`FILL_CONSTANT_RANGE` (:data:`HYPOTHESES` values of n, uniform);
-2. fits b0, b1 to the load so far for each (linear least squares: with the measured speed,
+1. rebuilds the speed history from the loads (Eq. 17 integrated, anchored on the latest fused
+   speed: the fusion's re-anchoring moves its earlier values by whole m/s);
+2. spans the hypotheses: fill times t_fill = n D / V(0) over the fill constant's prior
+   :data:`FILL_CONSTANT_RANGE` (:data:`HYPOTHESES` values of n, uniform), each with the t^6
+   law's origin at one of :data:`ORIGIN_SHIFTS` after the detected line stretch (detection
+   error, the riser's lag);
+3. fits b0, b1 to the load since :data:`FIT_FROM` of the time so far (the riser's transient
+   after line stretch left out) for each (linear least squares: with the speed history,
    F_r = q (b0 + b1 min(tau, t_fill)^6), q = 1/2 rho V^2; a hypothesis whose inflation ended
    before now is judged by the samples after its t_fill);
-3. weights each by its fit residual (Gaussian, the noise level from the best fit, samples
+4. weights each by its fit residual (Gaussian, the noise level from the best fit, samples
    counted once per :data:`CORRELATION_TIME`) and by the prior of the drag area it implies,
    S C_f = b0 + b1 t_fill^6: C_init = S C_f / S uniform over :data:`C_INIT_RATIO_RANGE` times
    C_D^steady, with the Jacobian dS C_f / db1 = t_fill^6 (the posterior of n under uniform
    priors of n and C_init);
-4. integrates Eqs. 17-19 forward from the state now to each t_fill (vectorised over the
-   hypotheses: the speed's Riccati equation du/dtau = rho S C / (2 m) - g cos(theta) u^2,
-   u = 1/V, by two Picard iterations on a :data:`GRID` point grid) and takes the peak of
-   the fitted load so far and of the predicted one ahead;
-5. returns the weighted mean and sigma of the peak (the spread of the hypotheses, with a
-   floor of :data:`MODEL_SIGMA` of the peak for what Eqs. 17-18 leave out: flutter, the
-   riser's stretch, the canopy's own mass), of its time and of the end of inflation.
+5. integrates Eqs. 17-19 forward from the state now to each end of inflation (vectorised over
+   the hypotheses, :meth:`OpeningPredictor._ahead`) and takes the larger of the load measured
+   so far (a peak already passed, or the snatch at line stretch) and the one predicted ahead;
+6. returns the weighted mean and sigma of the peak (the spread of the hypotheses, plus the
+   fitted growth's own relative sigma and a floor of :data:`MODEL_SIGMA` for what Eqs. 17-18
+   leave out: flutter, the riser's stretch, the canopy's own mass), of its time and of the
+   end of inflation.
+
+Nothing is predicted before the fitted drag area has grown by :data:`MIN_GROWTH` b0 with that
+growth known within :data:`MAX_GROWTH_SIGMA`. At most :data:`MAX_FIT_SAMPLES` samples (evenly
+strided) enter a prediction, so its cost does not grow with the inflation's length.
 
 After t_fill Eq. 20 adds the air mass rho v_chute to the canopy and the drag law of Eq. 9
 decelerates it at constant or shrinking drag area: the load falls, so the opening peak is the
@@ -38,6 +47,12 @@ from .drop import STANDARD_GRAVITY, DropParameters
 from .events import ERROR, OK, DiagnosticStatus
 from .phases import INFLATION
 
+#: the fit starts at this share of the time since line stretch (the riser's transient after
+#: line stretch is left out)
+FIT_FROM = 0.4
+#: shifts of the t^6 law's origin after the detected line stretch, shares of the time since
+#: it (the detection's error, the riser's lag), uniform prior
+ORIGIN_SHIFTS = np.array([0.0, 0.05, 0.1])
 #: prior of the fill constant n = t_fill V(0) / D (uniform)
 FILL_CONSTANT_RANGE = (3.0, 14.0)
 #: prior of C_init / C_D^steady = S C_f / (S C_D^steady) (uniform)
@@ -45,14 +60,16 @@ C_INIT_RATIO_RANGE = (0.9, 3.5)
 #: relative width of the soft edges of the C_init prior (log-normal fall-off beyond the range)
 PRIOR_EDGE = 0.05
 #: fill-time hypotheses spanning :data:`FILL_CONSTANT_RANGE`
-HYPOTHESES = 45
+HYPOTHESES = 23
 #: points of the forward integration grid from now to each hypothesis' t_fill
-GRID = 40
+GRID = 16
 #: the residuals' correlation time (flutter, the riser's oscillation): one independent sample
 #: per this many s in the residual weighting, s
 CORRELATION_TIME = 0.004
 #: relative 1 sigma of the peak that Eqs. 17-18 leave out (flutter, riser stretch, canopy mass)
 MODEL_SIGMA = 0.03
+#: the fit and the speed history use at most this many samples, evenly strided
+MAX_FIT_SAMPLES = 100
 #: a prediction needs this many load samples after line stretch ...
 MIN_SAMPLES = 12
 #: ... the fitted drag area grown by this many times b0 (the t^6 growth seen) ...
@@ -128,10 +145,18 @@ class OpeningPredictor:
                              f'theta0={theta0!r} rad in [0, pi)')
         self.drop, self.t_line_stretch, self.gravity = drop, float(t_line_stretch), gravity
         self._theta = float(theta0)
-        self._data = np.empty((3, 256))   # rows: stamp (s), load (N), speed (m/s)
+        # rows: stamp (s), load (N), fused speed (m/s), cos(theta)
+        self._data = np.empty((4, 256))
         self._count = 0
         self._last = -math.inf
-        self._n = np.linspace(*FILL_CONSTANT_RANGE, HYPOTHESES)
+        self._peak = (-math.inf, math.nan)   # the largest load so far (N) and its stamp (s)
+        n = np.linspace(*FILL_CONSTANT_RANGE, int(HYPOTHESES))
+        # the hypotheses (origin shift, fill constant), flattened
+        self._n = np.tile(n, len(ORIGIN_SHIFTS))
+        self._shift = np.repeat(ORIGIN_SHIFTS, len(n))
+        self._s_idx = np.repeat(np.arange(len(ORIGIN_SHIFTS)), len(n))
+        self._log_jacobian = 6.0 * np.log(self._n)   # t_fill^6 up to a constant factor
+        self._grid = np.linspace(0.0, 1.0, int(GRID))
 
     def add(self, stamp: float, load: float, speed: float) -> None:
         """One total riser load (N) at ``stamp`` (s) with the fused payload speed (m/s);
@@ -144,9 +169,11 @@ class OpeningPredictor:
             self._theta -= self.gravity * math.sin(self._theta) / speed * (stamp - self._last)
         if self._count == self._data.shape[1]:
             self._data = np.concatenate((self._data, np.empty_like(self._data)), axis=1)
-        self._data[:, self._count] = stamp, load, speed
+        self._data[:, self._count] = stamp, load, speed, math.cos(self._theta)
         self._count += 1
         self._last = stamp
+        if load > self._peak[0]:
+            self._peak = (load, stamp)
 
     @property
     def samples(self) -> int:
@@ -162,24 +189,50 @@ class OpeningPredictor:
             return None
         drop, g = self.drop, self.gravity
         m, rho = drop.payload_mass, drop.air_density
-        stamps, load, v = self._data[:, :count]
+        stride = -(-count // MAX_FIT_SAMPLES)   # (the newest sample always among them)
+        stamps, load, fused, cos_theta = self._data[:, count - 1::-stride][:, ::-1]
         tau = stamps - self.t_line_stretch
         now = float(tau[-1])
         if not now > 0.0:
             return None
+        # the speed history from the loads (Eq. 17, m dV/dt = W cos(theta) - F_r), anchored on
+        # the latest fused speed (the fusion's re-anchoring moves its earlier values)
+        accel = g * cos_theta - load / m
+        gained = np.concatenate(([0.0], np.cumsum(0.5 * np.diff(tau) * (accel[1:] + accel[:-1]))))
+        v = fused[-1] + gained - gained[-1]
+        if not v.min() > 0.0:
+            return None
         q = 0.5 * rho * v * v
+        fit = (tau >= FIT_FROM * now).astype(float)
+        qq, qf = fit * q * q, fit * q * load
+        # the gate first, on the unshifted t^6 law still growing (tau scaled by now)
         x6 = (tau / now) ** 6
-        t_fill = self._n * drop.canopy_diameter / v[0]
+        a00, a01, a11 = float(qq.sum()), float(qq @ x6), float(qq @ (x6 * x6))
+        y0, y1, ff = float(qf.sum()), float(qf @ x6), float(fit @ (load * load))
+        det = a00 * a11 - a01 * a01
+        if not det > 0.0:
+            return None
+        b0, c1 = (a11 * y0 - a01 * y1) / det, (a00 * y1 - a01 * y0) / det
+        used = float(fit.sum())
+        n_eff = min(used, max((1.0 - FIT_FROM) * now / CORRELATION_TIME, 2.0))
+        sigma2 = max(ff - b0 * y0 - c1 * y1, 1e-12 * y0 * y0 / a00) / used
+        growth_sigma = math.sqrt(sigma2 * used / n_eff * a00 / det) / c1 if c1 > 0.0 \
+            else math.inf
+        if not (c1 >= MIN_GROWTH * b0 and growth_sigma <= MAX_GROWTH_SIGMA):
+            return None
+        # the hypotheses: S C = b0 + b1 min(tau - shift, t_fill)^6 after the shifted origin;
+        # the normal equations from cumulative sums split at each end of inflation
+        shift, s_idx = self._shift * now, self._s_idx
+        t_fill = self._n * (drop.canopy_diameter / v[0])
+        x6 = (np.maximum(tau[None, :] - ORIGIN_SHIFTS[:, None] * now, 0.0) / now) ** 6
         k6 = np.minimum(t_fill / now, 1.0) ** 6
-        # Eq. 18 per hypothesis, tau scaled by now: F = q (b0 + c1 min(tau, t_fill)^6 / now^6),
-        # the normal equations from cumulative sums split at each t_fill
-        qq, qf = q * q, q * load
-        sums = np.cumsum(np.stack((qq, qq * x6, qq * x6 * x6, qf, qf * x6)), axis=1)
-        j = np.searchsorted(tau, t_fill, side='right')
-        upto = np.where(j > 0, sums[:, np.maximum(j - 1, 0)], 0.0)
-        total = sums[:, -1:]
+        sums = np.cumsum(np.stack((np.broadcast_to(qq, x6.shape), qq * x6, qq * x6 * x6,
+                                   np.broadcast_to(qf, x6.shape), qf * x6), axis=1), axis=2)
+        j = np.searchsorted(tau, shift + t_fill, side='right')
+        upto = np.where(j > 0, sums[s_idx, :, np.maximum(j - 1, 0)].T, 0.0)
+        total = sums[0, :, -1]
         after_qq, after_qf = total[0] - upto[0], total[3] - upto[3]
-        a00, y0 = float(total[0, 0]), float(total[3, 0])
+        a00, y0 = float(total[0]), float(total[3])
         a01 = upto[1] + k6 * after_qq
         a11 = upto[2] + k6 * k6 * after_qq
         y1 = upto[4] + k6 * after_qf
@@ -187,39 +240,32 @@ class OpeningPredictor:
         with np.errstate(divide='ignore', invalid='ignore'):
             b0 = (a11 * y0 - a01 * y1) / det
             c1 = (a00 * y1 - a01 * y0) / det
-        rss = float(load @ load) - b0 * y0 - c1 * y1
-        ok = np.isfinite(b0) & np.isfinite(c1) & (b0 > 0.0) & (c1 >= 0.0)
-        if not ok.any():
-            return None
-        b1 = c1 / now ** 6
-        best = int(np.argmin(np.where(ok, rss, np.inf)))
-        # the growth's 1 sigma from the fit (residual variance, one sample per correlation time)
-        n_eff = min(count, max(now / CORRELATION_TIME, 2.0))
-        sigma2 = max(rss[best], 1e-12 * float(load @ load)) / count
-        growth_sigma = math.sqrt(sigma2 * count / n_eff * a00 / det[best]) / c1[best] \
-            if c1[best] > 0.0 and det[best] > 0.0 else math.inf
-        if not (c1[best] >= MIN_GROWTH * b0[best] and growth_sigma <= MAX_GROWTH_SIGMA):
-            return None
-        # weights: residual likelihood x C_init prior x Jacobian t_fill^6
-        ratio = (b0 + b1 * t_fill ** 6) / (drop.canopy_area * drop.cd_steady)
-        log_r = np.log(np.where(ok & (ratio > 0.0), ratio, 1.0))
+            rss = ff - b0 * y0 - c1 * y1
+            ok = (b0 > 0.0) & (c1 >= 0.0) & (det > 0.0)
+            b1 = c1 / now ** 6
+            # weights: residual likelihood (the noise level of the gate's fit) x C_init prior
+            # x Jacobian t_fill^6
+            ratio = (b0 + b1 * t_fill ** 6) / (drop.canopy_area * drop.cd_steady)
+            log_r = np.log(np.where(ok & (ratio > 0.0), ratio, 1.0))
         lo, hi = math.log(C_INIT_RATIO_RANGE[0]), math.log(C_INIT_RATIO_RANGE[1])
-        edge = (log_r - np.clip(log_r, lo, hi)) / PRIOR_EDGE
-        log_w = (-0.5 * (rss - rss[best]) / sigma2 * n_eff / count - 0.5 * edge * edge
-                 + 6.0 * np.log(t_fill))
-        log_w = np.where(ok, log_w, -np.inf)
+        edge = (log_r - np.minimum(np.maximum(log_r, lo), hi)) / PRIOR_EDGE
+        log_w = np.where(ok, -0.5 * (rss * (n_eff / used / sigma2) + edge * edge)
+                         + self._log_jacobian, -np.inf)
+        if not log_w.max() > -np.inf:
+            return None
         w = np.exp(log_w - log_w.max())
         keep = w > 1e-6 * w.max()
-        w, b0, b1, c1, t_fill, k6 = (a[keep] for a in (w, b0, b1, c1, t_fill, k6))
+        w, b0, b1, c1, t_fill, k6, shift, s_idx = (
+            a[keep] for a in (w, b0, b1, c1, t_fill, k6, shift, s_idx))
         w /= w.sum()
-        # the fitted load so far: its peak per hypothesis
-        past = q[None, :] * (b0[:, None] + c1[:, None] * np.minimum(x6[None, :], k6[:, None]))
-        i_past = np.argmax(past, axis=1)
-        peak, t_peak = past[np.arange(len(w)), i_past], tau[i_past]
-        ahead = t_fill > now
+        end = shift + t_fill
+        # the peak: the largest load measured so far, or the largest predicted ahead
+        peak = np.full(len(w), self._peak[0])
+        t_peak = np.full(len(w), self._peak[1] - self.t_line_stretch)
+        ahead = end > now
         if ahead.any():
-            fp, tp = self._ahead(b0[ahead], b1[ahead], t_fill[ahead], now, float(v[-1]), m, rho,
-                                 g)
+            fp, tp = self._ahead(b0[ahead], b1[ahead], shift[ahead], end[ahead], now,
+                                 float(v[-1]), m, rho, g)
             later = fp > peak[ahead]
             peak[ahead] = np.where(later, fp, peak[ahead])
             t_peak[ahead] = np.where(later, tp, t_peak[ahead])
@@ -230,36 +276,35 @@ class OpeningPredictor:
         top = int(np.argmax(w))
         out = OpeningPrediction(stamp=float(stamps[-1]), peak_riser_load=mean,
                                 peak_time=t_ls + float(w @ t_peak), peak_riser_load_std=std,
-                                t_inflation_end=t_ls + float(w @ t_fill), b0=float(b0[top]),
+                                t_inflation_end=t_ls + float(w @ end), b0=float(b0[top]),
                                 b1=float(b1[top]))
         if not (all(math.isfinite(x) for x in out) and mean > 0.0):
             return None
         return out
 
-    def _ahead(self, b0, b1, t_fill, now, v_now, m, rho, g):
-        """Peak load (N) and its time (s after line stretch) from ``now`` to each ``t_fill``:
-        Eqs. 17-19 by two Picard iterations of du/dtau = rho S C / (2 m) - g cos(theta) u^2
-        (u = 1/V) on a :data:`GRID` point grid, theta turning by Eq. 19 to first order."""
-        x = np.linspace(0.0, 1.0, GRID)
-        tau = now + (t_fill - now)[:, None] * x[None, :]
-        h = np.diff(tau, axis=1)
-        area = b0[:, None] + b1[:, None] * tau ** 6
+    def _ahead(self, b0, b1, shift, end, now, v_now, m, rho, g):
+        """Peak load (N) and its time (s after line stretch) from ``now`` to each ``end`` of
+        inflation (S C = b0 + b1 (tau - shift)^6), vectorised over the hypotheses.
+
+        Eqs. 17-19 on a :data:`GRID` point grid, for u = 1/V: du/dtau = k - g cos(theta) u^2
+        with k = rho S C / (2 m) integrated exactly (trapezoid of the known drag area) and
+        gravity semi-implicitly, u' = (u + dK) / (1 + h g cos(theta) u): positive and stable
+        however long the step, with the equilibrium of drag and weight exact; theta by Eq. 19.
+        """
+        x = self._grid
+        tau = now + (end - now)[:, None] * x[None, :]
+        h = (end - now) / (len(x) - 1)
+        area = b0[:, None] + b1[:, None] * (tau - shift[:, None]) ** 6
         k = 0.5 * rho / m * area
-
-        def cumulative(f):
-            out = np.zeros_like(f)
-            np.cumsum(0.5 * h * (f[:, 1:] + f[:, :-1]), axis=1, out=out[:, 1:])
-            return out
-
-        u0 = 1.0 / v_now
-        theta = self._theta
-        base = u0 + cumulative(k)
-        travel = cumulative(base)          # int u dtau, s^2/m
-        cos_theta = np.cos(theta - g * math.sin(theta) * travel)
-        u = base
-        for _ in range(2):
-            u = base - g * cumulative(cos_theta * u * u)
-        u = np.maximum(u, 1e-9)
+        gained = 0.5 * h[:, None] * (k[:, 1:] + k[:, :-1])
+        u = np.empty_like(k)
+        u[:, 0] = 1.0 / v_now
+        theta = np.full(len(h), self._theta)
+        gh = g * h
+        for i in range(len(x) - 1):
+            ui = u[:, i]
+            u[:, i + 1] = (ui + gained[:, i]) / (1.0 + gh * np.cos(theta) * ui)
+            theta -= gh * np.sin(theta) * ui
         load = 0.5 * rho * area / (u * u)
         i = np.argmax(load, axis=1)
         rows = np.arange(len(i))

@@ -34,6 +34,9 @@ PEAK_TOLERANCE = 0.10
 ALARM_LIMITS = (0.9, 1.25)
 #: z of the alarm's one-sided 95 % bound
 ALARM_Z = 1.645
+#: a peak within this share of the fill time after line stretch is the line-stretch snatch
+#: (b0 at the deployment speed), which no prediction from the inflation can precede
+SNATCH_SHARE = 0.1
 
 
 def opening_values(path) -> np.ndarray:
@@ -51,6 +54,7 @@ def score_predictions(predictions: np.ndarray, *, t_line_stretch: float,
     """One drop's scores from its predictions (rows of stamp, peak, peak time, sigma, end).
 
     Returns a dict: ``ahead`` (the peak is still ahead at :data:`FILL_SHARE` of the fill),
+    ``snatch`` (the peak is the line-stretch snatch, :data:`SNATCH_SHARE`),
     ``predicted`` (the prediction then, N, or None), ``error`` (its relative error), ``hit``;
     per limit factor f of :data:`ALARM_LIMITS`, ``alarm_<f>`` (the stamp of the first
     prediction whose bound exceeds f x peak, or None) and ``alarm_<f>_before_peak``.
@@ -60,7 +64,9 @@ def score_predictions(predictions: np.ndarray, *, t_line_stretch: float,
     before = predictions[stamps <= t_judge]
     predicted = float(before[-1, 1]) if len(before) else None
     error = None if predicted is None else (predicted - peak) / peak
+    snatch = t_peak < t_line_stretch + SNATCH_SHARE * (t_inflation_end - t_line_stretch)
     out = {'peak': peak, 't_peak': t_peak, 'ahead': bool(t_peak > t_judge),
+           'snatch': bool(snatch),
            'predicted': predicted, 'error': error,
            'hit': error is not None and abs(error) <= PEAK_TOLERANCE,
            'predictions': int(len(predictions)),
@@ -101,8 +107,9 @@ def score_drop(path) -> Dict[str, object]:
 
 def summarize(rows: List[dict]) -> Dict[str, Optional[float]]:
     """The campaign's shares: ``peak_within_10pct`` of the drops whose peak is still ahead at
-    :data:`FILL_SHARE` of the fill, ``alarm_before_peak`` at 0.9 x peak, ``false_alarm`` at
-    1.25 x peak (any alarm), with the drop counts."""
+    :data:`FILL_SHARE` of the fill, ``alarm_before_peak`` at 0.9 x peak (of every drop, and
+    ``alarm_before_inflation_peak`` of those whose peak is no line-stretch snatch),
+    ``false_alarm`` at 1.25 x peak (any alarm), with the drop counts."""
     good = [r for r in rows if 'failure' not in r]
     ahead = [r for r in good if r['ahead']]
     low, high = (f'{f:g}' for f in ALARM_LIMITS)
@@ -110,8 +117,12 @@ def summarize(rows: List[dict]) -> Dict[str, Optional[float]]:
     def share(hits, total):
         return None if not total else hits / total
 
+    inflation = [r for r in good if not r['snatch']]
     return {'drops': len(rows), 'errors': len(rows) - len(good), 'peak_ahead': len(ahead),
+            'inflation_peak': len(inflation),
             'peak_within_10pct': share(sum(r['hit'] for r in ahead), len(ahead)),
             'alarm_before_peak': share(sum(r[f'alarm_{low}_before_peak'] for r in good),
                                        len(good)),
+            'alarm_before_inflation_peak': share(
+                sum(r[f'alarm_{low}_before_peak'] for r in inflation), len(inflation)),
             'false_alarm': share(sum(r[f'alarm_{high}'] is not None for r in good), len(good))}

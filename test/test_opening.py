@@ -96,5 +96,6 @@ def test_the_campaign_prediction_is_within_10_percent_at_70_percent_of_the_fill(
 
 def test_the_campaign_alarm_comes_before_the_peak_and_never_20_percent_below(small_campaign):
     summary = summarize(small_campaign)
-    assert summary['alarm_before_peak'] >= 0.95
+    assert summary['inflation_peak'] >= 3
+    assert summary['alarm_before_inflation_peak'] >= 0.95
     assert summary['false_alarm'] == 0.0
