@@ -15,6 +15,9 @@ outputs into the ROS messages of the node's contract:
 - ``/decel_drag/forecast_samples`` ``sensor_msgs/msg/JointState``: a burst of one message per
   forecast point (at most :data:`MAX_FORECAST_SAMPLES`), stamped at the point's time, ``name``
   the quantities, for plotters that draw one value per message against ``header.stamp``;
+- ``/decel_drag/opening`` ``std_msgs/msg/Float64MultiArray``: from line stretch to the end of
+  inflation, every :data:`~decel_drag_ros.opening.OPENING_PERIOD` s of input time, the
+  predicted opening (:data:`~decel_drag_ros.opening.OPENING_FIELDS`; :mod:`opening`);
 - ``/diagnostics`` ``diagnostic_msgs/msg/DiagnosticArray``.
 
 Drag, forecast, trajectory, forecast points and samples are encoded straight to CDR bytes
@@ -49,6 +52,7 @@ from .events import (ERROR, ESTIMATE_FIELDS, FORECAST_COLUMNS, OK, WARN, Airspee
                      ForecastOutput, RiserLoadSample)
 from .contract import tension
 from .model import terminal_speed
+from .opening import OPENING_FIELDS, OpeningOutput, OpeningWatch
 from .parameters import REPORTING_ONLY, Settings
 
 DRAG_TOPIC = '/decel_drag/drag'
@@ -58,6 +62,7 @@ FORECAST_POINTS_TOPIC = '/decel_drag/forecast_points'
 FORECAST_SAMPLES_TOPIC = '/decel_drag/forecast_samples'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 ESTIMATE_TOPIC = '/decel_drag/estimate'
+OPENING_TOPIC = '/decel_drag/opening'
 #: output topic -> message type, as the node publishes and the replay records them
 OUTPUT_TYPES = {
     DRAG_TOPIC: 'geometry_msgs/msg/WrenchStamped',
@@ -67,6 +72,7 @@ OUTPUT_TYPES = {
     FORECAST_SAMPLES_TOPIC: 'sensor_msgs/msg/JointState',
     DIAGNOSTICS_TOPIC: 'diagnostic_msgs/msg/DiagnosticArray',
     ESTIMATE_TOPIC: 'std_msgs/msg/Float64MultiArray',
+    OPENING_TOPIC: 'std_msgs/msg/Float64MultiArray',
 }
 #: a drag output is made once the riser loads have reached its airspeed sample's stamp within
 #: this many s (extrapolated over the rest; a total of the staggered 500 Hz cells is complete
@@ -97,6 +103,7 @@ _FORECAST_MESSAGES = 3
 #: default horizon and spacing allow 1501, which would be 30,000 messages/s at 20 forecasts/s)
 MAX_FORECAST_SAMPLES = 200
 _ESTIMATE_LABEL = ','.join(ESTIMATE_FIELDS)
+_OPENING_LABEL = ','.join(OPENING_FIELDS)
 
 Message = object
 Outgoing = List[Tuple[str, Message]]
@@ -219,6 +226,13 @@ def diagnostics_message(output: DiagnosticsOutput) -> DiagnosticArray:
     return msg
 
 
+def opening_message(output: OpeningOutput) -> bytes:
+    """``/decel_drag/opening`` (``Float64MultiArray`` CDR): ``layout.dim`` = [(the
+    :data:`~decel_drag_ros.opening.OPENING_FIELDS` comma-separated, 4, 4)], one value each:
+    peak total riser load (N), its time (s), its 1 sigma (N), end of inflation (s)."""
+    return encode_float64_array(((_OPENING_LABEL, 4, 4),), output.values)
+
+
 def serialize(msg: Message) -> bytes:
     """CDR bytes of an output message, exactly as rclpy publishes it (bytes pass through)."""
     if isinstance(msg, bytes):
@@ -231,7 +245,7 @@ def _finite_output(output) -> bool:
     if isinstance(output, DragOutput):
         return math.isfinite(output.fx) and math.isfinite(output.fy) and math.isfinite(output.fz) \
             and math.isfinite(output.stamp)
-    if type(output) is EstimateOutput:
+    if type(output) is EstimateOutput or type(output) is OpeningOutput:
         return all(math.isfinite(value) for value in output.values)
     if isinstance(output, ForecastOutput):
         return (output.points.ndim == 2 and output.points.shape[1] == 6 and len(output.points) > 0
@@ -587,6 +601,10 @@ class TelemetryPipeline:
         self._estimate_key: tuple = ()           # the estimate last made an output
         self._estimate_version = -1              # the estimator's estimate_version seen
         self._airspeed_stamps: Dict[float, None] = {}   # the latest airspeed stamps, in order
+        #: the opening prediction and the limit-load alarm (:class:`opening.OpeningWatch`)
+        self.opening = OpeningWatch(drop, lambda: self.estimator.estimate,
+                                    limit=settings.riser_limit_load,
+                                    max_load=self._physical_bound)
         self._order.expect(settings.airspeed_topic)
         self._kinds = {settings.airspeed_topic: None}
         self.counts.setdefault(settings.airspeed_topic, 0)
@@ -622,6 +640,7 @@ class TelemetryPipeline:
         estimator.config = replace(settings.config, riser_cells=estimator.config.riser_cells)
         estimator.monitor.stale_timeout = settings.config.stale_timeout
         estimator.monitor.hold = settings.config.fault_hold
+        self.opening.limit = settings.riser_limit_load
         self.settings = settings
 
     def rearm(self, reason: str) -> Outgoing:
@@ -638,6 +657,7 @@ class TelemetryPipeline:
         """The estimator's per-riser-sum observer: tracks the peak load, then the caller's."""
         if total_riser_load > self.peak_riser_load and total_riser_load < math.inf:
             self.peak_riser_load = total_riser_load
+        self.opening.observe(stamp, total_riser_load, fused_speed)
         if self._observer is not None:
             self._observer(stamp, total_riser_load, fused_speed)
 
@@ -741,6 +761,7 @@ class TelemetryPipeline:
                                                     self.estimator.estimate.phase)
                 field.note_speed(x, y, z)
             sample = AirspeedSample(topic, stamp, x, y, z, frame_id)
+            self.opening.note_airspeed(x, y, z)
             recent = self._airspeed_stamps
             duplicate = stamp in recent
             if not duplicate:
@@ -814,6 +835,11 @@ class TelemetryPipeline:
                 events.append(EstimateOutput(self.estimator.loads_time, tuple(
                     math.nan if value is None else float(value)
                     for value in (getattr(estimate, name) for name in ESTIMATE_FIELDS))))
+        openings, changed = self.opening.take()
+        if openings:
+            events += openings
+            if changed:   # (the alarm's level changed: say so now, not at the next period)
+                events.append(self.estimator.diagnostics(openings[-1].stamp))
         return events
 
     def counts_total(self) -> int:
@@ -854,7 +880,10 @@ class TelemetryPipeline:
                     emit(FORECAST_SAMPLES_TOPIC, output)
             elif type(output) is EstimateOutput:
                 emit(ESTIMATE_TOPIC, estimate_message(output) if build else output)
+            elif type(output) is OpeningOutput:
+                emit(OPENING_TOPIC, opening_message(output) if build else output)
             elif isinstance(output, DiagnosticsOutput):
+                output.statuses.append(self.opening.status())
                 self.last_diagnostics = self._with_topic_statuses(self._with_inputs(output))
                 emit(DIAGNOSTICS_TOPIC, diagnostics_message(self.last_diagnostics)
                      if build else self.last_diagnostics)
