@@ -62,7 +62,7 @@ PRIOR_EDGE = 0.05
 #: fill-time hypotheses spanning :data:`FILL_CONSTANT_RANGE`
 HYPOTHESES = 23
 #: points of the forward integration grid from now to each hypothesis' t_fill
-GRID = 16
+GRID = 12
 #: the residuals' correlation time (flutter, the riser's oscillation): one independent sample
 #: per this many s in the residual weighting, s
 CORRELATION_TIME = 0.004
@@ -221,21 +221,23 @@ class OpeningPredictor:
         if not (c1 >= MIN_GROWTH * b0 and growth_sigma <= MAX_GROWTH_SIGMA):
             return None
         # the hypotheses: S C = b0 + b1 min(tau - shift, t_fill)^6 after the shifted origin;
-        # the normal equations from cumulative sums split at each end of inflation
+        # the normal equations from sums over the samples, split at each end of inflation
+        # already passed (cumulative sums, only when some hypothesis has ended)
         shift, s_idx = self._shift * now, self._s_idx
         t_fill = self._n * (drop.canopy_diameter / v[0])
         x6 = (np.maximum(tau[None, :] - ORIGIN_SHIFTS[:, None] * now, 0.0) / now) ** 6
-        k6 = np.minimum(t_fill / now, 1.0) ** 6
-        sums = np.cumsum(np.stack((np.broadcast_to(qq, x6.shape), qq * x6, qq * x6 * x6,
-                                   np.broadcast_to(qf, x6.shape), qf * x6), axis=1), axis=2)
-        j = np.searchsorted(tau, shift + t_fill, side='right')
-        upto = np.where(j > 0, sums[s_idx, :, np.maximum(j - 1, 0)].T, 0.0)
-        total = sums[0, :, -1]
-        after_qq, after_qf = total[0] - upto[0], total[3] - upto[3]
-        a00, y0 = float(total[0]), float(total[3])
-        a01 = upto[1] + k6 * after_qq
-        a11 = upto[2] + k6 * k6 * after_qq
-        y1 = upto[4] + k6 * after_qf
+        a01, a11, y1 = (x6 @ qq)[s_idx], ((x6 * x6) @ qq)[s_idx], (x6 @ qf)[s_idx]
+        ended = np.flatnonzero(shift + t_fill < now)
+        if len(ended):
+            k6 = (t_fill[ended] / now) ** 6
+            sums = np.cumsum(np.stack((np.broadcast_to(qq, x6.shape), qq * x6, qq * x6 * x6,
+                                       np.broadcast_to(qf, x6.shape), qf * x6), axis=1), axis=2)
+            j = np.searchsorted(tau, shift[ended] + t_fill[ended], side='right')
+            upto = np.where(j > 0, sums[s_idx[ended], :, np.maximum(j - 1, 0)].T, 0.0)
+            after_qq, after_qf = a00 - upto[0], y0 - upto[3]
+            a01[ended] = upto[1] + k6 * after_qq
+            a11[ended] = upto[2] + k6 * k6 * after_qq
+            y1[ended] = upto[4] + k6 * after_qf
         det = a00 * a11 - a01 * a01
         with np.errstate(divide='ignore', invalid='ignore'):
             b0 = (a11 * y0 - a01 * y1) / det
@@ -255,8 +257,7 @@ class OpeningPredictor:
             return None
         w = np.exp(log_w - log_w.max())
         keep = w > 1e-6 * w.max()
-        w, b0, b1, c1, t_fill, k6, shift, s_idx = (
-            a[keep] for a in (w, b0, b1, c1, t_fill, k6, shift, s_idx))
+        w, b0, b1, t_fill, shift = (a[keep] for a in (w, b0, b1, t_fill, shift))
         w /= w.sum()
         end = shift + t_fill
         # the peak: the largest load measured so far, or the largest predicted ahead
