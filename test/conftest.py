@@ -3,8 +3,9 @@ Test-wide set-up: DDS on loopback, a ROS domain of this run's own, the venv on t
 
 The tests are sorted by kind into ``unit/``, ``integration/`` and ``system/``; this file sits
 above them, so pytest puts ``test/`` on ``sys.path`` and every test file imports the shared
-helpers (``conftest``, ``ros_helpers``, ``synthetic_drop``, ``mutate``) by name. A test
-without a kind marker of its own gets its folder's.
+helpers (``conftest``, ``ros_helpers``, ``synthetic_drop``, ``mutate``) by name; the three
+folders are on ``sys.path`` too, for the test modules that import one another. A test without a
+kind marker of its own gets its folder's.
 """
 import os
 import sys
@@ -32,6 +33,9 @@ BAGS = REPO / 'bags'
 CONFIG = REPO / 'config'
 #: the test kinds: each a pytest marker (setup.cfg) and a folder of test/
 KINDS = ('unit', 'integration', 'system')
+# test modules that share a helper across kinds (test_truth_paths' requirements, test_live's
+# session) import each other by name, whatever ran first
+sys.path[1:1] = [str(Path(__file__).resolve().parent / kind) for kind in KINDS]
 
 
 def pytest_collection_modifyitems(items):

@@ -347,6 +347,7 @@ class DropEstimator:
         ----------
         sample : AirspeedSample or RiserLoadSample
             The sample, in arrival order.
+            The sample, in arrival order.
 
         Returns
         -------
