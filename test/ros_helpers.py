@@ -53,11 +53,10 @@ ORDER_WINDOW = 5.0
 
 def quiet_domain(settle=1.5, tries=4):
     """
-    Return a ROS domain with no other node on it.
+    Return a ROS domain with no other node on it, this run's own first.
 
-    (this run's own first), for tests that count the messages on the contract topics: another run
-    on the same machine sharing the domain would add its own. Each candidate is watched for
-    ``settle`` s.
+    For tests that count the messages on the contract topics: another run on the same machine
+    sharing the domain would add its own. Each candidate is watched for ``settle`` s.
     """
     import random
     import rclpy

@@ -199,11 +199,7 @@ class Probe:
         self.diagnostics_arrivals = []
 
     def received(self, topics) -> Optional[Dict[str, int]]:
-        """
-        Return the node's latest ``<topic> received`` counts for ``topics``.
-
-        (None before any).
-        """
+        """Return the node's latest ``<topic> received`` counts for ``topics``; None before any."""
         if not self.diagnostics_arrivals:
             return None
         values = self.diagnostics_arrivals[-1][2]
