@@ -613,7 +613,13 @@ class DropEstimator:
                   fit_scale: bool = False) -> Optional[InflationEnd]:
         """One identification of the inflation history, after refitting the speed model to the
         airspeed when ``fit_lag`` or ``fit_scale`` (thoroughly for the first estimate: see
-        :meth:`SpeedFusion.anchor`; the refinement at ``fixed_t_f`` keeps its sensor model)."""
+        :meth:`SpeedFusion.anchor`; the refinement at ``fixed_t_f`` keeps its sensor model).
+
+        The drag area is fitted to the measured load times the fused load scale s (about
+        m / m_payload, with the cells' gain): the canopy's drag exceeds the riser load by the
+        canopy's own inertia, m_c (g cos(theta) - dV_c/dt), about (m_c / m_payload) T while the
+        canopy decelerates with the payload, so the load alone reads C_init low by the canopy's
+        share of the mass (0.5-4 %)."""
         t_ls = self._estimate.t_line_stretch
         fusion = self._fusion
         if fit_lag or fit_scale:
@@ -625,7 +631,8 @@ class DropEstimator:
             t, v, f = t[:n], v[:n], f[:n]
         drop = self.drop
         return identify_inflation_end(
-            t=t, load=f, payload_speed=v, t_line_stretch=t_ls, air_density=drop.air_density,
+            t=t, load=f * fusion.scale, payload_speed=v, t_line_stretch=t_ls,
+            air_density=drop.air_density,
             canopy_area=drop.canopy_area, min_post=self.config.min_post_inflation,
             fixed_t_f=fixed_t_f)
 

@@ -539,6 +539,9 @@ class SpeedFusion:
             if near.sum() >= 3:
                 lags = lags[near]
         for n_pass in range(KNEE_PASSES if thorough else 1):
+            if n_pass:
+                ig, lth = self._reintegrate_path(lt=lt, ig=ig, i_f=i_f, lth=lth, at=at,
+                                                 ath=ath, dt=dt)
             best = self._fit_all(t_knee=t_knee, lags=lags, at=at, av=av, ath=ath, lt=lt, ig=ig,
                                  i_f=i_f, lth=lth, dt=dt, compare_models=thorough and n_pass == 0,
                                  fit_scale=fit_scale)
@@ -568,6 +571,48 @@ class SpeedFusion:
         self.yt.clear()
         self.yt.extend(yth[-RECENT:].tolist())
         return math.sqrt(sse / len(at))
+
+    def _reintegrate_path(self, *, lt, ig, i_f, lth, at, ath, dt):
+        """Integrate the flight-path angle and the gravity integral again over the fit window
+        with the speed of the last fit, and store them: ``(I_g, theta_int)`` at ``lt``.
+
+        Online, theta (Eq. 19) is integrated with the speed known at each sample, which before
+        the sensor lag is fitted is the lagged sensor's (too high in a deceleration: the path
+        turns too slowly, and g cos(theta) comes out low by up to a few per cent of g, which the
+        load integral carries to V_i). Eq. 19 with V known integrates in closed form,
+        tan(theta/2) = tan(theta_0/2) exp(-int g/V dt); theta_0 is set by one Gauss-Newton step
+        on the measured angles through the sensor lag (d theta / d theta_0 =
+        sin(theta) / sin(theta_0)).
+        """
+        speed = np.maximum(self._model(lt, ig, i_f), 1.0)
+        steps = np.diff(lt)
+        grav = np.concatenate([[0.0], np.cumsum(0.5 * (1.0 / speed[1:] + 1.0 / speed[:-1])
+                                                * steps)]) * STANDARD_GRAVITY
+        theta0 = float(lth[0] + self.th_off)
+        for _ in range(2):
+            half = math.tan(0.5 * min(max(theta0, 1e-6), math.pi - 1e-6))
+            theta = 2.0 * np.arctan(half * np.exp(-grav))
+            sens = np.sin(theta) / max(math.sin(theta0), 1e-6)
+            lagged = _lag_filter(np.vstack([theta, sens]), self.lag, dt)
+            y, jac = (np.interp(at, lt, row) for row in lagged)
+            den = float(np.dot(jac, jac))
+            if not den > 0.0:
+                break
+            theta0 += float(np.dot(jac, ath - y)) / den
+        half = math.tan(0.5 * min(max(theta0, 1e-6), math.pi - 1e-6))
+        theta = 2.0 * np.arctan(half * np.exp(-grav))
+        gc = STANDARD_GRAVITY * np.cos(theta)
+        ig_new = ig[0] + np.concatenate([[0.0], np.cumsum(0.5 * (gc[1:] + gc[:-1]) * steps)])
+        lth_new = theta - self.th_off
+        n = len(lt)
+        for d, values in ((self.ig, ig_new), (self.th, lth_new)):
+            keep = list(islice(d, 0, len(d) - n))
+            d.clear()
+            d.extend(keep)
+            d.extend(values.tolist())
+        self.ig_last = float(ig_new[-1])
+        self.th_last = float(lth_new[-1])
+        return ig_new, lth_new
 
     def _fit_all(self, *, t_knee, lags, at, av, ath, lt, ig, i_f, lth, dt, compare_models,
                  fit_scale):

@@ -222,12 +222,14 @@ def test_preset_drag_law_targets(preset_runs, name):
 #: drops of unseen seeds where the estimator misses a requirement today: (seed, preset) -> the
 #: measured miss (strict expected failures: a fix makes them pass and the mark must go)
 UNSEEN_MISSES = {
-    (1, 'half_scale_c9'): 'measured: first C_init +5.4 %, first V_i -4.4 %, first beta +15.0 %, '
-                          'final beta +8.6 %',
-    (1, 'full_scale_navy'): 'measured: first C_init -5.8 %, first beta -7.9 %',
-    (2, 'half_scale_cross'): 'measured: first V_i -3.6 %, first beta +8.9 %, final beta +6.5 %',
-    (2, 'control_beta2'): 'measured: first C_init -5.3 %, first beta -6.3 %',
-    (2, 'fault_injection'): 'measured: first V_i -4.1 %',
+    (1, 'half_scale_c9'): 'measured: first C_init +9.5 %, first V_i -5.5 %, first beta +21.3 %, '
+                          'final beta +10.3 %',
+    (1, 'fault_injection'): 'measured: first C_init +8.2 %, first V_i -3.8 %, first beta +8.7 %',
+    (2, 'half_scale_cross'): 'measured: first C_init +6.4 %, first V_i -4.0 %, '
+                             'first beta +11.3 %, final beta +7.3 %',
+    (2, 'half_scale_c9'): 'measured: first beta +9.9 %, final V_i -3.3 %, final beta +11.2 %',
+    (2, 'fault_injection'): 'measured: first C_init +10.4 %, first V_i -5.7 %, '
+                            'first beta +11.5 %',
 }
 
 

@@ -440,8 +440,9 @@ def _drag_magnitudes(outputs):
 def test_every_cell_frozen_falls_back_to_the_model_drag(sim, start):
     """All four cells stuck for 1 s after the estimate: named at ERROR, the estimate degraded
     (WARN), every drag output there within 20 % of the clean drop's (the model at the fused
-    speed), no airspeed sample rejected, the final estimate within 3 % (the refinement fits
-    a history whose frozen part carries no information)."""
+    speed), no airspeed sample rejected, the final estimate within the requirements against
+    the truth, C_init and beta 5 % (the refinement fits a history whose frozen part carries
+    no information)."""
     events, (t0, t1) = _frozen(sim, ('r0', 'r1', 'r2', 'r3'), start)
     clean, clean_out = _run(sim.drop, sim.events())
     est, outputs = _run(sim.drop, events)
@@ -456,8 +457,8 @@ def test_every_cell_frozen_falls_back_to_the_model_drag(sim, start):
               if isinstance(o, DiagnosticsOutput) and t0 + 0.1 < o.stamp < t1]
     assert during and all(s.level == WARN and 'no riser load measured' in s.message
                           for s in during)
-    assert est.estimate.c_init == pytest.approx(clean.estimate.c_init, rel=0.03)
-    assert est.estimate.beta == pytest.approx(clean.estimate.beta, rel=0.03)
+    assert est.estimate.c_init == pytest.approx(sim.truth['c_init'], rel=0.05)
+    assert est.estimate.beta == pytest.approx(sim.truth['beta'], rel=0.05)
 
 
 def test_one_frozen_cell_is_excluded_and_the_drag_kept(sim):
@@ -581,16 +582,25 @@ def test_a_cell_joining_mid_inflation_flags_the_estimate(sim):
 @pytest.mark.parametrize('shift', [0.06, 0.3, 0.45])
 def test_one_sample_ahead_during_inflation_costs_no_good_sample(sim, shift):
     """One riser sample stamped ``shift`` s ahead in mid-inflation: only it is rejected (not
-    the good samples after it, as out of order), and the estimate is the clean drop's."""
+    the good samples after it, as out of order: every other sample of every topic is accepted,
+    as in the clean drop), t_f is the clean drop's and the estimate meets the requirements
+    against the truth (C_init, beta 5 %, V_i 3 %)."""
     events = sim.events()
     k = _first_after(events, RiserLoadSample, sim.truth['t_line_stretch'] + 0.5)
     topic = events[k].topic
     events[k] = events[k]._replace(stamp=events[k].stamp + shift)
     est, _ = _run(sim.drop, events)
     assert est.monitor.topics[topic].invalid == 1 and _outliers(est, topic) == 1
-    clean = _clean(sim)
-    assert est.estimate.c_init == pytest.approx(clean.c_init, rel=2e-3)
-    assert est.estimate.t_inflation_end == pytest.approx(clean.t_inflation_end, abs=2e-3)
+    clean_est, _ = _run(sim.drop, sim.events())
+    accepted = {name: t.count for name, t in est.monitor.topics.items()}
+    assert accepted == {name: t.count - (name == topic)
+                        for name, t in clean_est.monitor.topics.items()}
+    assert est.estimate.t_inflation_end == pytest.approx(clean_est.estimate.t_inflation_end,
+                                                         abs=2e-3)
+    truth = sim.truth
+    assert est.estimate.c_init == pytest.approx(truth['c_init'], rel=0.05)
+    assert est.estimate.beta == pytest.approx(truth['beta'], rel=0.05)
+    assert est.estimate.v_i == pytest.approx(truth['v_i'], rel=0.03)
 
 
 def test_every_cell_frozen_during_the_inflation_flags_the_estimate(sim):

@@ -190,18 +190,24 @@ def test_imu_20hz_gnss_2hz_within_15_percent_and_the_rate_limit_named(tmp_path, 
 
 
 def test_without_the_payload_body_mass_the_imu_load_overstates_the_tension(tmp_path):
-    """payload_mass x |specific force| counts the canopy's mass too: the load's impulse over
-    the inflation is too large by m_canopy / m_body, the speed at t_f too low by about that
-    share of the speed drop (here 3 % of 30 m/s: V_i 10 % low)."""
+    """payload_mass x |specific force| counts the canopy's mass too: the riser load is too
+    large by m_canopy / m_body (here 3 %: the peak riser load 3 % high), with payload_body_mass
+    it is the tension. The fused speed divides the load by m again (|specific force| alone),
+    so the speed does not depend on the mass; both estimates stay within the requirements."""
     bag, params, sim = _write(tmp_path, 'imu_gnss_20hz', 64)
     values = _params(params)
     assert values['payload_body_mass'] == 97.0
-    with_mass = _errors(replay_recording(bag, overrides=values).summary, sim.truth)
+    overstated = values['payload_mass'] / values['payload_body_mass'] - 1.0
+    with_mass = replay_recording(bag, overrides=values).summary
     values['payload_body_mass'] = values['payload_mass']   # what an unset one means
-    without = _errors(replay_recording(bag, overrides=values).summary, sim.truth)
-    assert abs(with_mass['v_i']) < 0.03 and abs(with_mass['c_init']) < 0.05, \
-        _describe(with_mass)
-    assert without['v_i'] < -0.07 and without['c_init'] > 0.12, _describe(without)
+    without = replay_recording(bag, overrides=values).summary
+    truth = sim.truth
+    peak = {name: s['peak_riser_load'] / truth['peak_riser_load'] - 1.0
+            for name, s in (('with', with_mass), ('without', without))}
+    assert abs(peak['with']) < 0.01 and abs(peak['without'] - overstated) < 0.01, peak
+    for summary in (with_mass, without):
+        errors = _errors(summary, truth)
+        assert abs(errors['v_i']) < 0.03 and abs(errors['c_init']) < 0.05, _describe(errors)
 
 
 def test_a_payload_body_heavier_than_the_suspended_mass_is_refused(tmp_path):

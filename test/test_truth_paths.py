@@ -25,13 +25,8 @@ T_F = 0.020
 V_TERMINAL = 0.02
 #: (bag, estimate) -> the measured miss today (strict expected failures)
 MISSES = {
-    ('control_beta2', 'first'): 'measured: first beta -5.7 %',
-    ('fault_injection', 'first'): 'measured: first C_init -7.4 %, V_i +4.2 %, beta -7.3 %, '
-                                  'delta_i -6.9 %',
-    ('full_scale_cross', 'first'): 'measured: first C_init -7.9 %, V_i +4.7 %, beta -7.8 %, '
-                                   'delta_i -7.2 %',
-    ('half_scale_c9', 'first'): 'measured: first C_init -7.5 %, V_i +4.4 %, beta -12.1 %, '
-                                'delta_i -7.4 %',
+    ('full_scale_navy', 'first'): 'measured: first beta +6.9 %',
+    ('half_scale_c9', 'first'): 'measured: first beta -5.5 %',
 }
 NAMES = sorted(path.stem for path in BAGS.glob('*.mcap'))
 
