@@ -272,9 +272,9 @@ def small_campaign_misses(rows):
 
 @pytest.mark.xfail(strict=True, reason=(
     'measured on the 30 drops of seed 2025 (21 inside the validity): 3 without an estimate; '
-    'first published C_init within 5 % on 52 %, V_i within 3 % on 52 %, beta within 5 % on '
-    '52 %, t_f within 20 ms on 76 %, published within 50 ms on 57 %; within 10/6/10 %: '
-    '71/71/71 %'))
+    'first published C_init within 5 % on 57 %, V_i within 3 % on 62 %, beta within 5 % on '
+    '57 %, t_f within 20 ms on 76 %, published within 50 ms on 57 %; within 10/6/10 %: '
+    '71/67/67 %'))
 def test_the_small_campaign_meets_the_accuracy_targets(small_campaign):
     _, rows = small_campaign
     misses, d = small_campaign_misses(rows)
@@ -289,16 +289,16 @@ def test_the_small_campaign_meets_the_accuracy_targets(small_campaign):
 JUDGED = ('drop_000', 'drop_003', 'drop_004', 'drop_006', 'drop_007', 'drop_009')
 #: (drop, estimate) -> the measured miss today (strict expected failures)
 CAMPAIGN_MISSES = {
-    ('drop_004', 'first'): 'measured: first V_i -3.1 %, beta +6.8 %',
-    ('drop_004', 'final'): 'measured: final C_init +5.3 %, V_i -6.0 %, beta +18.1 %',
-    ('drop_006', 'first'): 'measured: first C_init -10.4 %, V_i +7.3 %, beta -7.3 %, '
-                           'delta_i -10.3 %',
-    ('drop_006', 'final'): 'measured: final C_init -12.4 %, V_i +7.0 %, beta -7.9 %, '
-                           'delta_i -12.1 %',
-    ('drop_009', 'first'): 'measured: first C_init +27.3 %, V_i -10.8 %, beta +17.2 %, '
-                           'delta_i +27.5 %, t_f +43.8 ms',
-    ('drop_009', 'final'): 'measured: final C_init +27.3 %, V_i -10.8 %, beta +17.2 %, '
-                           'delta_i +27.5 %, t_f +43.8 ms',
+    ('drop_004', 'first'): 'measured: first C_init +5.1 %, beta +10.2 %',
+    ('drop_004', 'final'): 'measured: final C_init +6.2 %, V_i -5.0 %, beta +16.3 %',
+    ('drop_006', 'first'): 'measured: first C_init -8.9 %, V_i +7.3 %, beta -6.7 %, '
+                           'delta_i -8.8 %',
+    ('drop_006', 'final'): 'measured: final C_init -10.3 %, V_i +7.4 %, beta -7.3 %, '
+                           'delta_i -10.0 %',
+    ('drop_009', 'first'): 'measured: first C_init +34.3 %, V_i -12.6 %, beta +21.6 %, '
+                           'delta_i +34.2 %, t_f +45.7 ms',
+    ('drop_009', 'final'): 'measured: final C_init +34.3 %, V_i -12.6 %, beta +21.6 %, '
+                           'delta_i +34.2 %, t_f +45.7 ms',
 }
 
 

@@ -204,13 +204,19 @@ def test_preset_forecasts_at_20_hz_to_terminal_speed(preset_runs, name):
 
 @pytest.mark.parametrize('name', list(ALL_PRESETS))
 def test_preset_drag_law_targets(preset_runs, name):
-    """C_init within 5 %, V_i within 3 %, beta within 5 % (the targets), refined estimate."""
+    """The refined estimate at the requirements: C_init within 5 %, V_i within 3 %, beta within
+    5 %, delta(t_i) within C_init's 5 % (delta_i = D a_i / V_i^2 with a_i proportional to
+    C_init V_i^2: it carries C_init's error). Eq. 18's coefficients against the simulator's:
+    b1 within 10 % (A_f = b0 + b1 t_fill^6 is C_init's 5 %; t_fill within 20 ms of a 1-2.5 s
+    fill moves b1 by six times its relative error, up to a further 5-12 %: 10 % is the tighter
+    of the two) and b0 within 20 % (b0 is 1-8 % of S: 20 % of it is at most 1.6 % of S in the
+    drag area, below C_init's 5 % of C_init S)."""
     sim, est, _ = preset_runs[name]
     truth, e = sim.truth, est.estimate
     assert e.c_init == pytest.approx(truth['c_init'], rel=0.05)
     assert e.v_i == pytest.approx(truth['v_i'], rel=0.03)
     assert e.beta == pytest.approx(truth['beta'], rel=0.05)
-    assert e.delta_i == pytest.approx(truth['delta_i'], rel=0.1)
+    assert e.delta_i == pytest.approx(truth['delta_i'], rel=0.05)
     scenario = sim.scenario                       # the simulator's own Eq. 18 inflation
     assert e.b1 == pytest.approx(scenario.b1, rel=0.1)
     assert e.b0 == pytest.approx(scenario.b0, rel=0.2)
