@@ -15,11 +15,11 @@ Pipeline (all times are input times, i.e. message stamps in s; all quantities SI
    every input jumping ahead is a gap); a sample on the old clock first makes the held ones
    stamp outliers, rejected and counted per topic.
 2. :class:`~decel_drag_ros.estimation.fusion.RiserSum` adds the cells at matching sample times
-   (single-sample spikes replaced, dead cells restored from their learned share);
-   :class:`~decel_drag_ros.estimation.fusion.SpeedFusion` integrates the payload's
-   a = g cos(theta) - s F_r/m (Eq. 17) and Eq. 19 from the loads and fits the lagged airspeed
-   with it (sensor lag and model, load scale, offset, pre-line-stretch drag, by least squares),
-   so the fused speed leads the sensor instead of inheriting its lag.
+   (single- sample spikes replaced, dead cells restored from their learned share);
+   :class:`~decel_drag_ros.estimation.fusion.SpeedFusion` integrates the payload's a = g cos(theta)
+   - s F_r/m (Eq. 17) and Eq. 19 from the loads and fits the lagged airspeed with it (sensor lag
+   and model, load scale, offset, pre-line-stretch drag, by least squares), so the fused speed
+   leads the sensor instead of inheriting its lag.
 3. Phases (:class:`~decel_drag_ros.estimation.phases.PhaseDetector`): ``waiting`` until line
    stretch (the total load leaves the pre-deployment noise by ``line_stretch_threshold`` W; first
    loads above :data:`~decel_drag_ros.estimation.phases.JOINED_LOAD` W, or a descent near V_T while
@@ -347,7 +347,6 @@ class DropEstimator:
         ----------
         sample : AirspeedSample or RiserLoadSample
             The sample, in arrival order.
-            The sample, in arrival order.
 
         Returns
         -------
@@ -655,6 +654,12 @@ class DropEstimator:
         After refitting the speed model to the airspeed when ``fit_lag`` or ``fit_scale``
         (thoroughly for the first estimate: see :meth:`SpeedFusion.anchor`; the refinement at
         ``fixed_t_f`` keeps its sensor model).
+
+        The drag area is fitted to the measured load times the fused load scale s (about
+        m / m_payload, with the cells' gain): the canopy's drag exceeds the riser load by the
+        canopy's own inertia, m_c (g cos(theta) - dV_c/dt), about (m_c / m_payload) T while the
+        canopy decelerates with the payload, so the load alone reads C_init low by the canopy's
+        share of the mass (0.5-4 %).
         """
         t_ls = self._estimate.t_line_stretch
         fusion = self._fusion
@@ -667,7 +672,8 @@ class DropEstimator:
             t, v, f = t[:n], v[:n], f[:n]
         drop = self.drop
         return identify_inflation_end(
-            t=t, load=f, payload_speed=v, t_line_stretch=t_ls, air_density=drop.air_density,
+            t=t, load=f * fusion.scale, payload_speed=v, t_line_stretch=t_ls,
+            air_density=drop.air_density,
             canopy_area=drop.canopy_area, min_post=self.config.min_post_inflation,
             fixed_t_f=fixed_t_f)
 

@@ -166,6 +166,7 @@ def fit_record(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
     drop : DropParameters
         The drop's constants.
         The drop's constants.
+        The drop's constants.
     lags : sequence of float, optional
         Candidate sensor lags, s (one: the known lag); None: SpeedFusion's grid.
     replicates : int

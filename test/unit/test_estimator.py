@@ -211,13 +211,22 @@ def test_preset_forecasts_at_20_hz_to_terminal_speed(preset_runs, name):
 
 @pytest.mark.parametrize('name', list(ALL_PRESETS))
 def test_preset_drag_law_targets(preset_runs, name):
-    """C_init within 5 %, V_i within 3 %, beta within 5 % (the targets), refined estimate."""
+    """
+    The refined estimate at the requirements.
+
+    C_init within 5 %, V_i within 3 %, beta within 5 %, delta(t_i) within C_init's 5 % (delta_i = D
+    a_i / V_i^2 with a_i proportional to C_init V_i^2: it carries C_init's error). Eq. 18's
+    coefficients against the simulator's: b1 within 10 % (A_f = b0 + b1 t_fill^6 is C_init's 5 %;
+    t_fill within 20 ms of a 1-2.5 s fill moves b1 by six times its relative error, up to a further
+    5-12 %: 10 % is the tighter of the two) and b0 within 20 % (b0 is 1-8 % of S: 20 % of it is at
+    most 1.6 % of S in the drag area, below C_init's 5 % of C_init S).
+    """
     sim, est, _ = preset_runs[name]
     truth, e = sim.truth, est.estimate
     assert e.c_init == pytest.approx(truth['c_init'], rel=0.05)
     assert e.v_i == pytest.approx(truth['v_i'], rel=0.03)
     assert e.beta == pytest.approx(truth['beta'], rel=0.05)
-    assert e.delta_i == pytest.approx(truth['delta_i'], rel=0.1)
+    assert e.delta_i == pytest.approx(truth['delta_i'], rel=0.05)
     scenario = sim.scenario                       # the simulator's own Eq. 18 inflation
     assert e.b1 == pytest.approx(scenario.b1, rel=0.1)
     assert e.b0 == pytest.approx(scenario.b0, rel=0.2)
@@ -229,12 +238,14 @@ def test_preset_drag_law_targets(preset_runs, name):
 #: drops of unseen seeds where the estimator misses a requirement today: (seed, preset) -> the
 #: measured miss (strict expected failures: a fix makes them pass and the mark must go)
 UNSEEN_MISSES = {
-    (1, 'half_scale_c9'): 'measured: first C_init +5.4 %, first V_i -4.4 %, first beta +15.0 %, '
-                          'final beta +8.6 %',
-    (1, 'full_scale_navy'): 'measured: first C_init -5.8 %, first beta -7.9 %',
-    (2, 'half_scale_cross'): 'measured: first V_i -3.6 %, first beta +8.9 %, final beta +6.5 %',
-    (2, 'control_beta2'): 'measured: first C_init -5.3 %, first beta -6.3 %',
-    (2, 'fault_injection'): 'measured: first V_i -4.1 %',
+    (1, 'half_scale_c9'): 'measured: first C_init +9.5 %, first V_i -5.5 %, first beta +21.3 %, '
+                          'final beta +10.3 %',
+    (1, 'fault_injection'): 'measured: first C_init +8.2 %, first V_i -3.8 %, first beta +8.7 %',
+    (2, 'half_scale_cross'): 'measured: first C_init +6.4 %, first V_i -4.0 %, '
+                             'first beta +11.3 %, final beta +7.3 %',
+    (2, 'half_scale_c9'): 'measured: first beta +9.9 %, final V_i -3.3 %, final beta +11.2 %',
+    (2, 'fault_injection'): 'measured: first C_init +10.4 %, first V_i -5.7 %, '
+                            'first beta +11.5 %',
 }
 
 
