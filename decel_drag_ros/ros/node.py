@@ -174,6 +174,7 @@ class _DecelDrag:
                 event_callbacks=quiet)
             for topic, msgtype in OUTPUT_TYPES.items()}
         self.pipeline.sink = self._publish
+        self.pipeline.samples_wanted = self._samples_wanted
         self._wrong_types = set()   # topics flagged by the graph poll
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._subscribe_all()
@@ -376,6 +377,15 @@ class _DecelDrag:
 
     def _publish(self, topic: str, msg) -> None:
         self._publishers_by_topic[topic].publish(msg)
+
+    def _samples_wanted(self) -> bool:
+        """
+        Return whether ``/decel_drag/forecast_samples`` has a subscriber.
+
+        A burst of up to 200 messages per forecast is built and published only then.
+        """
+        publisher = self._publishers_by_topic.get(FORECAST_SAMPLES_TOPIC)
+        return publisher is not None and publisher.get_subscription_count() > 0
 
     def _incompatible_qos(self, topic: str, event) -> None:
         policy = qos_policy_name_from_kind(event.last_policy_kind)

@@ -601,6 +601,10 @@ class TelemetryPipeline:
         #: ``sink(topic, message)``, when set, gets each output message as soon as it is made
         #: (the node publishes from it) and the methods return empty lists
         self.sink: Optional[Callable] = None
+        #: ``samples_wanted()``: False skips building the forecast's per-point burst (the node
+        #: asks whether ``/decel_drag/forecast_samples`` has a subscriber; a recording always
+        #: gets it)
+        self.samples_wanted: Callable[[], bool] = lambda: True
         self.counts: Dict[str, int] = {}
         self.messages_out = 0
         self._kinds: Dict[str, Optional[str]] = {}
@@ -931,8 +935,9 @@ class TelemetryPipeline:
                 continue
             if self._above_bound(output):
                 continue
-            self.messages_out += _forecast_messages(len(output.points)) \
-                if isinstance(output, ForecastOutput) else 1
+            samples = isinstance(output, ForecastOutput) and self.samples_wanted()
+            self.messages_out += (_forecast_messages(len(output.points)) if samples else
+                                  _FORECAST_MESSAGES) if isinstance(output, ForecastOutput) else 1
             if isinstance(output, DragOutput):
                 emit(DRAG_TOPIC, drag_message(output) if build else output)
             elif isinstance(output, ForecastOutput):
@@ -940,8 +945,9 @@ class TelemetryPipeline:
                 emit(TRAJECTORY_TOPIC, trajectory_message(output) if build else output)
                 emit(FORECAST_POINTS_TOPIC, forecast_points_message(output) if build else output)
                 if build:
-                    for sample in forecast_samples_messages(output):
-                        emit(FORECAST_SAMPLES_TOPIC, sample)
+                    if samples:
+                        for sample in forecast_samples_messages(output):
+                            emit(FORECAST_SAMPLES_TOPIC, sample)
                 else:
                     emit(FORECAST_SAMPLES_TOPIC, output)
             elif type(output) is EstimateOutput:
