@@ -19,6 +19,7 @@ from itertools import islice, takewhile
 from typing import Callable, List, Optional, Sequence
 
 import numpy as np
+from scipy.integrate import cumulative_trapezoid
 from scipy.signal import lfilter
 
 from ..drop import STANDARD_GRAVITY
@@ -43,6 +44,9 @@ THOROUGH_LAG_WINDOW = 0.06
 #: fits of a thorough anchoring: the second rebuilds the pre-line-stretch drag basis from the
 #: first's speed (the measured airspeed lags it)
 KNEE_PASSES = 2
+#: Gauss-Newton steps fitting the initial flight-path angle of a re-integrated path to the
+#: measured angles
+GAUSS_NEWTON_STEPS = 2
 #: the sensor-lag search first tries every this-many-th candidate lag, then the neighbours of
 #: the best of those
 COARSE_STEP = 4
@@ -495,7 +499,7 @@ class SpeedFusion:
             return None
         w = (speed / v_knee) ** 2
         w[~before] = 0.0
-        cum = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(lt))])
+        cum = cumulative_trapezoid(w, lt, initial=0.0)
         k_at_knee = float(np.interp(t_knee, lt, cum))
         return np.where(before, cum - k_at_knee, 0.0)
 
@@ -613,18 +617,20 @@ class SpeedFusion:
         the sensor lag is fitted is the lagged sensor's (too high in a deceleration: the path
         turns too slowly, and g cos(theta) comes out low by up to a few per cent of g, which the
         load integral carries to V_i). Eq. 19 with V known integrates in closed form,
-        tan(theta/2) = tan(theta_0/2) exp(-int g/V dt); theta_0 is set by one Gauss-Newton step
-        on the measured angles through the sensor lag (d theta / d theta_0 =
-        sin(theta) / sin(theta_0)).
+        tan(theta/2) = tan(theta_0/2) exp(-int g/V dt); theta_0 is set by
+        :data:`GAUSS_NEWTON_STEPS` Gauss-Newton steps on the measured angles through the sensor
+        lag (d theta / d theta_0 = sin(theta) / sin(theta_0)).
         """
         speed = np.maximum(self._model(lt, ig, i_f), 1.0)
-        steps = np.diff(lt)
-        grav = np.concatenate([[0.0], np.cumsum(0.5 * (1.0 / speed[1:] + 1.0 / speed[:-1])
-                                                * steps)]) * STANDARD_GRAVITY
+        decay = np.exp(-STANDARD_GRAVITY * cumulative_trapezoid(1.0 / speed, lt, initial=0.0))
+
+        def path_angle(theta0):
+            return 2.0 * np.arctan(math.tan(0.5 * min(max(theta0, 1e-6), math.pi - 1e-6))
+                                   * decay)
+
         theta0 = float(lth[0] + self.th_off)
-        for _ in range(2):
-            half = math.tan(0.5 * min(max(theta0, 1e-6), math.pi - 1e-6))
-            theta = 2.0 * np.arctan(half * np.exp(-grav))
+        for _ in range(GAUSS_NEWTON_STEPS):
+            theta = path_angle(theta0)
             sens = np.sin(theta) / max(math.sin(theta0), 1e-6)
             lagged = _lag_filter(np.vstack([theta, sens]), self.lag, dt)
             y, jac = (np.interp(at, lt, row) for row in lagged)
@@ -632,10 +638,8 @@ class SpeedFusion:
             if not den > 0.0:
                 break
             theta0 += float(np.dot(jac, ath - y)) / den
-        half = math.tan(0.5 * min(max(theta0, 1e-6), math.pi - 1e-6))
-        theta = 2.0 * np.arctan(half * np.exp(-grav))
-        gc = STANDARD_GRAVITY * np.cos(theta)
-        ig_new = ig[0] + np.concatenate([[0.0], np.cumsum(0.5 * (gc[1:] + gc[:-1]) * steps)])
+        theta = path_angle(theta0)
+        ig_new = ig[0] + cumulative_trapezoid(STANDARD_GRAVITY * np.cos(theta), lt, initial=0.0)
         lth_new = theta - self.th_off
         n = len(lt)
         for d, values in ((self.ig, ig_new), (self.th, lth_new)):
