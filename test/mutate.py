@@ -53,6 +53,7 @@ TESTS = (
     'unit/test_identification.py',
     'unit/test_estimator.py',
     'integration/test_replay.py',
+    'integration/test_truth_paths.py',
 )
 #: per-mutation limit on the test run, s
 TIMEOUT = 900

@@ -25,9 +25,9 @@ from ..estimation.record_fit import REPLICATES, RecordFit, RecordFitError, fit_r
 from .replay import SUMMARY_KEYS, ReplayResult, _number, replay_recording
 
 #: fitted values that replace the online estimate's in the summary
-FITTED_KEYS = ('c_init', 'beta', 'v_i', 'v_terminal', 'delta_i', 't_inflation_end')
+FITTED_KEYS = ('c_init', 'beta', 'v_i', 'v_terminal', 'delta_i', 't_inflation_end', 'b0', 'b1')
 #: fitted values added after the replay keys
-EXTRA_KEYS = ('b0', 'b1', 'riser_compliance', 'airspeed_lag', 'load_scale')
+EXTRA_KEYS = ('riser_compliance', 'airspeed_lag', 'load_scale')
 #: keys with a standard error: ``<key>_std`` (v_terminal's is 0: C_D^steady is a parameter)
 STD_SUMMARY_KEYS = ('c_init', 'beta', 'v_i', 'v_terminal', 't_inflation_end', 'b0', 'b1',
                     'delta_i', 'riser_compliance', 'airspeed_lag', 'load_scale')

@@ -42,11 +42,12 @@ SCORE_WINDOW = 2.0
 SUMMARY_KEYS = ('c_init', 'cd_steady', 'beta', 'v_i', 'v_terminal', 'delta_i', 't_line_stretch',
                 't_inflation_end', 'estimate_stamp', 'peak_riser_load', 'forecast_rms_error',
                 'baseline_steady_rms_error', 'baseline_cinit_rms_error', 'checks',
-                'messages_in', 'messages_out', 'first_published', 'drops')
+                'messages_in', 'messages_out', 'b0', 'b1', 'first_published', 'drops')
 #: keys of each entry of ``drops``: the top-level keys of one drop
 DROP_KEYS = SUMMARY_KEYS[:-1]
 #: keys of ``first_published``: the estimate as first published, before any refinement
-FIRST_PUBLISHED_KEYS = ('c_init', 'beta', 'v_i', 'delta_i', 't_inflation_end', 'estimate_stamp')
+FIRST_PUBLISHED_KEYS = ('c_init', 'beta', 'v_i', 'delta_i', 't_inflation_end', 'estimate_stamp',
+                        'b0', 'b1')
 
 
 @dataclass
@@ -338,6 +339,8 @@ def _drop_summary(record: DropRecord, settings, measured_t, measured_load, count
         'checks': {str(k): str(v) for k, v in sorted(estimate.checks.items())},
         'messages_in': counts[0],
         'messages_out': counts[1],
+        'b0': _number(estimate.b0),
+        'b1': _number(estimate.b1),
         'first_published': None if record.first_estimate is None else {
             key: _number(getattr(record.first_estimate, key)) for key in FIRST_PUBLISHED_KEYS},
     }
@@ -401,6 +404,7 @@ def format_summary(result: ReplayResult) -> str:
             ('t_line_stretch', 't_line_stretch', 'stamp'),
             ('t_inflation_end', 't_inflation_end', 'stamp'),
             ('estimate published', 'estimate_stamp', 'stamp'),
+            ('b0', 'b0', 'm^2'), ('b1', 'b1', 'm^2/s^6'),
             ('peak riser load', 'peak_riser_load', 'N')]
     lines = [f'{result.path.name}: {s["messages_in"]} messages in, {s["messages_out"]} out',
              f'  {"":20s} {"estimate":>16s} {"truth":>16s}' if truth else '']

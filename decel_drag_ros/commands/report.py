@@ -57,13 +57,22 @@ SUMMARY_COLUMNS = ('c_init', 'cd_steady', 'v_i', 'v_terminal', 't_line_stretch',
                    'baseline_steady_rms_error', 'baseline_cinit_rms_error')
 #: estimate quantities compared with the truth, relative error (estimate - truth) / truth
 RELATIVE_ERRORS = ('c_init', 'beta', 'v_i', 'delta_i')
+#: the inflation law's coefficients (Eq. 18): b0 (m^2), b1 (m^2/s^6), beside the truth's
+INFLATION_KEYS = ('b0', 'b1')
+#: quantities of the first published estimate (``replay --json`` ``first_published``; t_f as
+#: the time since line stretch)
+FIRST_KEYS = RELATIVE_ERRORS + ('t_f',) + INFLATION_KEYS
 _TABLE3_KEYS = tuple(key for _, key, _ in TABLE3_COLUMNS)
 #: ``table3.csv`` columns, in order
 CSV_COLUMNS = (('recording', 'parachute', 'status', 'reason', 'path') + _TABLE3_KEYS
                + tuple(f'truth_{k}' for k in _TABLE3_KEYS)
                + tuple(f'paper_{k}' for k in _TABLE3_KEYS)
                + SUMMARY_COLUMNS + ('t_f', 'peak_load_per_weight')
-               + tuple(f'{k}_error' for k in RELATIVE_ERRORS) + ('t_f_error',))
+               + tuple(f'{k}_error' for k in RELATIVE_ERRORS) + ('t_f_error',)
+               + INFLATION_KEYS + tuple(f'truth_{k}' for k in INFLATION_KEYS)
+               + tuple(f'{k}_error' for k in INFLATION_KEYS)
+               + tuple(f'first_{k}' for k in FIRST_KEYS)
+               + tuple(f'first_{k}_error' for k in FIRST_KEYS))
 FIGURE_DIR = 'figures'
 
 
@@ -74,6 +83,19 @@ def _difference(a, b):
 def _fill_time(values: dict):
     """t_f since line stretch, s (the paper's t_f^infl)."""
     return _difference(values.get('t_inflation_end'), values.get('t_line_stretch'))
+
+
+def _relative_error(estimate, true):
+    return None if estimate is None or not true else (estimate - true) / true
+
+
+def _estimate_errors(values: dict, truth: dict, keys) -> Dict[str, Optional[float]]:
+    """Return key -> error of ``values`` against ``truth``: relative, t_f's in s."""
+    errors = {key: _relative_error(values.get(key), truth.get(key)) for key in keys
+              if key != 't_f'}
+    if 't_f' in keys:
+        errors['t_f'] = _difference(_fill_time(values), _fill_time(truth)) if truth else None
+    return errors
 
 
 def table_row(name: str, result: ReplayResult) -> Dict[str, object]:
@@ -105,10 +127,15 @@ def table_row(name: str, result: ReplayResult) -> Dict[str, object]:
     row['t_f'] = _fill_time(s)
     peak = s['peak_riser_load']
     row['peak_load_per_weight'] = None if peak is None else peak / result.drop.weight
-    for key in RELATIVE_ERRORS:
-        est, true = s.get(key), truth.get(key)
-        row[f'{key}_error'] = None if est is None or not true else (est - true) / true
-    row['t_f_error'] = _difference(row['t_f'], _fill_time(truth)) if truth else None
+    errors = _estimate_errors(s, truth, RELATIVE_ERRORS + ('t_f',) + INFLATION_KEYS)
+    row.update({f'{key}_error': error for key, error in errors.items()})
+    for key in INFLATION_KEYS:
+        row[key], row[f'truth_{key}'] = s[key], truth.get(key)
+    first = dict(s['first_published'] or {}, t_line_stretch=s['t_line_stretch'])
+    row.update({f'first_{key}': _fill_time(first) if key == 't_f' else first.get(key)
+                for key in FIRST_KEYS})
+    row.update({f'first_{key}_error': error
+                for key, error in _estimate_errors(first, truth, FIRST_KEYS).items()})
     return row
 
 
@@ -392,7 +419,45 @@ def table_markdown(rows: List[dict]) -> str:
               f'{SCORE_WINDOW:g} s after the first post-inflation forecast, for it and for the '
               'constant-C (β = 2) baselines integrated from the same state. Errors: estimate '
               'against the truth (relative; t_f in ms).', '']
-    return '\n'.join(lines)
+    return '\n'.join(lines + _first_published_lines(rows) + _inflation_lines(rows))
+
+
+def _error_cell(key: str, error) -> str:
+    if key == 't_f':
+        return number(None if error is None else 1e3 * error)
+    return _percent(error)
+
+
+def _first_published_lines(rows: List[dict]) -> List[str]:
+    """Return the lines of the first published estimate of each recording, with its errors."""
+    labels = {'c_init': 'C_init', 'beta': 'β', 'v_i': 'V_i (m/s)', 'delta_i': 'δ(t_i)',
+              't_f': 't_f (s)', 'b0': 'b0 (m²)', 'b1': 'b1 (m²/s⁶)'}
+    lines = ['### The first published estimate', '',
+             '| recording | ' + ' | '.join(labels[k] for k in FIRST_KEYS) + ' | '
+             + ' | '.join(f'error {labels[k].split(" (")[0]}' + (' (ms)' if k == 't_f' else '')
+                          for k in FIRST_KEYS) + ' |',
+             '|---|' + '---:|' * (2 * len(FIRST_KEYS))]
+    for row in rows:
+        cells = [number(row.get(f'first_{k}')) for k in FIRST_KEYS]
+        cells += [_error_cell(k, row.get(f'first_{k}_error')) for k in FIRST_KEYS]
+        lines.append(f'| {row["recording"]} | ' + ' | '.join(cells) + ' |')
+    return lines + ['', 'The estimate a range engineer first acts on (the first estimate status '
+                    'that carries numbers), before the refinement the tables above show.', '']
+
+
+def _inflation_lines(rows: List[dict]) -> List[str]:
+    """Return the lines of the inflation law's coefficients: estimate, truth, error."""
+    lines = ['### The inflation law S·C = b0 + b1 τ⁶ (Eq. 18), final estimate', '',
+             '| recording | b0 (m²) | truth b0 (m²) | b1 (m²/s⁶) | truth b1 (m²/s⁶) | error b0 | '
+             'error b1 |', '|---|' + '---:|' * 6]
+    for row in rows:
+        cells = []
+        for key in INFLATION_KEYS:
+            cells += [number(row.get(key)), number(row.get(f'truth_{key}'))]
+        cells += [_percent(row.get(f'{key}_error')) for key in INFLATION_KEYS]
+        lines.append(f'| {row["recording"]} | ' + ' | '.join(cells) + ' |')
+    return lines + ['', 'τ: time since line stretch; truth: the simulator\'s inflation law, '
+                    'from the recording.', '']
 
 
 #: figure name -> caption in report.md

@@ -751,6 +751,8 @@ def _truth(s: DropScenario, series, law) -> Dict[str, float]:
         't_line_stretch': t0 + t_ls,
         't_inflation_end': t0 + t_f,
         'peak_riser_load': float(series['tension'].max()),
+        'b0': s.b0,
+        'b1': s.b1,
     }
 
 

@@ -13,12 +13,13 @@ from decel_drag_ros.recording.bag import Recording
 from decel_drag_ros.commands.cli import main
 from decel_drag_ros.events import Estimate
 from decel_drag_ros.commands.simulate import DT, _line_stretch_time
-from test_truth_paths import requirement_misses
+from test_truth_paths import (CAMPAIGN_CASES, JUDGED, SMALL_SEED, inflation_truth, replay_values,
+                              requirement_misses)
 
 pytestmark = pytest.mark.integration
 
 #: the small campaign every test run replays (a seed of its own)
-SMALL_SEED, SMALL_COUNT = 2025, 30
+SMALL_COUNT = 30
 
 
 @pytest.fixture(scope='module')
@@ -283,25 +284,6 @@ def test_the_small_campaign_meets_the_accuracy_targets(small_campaign):
 
 # ------------------------------------------------- the small campaign through replay --json
 
-#: drops of the small campaign inside the paper's validity (V_i / V_T), among its first ten,
-#: replayed through ``decel-drag replay --json`` and judged against their stored truth at the
-#: requirements of ``test_truth_paths``
-JUDGED = ('drop_000', 'drop_003', 'drop_004', 'drop_006', 'drop_007', 'drop_009')
-#: (drop, estimate) -> the measured miss today (strict expected failures)
-CAMPAIGN_MISSES = {
-    ('drop_004', 'first'): 'measured: first C_init +5.1 %, beta +10.2 %',
-    ('drop_004', 'final'): 'measured: final C_init +6.2 %, V_i -5.0 %, beta +16.3 %',
-    ('drop_006', 'first'): 'measured: first C_init -8.9 %, V_i +7.3 %, beta -6.7 %, '
-                           'delta_i -8.8 %',
-    ('drop_006', 'final'): 'measured: final C_init -10.3 %, V_i +7.4 %, beta -7.3 %, '
-                           'delta_i -10.0 %',
-    ('drop_009', 'first'): 'measured: first C_init +34.3 %, V_i -12.6 %, beta +21.6 %, '
-                           'delta_i +34.2 %, t_f +45.7 ms',
-    ('drop_009', 'final'): 'measured: final C_init +34.3 %, V_i -12.6 %, beta +21.6 %, '
-                           'delta_i +34.2 %, t_f +45.7 ms',
-}
-
-
 @pytest.fixture(scope='module')
 def campaign_replays(small_campaign):
     """
@@ -322,15 +304,9 @@ def campaign_replays(small_campaign):
             for drop in JUDGED}
 
 
-def _judged_case(drop, which):
-    miss = CAMPAIGN_MISSES.get((drop, which))
-    marks = [pytest.mark.xfail(strict=True, reason=miss)] if miss else []
-    return pytest.param(drop, which, marks=marks, id=f'{drop}-{which}')
-
-
-@pytest.mark.parametrize('drop, which', [_judged_case(drop, which) for drop in JUDGED
-                                         for which in ('first', 'final')])
-def test_the_small_campaigns_replay_json_meets_the_stored_truth(campaign_replays, drop, which):
+@pytest.mark.parametrize('drop, which', CAMPAIGN_CASES)
+def test_the_small_campaigns_replay_json_meets_the_stored_truth(campaign_replays, small_campaign,
+                                                                drop, which):
     """
     ``replay --json`` of a campaign drop against the truth its recording stores.
 
@@ -338,11 +314,12 @@ def test_the_small_campaigns_replay_json_meets_the_stored_truth(campaign_replays
     """
     summary, truth, row = campaign_replays[drop]
     assert campaign.VALIDITY[0] <= truth['v_i'] / truth['v_terminal'] < campaign.VALIDITY[1]
-    values = summary['first_published'] if which == 'first' else summary
+    values = replay_values(summary, which)
     assert values is not None, 'no estimate published'
     for key in ('c_init', 'v_i', 'beta'):
         assert row[which][key] == pytest.approx(100.0 * (values[key] / truth[key] - 1.0),
                                                 abs=1e-9), key
     assert row[which]['t_f'] == pytest.approx(
         1e3 * (values['t_inflation_end'] - truth['t_inflation_end']), abs=1e-6)
-    assert not requirement_misses(values, truth, summary['v_terminal'])
+    assert not requirement_misses(values, truth, summary['v_terminal'],
+                                  inflation_truth(small_campaign[0] / f'{drop}.mcap'))

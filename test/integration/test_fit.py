@@ -13,10 +13,15 @@ pytestmark = pytest.mark.integration
 
 #: bundled drops fitted here: a fast opening on a stiff riser, a slow one with cell faults
 FITTED = ('half_scale_c9', 'fault_injection')
-#: tolerances against the truth: on the six bundled drops the fit's C_init is 1.1-3.7 % low,
-#: V_i within 1.7 % and t_f within 5 ms (on a 60-drop campaign the median errors are 3.1 % and
-#: 2.1 %): about 1.5 times the worst
-C_INIT_TOLERANCE, V_I_TOLERANCE, T_F_TOLERANCE = 0.06, 0.03, 0.008
+#: the whole-record fit's requirements (relative; t_f absolute, s): C_init 2 %, V_i 1.5 %;
+#: beta and t_f the online estimate's, 5 % and 20 ms
+REQUIRED = {'c_init': 0.02, 'v_i': 0.015, 'beta': 0.05, 't_inflation_end': 0.020}
+#: (drop, quantity) -> the measured miss today (strict expected failures)
+FIT_MISSES = {
+    ('half_scale_c9', 'c_init'): 'measured: C_init -3.3 %',
+    ('half_scale_c9', 'v_i'): 'measured: V_i +1.52 %',
+    ('fault_injection', 'c_init'): 'measured: C_init -3.4 %',
+}
 
 
 def fit_cli(capsys, *args):
@@ -26,20 +31,41 @@ def fit_cli(capsys, *args):
     return status, captured.out, captured.err
 
 
-@pytest.fixture(scope='module', params=FITTED)
-def fitted(request):
-    summary, fit, result = fit_recording(BAGS / f'{request.param}.mcap', replicates=6)
-    return summary, fit, result.truth
+@pytest.fixture(scope='module')
+def fits():
+    """Return drop -> (fit summary, RecordFit, truth) of the :data:`FITTED` drops."""
+    found = {}
+    for name in FITTED:
+        summary, fit, result = fit_recording(BAGS / f'{name}.mcap', replicates=6)
+        found[name] = summary, fit, result.truth
+    return found
 
 
-def test_fit_meets_the_truth(fitted):
+@pytest.fixture(params=FITTED)
+def fitted(request, fits):
+    return fits[request.param]
+
+
+def _fit_case(name, key):
+    miss = FIT_MISSES.get((name, key))
+    marks = [pytest.mark.xfail(strict=True, reason=miss)] if miss else []
+    return pytest.param(name, key, marks=marks, id=f'{name}-{key}')
+
+
+@pytest.mark.parametrize('name, key', [_fit_case(name, key) for name in FITTED
+                                       for key in REQUIRED])
+def test_fit_meets_the_truth(fits, name, key):
+    summary, _, truth = fits[name]
+    if key == 't_inflation_end':
+        assert abs(summary[key] - truth[key]) <= REQUIRED[key]
+    else:
+        assert abs(summary[key] / truth[key] - 1) <= REQUIRED[key]
+
+
+def test_fit_identifies_the_recorded_sensor(fitted):
     summary, _, truth = fitted
-    assert abs(summary['c_init'] / truth['c_init'] - 1) <= C_INIT_TOLERANCE
-    assert abs(summary['v_i'] / truth['v_i'] - 1) <= V_I_TOLERANCE
-    assert abs(summary['t_inflation_end'] - truth['t_inflation_end']) <= T_F_TOLERANCE
     # beta follows from C_init and V_i by Eq. 10 with the given C_D^steady
     assert summary['v_terminal'] == pytest.approx(truth['v_terminal'], rel=1e-9)
-    assert abs(summary['beta'] / truth['beta'] - 1) <= 2 * C_INIT_TOLERANCE
     # the sensor model the bundled drops were recorded with: 0.15 s lag
     assert summary['airspeed_lag'] == pytest.approx(0.15, abs=0.02)
 

@@ -25,11 +25,12 @@ pytestmark = pytest.mark.integration
 BAG = REPO / 'bags' / 'half_scale_c9.mcap'
 #: what the diagnostics and the service answer say
 REARMED = 're-armed for the next drop'
-#: keys of ``replay --json``: the contract's, the first published estimate, then the drops
+#: keys of ``replay --json``: the contract's, the inflation law, the first published estimate,
+#: then the drops
 DROP_KEYS = ['c_init', 'cd_steady', 'beta', 'v_i', 'v_terminal', 'delta_i', 't_line_stretch',
              't_inflation_end', 'estimate_stamp', 'peak_riser_load', 'forecast_rms_error',
              'baseline_steady_rms_error', 'baseline_cinit_rms_error', 'checks', 'messages_in',
-             'messages_out', 'first_published']
+             'messages_out', 'b0', 'b1', 'first_published']
 SUMMARY_KEYS = DROP_KEYS + ['drops']
 #: silence between the two drops, s (the payload landed, the aircraft climbs again)
 GAP = 8.0
@@ -77,14 +78,15 @@ def test_each_drop_of_a_two_drop_recording_gets_its_own_estimate(two_drops):
     assert list(s) == list(SUMMARY_KEYS)
     assert len(drops) == 2 and all(list(d) == list(DROP_KEYS) for d in drops)
     # the first drop: the single drop's answer (its stamps re-encoded to the ns), top level
-    # and first entry alike
+    # and first entry alike; the t^6 law's intercept b0 moves with the ns most (3e-6)
     for key in DROP_KEYS:
         if key not in ('messages_in', 'messages_out'):
             assert s[key] == drops[0][key], key
             if isinstance(s[key], float):
-                assert s[key] == pytest.approx(single.summary[key], rel=1e-6), key
+                rel = 1e-5 if key in ('b0', 'b1') else 1e-6
+                assert s[key] == pytest.approx(single.summary[key], rel=rel), key
             elif key == 'first_published':
-                assert s[key] == pytest.approx(single.summary[key], rel=1e-6), key
+                assert s[key] == pytest.approx(single.summary[key], rel=1e-5), key
             else:
                 assert s[key] == single.summary[key], key
     assert (s['messages_in'] == 2 * single.summary['messages_in']

@@ -43,7 +43,7 @@ def test_json_has_the_contract_keys_then_the_first_published_estimate(tmp_path, 
     summary = json.loads(out)
     # the contract's keys first and unchanged, then the additions
     assert list(summary)[:len(JSON_KEYS)] == JSON_KEYS
-    assert list(summary)[len(JSON_KEYS):] == ['first_published', 'drops']
+    assert list(summary)[len(JSON_KEYS):] == ['b0', 'b1', 'first_published', 'drops']
     drops = summary.pop('drops')   # one drop: the top level's values, the same keys
     assert len(drops) == 1 and drops[0] == summary
     for key, value in summary.items():

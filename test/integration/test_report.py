@@ -280,18 +280,20 @@ def test_demo_prints_the_imu_gnss_estimate_beside_the_truth(tmp_path, capsys):
 
 def markdown_tables(text):
     """
-    Return the Markdown tables of ``text`` as {'<first> <last header cell>'.
+    Return the Markdown tables of ``text`` by the title of their ``###`` heading.
 
-    [{header: cell}, ...]} (cells split on unescaped ``|``, stripped).
+    Each table is [{header: cell}, ...] (cells split on unescaped ``|``, stripped).
     """
-    tables = {}
+    tables, title = {}, None
     for block in text.split('\n\n'):
+        if block.startswith('### '):
+            title = block[4:].strip()
         lines = [line for line in block.splitlines() if line.startswith('|')]
         if len(lines) < 2:
             continue
         header, _, *body = [[cell.strip() for cell in re.split(r'(?<!\\)\|', line)[1:-1]]
                             for line in lines]
-        tables[header[0] + ' ' + header[-1]] = [dict(zip(header, cells)) for cells in body]
+        tables[title] = [dict(zip(header, cells)) for cells in body]
     return tables
 
 
@@ -302,16 +304,13 @@ def printed(cell):
     return float(text), 0.5 * 10.0 ** -decimals
 
 
-@pytest.fixture(scope='module')
-def every_drop_report(tmp_path_factory):
+def report_tables(bags, config_dir, out):
     """
-    ``decel-drag report bags --config-dir config``.
+    ``decel-drag report BAGS --config-dir CONFIG_DIR -o OUT``, read back.
 
-    Every bundled drop replayed with its config; (table3.csv rows, table3.md tables), both by
-    recording.
+    Returns (table3.csv rows, table3.md tables), both by recording.
     """
-    out = tmp_path_factory.mktemp('every_drop') / 'out'
-    proc = _cli('report', BAGS, '--config-dir', CONFIG, '-o', out, '--jobs', '2', '--quiet')
+    proc = _cli('report', bags, '--config-dir', config_dir, '-o', out, '--jobs', '2', '--quiet')
     assert proc.returncode == 0, proc.stderr
     with open(out / 'table3.csv', newline='', encoding='utf-8') as f:
         rows = {row['recording']: row for row in csv.DictReader(f)}
@@ -320,6 +319,26 @@ def every_drop_report(tmp_path_factory):
                   for key, table in tables.items()}
 
 
+@pytest.fixture(scope='module')
+def every_drop_report(tmp_path_factory):
+    """:func:`report_tables` of every bundled drop, each replayed with its config."""
+    return report_tables(BAGS, CONFIG, tmp_path_factory.mktemp('every_drop') / 'out')
+
+
+@pytest.fixture(scope='module')
+def campaign_report(tmp_path_factory):
+    """:func:`report_tables` of the small campaign's judged drops; (recordings, report)."""
+    directory = tmp_path_factory.mktemp('judged')
+    drops = test_truth_paths.write_judged_drops(directory)
+    return ({drop: path for drop, (path, _) in drops.items()},
+            report_tables(directory, directory, directory / 'out'))
+
+
+#: titles of the report's tables (their ``###`` headings)
+TABLE3_TITLE = 'Table 3: deceleration properties (estimate / truth / paper)'
+ERRORS_TITLE = "Forecast, loads and the estimate's error"
+FIRST_TITLE = 'The first published estimate'
+INFLATION_TITLE = 'The inflation law S·C = b0 + b1 τ⁶ (Eq. 18), final estimate'
 #: Table 3's ratios and the relative tolerance of each: C_D^steady is the drop's parameter, so
 #: C_init/C_D^steady carries C_init's error; V_i/V_f the errors of V_i and V_T at worst
 TABLE3_TOLERANCES = {
@@ -329,9 +348,39 @@ TABLE3_TOLERANCES = {
     'β': ('beta', test_truth_paths.RELATIVE['beta']),
     'δ(t_i)': ('delta_i', test_truth_paths.RELATIVE['delta_i']),
 }
-#: the relative error columns (%) of the second table and their estimate key
-ERROR_COLUMNS = {'error C_init': 'c_init', 'error β': 'beta', 'error V_i': 'v_i',
-                 'error δ(t_i)': 'delta_i'}
+
+
+def csv_estimate(row, prefix=''):
+    """
+    Return the estimate of a ``table3.csv`` row in the keys of ``requirement_misses``.
+
+    ``prefix`` 'first_' reads the first published estimate (its t_f: since line stretch).
+    """
+    t_ls = float(row['t_line_stretch'])
+    estimate = {key: float(row[prefix + key]) for key in ('c_init', 'v_i', 'beta', 'delta_i',
+                                                          'b0', 'b1')}
+    t_f = float(row['t_inflation_end']) if not prefix else t_ls + float(row['first_t_f'])
+    return {**estimate, 't_line_stretch': t_ls, 't_inflation_end': t_f,
+            'v_terminal': float(row['v_terminal'])}
+
+
+def assert_printed_errors(report_row, estimate, truth, keys):
+    """Assert the printed error cells of a report table row equal the errors from the CSV."""
+    for key in keys:
+        label = {'c_init': 'C_init', 'beta': 'β', 'v_i': 'V_i', 'delta_i': 'δ(t_i)'}.get(key, key)
+        if key == 't_f':
+            value, half = printed(report_row['error t_f (ms)'])
+            error = fill_time_error(estimate, truth)
+        else:
+            value, half = printed(report_row[f'error {label}'])
+            error = 100.0 * (estimate[key] / truth[key] - 1.0)
+        assert abs(value - error) <= half * (1 + 1e-9), key
+
+
+def fill_time_error(estimate, truth):
+    """Return the error of the fill time t_f - t_ls, ms."""
+    return 1e3 * ((estimate['t_inflation_end'] - estimate['t_line_stretch'])
+                  - (truth['t_inflation_end'] - truth['t_line_stretch']))
 
 
 @pytest.mark.parametrize('name, which', [test_truth_paths.truth_case(name, 'final')
@@ -346,31 +395,67 @@ def test_every_drops_report_tables_meet_the_stored_truth(every_drop_report, name
     """
     rows, tables = every_drop_report
     truth = Recording(BAGS / f'{name}.mcap').truth()
+    inflation = test_truth_paths.inflation_truth(BAGS / f'{name}.mcap')
     row = rows[name]
     assert row['status'] == 'ok', row['reason']
-    estimate = {key: float(row[key]) for key in
-                ('c_init', 'v_i', 'beta', 'delta_i', 't_inflation_end', 'v_terminal')}
-    assert not test_truth_paths.requirement_misses(estimate, truth, estimate['v_terminal'])
+    estimate = csv_estimate(row)
+    assert not test_truth_paths.requirement_misses(estimate, truth, estimate['v_terminal'],
+                                                   inflation)
     assert float(row['cd_steady']) == truth['cd_steady']
     truth_ratios = {'c_init_ratio': truth['c_init'] / truth['cd_steady'],
                     'speed_ratio': truth['v_i'] / truth['v_terminal'],
                     'beta': truth['beta'], 'delta_i': truth['delta_i']}
-    table3 = tables['recording status'][name]
+    table3 = tables[TABLE3_TITLE][name]
     for label, (key, tolerance) in TABLE3_TOLERANCES.items():
         shown, shown_truth, _ = table3[label].split(' / ')
         value, half = printed(shown)
         true, half_true = printed(shown_truth)
         assert abs(true - truth_ratios[key]) <= half_true * (1 + 1e-9), label
         assert abs(value - truth_ratios[key]) <= tolerance * truth_ratios[key] + half, label
-    errors = tables['recording error t_f (ms)'][name]
-    for label, key in ERROR_COLUMNS.items():
-        value, half = printed(errors[label])
-        error = 100.0 * (estimate[key] / truth[key] - 1.0)
-        assert abs(value - error) <= half * (1 + 1e-9), label
-        assert abs(value) <= 100.0 * test_truth_paths.RELATIVE[key] + half, label
     # t_f: the end of inflation since line stretch (the table's footnote)
-    value, half = printed(errors['error t_f (ms)'])
-    error = 1e3 * ((estimate['t_inflation_end'] - float(row['t_line_stretch']))
-                   - (truth['t_inflation_end'] - truth['t_line_stretch']))
-    assert abs(value - error) <= half * (1 + 1e-9)
-    assert abs(value) <= 1e3 * test_truth_paths.T_F + half
+    assert_printed_errors(tables[ERRORS_TITLE][name], estimate, truth,
+                          ('c_init', 'beta', 'v_i', 'delta_i', 't_f'))
+    # the inflation law's coefficients beside the truth's (the simulation metadata's too)
+    law = tables[INFLATION_TITLE][name]
+    for key, unit in (('b0', 'm²'), ('b1', 'm²/s⁶')):
+        value, half = printed(law[f'truth {key} ({unit})'])
+        assert abs(value - truth[key]) <= half * (1 + 1e-9), key
+    assert truth['b0'] == inflation['b0']
+    assert_printed_errors(law, estimate, truth, ('b0', 'b1'))
+
+
+@pytest.mark.parametrize('name, which', [test_truth_paths.truth_case(name, 'first')
+                                         for name in test_truth_paths.NAMES])
+def test_every_drops_first_published_row_meets_the_stored_truth(every_drop_report, name, which):
+    """
+    The report's first published estimate, read back from the CSV and the Markdown table.
+
+    The estimate within the requirements; the printed errors equal to the errors computed here
+    from the full-precision CSV values and the recording's truth.
+    """
+    rows, tables = every_drop_report
+    recording = BAGS / f'{name}.mcap'
+    truth = Recording(recording).truth()
+    estimate = csv_estimate(rows[name], 'first_')
+    assert_printed_errors(tables[FIRST_TITLE][name], estimate, truth,
+                          ('c_init', 'beta', 'v_i', 'delta_i', 't_f', 'b0', 'b1'))
+    assert not test_truth_paths.requirement_misses(estimate, truth, estimate['v_terminal'],
+                                                   test_truth_paths.inflation_truth(recording))
+
+
+@pytest.mark.parametrize('drop, which', test_truth_paths.CAMPAIGN_CASES)
+def test_campaign_drops_report_rows_meet_the_stored_truth(campaign_report, drop, which):
+    """The report of the small campaign's judged drops: the same, first published and final."""
+    paths, (rows, tables) = campaign_report
+    truth = Recording(paths[drop]).truth()
+    row = rows[drop]
+    assert row['status'] == 'ok', row['reason']
+    estimate = csv_estimate(row, 'first_' if which == 'first' else '')
+    if which == 'first':
+        assert_printed_errors(tables[FIRST_TITLE][drop], estimate, truth,
+                              ('c_init', 'beta', 'v_i', 'delta_i', 't_f', 'b0', 'b1'))
+    else:
+        assert_printed_errors(tables[ERRORS_TITLE][drop], estimate, truth,
+                              ('c_init', 'beta', 'v_i', 'delta_i', 't_f'))
+    assert not test_truth_paths.requirement_misses(estimate, truth, estimate['v_terminal'],
+                                                   test_truth_paths.inflation_truth(paths[drop]))

@@ -1,10 +1,11 @@
 """
-Every bundled drop through the live node against the truth its recording stores.
+Every bundled drop and the small campaign's judged drops through the live node against the truth.
 
-One ``decel-drag-node`` per drop in a namespace of its own, with the drop's config, the drops
-played into them over DDS a few at a time, and each node's ``/diagnostics`` estimate status, the
-first published and the final, judged at the requirements of ``test_truth_paths`` with its measured
-misses as strict expected failures (one table for the replay and the live node).
+One ``decel-drag-node`` per drop in a namespace of its own, with the drop's config (a campaign
+drop: its parameters written as a params file), the drops played into them over DDS a few at a
+time, and each node's ``/diagnostics`` estimate status, the first published and the final,
+judged at the requirements of ``test_truth_paths`` with its measured misses as strict expected
+failures (one table for the replay, the report and the live node).
 """
 import os
 
@@ -15,7 +16,8 @@ from conftest import BAGS, CONFIG
 from decel_drag_ros.recording.bag import Recording
 from decel_drag_ros.estimation.estimate_status import ESTIMATE_STATUS
 from test_namespaces import NamespacedListener
-from test_truth_paths import CASES, NAMES, requirement_misses
+from test_truth_paths import (CAMPAIGN_CASES, CASES, NAMES, inflation_truth, requirement_misses,
+                              write_judged_drops)
 
 pytestmark = pytest.mark.system
 
@@ -32,12 +34,13 @@ REPLAYS = 2
 #: suffix of an inputs status value: samples of that topic late for the stamp order
 LATE = ' late for the order'
 #: the estimate quantities of the status, as numbers
-QUANTITIES = ('c_init', 'v_i', 'beta', 'delta_i', 'v_terminal', 't_inflation_end')
+QUANTITIES = ('c_init', 'v_i', 'beta', 'delta_i', 'v_terminal', 't_line_stretch',
+              't_inflation_end', 'b0', 'b1')
 
 
-def input_counts(name):
-    """{contract input topic: messages} of bundled drop ``name``."""
-    counts = Recording(BAGS / f'{name}.mcap').message_counts()
+def input_counts(path):
+    """{contract input topic: messages} of the recording at ``path``."""
+    counts = Recording(path).message_counts()
     return {topic: n for topic, n in counts.items() if topic.startswith('/drop/')}
 
 
@@ -74,19 +77,20 @@ def statuses(listener, ns):
             for array in arrays for status in array.status if status.name == ESTIMATE_STATUS]
 
 
-def live_runs(names, waves, tag):
+def live_runs(drops, waves, tag):
     """
-    Play drops ``names`` into a node each; return what each node said, per drop name.
+    Play ``drops`` into a node each; return what each node said, per drop name.
 
-    name -> {'first', 'final': estimate values, 'counts', 'received', 'late', 'exit'}; each
-    drop plays into a node of its own (namespace ``/truth_<pid>_<tag>_<i>``), the drops of each
-    of ``waves`` (lists of names) at once.
+    ``drops``: name -> (recording path, the node's params file). Returns name -> {'first',
+    'final': estimate values, 'counts', 'received', 'late', 'exit'}; each drop plays into a node
+    of its own (namespace ``/truth_<pid>_<tag>_<i>``), the drops of each of ``waves`` (lists of
+    names) at once.
     """
-    counts = {name: input_counts(name) for name in names}
-    spaces = {name: f'/truth_{os.getpid()}_{tag}_{i}' for i, name in enumerate(names)}
+    counts = {name: input_counts(path) for name, (path, _) in drops.items()}
+    spaces = {name: f'/truth_{os.getpid()}_{tag}_{i}' for i, name in enumerate(drops)}
     listener = NamespacedListener(list(spaces.values()))
     nodes = {name: ros_helpers.start('decel-drag-node', '--ros-args', '-r', f'__ns:={ns}',
-                                     '--params-file', CONFIG / f'{name}.yaml',
+                                     '--params-file', drops[name][1],
                                      '-p', f'input_queue_depth:={QUEUE_DEPTH}',
                                      '-p', f'input_order_window:={ros_helpers.ORDER_WINDOW}')
              for name, ns in spaces.items()}
@@ -104,7 +108,7 @@ def live_runs(names, waves, tag):
             assert listener.wait_for(lambda: inputs(name), 60.0), \
                 f'the node of {name} published no {ns}/diagnostics'
         for wave in waves:
-            players = {name: ros_helpers.start('decel-drag', 'play', BAGS / f'{name}.mcap',
+            players = {name: ros_helpers.start('decel-drag', 'play', drops[name][0],
                                                '--namespace', spaces[name], '--rate', PLAY_RATE,
                                                '--topics', *counts[name])
                        for name in wave}
@@ -132,43 +136,65 @@ def live_runs(names, waves, tag):
     return found
 
 
-def play_every_drop():
+def play_every_drop(drops, tag):
     """
-    :func:`live_runs` of every bundled drop in :func:`waves`.
+    :func:`live_runs` of every one of ``drops`` in :func:`waves`.
 
     A drop whose node reports samples late for the order (starved of CPU, it then says its estimate
     may differ from a replay of the same data) is played again, alone, up to :data:`REPLAYS` times.
     """
-    counts = {name: input_counts(name) for name in NAMES}
-    found = live_runs(NAMES, waves(counts), 'all')
+    counts = {name: input_counts(path) for name, (path, _) in drops.items()}
+    found = live_runs(drops, waves(counts), tag)
     for attempt in range(REPLAYS):
-        starved = [name for name in NAMES if found[name]['late']]
+        starved = [name for name in drops if found[name]['late']]
         if not starved:
             break
         print(f'played again, alone (samples late for the order): {", ".join(starved)}')
-        found.update(live_runs(starved, [[name] for name in starved], attempt))
+        found.update(live_runs({name: drops[name] for name in starved},
+                               [[name] for name in starved], f'{tag}{attempt}'))
     return found
 
 
 @pytest.fixture(scope='module')
 def live_estimates():
-    """:func:`play_every_drop`."""
-    return play_every_drop()
+    """:func:`play_every_drop` of every bundled drop, each with its config."""
+    return play_every_drop({name: (BAGS / f'{name}.mcap', CONFIG / f'{name}.yaml')
+                            for name in NAMES}, 'bags')
 
 
-@pytest.mark.parametrize('name, which', CASES)
-def test_live_estimate_meets_the_stored_truth(live_estimates, name, which):
+@pytest.fixture(scope='module')
+def campaign_live_estimates(tmp_path_factory):
+    """:func:`play_every_drop` of the small campaign's judged drops: (recordings, estimates)."""
+    drops = write_judged_drops(tmp_path_factory.mktemp('judged'))
+    return ({drop: path for drop, (path, _) in drops.items()},
+            play_every_drop(drops, 'campaign'))
+
+
+def assert_live_truth(live, recording, which):
     """
-    The node's first published and final ``/diagnostics`` estimate against the recording's truth.
+    Assert the node's ``which`` estimate meets the recording's truth at the requirements.
 
     Every input received, in the recording's order (else the node was starved).
     """
-    live = live_estimates[name]
     assert live['received'] == live['counts']
     assert not live['late'], 'the node was starved of CPU: samples late for the order'
     returncode, err = live['exit']
     assert returncode == 0 and 'Traceback' not in err, err
     values = live[which]
     assert values is not None, 'no estimate published'
-    truth = Recording(BAGS / f'{name}.mcap').truth()
-    assert not requirement_misses(values, truth, values['v_terminal'])
+    assert not requirement_misses(values, Recording(recording).truth(), values['v_terminal'],
+                                  inflation_truth(recording))
+
+
+@pytest.mark.parametrize('name, which', CASES)
+def test_live_estimate_meets_the_stored_truth(live_estimates, name, which):
+    """The node's first published and final ``/diagnostics`` estimate of each bundled drop."""
+    assert_live_truth(live_estimates[name], BAGS / f'{name}.mcap', which)
+
+
+@pytest.mark.parametrize('drop, which', CAMPAIGN_CASES)
+def test_live_estimate_of_campaign_drops_meets_the_stored_truth(campaign_live_estimates,
+                                                                drop, which):
+    """The same for the small campaign's judged drops, each with its own parameters."""
+    paths, found = campaign_live_estimates
+    assert_live_truth(found[drop], paths[drop], which)
