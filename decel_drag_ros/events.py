@@ -16,8 +16,10 @@ import numpy as np
 #: ``diagnostic_msgs/DiagnosticStatus`` levels
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 
-#: column order of :attr:`ForecastOutput.points` and of ``/decel_drag/forecast``
-FORECAST_COLUMNS = ('t', 'speed', 'riser_load', 'drag', 'theta', 'altitude')
+#: column order of :attr:`ForecastOutput.points` and of ``/decel_drag/forecast``: the forecast,
+#: then the 5 % and 95 % quantiles of its riser load and speed
+FORECAST_COLUMNS = ('t', 'speed', 'riser_load', 'drag', 'theta', 'altitude',
+                    'riser_load_p05', 'riser_load_p95', 'speed_p05', 'speed_p95')
 #: value order of :attr:`EstimateOutput.values` and of ``/decel_drag/estimate``: fields of
 #: :class:`Estimate`
 ESTIMATE_FIELDS = ('c_init', 'beta', 'v_i', 't_inflation_end', 'v_terminal', 'cd_steady',
@@ -102,10 +104,11 @@ class ForecastOutput:
     stamp : float
         Input time (s) at which the forecast was made; ``points[0, 0]``.
     points : numpy.ndarray
-        Shape (N, 6), columns :data:`FORECAST_COLUMNS`: absolute time (s), speed (m/s),
+        Shape (N, 10), columns :data:`FORECAST_COLUMNS`: absolute time (s), speed (m/s),
         predicted total riser load W cos(theta) - m a (N), drag (N), theta from the vertical
-        (rad), altitude relative to the first point (m). Empty (0, 6) if the integration
-        failed or gave a non-finite value (consumers withhold such a forecast).
+        (rad), altitude relative to the first point (m), then the 5 % and 95 % quantiles of
+        the riser load (N) and of the speed (m/s). Empty (0, 10) if the integration failed or
+        gave a non-finite value (consumers withhold such a forecast).
     downrange : numpy.ndarray
         Shape (N,), horizontal distance travelled from the first point along ``heading`` (m).
     heading : tuple of float
@@ -203,7 +206,10 @@ class Estimate:
 
     ``c_init`` is C(t_f) = 2 F_D(t_f) / (rho S V_i^2); ``beta`` from Eq. 10; ``delta_i`` from
     Eq. 6 at t_f; ``b0``, ``b1`` (m^2, m^2/s^6) and ``fill_time`` (s) the Eq. 18 inflation fit;
-    ``checks`` maps each validity requirement of the paper to "ok" / "warn" / "error".
+    ``checks`` maps each validity requirement of the paper to "ok" / "warn" / "error";
+    ``c_init_std``, ``beta_std``, ``v_i_std`` (m/s), ``t_inflation_end_std`` (s) and
+    ``v_terminal_std`` (m/s) are the 1-sigma standard errors of those values
+    (:mod:`~decel_drag_ros.estimation.uncertainty`).
     """
 
     phase: str = 'waiting'
@@ -220,3 +226,8 @@ class Estimate:
     b1: Optional[float] = None
     fill_time: Optional[float] = None
     checks: Dict[str, str] = field(default_factory=dict)
+    c_init_std: Optional[float] = None
+    beta_std: Optional[float] = None
+    v_i_std: Optional[float] = None
+    t_inflation_end_std: Optional[float] = None
+    v_terminal_std: Optional[float] = None

@@ -320,6 +320,17 @@ TARGETS = {
     'baselines': (None, None, None,
                   'first-forecast RMS below both baselines where |beta - 2| > 0.3'),
 }
+#: quantity -> (label, the estimate's field, its standard error's field, unit of the median
+#: sigma: '%' of the value, or 'ms' for t_f): the calibration of the 1-sigma standard errors
+CALIBRATION = {
+    'c_init': ('C_init', 'c_init', 'c_init_std', '%'),
+    'v_i': ('V_i', 'v_i', 'v_i_std', '%'),
+    'beta': ('beta', 'beta', 'beta_std', '%'),
+    't_f': ('t_f', 't_inflation_end', 't_inflation_end_std', 'ms'),
+    'v_terminal': ('V_T', 'v_terminal', 'v_terminal_std', '%'),
+}
+#: an error within this many sigma counts as covered
+COVERAGE_SIGMAS = 2.0
 #: the paper's validity range of V_i / V_T (truth values)
 VALIDITY = (1.15, 4.0)
 #: |beta - 2| above which the forecast must beat the constant-coefficient baselines
@@ -336,6 +347,48 @@ def _errors(est, truth, summary) -> Optional[Dict[str, Optional[float]]]:
     if est is None or est.c_init is None:
         return None
     return {key: _finite(f(est, truth, summary)) for key, (_, _, f, _) in METRICS.items()}
+
+
+def _calibration(est, truth) -> Optional[Dict[str, Optional[dict]]]:
+    """
+    Per :data:`CALIBRATION` quantity: ``{'within': |error| <= 2 sigma, 'sigma': sigma / value in
+    % (t_f: sigma in ms), 'z': error / sigma}``, or None where the estimate has no sigma.
+    """
+    if est is None or est.c_init is None:
+        return None
+    out = {}
+    for name, (_, key, std_key, unit) in CALIBRATION.items():
+        value, std = getattr(est, key), getattr(est, std_key, None)
+        if value is None or std is None or truth.get(key) is None:
+            out[name] = None
+            continue
+        error = float(value) - float(truth[key])
+        sigma = 1000.0 * std if unit == 'ms' else (100.0 * std / abs(value) if value else None)
+        out[name] = {'within': abs(error) <= COVERAGE_SIGMAS * std, 'sigma': _finite(sigma),
+                     'z': _finite(error / std) if std > 0.0 else None}
+    return out
+
+
+def band_coverage(first_forecast, measured_t, measured_load) -> Optional[float]:
+    """
+    Share of the measured total riser load samples in the scoring window (``replay``'s
+    ``SCORE_WINDOW``, 2 s) after the first forecast that lie within its 5-95 % riser-load band
+    (``riser_load_p05``, ``riser_load_p95``, linearly interpolated; held after the forecast's
+    end), or None without a forecast.
+    """
+    from ..events import FORECAST_COLUMNS
+    from .replay import SCORE_WINDOW as window
+    if first_forecast is None or not len(first_forecast.points):
+        return None
+    p = first_forecast.points
+    t0 = float(p[0, 0])
+    inside = (measured_t >= t0) & (measured_t <= t0 + window) & np.isfinite(measured_load)
+    if inside.sum() < 2:
+        return None
+    t, y = measured_t[inside], measured_load[inside]
+    lo, hi = (np.interp(t, p[:, 0], p[:, FORECAST_COLUMNS.index(c)])
+              for c in ('riser_load_p05', 'riser_load_p95'))
+    return float(np.mean((y >= lo) & (y <= hi)))
 
 
 def _finite(value):
@@ -395,7 +448,12 @@ def score_result(result, truth: Optional[Dict[str, float]] = None) -> dict:
     bounds = all(first is not None and first.get(TARGETS[name][0]) is not None
                  and abs(first[TARGETS[name][0]]) <= TARGETS[name][2]
                  for name in TARGETS if TARGETS[name][2] is not None)
-    return {'first': first, 'final': final, 'targets': targets, 'meets_all': all(targets.values()),
+    calibration = {'first': _calibration(result.first_estimate, truth),
+                   'final': _calibration(result.estimate, truth),
+                   'band_coverage': band_coverage(result.first_forecast, result.measured_t,
+                                                  result.measured_load)}
+    return {'first': first, 'final': final, 'calibration': calibration,
+            'targets': targets, 'meets_all': all(targets.values()),
             'within_bounds': bounds, 'valid': inside_validity(truth),
             'speed_ratio': truth['v_i'] / truth['v_terminal']}
 
@@ -443,8 +501,35 @@ def distribution(rows: List[dict]) -> dict:
             out['bounds'][metric] = share(sum(
                 1 for r in scored if r['first'] is not None and r['first'][metric] is not None
                 and abs(r['first'][metric]) <= bound))
+    out['calibration'] = calibration_distribution(scored)
     out['all_targets'] = share(sum(1 for r in scored if r['meets_all']))
     out['all_within_bounds'] = share(sum(1 for r in scored if r['within_bounds']))
+    return out
+
+
+def calibration_distribution(rows: List[dict]) -> dict:
+    """
+    Return the calibration of the standard errors over scored rows.
+
+    ``first`` and ``final``: quantity -> {n (drops with a sigma), within_2_sigma (their share
+    with |error| <= 2 sigma), median_sigma (median sigma / value in %, t_f in ms)}.
+    """
+    out = {}
+    for kind in ('first', 'final'):
+        out[kind] = {}
+        for name in CALIBRATION:
+            cells = [(r.get('calibration') or {}).get(kind) for r in rows]
+            cells = [c[name] for c in cells if c is not None and c.get(name) is not None]
+            sigmas = [c['sigma'] for c in cells if c['sigma'] is not None]
+            out[kind][name] = {
+                'n': len(cells),
+                'within_2_sigma': (sum(1 for c in cells if c['within']) / len(cells)
+                                   if cells else None),
+                'median_sigma': float(np.median(sigmas)) if sigmas else None}
+    shares = [(r.get('calibration') or {}).get('band_coverage') for r in rows]
+    shares = [x for x in shares if x is not None]
+    out['band_coverage'] = {'n': len(shares),
+                            'mean': float(np.mean(shares)) if shares else None}
     return out
 
 
@@ -628,11 +713,30 @@ def format_report(data: dict) -> str:
                 text += f'   within {bound:g}: {100 * d["bounds"][metric]:5.1f} %'
             lines.append(text)
         lines.append(f'    {"every target":78s} {100 * d["all_targets"]:5.1f} %')
+        lines += _calibration_lines(d['calibration'])
         lines.append('')
     failed = [r for r in data['drops'] if r.get('error')]
     for r in failed:
         lines.append(f'{r["drop"]}: replay failed: {r["error"]}')
     return '\n'.join(lines).rstrip()
+
+
+def _calibration_lines(calibration: dict) -> List[str]:
+    """The text rows of :func:`calibration_distribution`'s object."""
+    lines = [f'  standard errors (1 sigma): {"first published":>27s}   {"final":>27s}',
+             f'  {"":26s}' + f' {"<= 2 sigma":>12s} {"median sigma":>14s}  ' * 2]
+    for name, (label, _, _, unit) in CALIBRATION.items():
+        cells = []
+        for kind in ('first', 'final'):
+            c = calibration[kind][name]
+            share = '-' if c['within_2_sigma'] is None else f'{100 * c["within_2_sigma"]:.1f} %'
+            cells.append(f' {share:>12s} {_fmt(c["median_sigma"]) + " " + unit:>14s}  ')
+        lines.append(f'    {label:24s}' + ''.join(cells))
+    band = calibration['band_coverage']
+    lines.append('  first forecast\'s 5-95 % riser-load band: holds '
+                 + ('-' if band['mean'] is None else f'{100 * band["mean"]:.1f} %')
+                 + f' of the measured load over 2 s (mean of {band["n"]} drops)')
+    return lines
 
 
 # ----------------------------------------------------------------------------- plot

@@ -31,6 +31,7 @@ from ..recording.bag import Recording, RecordingError, RecordingWriter
 from ..recording.cdr import CdrError, decode_stamped6
 from ..drop import DropParameters
 from ..estimation.estimator import DropRecord
+from ..estimation.uncertainty import STD_FIELDS
 from ..events import DiagnosticsOutput, Estimate, ForecastOutput
 from ..physics.forecast import Forecast, forecast
 from ..ros.parameters import load_params_file, merge, metadata_values, resolve, split_known
@@ -42,11 +43,14 @@ SCORE_WINDOW = 2.0
 SUMMARY_KEYS = ('c_init', 'cd_steady', 'beta', 'v_i', 'v_terminal', 'delta_i', 't_line_stretch',
                 't_inflation_end', 'estimate_stamp', 'peak_riser_load', 'forecast_rms_error',
                 'baseline_steady_rms_error', 'baseline_cinit_rms_error', 'checks',
-                'messages_in', 'messages_out', 'first_published', 'drops')
+                'messages_in', 'messages_out', 'first_published', 'c_init_std', 'beta_std',
+                'v_i_std', 't_inflation_end_std', 'v_terminal_std', 'drops')
 #: keys of each entry of ``drops``: the top-level keys of one drop
 DROP_KEYS = SUMMARY_KEYS[:-1]
 #: keys of ``first_published``: the estimate as first published, before any refinement
-FIRST_PUBLISHED_KEYS = ('c_init', 'beta', 'v_i', 'delta_i', 't_inflation_end', 'estimate_stamp')
+FIRST_PUBLISHED_KEYS = ('c_init', 'beta', 'v_i', 'delta_i', 't_inflation_end', 'estimate_stamp',
+                        'c_init_std', 'beta_std', 'v_i_std', 't_inflation_end_std',
+                        'v_terminal_std')
 
 
 @dataclass
@@ -341,6 +345,7 @@ def _drop_summary(record: DropRecord, settings, measured_t, measured_load, count
         'first_published': None if record.first_estimate is None else {
             key: _number(getattr(record.first_estimate, key)) for key in FIRST_PUBLISHED_KEYS},
     }
+    summary.update({key: _number(getattr(estimate, key)) for key in STD_FIELDS})
     return summary, baselines
 
 

@@ -1,7 +1,8 @@
 """
 The ``decel_drag: estimate`` diagnostic status: the estimate's values and its level and text.
 
-Values are decimal strings (empty while unknown, never ``nan``); the level is the worst of the
+Values are decimal strings (empty while unknown, never ``nan``), the estimate's 1-sigma standard
+errors (``*_std``, the values' units) beside its values; the level is the worst of the
 re-arm note, the estimate's validity checks, every riser cell dead and a withheld or degraded
 estimate; the message names each, worst first, or says what the estimator waits for.
 """
@@ -55,6 +56,9 @@ def estimate_status(estimate: Estimate, *, airspeed_lag: Optional[float],
         't_inflation_end': _text(est.t_inflation_end, '.6f'),
         'estimate_stamp': _text(est.estimate_stamp, '.6f'),
         'b0': _text(est.b0), 'b1': _text(est.b1), 'fill_time': _text(est.fill_time),
+        'c_init_std': _text(est.c_init_std), 'beta_std': _text(est.beta_std),
+        'v_i_std': _text(est.v_i_std), 't_inflation_end_std': _text(est.t_inflation_end_std),
+        'v_terminal_std': _text(est.v_terminal_std),
         'airspeed_lag': _text(airspeed_lag), 'load_scale': _text(load_scale),
         'refined_stamp': _text(refined_stamp, '.6f'),
         'rearms': str(rearms), 'resets': str(resets), 'drops': str(drops),

@@ -87,6 +87,7 @@ from .input_monitor import InputMonitor
 from .phases import (DECELERATION, INFLATION, JOINED_AFTER_LINE_STRETCH, WAITING,
                      PhaseDetector)
 from .scheduler import OutputScheduler
+from . import uncertainty
 
 #: topic name used for faults of the summed riser load (not of one cell)
 RISER_TOTAL = 'riser_load (total)'
@@ -249,6 +250,7 @@ class DropEstimator:
         self._t_peak = -math.inf
         self._early_load = None         # mean load just after line stretch, N
         self._model: Optional[Tuple[float, float, float]] = None
+        self._uncertainty = None        # standard errors of the drag law (uncertainty module)
         self._airspeed_topics = set()
         self._airspeed_rejects = 0
         self._airspeed_after_tf = 0     # airspeed samples accepted since the first estimate
@@ -736,6 +738,13 @@ class DropEstimator:
             self.monitor.fault('estimator', self._withheld, ERROR, now)
             return False
         self._model = (c_init, v_i, est.beta)
+        self._uncertainty = uncertainty.estimate_uncertainty(
+            fusion=self._fusion, drop=drop, t_line_stretch=est.t_line_stretch,
+            t_inflation_end=found.t_inflation_end, c_init=c_init, v_i=v_i, beta=est.beta,
+            v_terminal=self.v_terminal, riser_compliance=found.riser_compliance,
+            load_period=period, anchor_from=est.t_line_stretch - PRE_LINE_STRETCH_ANCHOR,
+            post=REFINE_POST)
+        uncertainty.annotate(est, self._uncertainty)
         self.estimate_version += 1
         return True
 
@@ -830,12 +839,18 @@ class DropEstimator:
         theta0 = min(max(fusion.theta, 0.0), math.pi)
         if not (v0 > 0.0 and math.isfinite(v0)):
             return
-        drop, cfg, t0 = self.drop, self.config, fusion.t_last
+        drop, cfg, t0, spread = self.drop, self.config, fusion.t_last, self._uncertainty
+        v_terminal = self.v_terminal
 
         def compute():   # (run when the output is first read; everything it uses is captured)
             fc = forecast_module.forecast(drop, c_init=c_init, v_i=v_i, beta=beta, t0=t0, v0=v0,
                                           theta0=theta0, horizon=cfg.forecast_horizon,
                                           output_dt=cfg.forecast_output_dt, stop_fraction=0.01)
+            if spread is not None:
+                fc = uncertainty.forecast_band(
+                    fc, drop=drop, c_init=c_init, v_i=v_i, v_terminal=v_terminal,
+                    uncertainty=spread, t0=t0, v0=v0, theta0=theta0,
+                    horizon=cfg.forecast_horizon, output_dt=cfg.forecast_output_dt)
             return fc.points(), fc.downrange
 
         out = ForecastOutput(stamp=t0, heading=self._heading, frame_id=self._frame_id,

@@ -32,6 +32,7 @@ import numbers
 from array import array
 from dataclasses import dataclass
 from functools import partial
+from typing import Optional
 
 import numpy as np
 
@@ -94,6 +95,10 @@ class Forecast:
         V_eq, the speed where the model drag equals the weight, m/s (0 without gravity).
     reached_terminal : bool
         True if the forecast ended because the motion settled, False if at the horizon.
+    riser_load_p05, riser_load_p95, speed_p05, speed_p95 : numpy.ndarray or None
+        The 5 % and 95 % quantiles of the riser load (N) and the speed (m/s) from the drag
+        law's uncertainty (:func:`decel_drag_ros.estimation.uncertainty.forecast_band`); None
+        (the default) is a forecast without uncertainty: the quantiles are the values.
 
     """
 
@@ -106,10 +111,19 @@ class Forecast:
     downrange: np.ndarray
     v_terminal: float
     reached_terminal: bool
+    riser_load_p05: Optional[np.ndarray] = None
+    riser_load_p95: Optional[np.ndarray] = None
+    speed_p05: Optional[np.ndarray] = None
+    speed_p95: Optional[np.ndarray] = None
+
+    def column(self, name: str) -> np.ndarray:
+        """One of :data:`events.FORECAST_COLUMNS`; a quantile without a band is the value."""
+        value = getattr(self, name)
+        return getattr(self, name.rsplit('_', 1)[0]) if value is None else value
 
     def points(self) -> np.ndarray:
-        """Shape (N, 6) array in :data:`events.FORECAST_COLUMNS` order."""
-        return np.column_stack([getattr(self, c) for c in FORECAST_COLUMNS])
+        """Shape (N, 10) array in :data:`events.FORECAST_COLUMNS` order."""
+        return np.column_stack([self.column(c) for c in FORECAST_COLUMNS])
 
 
 class _Problem:

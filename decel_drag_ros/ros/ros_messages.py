@@ -8,7 +8,7 @@ cell stay negative), re-sequences the samples into stamp order (:class:`StampOrd
 outputs into the ROS messages of the node's contract:
 
 - ``/decel_drag/drag`` ``geometry_msgs/msg/WrenchStamped``: the model drag vector, N;
-- ``/decel_drag/forecast`` ``std_msgs/msg/Float64MultiArray``: row-major N x 6, columns
+- ``/decel_drag/forecast`` ``std_msgs/msg/Float64MultiArray``: row-major N x 10, columns
   :data:`events.FORECAST_COLUMNS`;
 - ``/decel_drag/trajectory`` ``nav_msgs/msg/Path``: the forecast as poses at their future stamps;
 - ``/decel_drag/forecast_points`` ``trajectory_msgs/msg/JointTrajectory``: the forecast per
@@ -136,11 +136,11 @@ def forecast_message(output: ForecastOutput) -> bytes:
     """
     ``/decel_drag/forecast`` (``Float64MultiArray`` CDR).
 
-    Row-major N x 6 points, ``layout.dim`` = [points (N, stride 6N), columns (6, stride 6)],
-    ``data_offset`` 0.
+    Row-major N x C points (C = len(FORECAST_COLUMNS)), ``layout.dim`` = [points (N, stride
+    C N), columns (C, stride C)], ``data_offset`` 0.
     """
-    n = output.points.shape[0]
-    return encode_float64_array((('points', n, 6 * n), (_FORECAST_LABEL, 6, 6)), output.points)
+    n, c = output.points.shape[0], len(FORECAST_COLUMNS)
+    return encode_float64_array((('points', n, c * n), (_FORECAST_LABEL, c, c)), output.points)
 
 
 def estimate_message(output: EstimateOutput) -> bytes:
@@ -275,7 +275,8 @@ def _finite_output(output) -> bool:
     if type(output) is EstimateOutput or type(output) is OpeningOutput:
         return all(math.isfinite(value) for value in output.values)
     if isinstance(output, ForecastOutput):
-        return (output.points.ndim == 2 and output.points.shape[1] == 6 and len(output.points) > 0
+        return (output.points.ndim == 2 and output.points.shape[1] == len(FORECAST_COLUMNS)
+                and len(output.points) > 0
                 and bool(np.isfinite(output.points).all())
                 and bool(np.isfinite(output.downrange).all()))
     return True
