@@ -49,7 +49,7 @@ from .identification import PRE_FIT_START, SMOOTHING_WIDTH, causal_load_rate, sm
 #: (t_f on a candidate grid, the compliance on :data:`identification.STRETCH_FRACTIONS`, the lag
 #: on a 5 ms grid) nor the models' structural error (Eq. 18's t^6 law near the peak, the lagged
 #: speed model); the factor is the ratio of the campaign's errors to the linearised sigmas
-MODEL_ERROR_FACTOR = 2.0
+MODEL_ERROR_FACTOR = 1.5
 #: share of the riser's response time (:func:`riser_response_time`) that t_f is uncertain by
 RISER_RESPONSE_SHARE = 0.5
 #: residual variance the load scale's prior in the speed fit is stated against, (m/s)^2
@@ -192,11 +192,13 @@ def _identification_part(*, t, load, payload_speed, t_line_stretch, t_f, complia
     v_lo, v_f, v_hi = np.interp([t_f - width, t_f, t_f + width], t, v_c)
     rate_f = float(np.interp(t_f, t, rate))
     grad_v = np.array([0.0, 0.0, 0.0, (v_hi - v_lo) / (2.0 * width), -rate_f])
+    # the load's own scatter: about the fitted drag area over the inflation (flutter, slow
+    # ringing) or about the smoothed load just after t_f (cell noise, fast ringing)
+    noise = float(np.linalg.norm(residual) / max(np.linalg.norm(area - residual), 1e-300))
     post_sel = (t > t_f) & (t <= t_f + max(post, 0.1))
-    noise = 0.0
     if post_sel.sum() >= 5:
-        noise = float(np.std(load[post_sel] - smooth[post_sel]) /
-                      max(float(np.mean(smooth[post_sel])), 1e-9))
+        noise = max(noise, float(np.std(load[post_sel] - smooth[post_sel]) /
+                                 max(float(np.mean(smooth[post_sel])), 1e-9)))
     return cov, grad_area, grad_v, float(area_f), float(v_f), noise
 
 
@@ -279,7 +281,7 @@ def estimate_uncertainty(*, fusion: SpeedFusion, drop: DropParameters, t_line_st
     s = float(fusion.scale)
     response = riser_response_time(compliance=riser_compliance, mass=drop.payload_mass,
                                    load_scale=s, air_mass=drop.air_density * drop.chute_air_volume)
-    cov_i[3, 3] += (RISER_RESPONSE_SHARE * response) ** 2
+    cov_i[3, 3] += (RISER_RESPONSE_SHARE * response) ** 2 + SMOOTHING_WIDTH ** 2 / 12.0
     # (C_init, V_i) on the inflation fit's unknowns, then on the speed fit's
     j_i = np.vstack([g_area / area_f * c_init, g_vi])
     dv = g_vf                                   # dV(t_f) / d(V_off, s, tau)
@@ -287,8 +289,7 @@ def estimate_uncertainty(*, fusion: SpeedFusion, drop: DropParameters, t_line_st
     j_s = np.vstack([dc, dv])
     cov = j_i @ cov_i @ j_i.T + j_s @ cov_s @ j_s.T
     cov *= MODEL_ERROR_FACTOR ** 2
-    var_tf = MODEL_ERROR_FACTOR ** 2 * float(cov_i[3, 3]) + (load_period ** 2
-                                                             + SMOOTHING_WIDTH ** 2) / 12.0
+    var_tf = MODEL_ERROR_FACTOR ** 2 * float(cov_i[3, 3]) + load_period ** 2 / 12.0
     grad_beta = _beta_gradient(c_init=c_init, v_i=v_i, cd_steady=drop.cd_steady,
                                v_terminal=v_terminal, beta=beta)
     var_beta = float(grad_beta @ cov @ grad_beta)

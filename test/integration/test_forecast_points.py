@@ -77,13 +77,13 @@ def forecasts(recording):
     """
     Pair each forecast with the forecast points of the same input time.
 
-    Returns [(forecast rows N x 6, decoded forecast points)].
+    Returns [(forecast rows N x 10, decoded forecast points)].
     """
     arrays, trajectories = {}, {}
     for message in recording.messages(topics=[FORECAST_TOPIC, FORECAST_POINTS_TOPIC]):
         if message.topic == FORECAST_TOPIC:
             msg = decode(message.data, OUTPUT_TYPES[FORECAST_TOPIC])
-            arrays[message.log_time_ns] = np.asarray(msg.data).reshape(-1, 6)
+            arrays[message.log_time_ns] = np.asarray(msg.data).reshape(-1, len(FORECAST_COLUMNS))
         else:
             trajectories[message.log_time_ns] = decode(message.data,
                                                        OUTPUT_TYPES[FORECAST_POINTS_TOPIC])
@@ -122,7 +122,7 @@ def test_encoding_decodes_exactly_for_every_alignment(frame_id, n):
     # frame ids of each length modulo 8 move the points' start on and off the 8-byte grid
     rng = np.random.default_rng(n + len(frame_id))
     t = 1750000000.25 + np.cumsum(rng.uniform(0.001, 0.01, n))
-    points = np.column_stack((t, rng.normal(scale=1e3, size=(n, 5))))
+    points = np.column_stack((t, rng.normal(scale=1e3, size=(n, len(FORECAST_COLUMNS) - 1))))
     output = ForecastOutput(stamp=float(t[0]) if n else 0.0, points=points,
                             downrange=np.zeros(n), frame_id=frame_id)
     msg = decode(forecast_points_message(output), OUTPUT_TYPES[FORECAST_POINTS_TOPIC])
@@ -156,7 +156,7 @@ def long_forecast(n=3000, step=0.005):
     """Return a forecast of ``n`` points ``step`` s apart (a long horizon at a fine step)."""
     rng = np.random.default_rng(3)
     t = 1750000000.0 + step * np.arange(n)
-    points = np.column_stack((t, rng.uniform(1.0, 2e3, size=(n, 5))))
+    points = np.column_stack((t, rng.uniform(1.0, 2e3, size=(n, len(FORECAST_COLUMNS) - 1))))
     return points
 
 
@@ -198,7 +198,7 @@ def test_replay_records_every_forecast_row_as_a_sample_at_the_forecast_input_tim
     for message in recorded.messages(topics=[FORECAST_TOPIC, FORECAST_SAMPLES_TOPIC]):
         if message.topic == FORECAST_TOPIC:
             msg = decode(message.data, OUTPUT_TYPES[FORECAST_TOPIC])
-            arrays[message.log_time_ns] = np.asarray(msg.data).reshape(-1, 6)
+            arrays[message.log_time_ns] = np.asarray(msg.data).reshape(-1, len(FORECAST_COLUMNS))
         else:
             samples.setdefault(message.log_time_ns, []).append(
                 decode(message.data, OUTPUT_TYPES[FORECAST_SAMPLES_TOPIC]))

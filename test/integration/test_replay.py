@@ -10,6 +10,8 @@ from decel_drag_ros.commands import cli
 from decel_drag_ros.recording.bag import Recording
 from decel_drag_ros.recording.cdr import decode_stamped6
 from decel_drag_ros.commands.replay import FIRST_PUBLISHED_KEYS, replay_recording, rms_error
+from decel_drag_ros.estimation.uncertainty import STD_FIELDS
+from decel_drag_ros.events import FORECAST_COLUMNS
 from synthetic_drop import (DROP, bundled_or_synthetic, chunk_spans, write_params_file,
                             write_recording)
 
@@ -43,7 +45,7 @@ def test_json_has_the_contract_keys_then_the_first_published_estimate(tmp_path, 
     summary = json.loads(out)
     # the contract's keys first and unchanged, then the additions
     assert list(summary)[:len(JSON_KEYS)] == JSON_KEYS
-    assert list(summary)[len(JSON_KEYS):] == ['first_published', 'drops']
+    assert list(summary)[len(JSON_KEYS):] == ['first_published', *STD_FIELDS, 'drops']
     drops = summary.pop('drops')   # one drop: the top level's values, the same keys
     assert len(drops) == 1 and drops[0] == summary
     for key, value in summary.items():
@@ -52,8 +54,12 @@ def test_json_has_the_contract_keys_then_the_first_published_estimate(tmp_path, 
         elif key == 'first_published':
             assert list(value) == list(FIRST_PUBLISHED_KEYS)
             assert all(isinstance(x, float) and math.isfinite(x) for x in value.values())
+            assert all(value[std] > 0.0 for std in STD_FIELDS if std != 'v_terminal_std')
             assert value['estimate_stamp'] == summary['estimate_stamp']
             assert value['t_inflation_end'] == summary['t_inflation_end']
+        elif key in STD_FIELDS:   # 1 sigma, the value's units; V_T is the parameters' (exact)
+            assert isinstance(value, float) and (value > 0.0) == (key != 'v_terminal_std'), key
+            assert value < 0.5 * abs(summary[key[:-4]]), key
         else:
             assert value is None or (isinstance(value, (int, float)) and math.isfinite(value)), key
     counts = Recording(bag).message_counts()
@@ -109,7 +115,8 @@ def test_output_mcap_holds_every_output_at_its_input_time(synthetic, tmp_path):
             drags += 1
         elif message.topic == '/decel_drag/forecast':
             msg = deserialize_message(bytes(message.data), Float64MultiArray)
-            assert msg.layout.dim[0].stride == len(msg.data) == 6 * msg.layout.dim[0].size
+            assert msg.layout.dim[0].stride == len(msg.data) == \
+                len(FORECAST_COLUMNS) * msg.layout.dim[0].size
         elif message.topic == '/decel_drag/estimate':
             msg = deserialize_message(bytes(message.data), Float64MultiArray)
             (dim,) = msg.layout.dim
@@ -491,7 +498,7 @@ def test_the_drag_output_waits_for_no_later_input_and_precedes_the_forecasts(syn
 
 
 def test_a_forecast_is_integrated_once_when_read_and_a_failed_one_is_withheld():
-    from decel_drag_ros.events import FORECAST_COLUMNS, ForecastOutput
+    from decel_drag_ros.events import ForecastOutput
     from decel_drag_ros.ros.ros_messages import _finite_output
     calls = []
 
@@ -501,13 +508,14 @@ def test_a_forecast_is_integrated_once_when_read_and_a_failed_one_is_withheld():
 
     out = ForecastOutput(stamp=1.0, compute=compute)
     assert calls == [] and 'pending' in repr(out)
-    assert out.points.shape == (3, 6) and out.downrange.shape == (3,) and calls == [1]
+    assert out.points.shape == (3, len(FORECAST_COLUMNS)) and out.downrange.shape == (3,)
+    assert calls == [1]
     out.points
     assert calls == [1]
-    for failure in (lambda: (np.full((2, 6), np.nan), np.zeros(2)),
+    for failure in (lambda: (np.full((2, len(FORECAST_COLUMNS)), np.nan), np.zeros(2)),
                     lambda: (_ for _ in ()).throw(ValueError('overflow'))):
         bad = ForecastOutput(stamp=1.0, compute=failure)
-        assert bad.points.shape == (0, 6) and bad.downrange.shape == (0,)
+        assert bad.points.shape == (0, len(FORECAST_COLUMNS)) and bad.downrange.shape == (0,)
         assert not _finite_output(bad)   # the pipeline withholds it (and counts it)
     with pytest.raises(ValueError, match='compute'):
         ForecastOutput(stamp=1.0)

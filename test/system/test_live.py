@@ -155,9 +155,10 @@ def test_outputs_follow_the_contract(live_run):
     forecast = messages['forecast'][0]
     rows, columns = forecast.layout.dim
     assert (columns.label, columns.size, columns.stride) == (
-        't,speed,riser_load,drag,theta,altitude', 6, 6)
-    assert rows.label == 'points' and rows.stride == 6 * rows.size == len(forecast.data)
-    points = np.asarray(forecast.data).reshape(rows.size, 6)
+        't,speed,riser_load,drag,theta,altitude,riser_load_p05,riser_load_p95,speed_p05,'
+        'speed_p95', 10, 10)
+    assert rows.label == 'points' and rows.stride == 10 * rows.size == len(forecast.data)
+    points = np.asarray(forecast.data).reshape(rows.size, 10)
     assert np.isfinite(points).all()
     assert points[0, 5] == 0.0 and np.all(np.diff(points[:, 0]) > 0)
     # the forecast starts at the input time it was made, after the end of inflation

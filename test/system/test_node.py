@@ -14,6 +14,7 @@ from rclpy.serialization import deserialize_message
 import ros_helpers
 from decel_drag_ros.ros import parameters
 from decel_drag_ros.recording.cdr import encode_stamped6
+from decel_drag_ros.events import FORECAST_COLUMNS
 from synthetic_drop import DROP, motion
 
 pytestmark = pytest.mark.system
@@ -224,7 +225,7 @@ def test_runtime_change_of_reporting_parameters_keeps_the_estimate(node):
                 ns, 'l', (v * math.sin(theta), 0, -v * math.cos(theta), 0, 0, 0)))
     forecasts = [m for t, m in outputs if t == '/decel_drag/forecast']
     assert forecasts
-    rows = np.array(forecasts[-1].data).reshape(-1, 6)
+    rows = np.array(forecasts[-1].data).reshape(-1, len(FORECAST_COLUMNS))
     assert np.diff(rows[:, 0]) == pytest.approx(0.05, abs=1e-9)
     stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
               for t, m in outputs if t == '/diagnostics']

@@ -14,7 +14,7 @@ from decel_drag_ros.recording.bag import Recording
 from decel_drag_ros.bench.bench_offline import looped_recording
 from decel_drag_ros.bench.bench_publisher import load_input_stream
 from decel_drag_ros.recording.cdr import decode_stamped6
-from decel_drag_ros.events import ERROR, DragOutput, ForecastOutput
+from decel_drag_ros.events import ERROR, FORECAST_COLUMNS, DragOutput, ForecastOutput
 from decel_drag_ros.ros.parameters import resolve
 from decel_drag_ros.commands.replay import replay_recording
 from decel_drag_ros.ros.ros_messages import (BOUND_COUNT_KEY, BOUND_KEY, DIAGNOSTICS_TOPIC,
@@ -82,7 +82,7 @@ def test_absurd_drag_and_forecast_are_withheld_counted_and_named(pipeline):
     assert 'largest measured riser load' in basis
     good = DragOutput(2.0, -0.9 * bound, 0.0, 0.0)
     absurd = DragOutput(2.02, 0.0, 0.0, 1.7e12)
-    points = np.zeros((3, 6))
+    points = np.zeros((3, len(FORECAST_COLUMNS)))
     points[:, 0] = [2.0, 2.02, 2.04]
     points[:, 1] = 30.0
     points[:, 2] = [500.0, 400.0, 300.0]
