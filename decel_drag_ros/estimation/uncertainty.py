@@ -17,14 +17,16 @@ Residuals of neighbouring samples are correlated (riser ringing, the smoothing o
 rate, a sensor lag longer than the sample period): each fit's covariance is multiplied by the
 integrated autocorrelation time of its residuals in samples, 1 + 2 sum rho_k (the number of
 samples that carry one independent error), which makes the sigmas grow on soft risers, coarse
-cells and long lags. C_init = A(t_f) / S and V_i = V_c(t_f) are propagated from both fits to
-first order (C_init also through s and the speed: dC/C = ds/s - 2 dV/V), beta through Eq. 10
+cells and long lags. t_f gets two more terms: the riser's response time (on an elastic riser the
+load follows a change of the canopy's drag over 1/omega = sqrt(m_eff c), which smears the kink:
+:data:`RISER_RESPONSE_SHARE` of it, propagated to C_init and V_i), and, for t_f alone, the
+resolution of the load rate's smoothing window and of the load sample period (width^2 / 12 each).
+C_init = A(t_f) / S and V_i = V_c(t_f) are propagated from both fits to first order (C_init
+also through s and the speed: dC/C = ds/s - 2 dV/V), beta through Eq. 10
 (:func:`~decel_drag_ros.physics.model.beta_exponent`) by central differences with the
-covariance of (C_init, V_i). t_f adds the load sample period's quantisation (period^2 / 12).
-Both fits are linear models on the fitted values, so these are the standard errors of the
-least-squares solutions for a locally linear problem; :data:`MODEL_ERROR_FACTOR` scales them
-for what neither linearisation sees (the grid searches of t_f, c and tau, the speed model's
-structure).
+covariance of (C_init, V_i). These are the standard errors of least-squares solutions of
+locally linear problems; :data:`MODEL_ERROR_FACTOR` scales them for what neither linearisation
+sees.
 
 V_T = sqrt(2 W / (rho S C_D^steady)) (Eq. 4) comes from the drop's parameters, not from a fit:
 its sigma is 0 (the parameters are taken as exact).
@@ -48,8 +50,10 @@ from .identification import PRE_FIT_START, SMOOTHING_WIDTH, causal_load_rate, sm
 #: factor on every fitted standard error: the linearised fits do not see their grid searches
 #: (t_f on a candidate grid, the compliance on :data:`identification.STRETCH_FRACTIONS`, the lag
 #: on a 5 ms grid) nor the models' structural error (Eq. 18's t^6 law near the peak, the lagged
-#: speed model); the factor is the ratio of the campaign's errors to the linearised sigmas
-MODEL_ERROR_FACTOR = 1.5
+#: speed model). It is the smallest factor (in steps of 0.5) for which the first published
+#: C_init, V_i, beta and t_f of a 60-drop development campaign (seed 90210) all lie within
+#: 2 sigma of the truth on at least 85 % of the drops
+MODEL_ERROR_FACTOR = 2.0
 #: share of the riser's response time (:func:`riser_response_time`) that t_f is uncertain by
 RISER_RESPONSE_SHARE = 0.5
 #: residual variance the load scale's prior in the speed fit is stated against, (m/s)^2
@@ -281,7 +285,7 @@ def estimate_uncertainty(*, fusion: SpeedFusion, drop: DropParameters, t_line_st
     s = float(fusion.scale)
     response = riser_response_time(compliance=riser_compliance, mass=drop.payload_mass,
                                    load_scale=s, air_mass=drop.air_density * drop.chute_air_volume)
-    cov_i[3, 3] += (RISER_RESPONSE_SHARE * response) ** 2 + SMOOTHING_WIDTH ** 2 / 12.0
+    cov_i[3, 3] += (RISER_RESPONSE_SHARE * response) ** 2
     # (C_init, V_i) on the inflation fit's unknowns, then on the speed fit's
     j_i = np.vstack([g_area / area_f * c_init, g_vi])
     dv = g_vf                                   # dV(t_f) / d(V_off, s, tau)
@@ -289,7 +293,8 @@ def estimate_uncertainty(*, fusion: SpeedFusion, drop: DropParameters, t_line_st
     j_s = np.vstack([dc, dv])
     cov = j_i @ cov_i @ j_i.T + j_s @ cov_s @ j_s.T
     cov *= MODEL_ERROR_FACTOR ** 2
-    var_tf = MODEL_ERROR_FACTOR ** 2 * float(cov_i[3, 3]) + load_period ** 2 / 12.0
+    var_tf = MODEL_ERROR_FACTOR ** 2 * float(cov_i[3, 3]) + (load_period ** 2
+                                                             + SMOOTHING_WIDTH ** 2) / 12.0
     grad_beta = _beta_gradient(c_init=c_init, v_i=v_i, cd_steady=drop.cd_steady,
                                v_terminal=v_terminal, beta=beta)
     var_beta = float(grad_beta @ cov @ grad_beta)
