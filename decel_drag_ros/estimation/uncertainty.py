@@ -32,7 +32,7 @@ V_T = sqrt(2 W / (rho S C_D^steady)) (Eq. 4) comes from the drop's parameters, n
 its sigma is 0 (the parameters are taken as exact).
 
 Cost: a few vector operations over the inflation history and the anchor window's airspeed
-samples (about 1 ms), once per published or refined estimate. All quantities SI; nothing here
+samples (5-10 ms), once per published or refined estimate. All quantities SI; nothing here
 knows about ROS or the estimator's state.
 """
 import math
@@ -345,15 +345,17 @@ def forecast_band(center: forecast_module.Forecast, *, drop: DropParameters, c_i
     Return ``center`` with the 5-95 % bands of its riser load and speed.
 
     Sigma-point forecasts (:func:`~decel_drag_ros.physics.forecast.forecast` from the same
-    state) at +-1 sigma along the principal axes of the covariance of (C_init, V_i) (beta from
-    each pair by Eq. 10) and of the start speed v0 give the forecast's standard deviation
-    sigma_F(t) = sqrt(sum_j ((F_j+ - F_j-) / 2)^2); the riser load's band adds the measured
+    state) at +1 sigma along each principal axis of the covariance of (C_init, V_i) (beta from
+    each pair by Eq. 10) and of the start speed v0 give the forecast's standard deviation to
+    first order, sigma_F(t) = sqrt(sum_j (F_j(t) - F(t))^2) (three forecasts more than the
+    forecast itself); the riser load's band adds the measured
     load's own scatter (``uncertainty.load_noise`` times the load: cell noise, flutter, riser
     ringing) in quadrature; each band is the forecast +- :data:`Z_90` sigma, the load's
     widened to reach the cells' share of it, the forecast over the load scale s (the forecast
     is of the whole suspended mass; the canopy's own weight and inertia are carried by its
     drag, not by the riser: the cells measure about 1/s of it). A sigma point
-    without a drag law (Eq. 10 unsolvable) or whose integration fails uses its mirror point.
+    without a drag law (Eq. 10 unsolvable) or whose integration fails is replaced by its mirror
+    point (-1 sigma), or left out.
 
     Parameters
     ----------
@@ -377,17 +379,15 @@ def forecast_band(center: forecast_module.Forecast, *, drop: DropParameters, c_i
     t = center.t
     var_load, var_speed = np.zeros(len(t)), np.zeros(len(t))
     for step, dv0 in steps:
-        sides = [_sigma_point(drop=drop, c_init=c_init + sign * step[0],
-                              v_i=v_i + sign * step[1], v_terminal=v_terminal, t0=t0,
-                              v0=v0 + sign * dv0, theta0=theta0, horizon=horizon,
-                              output_dt=output_dt, t=t) for sign in (1.0, -1.0)]
-        if sides[0] is None and sides[1] is None:
-            continue
-        plus, minus = [side if side is not None else
-                       (2.0 * center.riser_load - other[0], 2.0 * center.speed - other[1])
-                       for side, other in ((sides[0], sides[1]), (sides[1], sides[0]))]
-        var_load += (0.5 * (plus[0] - minus[0])) ** 2
-        var_speed += (0.5 * (plus[1] - minus[1])) ** 2
+        for sign in (1.0, -1.0):     # the mirror point only when this one has no forecast
+            point = _sigma_point(drop=drop, c_init=c_init + sign * step[0],
+                                 v_i=v_i + sign * step[1], v_terminal=v_terminal, t0=t0,
+                                 v0=v0 + sign * dv0, theta0=theta0, horizon=horizon,
+                                 output_dt=output_dt, t=t)
+            if point is not None:
+                var_load += (point[0] - center.riser_load) ** 2
+                var_speed += (point[1] - center.speed) ** 2
+                break
     load = center.riser_load
     half_load = Z_90 * np.sqrt(var_load + (uncertainty.load_noise * load) ** 2)
     half_speed = Z_90 * np.sqrt(var_speed)
