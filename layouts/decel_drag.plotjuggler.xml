@@ -10,6 +10,8 @@
        <limitY/>
        <curve color="#1f77b4" name="/decel_drag/forecast_samples/riser_load/position"/>
        <curve color="#d62728" name="/decel_drag/forecast_samples/drag/position"/>
+       <curve color="#aec7e8" name="/decel_drag/forecast_samples/riser_load_p05/position"/>
+       <curve color="#aec7e8" name="/decel_drag/forecast_samples/riser_load_p95/position"/>
       </plot>
      </DockArea>
      <DockArea name="forecast speed, m/s">
@@ -17,6 +19,8 @@
        <range bottom="0" left="0" right="1" top="1"/>
        <limitY/>
        <curve color="#1ac938" name="/decel_drag/forecast_samples/speed/position"/>
+       <curve color="#98df8a" name="/decel_drag/forecast_samples/speed_p05/position"/>
+       <curve color="#98df8a" name="/decel_drag/forecast_samples/speed_p95/position"/>
       </plot>
      </DockArea>
      <DockArea name="forecast theta from the vertical, rad">

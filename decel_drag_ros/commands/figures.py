@@ -5,10 +5,10 @@ From one :class:`~decel_drag_ros.commands.replay.ReplayResult`:
 
 * ``riser_force``: total riser force per unit payload weight F_r / W vs time (Figs. 3-6): the
   measurement, the fitted inflation phase (Eqs. 17-19 with the estimate's b0, b1, t_f), the
-  first post-inflation forecast (Eqs. 19-20) and the two constant-C baselines, line stretch and
-  the end of inflation t_f marked;
+  first post-inflation forecast (Eqs. 19-20) with its 5-95 % band and the two constant-C
+  baselines, line stretch and the end of inflation t_f marked;
 * ``speed``: speed vs time: the airspeed sensor (if any), the fused estimate, the fitted
-  inflation, the forecast and the terminal speed V_T;
+  inflation, the forecast with its 5-95 % band and the terminal speed V_T;
 * ``drag_function``: C(t) = C_init (V/V_i)^(beta - 2) (Eq. 9) along the forecast speed after
   inflation (Figs. 8-11);
 * ``forecast_error``: predicted minus measured riser force vs time for the forecast and the
@@ -29,6 +29,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ..events import FORECAST_COLUMNS
 from ..physics import model
 from ..recording.bag import AIRSPEED_TOPIC, Recording
 from ..recording.cdr import CdrError, decode_stamped6
@@ -86,6 +87,9 @@ class Curves:
         (t, speed, riser_load) of Eqs. 17-19 with the fitted b0, b1, t_f.
     forecast : tuple of numpy.ndarray or None
         (t, speed, riser_load) of the first post-inflation forecast.
+    forecast_band : tuple of numpy.ndarray or None
+        (t, riser_load_p05, riser_load_p95, speed_p05, speed_p95) of the same forecast: its
+        5-95 % bands.
     baselines : dict
         Baseline name -> (t, speed, riser_load).
     drag_function : tuple of numpy.ndarray or None
@@ -101,6 +105,7 @@ class Curves:
     t_fill: Optional[float] = None
     inflation: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
     forecast: Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]] = None
+    forecast_band: Optional[Tuple[np.ndarray, ...]] = None
     baselines: Dict[str, Tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict)
     drag_function: Optional[Tuple[np.ndarray, np.ndarray]] = None
     notes: List[str] = field(default_factory=list)
@@ -171,6 +176,8 @@ def curves(result: ReplayResult) -> Curves:
         return out
     p = first.points
     out.forecast = (p[:, 0] - t0, p[:, 1], p[:, 2])
+    out.forecast_band = (p[:, 0] - t0, *(p[:, FORECAST_COLUMNS.index(name)] for name in (
+        'riser_load_p05', 'riser_load_p95', 'speed_p05', 'speed_p95')))
     out.baselines = {name: (b.t - t0, b.speed, b.riser_load)
                      for name, b in result.baselines.items()}
     try:
@@ -266,6 +273,7 @@ def riser_force_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
     if c.forecast is not None:
         ax.plot(c.forecast[0], c.forecast[2] / w,
                 label='first forecast (Eqs. 19-20)', **_STYLE['forecast'])
+        _band(ax, c.forecast_band[0], c.forecast_band[1] / w, c.forecast_band[2] / w)
     _mark_times(ax, c)
     _x_limits(ax, result, c)
     bottom, top = ax.get_ylim()
@@ -274,6 +282,12 @@ def riser_force_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
     ax.legend(loc='center right', fontsize=8)
     _notes(ax, c)
     return fig
+
+
+def _band(ax, t, low, high) -> None:
+    """Shade the first forecast's 5-95 % band between ``low`` and ``high`` at ``t``."""
+    ax.fill_between(t, low, high, color=_STYLE['forecast']['color'], alpha=0.2, lw=0.0,
+                    label='first forecast, 5-95 % band')
 
 
 def speed_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
@@ -292,6 +306,7 @@ def speed_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
     if c.forecast is not None:
         ax.plot(c.forecast[0], c.forecast[1],
                 label='first forecast (Eqs. 19-20)', **_STYLE['forecast'])
+        _band(ax, c.forecast_band[0], c.forecast_band[3], c.forecast_band[4])
     v_t = result.summary.get('v_terminal')
     if v_t is not None:
         ax.axhline(v_t, color='k', lw=0.9, ls=':', label=f'$V_T$ = {v_t:.3g} m/s')
