@@ -743,7 +743,7 @@ class DropEstimator:
             t_inflation_end=found.t_inflation_end, c_init=c_init, v_i=v_i, beta=est.beta,
             v_terminal=self.v_terminal, riser_compliance=found.riser_compliance,
             load_period=period, anchor_from=est.t_line_stretch - PRE_LINE_STRETCH_ANCHOR,
-            post=REFINE_POST)
+            post=REFINE_POST, local_anchor=self._refined_stamp is None)
         uncertainty.annotate(est, self._uncertainty)
         self.estimate_version += 1
         return True

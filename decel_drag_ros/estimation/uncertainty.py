@@ -44,15 +44,16 @@ import numpy as np
 from ..drop import DropParameters
 from ..physics import forecast as forecast_module
 from ..physics import model
-from .fusion import SCALE_PRIOR_WEIGHT, SpeedFusion, _lag_filter, _tail
+from .fusion import (LOCAL_ANCHOR, LOCAL_SAMPLES, SCALE_PRIOR_WEIGHT, SpeedFusion, _lag_filter,
+                     _tail)
 from .identification import PRE_FIT_START, SMOOTHING_WIDTH, causal_load_rate, smoothed_load
 
 #: factor on every fitted standard error: the linearised fits do not see their grid searches
 #: (t_f on a candidate grid, the compliance on :data:`identification.STRETCH_FRACTIONS`, the lag
 #: on a 5 ms grid) nor the models' structural error (Eq. 18's t^6 law near the peak, the lagged
-#: speed model). It is the smallest factor (in steps of 0.5) for which the first published
-#: C_init, V_i, beta and t_f of a 60-drop development campaign (seed 90210) all lie within
-#: 2 sigma of the truth on at least 85 % of the drops
+#: speed model). It is the smallest factor (in steps of 0.5) for which C_init, beta and t_f,
+#: first published and final, of a 60-drop development campaign (seed 90210) lie within
+#: 2 sigma of the truth on at least 85 % of the drops (V_i: 85 % first published, 74 % final)
 MODEL_ERROR_FACTOR = 2.0
 #: share of the riser's response time (:func:`riser_response_time`) that t_f is uncertain by
 RISER_RESPONSE_SHARE = 0.5
@@ -136,23 +137,21 @@ def correlation_samples(residual: np.ndarray) -> float:
     return max(1.0 + 2.0 * float(np.sum(acf[1:end])), 1.0)
 
 
-def _covariance(jacobian: np.ndarray, residual: np.ndarray, prior: Optional[np.ndarray] = None,
-                n_params: Optional[int] = None) -> np.ndarray:
+def _covariance(jacobian: np.ndarray, residual: np.ndarray,
+                prior: Optional[np.ndarray] = None) -> np.ndarray:
     """
-    sigma^2 n_c (J^T J + P)^-1 of a least-squares fit (pseudo-inverse on scaled columns).
+    (J^T J / (sigma^2 n_c) + P)^-1 of a least-squares fit (pseudo-inverse on scaled columns).
 
-    ``prior``: information (J^T J units, divided by sigma^2 already applied) added on the
-    diagonal; n_c: :func:`correlation_samples` of the residuals.
+    sigma^2 is the residual variance, n_c the residuals' :func:`correlation_samples`;
+    ``prior`` P the diagonal of the priors' information (1 / prior variance; 0: none).
     """
     n, m = jacobian.shape
-    dof = max(n - (m if n_params is None else n_params), 1)
-    sigma2 = float(np.dot(residual, residual)) / dof
-    info = jacobian.T @ jacobian
+    sigma2 = float(np.dot(residual, residual)) / max(n - m, 1)
+    info = jacobian.T @ jacobian / max(sigma2 * correlation_samples(residual), 1e-300)
     if prior is not None:
-        info = info + np.diag(prior * sigma2)
+        info = info + np.diag(prior)
     scale = np.sqrt(np.maximum(np.diag(info), 1e-300))
-    inverse = np.linalg.pinv(info / np.outer(scale, scale)) / np.outer(scale, scale)
-    return sigma2 * correlation_samples(residual) * inverse
+    return np.linalg.pinv(info / np.outer(scale, scale)) / np.outer(scale, scale)
 
 
 def _identification_part(*, t, load, payload_speed, t_line_stretch, t_f, compliance,
@@ -206,10 +205,15 @@ def _identification_part(*, t, load, payload_speed, t_line_stretch, t_f, complia
     return cov, grad_area, grad_v, float(area_f), float(v_f), noise
 
 
-def _speed_part(fusion: SpeedFusion, *, t_from: float, t_f: float):
+def _speed_part(fusion: SpeedFusion, *, t_from: float, t_f: float, local_anchor: bool):
     """
-    The speed fit's covariance and the gradients of V(t_f) and V(now) on (V_off, s, tau).
+    The speed fit's covariance and the gradients of V(t_f) and V(now) on its unknowns.
 
+    The unknowns are (V_off, s, tau) of the fit over the window from ``t_from``; with
+    ``local_anchor`` (a thorough anchoring: :data:`fusion.LOCAL_ANCHOR`) V_off is instead
+    the mean residual of the airspeed samples of the last LOCAL_ANCHOR s, which pins the speed
+    there: the unknowns are then (that mean, s, tau), a change of s or tau moving the speed
+    at t_f only by the load integral since (or the lagged model's change at) those samples.
     Returns ``(covariance (3, 3), grad V(t_f), grad V(now))`` or None (too few airspeed
     samples in the window).
     """
@@ -237,13 +241,24 @@ def _speed_part(fusion: SpeedFusion, *, t_from: float, t_f: float):
     cov = _covariance(jacobian, residual[keep], prior=prior)
     if_f = float(np.interp(t_f, lt, i_f))
     if_now = float(i_f[-1])
-    return cov, np.array([1.0, -if_f, 0.0]), np.array([1.0, -if_now, 0.0])
+    recent = keep & (at >= at[-1] - LOCAL_ANCHOR)
+    if not (local_anchor and recent.sum() >= LOCAL_SAMPLES):
+        return cov, np.array([1.0, -if_f, 0.0]), np.array([1.0, -if_now, 0.0])
+    r = residual[keep]
+    variance = float(np.dot(r, r)) / max(len(r) - 3, 1) * correlation_samples(r)
+    local = cov.copy()
+    local[0, :], local[:, 0] = 0.0, 0.0
+    local[0, 0] = variance / float(recent.sum())
+    if_a, tau_a = float(np.mean(lagged_if[recent])), float(np.mean(d_tau[recent]))
+    return (local, np.array([1.0, if_a - if_f, -tau_a]),
+            np.array([1.0, if_a - if_now, -tau_a]))
 
 
 def estimate_uncertainty(*, fusion: SpeedFusion, drop: DropParameters, t_line_stretch: float,
                          t_inflation_end: float, c_init: float, v_i: float, beta: float,
                          v_terminal: float, riser_compliance: float, load_period: float,
-                         anchor_from: float, post: float) -> Optional[EstimateUncertainty]:
+                         anchor_from: float, post: float,
+                         local_anchor: bool) -> Optional[EstimateUncertainty]:
     """
     Return the standard errors of an estimate (see the module docstring), or None.
 
@@ -265,6 +280,9 @@ def estimate_uncertainty(*, fusion: SpeedFusion, drop: DropParameters, t_line_st
         Start of the speed fit's airspeed window, s.
     post : float
         Load history after t_f the inflation fit uses, s.
+    local_anchor : bool
+        The speed was anchored thoroughly (the first estimate): its offset pinned by the
+        latest airspeed samples.
 
     Returns
     -------
@@ -277,7 +295,8 @@ def estimate_uncertainty(*, fusion: SpeedFusion, drop: DropParameters, t_line_st
         t=t, load=f * fusion.scale, payload_speed=v, t_line_stretch=t_line_stretch,
         t_f=t_inflation_end, compliance=riser_compliance, air_density=drop.air_density,
         post=max(post, 3.0 * load_period))
-    speed = _speed_part(fusion, t_from=anchor_from, t_f=t_inflation_end)
+    speed = _speed_part(fusion, t_from=anchor_from, t_f=t_inflation_end,
+                        local_anchor=local_anchor)
     if ident is None or speed is None:
         return None
     cov_i, g_area, g_vi, area_f, v_f, noise = ident
