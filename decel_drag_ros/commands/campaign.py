@@ -351,6 +351,8 @@ def _errors(est, truth, summary) -> Optional[Dict[str, Optional[float]]]:
 
 def _calibration(est, truth) -> Optional[Dict[str, Optional[dict]]]:
     """
+    Return the calibration cells of one estimate against the truth (None without an estimate).
+
     Per :data:`CALIBRATION` quantity: ``{'within': |error| <= 2 sigma, 'sigma': sigma / value in
     % (t_f: sigma in ms), 'z': error / sigma}``, or None where the estimate has no sigma.
     """
@@ -371,14 +373,16 @@ def _calibration(est, truth) -> Optional[Dict[str, Optional[dict]]]:
 
 def band_coverage(first_forecast, measured_t, measured_load) -> Optional[float]:
     """
-    Share of the measured total riser load samples in the scoring window (``replay``'s
+    Return the share of the measured load within the first forecast's riser-load band.
+
+    The share of the measured total riser load samples in the scoring window (``replay``'s
     ``SCORE_WINDOW``, 2 s) after the first forecast that lie within its 5-95 % riser-load band
     (``riser_load_p05``, ``riser_load_p95``, linearly interpolated; held after the forecast's
-    end), or None without a forecast.
+    end), or None without a forecast or measurements.
     """
     from ..events import FORECAST_COLUMNS
     from .replay import SCORE_WINDOW as window
-    if first_forecast is None or not len(first_forecast.points):
+    if first_forecast is None or measured_t is None or not len(first_forecast.points):
         return None
     p = first_forecast.points
     t0 = float(p[0, 0])
@@ -450,8 +454,9 @@ def score_result(result, truth: Optional[Dict[str, float]] = None) -> dict:
                  for name in TARGETS if TARGETS[name][2] is not None)
     calibration = {'first': _calibration(result.first_estimate, truth),
                    'final': _calibration(result.estimate, truth),
-                   'band_coverage': band_coverage(result.first_forecast, result.measured_t,
-                                                  result.measured_load)}
+                   'band_coverage': band_coverage(getattr(result, 'first_forecast', None),
+                                                  getattr(result, 'measured_t', None),
+                                                  getattr(result, 'measured_load', None))}
     return {'first': first, 'final': final, 'calibration': calibration,
             'targets': targets, 'meets_all': all(targets.values()),
             'within_bounds': bounds, 'valid': inside_validity(truth),
@@ -722,7 +727,7 @@ def format_report(data: dict) -> str:
 
 
 def _calibration_lines(calibration: dict) -> List[str]:
-    """The text rows of :func:`calibration_distribution`'s object."""
+    """Return the text rows of :func:`calibration_distribution`'s object."""
     lines = [f'  standard errors (1 sigma): {"first published":>27s}   {"final":>27s}',
              f'  {"":26s}' + f' {"<= 2 sigma":>12s} {"median sigma":>14s}  ' * 2]
     for name, (label, _, _, unit) in CALIBRATION.items():

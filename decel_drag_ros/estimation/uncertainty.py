@@ -157,7 +157,7 @@ def _covariance(jacobian: np.ndarray, residual: np.ndarray,
 def _identification_part(*, t, load, payload_speed, t_line_stretch, t_f, compliance,
                          air_density, post):
     """
-    The inflation fit's covariance and the gradients of A_f and V_c(t_f) on its unknowns.
+    Return the inflation fit's covariance and the gradients of A_f and V_c(t_f) on its unknowns.
 
     Returns ``(covariance (5, 5), grad A_f, grad V_i, A_f, V_c(t_f), load noise)`` over the
     unknowns (b0, b1, c1, t_f, c), or None when too few samples are fitted.
@@ -207,7 +207,7 @@ def _identification_part(*, t, load, payload_speed, t_line_stretch, t_f, complia
 
 def _speed_part(fusion: SpeedFusion, *, t_from: float, t_f: float, local_anchor: bool):
     """
-    The speed fit's covariance and the gradients of V(t_f) and V(now) on its unknowns.
+    Return the speed fit's covariance and the gradients of V(t_f) and V(now) on its unknowns.
 
     The unknowns are (V_off, s, tau) of the fit over the window from ``t_from``; with
     ``local_anchor`` (a thorough anchoring: :data:`fusion.LOCAL_ANCHOR`) V_off is instead
@@ -329,7 +329,7 @@ def estimate_uncertainty(*, fusion: SpeedFusion, drop: DropParameters, t_line_st
 
 
 def _beta_gradient(*, c_init, v_i, cd_steady, v_terminal, beta) -> np.ndarray:
-    """d beta / d(C_init, V_i) of Eq. 10 by central (or one-sided) differences."""
+    """Return d beta / d(C_init, V_i) of Eq. 10 by central (or one-sided) differences."""
     grad = np.zeros(2)
     for k, (name, value) in enumerate((('c_init', c_init), ('v_i', v_i))):
         h = BETA_STEP * abs(value)
