@@ -31,8 +31,9 @@ EXTRA_KEYS = ('riser_compliance', 'airspeed_lag', 'load_scale')
 #: keys with a standard error: ``<key>_std`` (v_terminal's is 0: C_D^steady is a parameter)
 STD_SUMMARY_KEYS = ('c_init', 'beta', 'v_i', 'v_terminal', 't_inflation_end', 'b0', 'b1',
                     'delta_i', 'riser_compliance', 'airspeed_lag', 'load_scale')
-#: keys of ``fit --json``, in order
-FIT_KEYS = SUMMARY_KEYS + EXTRA_KEYS + tuple(f'{k}_std' for k in STD_SUMMARY_KEYS) + \
+#: keys of ``fit --json``, in order: the fit's standard errors replace the online estimate's
+FIT_KEYS = SUMMARY_KEYS + EXTRA_KEYS + tuple(f'{k}_std' for k in STD_SUMMARY_KEYS
+                                             if f'{k}_std' not in SUMMARY_KEYS) + \
     ('rms', 'area_rms', 'replicates', 'online')
 
 

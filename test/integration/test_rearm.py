@@ -26,11 +26,12 @@ BAG = REPO / 'bags' / 'half_scale_c9.mcap'
 #: what the diagnostics and the service answer say
 REARMED = 're-armed for the next drop'
 #: keys of ``replay --json``: the contract's, the inflation law, the first published estimate,
-#: then the drops
+#: the standard errors, then the drops
 DROP_KEYS = ['c_init', 'cd_steady', 'beta', 'v_i', 'v_terminal', 'delta_i', 't_line_stretch',
              't_inflation_end', 'estimate_stamp', 'peak_riser_load', 'forecast_rms_error',
              'baseline_steady_rms_error', 'baseline_cinit_rms_error', 'checks', 'messages_in',
-             'messages_out', 'b0', 'b1', 'first_published']
+             'messages_out', 'b0', 'b1', 'first_published', 'c_init_std', 'beta_std', 'v_i_std',
+             't_inflation_end_std', 'v_terminal_std']
 SUMMARY_KEYS = DROP_KEYS + ['drops']
 #: silence between the two drops, s (the payload landed, the aircraft climbs again)
 GAP = 8.0
@@ -78,12 +79,13 @@ def test_each_drop_of_a_two_drop_recording_gets_its_own_estimate(two_drops):
     assert list(s) == list(SUMMARY_KEYS)
     assert len(drops) == 2 and all(list(d) == list(DROP_KEYS) for d in drops)
     # the first drop: the single drop's answer (its stamps re-encoded to the ns), top level
-    # and first entry alike; the t^6 law's intercept b0 moves with the ns most (3e-6)
+    # and first entry alike; the t^6 law's coefficients and the fits' standard errors move with
+    # the ns most (3e-6)
     for key in DROP_KEYS:
         if key not in ('messages_in', 'messages_out'):
             assert s[key] == drops[0][key], key
             if isinstance(s[key], float):
-                rel = 1e-5 if key in ('b0', 'b1') else 1e-6
+                rel = 1e-5 if key in ('b0', 'b1') or key.endswith('_std') else 1e-6
                 assert s[key] == pytest.approx(single.summary[key], rel=rel), key
             elif key == 'first_published':
                 assert s[key] == pytest.approx(single.summary[key], rel=1e-5), key
