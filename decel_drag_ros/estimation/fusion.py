@@ -493,7 +493,7 @@ class SpeedFusion:
         if self._knee is not None and self.t_knee == t_knee:
             speed = np.maximum(self._model(lt, ig, i_f), 1.0)
         else:
-            speed = np.interp(lt, _tail(self.at, None), _tail(self.av, None))
+            speed = np.interp(lt, tail_array(self.at, None), tail_array(self.av, None))
         v_knee = float(np.interp(t_knee, lt, speed))
         if not v_knee > 0.0:
             return None
@@ -506,8 +506,8 @@ class SpeedFusion:
     def arrays(self, t_from: float):
         """Load history since ``t_from`` s: times, fused speeds, loads, thetas (numpy arrays)."""
         n = sum(1 for _ in takewhile(t_from.__le__, reversed(self.t)))
-        t = _tail(self.t, n)
-        ig, i_f, f, th = (_tail(d, n) for d in (self.ig, self.if_, self.f, self.th))
+        t = tail_array(self.t, n)
+        ig, i_f, f, th = (tail_array(d, n) for d in (self.ig, self.if_, self.f, self.th))
         return t, self._model(t, ig, i_f), f, th + self.th_off
 
     def anchor(self, t_from: float, fit_lag: bool, fit_scale: bool,
@@ -544,20 +544,21 @@ class SpeedFusion:
         """
         if self.v_off is None or len(self.t) < 4:
             return None
-        at = _tail(self.at, None)
+        at = tail_array(self.at, None)
         k = int(np.searchsorted(at, t_from))
         at = at[k:]
         if len(at) < 4:
             return None
         n_a = len(at)
-        av, ath = _tail(self.av, n_a), _tail(self.ath, n_a)
-        lt = _tail(self.t, None)
+        av, ath = tail_array(self.av, n_a), tail_array(self.ath, n_a)
+        lt = tail_array(self.t, None)
         j = max(int(np.searchsorted(lt, at[0] - 0.05)) - 1, 0)
         n_l = len(lt) - j
         lt = lt[j:]
         if n_l < 4 or lt[-1] < at[0]:
             return None
-        ig, i_f, lth = _tail(self.ig, n_l), _tail(self.if_, n_l), _tail(self.th, n_l)
+        ig, i_f = tail_array(self.ig, n_l), tail_array(self.if_, n_l)
+        lth = tail_array(self.th, n_l)
         use = at <= lt[-1]
         at, av, ath = at[use], av[use], ath[use]
         if len(at) < 4:
@@ -594,10 +595,10 @@ class SpeedFusion:
             self._lag_fitted = True
         self.t_knee = t_knee
         self._knee = None if knee is None else (lt, knee)
-        yth = _lag_filter(lth, self.lag, dt)
+        yth = uniform_lag_filter(lth, self.lag, dt)
         self.th_off = float(np.mean(ath - np.interp(at, lt, yth)))
         x = ig - self.scale * i_f + (self.slope * knee if knee is not None else 0.0)
-        y = _lag_filter(x, self.lag, dt)
+        y = uniform_lag_filter(x, self.lag, dt)
         self.y_lag = float(y[-1])
         self.y_th = float(yth[-1])
         self.yl.clear()
@@ -632,7 +633,7 @@ class SpeedFusion:
         for _ in range(GAUSS_NEWTON_STEPS):
             theta = path_angle(theta0)
             sens = np.sin(theta) / max(math.sin(theta0), 1e-6)
-            lagged = _lag_filter(np.vstack([theta, sens]), self.lag, dt)
+            lagged = uniform_lag_filter(np.vstack([theta, sens]), self.lag, dt)
             y, jac = (np.interp(at, lt, row) for row in lagged)
             den = float(np.dot(jac, jac))
             if not den > 0.0:
@@ -752,10 +753,10 @@ class SpeedFusion:
             speed = np.maximum(self._model(lt, ig, i_f), 1.0)
             path = np.vstack([speed * np.sin(theta), speed * np.cos(theta), speed])
         for k, tau in enumerate(lags):
-            y = _lag_filter(signals, tau, dt)
+            y = uniform_lag_filter(signals, tau, dt)
             sampled[k] = y[:, j] * (1.0 - w) + y[:, j + 1] * w
             if self.vector_sensor:
-                lagged = _lag_filter(path, tau, dt)
+                lagged = uniform_lag_filter(path, tau, dt)
                 ratio = np.hypot(lagged[0], lagged[1]) / lagged[2]
                 observed[k] = av / (ratio[j] * (1.0 - w) + ratio[j + 1] * w)
             else:
@@ -799,7 +800,7 @@ def _solve(columns, y, prior=None):
     return coef, y - np.einsum('rsi,ri->rs', x, coef)
 
 
-def _tail(d: deque, n: Optional[int]) -> np.ndarray:
+def tail_array(d: deque, n: Optional[int]) -> np.ndarray:
     """Return the last ``n`` items of deque ``d`` (all if None) as a float array."""
     if n is None or n >= len(d):
         return np.fromiter(d, float, len(d))
@@ -807,7 +808,7 @@ def _tail(d: deque, n: Optional[int]) -> np.ndarray:
     return out[::-1]
 
 
-def _lag_filter(x: np.ndarray, tau: float, dt: float) -> np.ndarray:
+def uniform_lag_filter(x: np.ndarray, tau: float, dt: float) -> np.ndarray:
     """
     First-order lag y' = (x - y)/tau on a uniform grid of step ``dt``, at rest at x[0].
 

@@ -44,8 +44,8 @@ import numpy as np
 from ..drop import DropParameters
 from ..physics import forecast as forecast_module
 from ..physics import model
-from .fusion import (LOCAL_ANCHOR, LOCAL_SAMPLES, SCALE_PRIOR_WEIGHT, SpeedFusion, _lag_filter,
-                     _tail)
+from .fusion import (LOCAL_ANCHOR, LOCAL_SAMPLES, SCALE_PRIOR_WEIGHT, SpeedFusion, tail_array,
+                     uniform_lag_filter)
 from .identification import PRE_FIT_START, SMOOTHING_WIDTH, causal_load_rate, smoothed_load
 
 #: factor on every fitted standard error: the linearised fits do not see their grid searches
@@ -219,9 +219,9 @@ def _speed_part(fusion: SpeedFusion, *, t_from: float, t_f: float, local_anchor:
     """
     if len(fusion.t) < 4 or len(fusion.at) < 4:
         return None
-    lt, i_f = _tail(fusion.t, None), _tail(fusion.if_, None)
+    lt, i_f = tail_array(fusion.t, None), tail_array(fusion.if_, None)
     t_model, v_model, _, _ = fusion.arrays(float(lt[0]))
-    at, av = _tail(fusion.at, None), _tail(fusion.av, None)
+    at, av = tail_array(fusion.at, None), tail_array(fusion.av, None)
     use = (at >= t_from) & (at <= lt[-1]) & (at >= lt[0])
     at, av = at[use], av[use]
     if len(at) < 6:
@@ -229,13 +229,13 @@ def _speed_part(fusion: SpeedFusion, *, t_from: float, t_f: float, local_anchor:
     dt = (lt[-1] - lt[0]) / (len(lt) - 1)
     lag = max(float(fusion.lag), 0.0)
     step = max(0.25 * lag, 2.0 * dt, 1e-3)
-    lagged = [np.interp(at, lt, _lag_filter(v_model, tau, dt))
+    lagged = [np.interp(at, lt, uniform_lag_filter(v_model, tau, dt))
               for tau in (lag, max(lag - step, 0.0), lag + step)]
     residual = av - lagged[0]
     keep = np.abs(residual - np.median(residual)) <= max(
         6.0 * 1.4826 * float(np.median(np.abs(residual - np.median(residual)))), 1.0)
     d_tau = (lagged[2] - lagged[1]) / (lag + step - max(lag - step, 0.0))
-    lagged_if = np.interp(at, lt, _lag_filter(i_f, lag, dt))
+    lagged_if = np.interp(at, lt, uniform_lag_filter(i_f, lag, dt))
     jacobian = np.column_stack([np.ones(len(at)), -lagged_if, d_tau])[keep]
     prior = np.array([0.0, SCALE_PRIOR_WEIGHT / PRIOR_RESIDUAL_VARIANCE, 0.0])
     cov = _covariance(jacobian, residual[keep], prior=prior)

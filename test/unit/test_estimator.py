@@ -12,7 +12,7 @@ import pytest
 from decel_drag_ros.drop import STANDARD_GRAVITY, DropParameters
 from decel_drag_ros.estimation.estimator import DropEstimator, EstimatorConfig
 from decel_drag_ros.events import DiagnosticsOutput, DragOutput, ForecastOutput
-from decel_drag_ros.estimation.fusion import RiserSum, SpeedFusion, _lag_filter
+from decel_drag_ros.estimation.fusion import RiserSum, SpeedFusion, uniform_lag_filter
 from decel_drag_ros.sim.presets import ALL_PRESETS
 from decel_drag_ros.commands.simulate import simulate_drop
 
@@ -93,9 +93,9 @@ def test_lag_filter_is_the_first_order_recursion(tau):
     for k, xk in enumerate(x):   # y[n] = r y[n-1] + (1 - r) x[n], at rest at x[0]
         y = r * y + (1.0 - r) * xk
         ref[k] = y
-    np.testing.assert_allclose(_lag_filter(x, tau, 0.002), ref, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(uniform_lag_filter(x, tau, 0.002), ref, rtol=0, atol=1e-9)
     # one signal per row: each row filtered on its own
-    both = _lag_filter(np.vstack([x, 2.0 * x]), tau, 0.002)
+    both = uniform_lag_filter(np.vstack([x, 2.0 * x]), tau, 0.002)
     np.testing.assert_allclose(both, np.vstack([ref, 2.0 * ref]), rtol=0, atol=1e-9)
 
 
@@ -111,7 +111,7 @@ def _lagged_drop(lag=0.12, m=50.0, dt=0.002):
     a = -load / m_p
     v = 50.0 + np.concatenate([[0.0], np.cumsum(0.5 * (a[1:] + a[:-1]) * dt)])
     fusion = SpeedFusion(m)
-    sensor = _lag_filter(v, lag, dt)
+    sensor = uniform_lag_filter(v, lag, dt)
     for k, tk in enumerate(t):
         if k % 10 == 0:
             fusion.airspeed(tk, sensor[k], 0.0)
@@ -151,7 +151,7 @@ def test_speed_and_load_at_a_past_time_are_interpolated():
 def test_speed_fusion_fits_the_sensor_lag_and_leads_the_sensor():
     """A synthetic deceleration seen by a sensor with a 0.12 s first-order lag."""
     t, v, _, fusion = _lagged_drop(lag=0.12)
-    sensor = _lag_filter(v, 0.12, 0.002)
+    sensor = uniform_lag_filter(v, 0.12, 0.002)
     fusion.anchor(0.0, fit_lag=True, fit_scale=True)
     assert fusion.lag == pytest.approx(0.12, abs=0.006)
     assert fusion.speed == pytest.approx(v[-1], abs=0.1)
