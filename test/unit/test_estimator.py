@@ -15,6 +15,7 @@ from decel_drag_ros.events import DiagnosticsOutput, DragOutput, ForecastOutput
 from decel_drag_ros.estimation.fusion import RiserSum, SpeedFusion, uniform_lag_filter
 from decel_drag_ros.sim.presets import ALL_PRESETS
 from decel_drag_ros.commands.simulate import simulate_drop
+from test_truth_paths import DRAG_AREA, T_F, inflation_areas
 
 pytestmark = pytest.mark.unit
 
@@ -215,11 +216,9 @@ def test_preset_drag_law_targets(preset_runs, name):
     The refined estimate at the requirements.
 
     C_init within 5 %, V_i within 3 %, beta within 5 %, delta(t_i) within C_init's 5 % (delta_i = D
-    a_i / V_i^2 with a_i proportional to C_init V_i^2: it carries C_init's error). Eq. 18's
-    coefficients against the simulator's: b1 within 10 % (A_f = b0 + b1 t_fill^6 is C_init's 5 %;
-    t_fill within 20 ms of a 1-2.5 s fill moves b1 by six times its relative error, up to a further
-    5-12 %: 10 % is the tighter of the two) and b0 within 20 % (b0 is 1-8 % of S: 20 % of it is at
-    most 1.6 % of S in the drag area, below C_init's 5 % of C_init S).
+    a_i / V_i^2 with a_i proportional to C_init V_i^2: it carries C_init's error). Eq. 18's law
+    against the simulator's by its two drag areas, b0 and b0 + b1 t_fill^6, at C_init's 5 %
+    (the rule of ``test_truth_paths``).
     """
     sim, est, _ = preset_runs[name]
     truth, e = sim.truth, est.estimate
@@ -228,9 +227,11 @@ def test_preset_drag_law_targets(preset_runs, name):
     assert e.beta == pytest.approx(truth['beta'], rel=0.05)
     assert e.delta_i == pytest.approx(truth['delta_i'], rel=0.05)
     scenario = sim.scenario                       # the simulator's own Eq. 18 inflation
-    assert e.b1 == pytest.approx(scenario.b1, rel=0.1)
-    assert e.b0 == pytest.approx(scenario.b0, rel=0.2)
-    assert e.fill_time == pytest.approx(scenario.fill_time, abs=0.02)
+    areas = inflation_areas(e.b0, e.b1, e.fill_time)
+    true = inflation_areas(scenario.b0, scenario.b1, scenario.fill_time)
+    for key, area in areas.items():
+        assert area == pytest.approx(true[key], rel=DRAG_AREA), key
+    assert e.fill_time == pytest.approx(scenario.fill_time, abs=T_F)
     assert set(e.checks) >= {'v_i_above_v_terminal', 'c_init_positive', 'speed_ratio_below_4',
                              'delta_i_below_1'}
 
