@@ -117,17 +117,23 @@ class ForecastOutput:
         Frame of the airspeed input.
     compute : callable, optional
         ``compute() -> (points, downrange)``, called once, in place of the two arrays.
+    band : callable, optional
+        ``band() -> points`` with the quantile columns filled, called once (after ``compute``)
+        when ``points`` is first read; until then, and where it fails, the quantiles are the
+        values. ``base_points`` reads the forecast without computing the band.
     """
 
-    __slots__ = ('stamp', 'heading', 'frame_id', '_compute', '_points', '_downrange')
+    __slots__ = ('stamp', 'heading', 'frame_id', '_compute', '_band', '_points', '_downrange')
 
     def __init__(self, stamp: float, points: Optional[np.ndarray] = None,
                  downrange: Optional[np.ndarray] = None, heading: Tuple[float, float] = (1.0, 0.0),
-                 frame_id: str = '', compute: Optional[Callable[[], tuple]] = None):
+                 frame_id: str = '', compute: Optional[Callable[[], tuple]] = None,
+                 band: Optional[Callable[[], np.ndarray]] = None):
         if compute is None and (points is None or downrange is None):
             raise ValueError('ForecastOutput needs points and downrange, or compute')
         self.stamp, self.heading, self.frame_id = stamp, heading, frame_id
-        self._compute, self._points, self._downrange = compute, points, downrange
+        self._compute, self._band = compute, band
+        self._points, self._downrange = points, downrange
 
     def _resolve(self) -> None:
         compute, self._compute = self._compute, None
@@ -139,11 +145,31 @@ class ForecastOutput:
             points, downrange = np.empty((0, len(FORECAST_COLUMNS))), np.empty(0)
         self._points, self._downrange = points, downrange
 
+    def _resolve_band(self) -> None:
+        band, self._band = self._band, None
+        if not len(self._points):
+            return
+        try:
+            banded = band()
+        except (ValueError, ArithmeticError):
+            return
+        if banded.shape == self._points.shape and np.isfinite(banded).all():
+            self._points = banded
+
     @property
-    def points(self) -> np.ndarray:
+    def base_points(self) -> np.ndarray:
+        """Return the points without computing the band (quantile columns: maybe the values)."""
         if self._compute is not None:
             self._resolve()
         return self._points
+
+    @property
+    def points(self) -> np.ndarray:
+        points = self.base_points
+        if self._band is not None:
+            self._resolve_band()
+            points = self._points
+        return points
 
     @property
     def downrange(self) -> np.ndarray:

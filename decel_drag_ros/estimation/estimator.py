@@ -842,19 +842,23 @@ class DropEstimator:
         drop, cfg, t0, spread = self.drop, self.config, fusion.t_last, self._uncertainty
         v_terminal = self.v_terminal
 
+        computed = {}
+
         def compute():   # (run when the output is first read; everything it uses is captured)
             fc = forecast_module.forecast(drop, c_init=c_init, v_i=v_i, beta=beta, t0=t0, v0=v0,
                                           theta0=theta0, horizon=cfg.forecast_horizon,
                                           output_dt=cfg.forecast_output_dt, stop_fraction=0.01)
-            if spread is not None:
-                fc = uncertainty.forecast_band(
-                    fc, drop=drop, c_init=c_init, v_i=v_i, v_terminal=v_terminal,
-                    uncertainty=spread, t0=t0, v0=v0, theta0=theta0,
-                    horizon=cfg.forecast_horizon, output_dt=cfg.forecast_output_dt)
+            computed['forecast'] = fc
             return fc.points(), fc.downrange
 
+        def band():      # (run when the points are read for publishing or scoring)
+            return uncertainty.forecast_band(
+                computed.pop('forecast'), drop=drop, c_init=c_init, v_i=v_i,
+                v_terminal=v_terminal, uncertainty=spread, t0=t0, v0=v0, theta0=theta0,
+                horizon=cfg.forecast_horizon, output_dt=cfg.forecast_output_dt).points()
+
         out = ForecastOutput(stamp=t0, heading=self._heading, frame_id=self._frame_id,
-                             compute=compute)
+                             compute=compute, band=None if spread is None else band)
         if self.first_forecast is None:
             self.first_forecast = out
         self._out.append(out)

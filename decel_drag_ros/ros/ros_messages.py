@@ -274,10 +274,10 @@ def _finite_output(output) -> bool:
             and math.isfinite(output.stamp)
     if type(output) is EstimateOutput or type(output) is OpeningOutput:
         return all(math.isfinite(value) for value in output.values)
-    if isinstance(output, ForecastOutput):
-        return (output.points.ndim == 2 and output.points.shape[1] == len(FORECAST_COLUMNS)
-                and len(output.points) > 0
-                and bool(np.isfinite(output.points).all())
+    if isinstance(output, ForecastOutput):   # (a band is finite or not used: see events)
+        points = output.base_points
+        return (points.ndim == 2 and points.shape[1] == len(FORECAST_COLUMNS)
+                and len(points) > 0 and bool(np.isfinite(points).all())
                 and bool(np.isfinite(output.downrange).all()))
     return True
 
@@ -747,7 +747,7 @@ class TelemetryPipeline:
                 return False
             value, what = math.sqrt(value), 'drag'
         elif isinstance(output, ForecastOutput):
-            loads = np.abs(output.points[:, 2:4])
+            loads = np.abs(output.base_points[:, 2:4])
             value = float(loads.max())
             if value <= self.output_bound()[0]:
                 return False
@@ -937,7 +937,7 @@ class TelemetryPipeline:
             if self._above_bound(output):
                 continue
             samples = isinstance(output, ForecastOutput) and self.samples_wanted()
-            self.messages_out += (_forecast_messages(len(output.points)) if samples else
+            self.messages_out += (_forecast_messages(len(output.base_points)) if samples else
                                   _FORECAST_MESSAGES) if isinstance(output, ForecastOutput) else 1
             if isinstance(output, DragOutput):
                 emit(DRAG_TOPIC, drag_message(output) if build else output)

@@ -521,6 +521,26 @@ def test_a_forecast_is_integrated_once_when_read_and_a_failed_one_is_withheld():
         ForecastOutput(stamp=1.0)
 
 
+def test_the_band_is_computed_once_only_where_the_points_are_read():
+    from decel_drag_ros.events import ForecastOutput
+    from decel_drag_ros.ros.ros_messages import _finite_output
+    calls = []
+    base = np.ones((3, len(FORECAST_COLUMNS)))
+
+    def band():
+        calls.append(1)
+        return base + 1.0
+
+    out = ForecastOutput(stamp=1.0, compute=lambda: (base, np.zeros(3)), band=band)
+    assert _finite_output(out) and calls == []        # the pipeline's checks read no band
+    assert np.array_equal(out.base_points, base) and calls == []
+    assert np.array_equal(out.points, base + 1.0) and calls == [1]
+    assert np.array_equal(out.points, base + 1.0) and calls == [1]
+    failing = ForecastOutput(stamp=1.0, compute=lambda: (base, np.zeros(3)),
+                             band=lambda: np.full_like(base, np.nan))
+    assert np.array_equal(failing.points, base)       # a non-finite band: the values stand
+
+
 def test_drag_outputs_resume_at_once_after_a_looped_replay_resets_the_estimator(synthetic):
     from decel_drag_ros.ros.parameters import metadata_values, resolve
     from decel_drag_ros.ros.ros_messages import DRAG_TOPIC, TelemetryPipeline
