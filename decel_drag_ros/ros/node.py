@@ -553,6 +553,11 @@ class DecelDragLifecycleNode(_DecelDrag, LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
 
+#: longest wait of the executor between two looks at rclpy.ok(), s: a shutdown whose wake-up
+#: the executor misses (a SIGINT between two waits) still ends the node within this time
+SHUTDOWN_POLL = 0.5
+
+
 def _params_files(argv) -> list:
     """Return the ``--params-file`` arguments among the ``--ros-args`` of ``argv``."""
     files, ros_args = [], False
@@ -633,7 +638,7 @@ def main(args=None) -> int:
         # short-lived objects
         gc.freeze()
         while rclpy.ok() and not node.fatal.done():
-            executor.spin_once()
+            executor.spin_once(timeout_sec=SHUTDOWN_POLL)
         if node.fatal.done():
             print(f'decel-drag-node: error: {node.fatal.result()}', file=sys.stderr)
             status = 2
