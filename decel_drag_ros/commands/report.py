@@ -384,6 +384,13 @@ def _cell(text: str) -> str:
     return text.replace('|', '\\|')
 
 
+def _error_cell(key: str, error) -> str:
+    """Return an error cell: relative in %, t_f's (s) in ms."""
+    if key == 't_f':
+        return number(None if error is None else 1e3 * error)
+    return _percent(error)
+
+
 def table_markdown(rows: List[dict]) -> str:
     """``table3.md``: the Table 3 reproduction, then the forecast, loads and errors table."""
     labels = {'c_init_ratio': 'C_init/C_D^steady', 'speed_ratio': 'V_i/V_f', 'beta': 'β',
@@ -411,21 +418,13 @@ def table_markdown(rows: List[dict]) -> str:
                                               'peak_load_per_weight', 'forecast_rms_error',
                                               'baseline_steady_rms_error',
                                               'baseline_cinit_rms_error')]
-        cells += [_percent(row.get(f'{k}_error')) for k in RELATIVE_ERRORS]
-        t_f_error = row.get('t_f_error')
-        cells.append(number(None if t_f_error is None else 1e3 * t_f_error))
+        cells += [_error_cell(k, row.get(f'{k}_error')) for k in RELATIVE_ERRORS + ('t_f',)]
         lines.append(f'| {row["recording"]} | ' + ' | '.join(cells) + ' |')
     lines += ['', 't_f: end of inflation since line stretch. RMS: riser force over the '
               f'{SCORE_WINDOW:g} s after the first post-inflation forecast, for it and for the '
               'constant-C (β = 2) baselines integrated from the same state. Errors: estimate '
               'against the truth (relative; t_f in ms).', '']
     return '\n'.join(lines + _first_published_lines(rows) + _inflation_lines(rows))
-
-
-def _error_cell(key: str, error) -> str:
-    if key == 't_f':
-        return number(None if error is None else 1e3 * error)
-    return _percent(error)
 
 
 def _first_published_lines(rows: List[dict]) -> List[str]:
