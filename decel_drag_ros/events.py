@@ -165,11 +165,11 @@ class ForecastOutput:
 
     @property
     def points(self) -> np.ndarray:
-        points = self.base_points
+        if self._compute is not None:
+            self._resolve()
         if self._band is not None:
             self._resolve_band()
-            points = self._points
-        return points
+        return self._points
 
     @property
     def downrange(self) -> np.ndarray:
