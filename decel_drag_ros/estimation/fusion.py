@@ -50,6 +50,11 @@ GAUSS_NEWTON_STEPS = 2
 #: the sensor-lag search first tries every this-many-th candidate lag, then the neighbours of
 #: the best of those
 COARSE_STEP = 4
+#: airspeed samples off a speed fit by more than this many standard deviations (and
+#: OUTLIER_FLOOR m/s) are left out of the next fit (spikes, faults)
+OUTLIER_MADS, OUTLIER_FLOOR = 6.0, 1.0
+#: median absolute deviation to standard deviation of a normal distribution
+MAD_TO_SIGMA = 1.4826
 
 
 class Cell:
@@ -677,9 +682,7 @@ class SpeedFusion:
         else:
             best = self._fit_lags(lags, at, av, lt, ig, i_f, knee, dt, fit_scale, None)
         # one robust pass: drop airspeed samples far off the best fit (spikes, faults), refit
-        resid = best[3]
-        mad = float(np.median(np.abs(resid - np.median(resid))))
-        keep = np.abs(resid) <= max(6.0 * 1.4826 * mad, 1.0)
+        keep = robust_inliers(best[3], centre=0.0)
         if not keep.all() and keep.sum() >= 4:
             best = self._fit_lags(lags, at, av, lt, ig, i_f, knee, dt, fit_scale, keep)
         else:
@@ -798,6 +801,33 @@ def _solve(columns, y, prior=None):
         rhs[:, -1] += weight * value
     coef = np.linalg.solve(gram, rhs[..., None])[..., 0]
     return coef, y - np.einsum('rsi,ri->rs', x, coef)
+
+
+def robust_inliers(residual: np.ndarray, *, centre: Optional[float] = None) -> np.ndarray:
+    """
+    Return the mask of the airspeed samples near a speed fit: faults and spikes out.
+
+    Near is within :data:`OUTLIER_MADS` scaled median absolute deviations (the MAD about the
+    residuals' median, times :data:`MAD_TO_SIGMA`) of ``centre``, and at least
+    :data:`OUTLIER_FLOOR`.
+
+    Parameters
+    ----------
+    residual : numpy.ndarray
+        Airspeed minus the fitted sensor model, m/s.
+    centre : float, optional
+        Residual the distances are taken from, m/s: 0 for a fit with its own offset; the
+        residuals' median when None.
+
+    Returns
+    -------
+    numpy.ndarray of bool
+
+    """
+    median = float(np.median(residual))
+    spread = MAD_TO_SIGMA * float(np.median(np.abs(residual - median)))
+    centre = median if centre is None else centre
+    return np.abs(residual - centre) <= max(OUTLIER_MADS * spread, OUTLIER_FLOOR)
 
 
 def tail_array(d: deque, n: Optional[int]) -> np.ndarray:

@@ -34,7 +34,7 @@ from scipy.signal import lfilter
 
 from ..physics import model
 from ..drop import DropParameters
-from .fusion import SpeedFusion
+from .fusion import MAD_TO_SIGMA, SpeedFusion, robust_inliers
 from .identification import identify_inflation_end, smoothed_load
 
 #: airspeed samples from this long before line stretch enter the speed fit, s
@@ -62,11 +62,6 @@ STD_KEYS = ('c_init', 'beta', 'v_i', 't_inflation_end', 'b0', 'b1', 'delta_i',
 #: most speed fits, each fed with the sensor lag of the one before, until the lag changes by at
 #: most LAG_TOLERANCE s
 LAG_PASSES, LAG_TOLERANCE = 4, 0.002
-#: airspeed samples off a speed fit by more than this many standard deviations (and
-#: OUTLIER_FLOOR m/s) are left out of the next
-OUTLIER_MADS, OUTLIER_FLOOR = 6.0, 1.0
-#: median absolute deviation to standard deviation of a normal distribution
-MAD_TO_SIGMA = 1.4826
 
 
 class RecordFitError(ValueError):
@@ -272,7 +267,7 @@ def fit_speed(*, load_t: np.ndarray, load: np.ndarray, air_t: np.ndarray,
                              lag_guess=lag)
         if fusion is None:
             return None
-        keep = _inliers(air_speed - _sensor(fusion, t0=float(load_t[0]), air_t=air_t)[1])
+        keep = robust_inliers(air_speed - _sensor(fusion, t0=float(load_t[0]), air_t=air_t)[1])
         converged = abs(fusion.lag - lag) <= LAG_TOLERANCE
         lag = fusion.lag
         if converged:
@@ -300,18 +295,6 @@ def _sensor(fusion: SpeedFusion, *, t0: float, air_t: np.ndarray):
     """
     t, v, _, theta = fusion.arrays(t0)
     return (t, v, theta), np.interp(air_t, t, lag_filter(values=v, tau=fusion.lag, t=t))
-
-
-def _inliers(residual: np.ndarray) -> np.ndarray:
-    """
-    Return the samples whose residual is near the median: faults and spikes out.
-
-    Near is within :data:`OUTLIER_MADS` scaled median absolute deviations (and at least
-    :data:`OUTLIER_FLOOR` m/s).
-    """
-    centre = float(np.median(residual))
-    mad = MAD_TO_SIGMA * float(np.median(np.abs(residual - centre)))
-    return np.abs(residual - centre) <= max(OUTLIER_MADS * mad, OUTLIER_FLOOR)
 
 
 def _fed_fusion(*, load_t, load, air_t, air_speed, air_theta, t_line_stretch, mass, lags,

@@ -44,8 +44,8 @@ import numpy as np
 from ..drop import DropParameters
 from ..physics import forecast as forecast_module
 from ..physics import model
-from .fusion import (LOCAL_ANCHOR, LOCAL_SAMPLES, SCALE_PRIOR_WEIGHT, SpeedFusion, tail_array,
-                     uniform_lag_filter)
+from .fusion import (LOCAL_ANCHOR, LOCAL_SAMPLES, SCALE_PRIOR_WEIGHT, SpeedFusion, robust_inliers,
+                     tail_array, uniform_lag_filter)
 from .identification import PRE_FIT_START, SMOOTHING_WIDTH, causal_load_rate, smoothed_load
 
 #: factor on every fitted standard error: the linearised fits do not see their grid searches
@@ -232,8 +232,7 @@ def _speed_part(fusion: SpeedFusion, *, t_from: float, t_f: float, local_anchor:
     lagged = [np.interp(at, lt, uniform_lag_filter(v_model, tau, dt))
               for tau in (lag, max(lag - step, 0.0), lag + step)]
     residual = av - lagged[0]
-    keep = np.abs(residual - np.median(residual)) <= max(
-        6.0 * 1.4826 * float(np.median(np.abs(residual - np.median(residual)))), 1.0)
+    keep = robust_inliers(residual)
     d_tau = (lagged[2] - lagged[1]) / (lag + step - max(lag - step, 0.0))
     lagged_if = np.interp(at, lt, uniform_lag_filter(i_f, lag, dt))
     jacobian = np.column_stack([np.ones(len(at)), -lagged_if, d_tau])[keep]

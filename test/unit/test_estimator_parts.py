@@ -17,6 +17,7 @@ from decel_drag_ros.estimation.drag_law import (TfVotes, acceleration_modulus_at
 from decel_drag_ros.drop import DropParameters
 from decel_drag_ros.estimation.estimate_status import ESTIMATE_STATUS, estimate_status
 from decel_drag_ros.estimation.estimator_config import EstimatorConfig
+from decel_drag_ros.estimation.fusion import robust_inliers
 from decel_drag_ros.events import ERROR, OK, WARN, AirspeedSample, Estimate, RiserLoadSample
 from decel_drag_ros.estimation.input_gate import (JUMP_SAMPLES, STAMP_AHEAD, STAMP_BEHIND,
                                                   StampGate, airspeed_value, load_reject_reason)
@@ -521,3 +522,16 @@ def test_after_a_rearm_the_note_comes_with_what_the_estimator_waits_for():
     status = _status(Estimate(), rearm_note=(WARN, 're-armed for the next drop (quiet)'))
     assert status.level == WARN
     assert status.message == 're-armed for the next drop (quiet); waiting for line stretch'
+
+
+def test_the_speed_fits_leave_out_the_samples_far_off_the_fit():
+    rng = np.random.default_rng(7)
+    residual = rng.normal(0.3, 0.5, 200)
+    residual[[20, 120]] = [0.3 + 5.0, 0.3 - 4.0]
+    # 6 scaled MADs of a 0.5 m/s scatter: 3 m/s about the median keeps everything but the spikes
+    kept = robust_inliers(residual)
+    assert list(np.flatnonzero(~kept)) == [20, 120]
+    # about 0 instead of the median, the floor of 1 m/s holds a spread that small
+    tight = np.array([0.0, 0.01, -0.01, 0.02, -0.02, 0.9, -0.95, 1.2])
+    assert list(robust_inliers(tight, centre=0.0)) == [True] * 7 + [False]
+    assert list(robust_inliers(tight + 0.5, centre=0.0)) == [True] * 5 + [False, True, False]
