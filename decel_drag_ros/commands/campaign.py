@@ -30,6 +30,7 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from ..drop import STANDARD_GRAVITY, DropParameters
+from ..physics import model
 
 # ----------------------------------------------------------------------------- ranges
 
@@ -331,8 +332,8 @@ CALIBRATION = {
 }
 #: an error within this many sigma counts as covered
 COVERAGE_SIGMAS = 2.0
-#: the paper's validity range of V_i / V_T (truth values)
-VALIDITY = (1.15, 4.0)
+#: the validity range of V_i / V_T judged (truth values): the checks warn below, fail above
+VALIDITY = (model.SPEED_RATIO_WARN, model.SPEED_RATIO_LIMIT)
 #: |beta - 2| above which the forecast must beat the constant-coefficient baselines
 BASELINE_BETA_MARGIN = 0.3
 

@@ -30,6 +30,9 @@ DISK_CD_STEADY = 1.1
 
 #: requirement 4: V_i / V_f below this (Strickland & Macha, porous parachutes)
 SPEED_RATIO_LIMIT = 4.0
+#: V_i / V_T below this (and above 1) warns: Eq. 10 divides by ln(V_i / V_T) < 0.14, so 1 % of
+#: error in V_i moves beta by more than 7 % of (beta - 2)
+SPEED_RATIO_WARN = 1.15
 #: requirement 5: delta(t_i) "should not exceed an upper bound approximating 10^0". Above
 #: DELTA_WARN the check warns; above DELTA_ERROR ("far above") it fails. The paper's own drops
 #: reach delta(t_i) = 3.17 (Table 3) and it still calls them "in the desired range", so the
@@ -606,12 +609,24 @@ class Check(NamedTuple):
     message: str
 
 
+def _terminal_speed_check(v_i: float, v_f: float) -> Check:
+    """Return ``v_i_above_v_terminal`` for finite V_i and V_T (m/s)."""
+    if v_i <= v_f:
+        return Check('v_i_above_v_terminal', 'error', f'V_i={v_i:.4g} m/s <= V_T={v_f:.4g} m/s')
+    if 0.0 < v_f and v_i < SPEED_RATIO_WARN * v_f:
+        return Check('v_i_above_v_terminal', 'warn',
+                     f'V_i={v_i:.4g} m/s > V_T={v_f:.4g} m/s but V_i/V_T={v_i / v_f:.4g} < '
+                     f'{SPEED_RATIO_WARN:g}: beta by Eq. 10 is ill-conditioned')
+    return Check('v_i_above_v_terminal', 'ok', f'V_i={v_i:.4g} m/s > V_T={v_f:.4g} m/s')
+
+
 def validity_checks(c_init: float, v_i: float, v_f: float,
                     delta_i: Optional[float] = None) -> List[Check]:
     """
     Return the paper's requirements on a deceleration, as structured checks.
 
-    - ``v_i_above_v_terminal``: V_i > V_T, a deceleration (after Eq. 10); error otherwise.
+    - ``v_i_above_v_terminal``: V_i > V_T, a deceleration (after Eq. 10); error otherwise,
+      warn below :data:`SPEED_RATIO_WARN` V_T (beta by Eq. 10 ill-conditioned).
     - ``c_init_positive``: C_init > 0, no drag reversal (after Eq. 10); error otherwise.
     - ``speed_ratio_below_4``: V_i/V_f < 4, no wake recontact / drag reversal (requirement 4);
       error otherwise.
@@ -643,9 +658,7 @@ def validity_checks(c_init: float, v_i: float, v_f: float,
 
     checks = []
     if finite(v_i) and finite(v_f):
-        ok = v_i > v_f
-        checks.append(Check('v_i_above_v_terminal', 'ok' if ok else 'error',
-                            f'V_i={v_i:.4g} m/s {">" if ok else "<="} V_T={v_f:.4g} m/s'))
+        checks.append(_terminal_speed_check(v_i, v_f))
     else:
         checks.append(Check('v_i_above_v_terminal', 'error',
                             f'V_i={v_i!r} or V_T={v_f!r} is not a finite number'))

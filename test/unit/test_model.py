@@ -204,6 +204,10 @@ def test_validity_checks_on_table3_rows():
                    'speed_ratio_below_4': 'error', 'delta_i_below_1': 'error'}
     assert levels(3.0, 0.9, None) == {'v_i_above_v_terminal': 'error', 'c_init_positive': 'ok',
                                       'speed_ratio_below_4': 'ok'}
+    near = {c.name: c for c in model.validity_checks(3.0, 1.1, 1.0, 0.5)}
+    assert near['v_i_above_v_terminal'].level == 'warn'
+    assert 'V_i/V_T=1.1 < 1.15' in near['v_i_above_v_terminal'].message
+    assert levels(3.0, 1.15, None)['v_i_above_v_terminal'] == 'ok'
     nan = model.validity_checks(float('nan'), 10.0, 5.0, float('nan'))
     assert {c.name: c.level for c in nan}['c_init_positive'] == 'error'
     assert model.worst_level(nan) == 'error'

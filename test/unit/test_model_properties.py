@@ -370,7 +370,9 @@ def test_validity_checks_never_raise_and_judge_by_the_papers_bounds(c_init, v_i,
     level = {c.name: c.level for c in checks}
     assert model.worst_level(checks) == max(level.values(), key=model.LEVELS.index)
     finite = math.isfinite(v_i) and math.isfinite(v_f)
-    assert (level['v_i_above_v_terminal'] == 'ok') == (finite and v_i > v_f)
+    near_terminal = finite and 0.0 < v_f < v_i < 1.15 * v_f
+    assert (level['v_i_above_v_terminal'] == 'warn') == near_terminal
+    assert (level['v_i_above_v_terminal'] == 'error') == (not finite or v_i <= v_f)
     assert (level['c_init_positive'] == 'ok') == (math.isfinite(c_init) and c_init > 0.0)
     assert (level['speed_ratio_below_4'] == 'ok') == (finite and v_f > 0.0 and v_i / v_f < 4.0)
     if delta_i is not None:
