@@ -336,6 +336,8 @@ COVERAGE_SIGMAS = 2.0
 VALIDITY = (model.SPEED_RATIO_WARN, model.SPEED_RATIO_LIMIT)
 #: |beta - 2| above which the forecast must beat the constant-coefficient baselines
 BASELINE_BETA_MARGIN = 0.3
+#: metrics of the whole-record fit (``--fit``) -> its target on |error| (%) or None
+FIT_TARGETS = {'c_init': 2.0, 'v_i': 1.5, 'beta': None, 't_f': None}
 
 
 def inside_validity(truth: Dict[str, float]) -> bool:
@@ -508,6 +510,8 @@ def distribution(rows: List[dict]) -> dict:
                 1 for r in scored if r['first'] is not None and r['first'][metric] is not None
                 and abs(r['first'][metric]) <= bound))
     out['calibration'] = calibration_distribution(scored)
+    if any('fit' in r for r in rows):
+        out['fit'] = fit_distribution(rows)
     out['all_targets'] = share(sum(1 for r in scored if r['meets_all']))
     out['all_within_bounds'] = share(sum(1 for r in scored if r['within_bounds']))
     return out
@@ -536,6 +540,31 @@ def calibration_distribution(rows: List[dict]) -> dict:
     shares = [x for x in shares if x is not None]
     out['band_coverage'] = {'n': len(shares),
                             'mean': float(np.mean(shares)) if shares else None}
+    return out
+
+
+def fit_distribution(rows: List[dict]) -> dict:
+    """
+    Return the whole-record fit's accuracy beside the online final estimate's.
+
+    ``n`` (drops with a fit), ``fit`` and ``online``: metric -> {n, median, p90, max} of |error|
+    over the drops with a fit (:data:`FIT_TARGETS`); ``within_target`` and
+    ``online_within_target``: metric -> share of all ``rows`` within its target (a drop
+    without a fit or an estimate misses it); ``calibration``: the fit's 1-sigma standard errors
+    as :func:`calibration_distribution` gives them.
+    """
+    fitted = [r for r in rows if r.get('fit') is not None]
+    out = {'n': len(fitted)}
+    for kind, key in (('fit', 'fit'), ('online', 'final')):
+        out[kind] = {m: _stats([r[key][m] for r in fitted if r[key] is not None], True)
+                     for m in FIT_TARGETS}
+        out[f'{kind}_within_target' if kind == 'online' else 'within_target'] = {
+            m: (sum(1 for r in rows if r.get(key) is not None and r[key][m] is not None
+                    and abs(r[key][m]) <= limit) / len(rows) if rows else None)
+            for m, limit in FIT_TARGETS.items() if limit is not None}
+    out['calibration'] = calibration_distribution(
+        [{'calibration': {'first': r.get('fit_calibration'), 'final': None}} for r in fitted]
+    )['first']
     return out
 
 
@@ -571,8 +600,27 @@ def _scenario_of(path: Path, metadata: Optional[dict]) -> dict:
     return out
 
 
-def replay_row(path) -> dict:
-    """Replay one recording and score it; a replay that raises is a row with its ``error``."""
+def _fit_row(result, replicates: int) -> dict:
+    """Return a row's whole-record fit entries: ``fit`` (signed errors), its calibration."""
+    from types import SimpleNamespace
+    from .fit import fit_replayed
+    try:
+        summary, _ = fit_replayed(result, replicates=replicates)
+    except ValueError as exc:
+        return {'fit': None, 'fit_calibration': None, 'fit_error': str(exc)}
+    fitted = SimpleNamespace(**summary)
+    return {'fit': {m: _finite(METRICS[m][2](fitted, result.truth, result.summary))
+                    for m in FIT_TARGETS},
+            'fit_calibration': _calibration(fitted, result.truth), 'fit_error': None}
+
+
+def replay_row(path, fit_replicates: Optional[int] = None) -> dict:
+    """
+    Replay one recording and score it; a replay that raises is a row with its ``error``.
+
+    With ``fit_replicates`` (bootstrap replicates, 0 or more) the whole-record fit
+    (``decel-drag fit``) is also made and scored: ``fit``, ``fit_calibration``, ``fit_error``.
+    """
     path = Path(path)
     row = {'drop': path.stem, 'path': str(path), 'error': None}
     try:
@@ -585,6 +633,8 @@ def replay_row(path) -> dict:
         checks = result.summary.get('checks') or {}
         row['checks'] = dict(checks)
         row['published'] = result.first_estimate is not None
+        if fit_replicates is not None:
+            row.update(_fit_row(result, fit_replicates))
     except Exception as exc:  # a row, never a traceback
         row['error'] = f'{type(exc).__name__}: {exc}'
         row.setdefault('scenario', {})
@@ -640,19 +690,23 @@ def campaign_paths(directory) -> List[Path]:
     return paths
 
 
-def run_campaign(directory, jobs: int = 1, progress: bool = True) -> List[dict]:
+def run_campaign(directory, jobs: int = 1, progress: bool = True,
+                 fit_replicates: Optional[int] = None) -> List[dict]:
     """
     Replay and score every recording of ``directory``; rows sorted by drop name.
 
-    ``jobs``: worker processes (0: one per core; 1: in this process).
+    ``jobs``: worker processes (0: one per core; 1: in this process); ``fit_replicates``: also
+    make the whole-record fit with this many bootstrap replicates (:func:`replay_row`).
     """
+    from functools import partial
+    score = partial(replay_row, fit_replicates=fit_replicates)
     paths = campaign_paths(directory)
     jobs = (os.cpu_count() or 1) if jobs == 0 else max(1, int(jobs))
     bar = Progress(len(paths), 'campaign') if progress else None
     rows = []
     if jobs == 1 or len(paths) == 1:
         for path in paths:
-            rows.append(replay_row(path))
+            rows.append(score(path))
             if bar:
                 bar.step(path.stem)
     else:
@@ -661,7 +715,7 @@ def run_campaign(directory, jobs: int = 1, progress: bool = True) -> List[dict]:
         method = 'fork' if ('fork' in multiprocessing.get_all_start_methods()
                             and 'rclpy' not in sys.modules) else 'spawn'
         with multiprocessing.get_context(method).Pool(min(jobs, len(paths))) as pool:
-            for row in pool.imap_unordered(replay_row, [str(p) for p in paths]):
+            for row in pool.imap_unordered(score, [str(p) for p in paths]):
                 rows.append(row)
                 if bar:
                     bar.step(row['drop'])
@@ -720,6 +774,8 @@ def format_report(data: dict) -> str:
             lines.append(text)
         lines.append(f'    {"every target":78s} {100 * d["all_targets"]:5.1f} %')
         lines += _calibration_lines(d['calibration'])
+        if 'fit' in d:
+            lines += _fit_lines(d['fit'])
         lines.append('')
     failed = [r for r in data['drops'] if r.get('error')]
     for r in failed:
@@ -742,6 +798,27 @@ def _calibration_lines(calibration: dict) -> List[str]:
     lines.append('  first forecast\'s 5-95 % riser-load band: holds '
                  + ('-' if band['mean'] is None else f'{100 * band["mean"]:.1f} %')
                  + f' of the measured load over 2 s (mean of {band["n"]} drops)')
+    return lines
+
+
+def _fit_lines(fit: dict) -> List[str]:
+    """Return the text rows of :func:`fit_distribution`'s object."""
+    lines = [f'  whole-record fit ({fit["n"]} drops fitted) beside the online final estimate:',
+             f'  {"|error|":34s} {"fit":>27s}   {"online final":>27s}']
+    for metric, limit in FIT_TARGETS.items():
+        label, unit = METRICS[metric][:2]
+        cells = [''.join(f' {_fmt(fit[kind][metric][q]):>8s}' for q in ('median', 'p90', 'max'))
+                 for kind in ('fit', 'online')]
+        lines.append(f'  {label + " (" + unit + ")":34s} {cells[0]}   {cells[1]}')
+        if limit is not None:
+            shares = [fit[key][metric] for key in ('within_target', 'online_within_target')]
+            lines.append(f'    {"within " + f"{limit:g} {unit}" + " (share of all drops)":30s} '
+                         + '   '.join(f'{"-" if x is None else f"{100 * x:.1f} %":>27s}'
+                                      for x in shares))
+    within = {name: c['within_2_sigma'] for name, c in fit['calibration'].items()}
+    lines.append('    fit within 2 sigma: ' + ', '.join(
+        f'{CALIBRATION[name][0]} {"-" if x is None else f"{100 * x:.1f} %"}'
+        for name, x in within.items()))
     return lines
 
 
@@ -812,12 +889,18 @@ def plot(rows: List[dict], path) -> Path:
 # ----------------------------------------------------------------------------- CLI
 
 def add_arguments(parser) -> None:
-    """``decel-drag campaign DIR [--jobs N] [--json] [--plot FILE.png]``."""
+    """``decel-drag campaign DIR [--jobs N] [--json] [--fit [--replicates N]] [--plot F.png]``."""
     parser.add_argument('directory', help='campaign directory (decel-drag simulate --campaign)')
     parser.add_argument('--jobs', type=int, default=1,
                         help='worker processes (0: one per core; default 1)')
     parser.add_argument('--json', action='store_true',
                         help='print one JSON object: per-drop rows and the distribution')
+    parser.add_argument('--fit', action='store_true',
+                        help='also make the whole-record fit (decel-drag fit) of each drop and '
+                             'show its errors beside the online final estimate')
+    parser.add_argument('--replicates', type=int, default=None, metavar='N',
+                        help='bootstrap replicates of the fit\'s standard errors (with --fit; '
+                             'default: decel-drag fit\'s)')
     parser.add_argument('--plot', metavar='FILE.png',
                         help='plot the first published errors against riser frequency, cell rate '
                              'and airspeed lag')
@@ -826,8 +909,13 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     """Run ``decel-drag campaign``."""
     from ..errors import CliError
+    from ..estimation.record_fit import REPLICATES
+    replicates = REPLICATES if args.replicates is None else args.replicates
+    if replicates < 0:
+        raise CliError(f'--replicates must be 0 or more, not {replicates}')
     try:
-        rows = run_campaign(args.directory, jobs=args.jobs)
+        rows = run_campaign(args.directory, jobs=args.jobs,
+                            fit_replicates=replicates if args.fit else None)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     data = report(rows)

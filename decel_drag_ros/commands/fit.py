@@ -74,7 +74,37 @@ def fit_recording(path, overrides: Optional[dict] = None, replicates: int = REPL
 
     """
     result = replay_recording(path, overrides=overrides)
-    recording = Recording(path)
+    summary, fit = fit_replayed(result, overrides=overrides, replicates=replicates, seed=seed)
+    return summary, fit, result
+
+
+def fit_replayed(result: ReplayResult, *, overrides: Optional[dict] = None,
+                 replicates: int = REPLICATES, seed: int = 0):
+    """
+    Fit the recording a replay ran over, around its online estimate.
+
+    Parameters
+    ----------
+    result : ReplayResult
+        The replay of the recording (``overrides`` the parameters it ran with); a warning is
+        added to its ``warnings`` where the speed source is no airspeed sensor.
+    overrides : dict, optional
+        Node parameters that won over the recording's drop metadata.
+    replicates, seed : int
+        Bootstrap replicates of the standard errors (0: none) and their seed.
+
+    Returns
+    -------
+    tuple
+        (the summary with :data:`FIT_KEYS`, the RecordFit).
+
+    Raises
+    ------
+    ValueError
+        Nothing to fit (no line stretch, no inflation end) or a fit that cannot be made.
+
+    """
+    recording = Recording(result.path)
     settings = _settings(recording, overrides)
     air_t, air_speed, air_theta = airspeed_angles(recording, settings.airspeed_topic)
     t_ls = result.summary['t_line_stretch']
@@ -95,7 +125,7 @@ def fit_recording(path, overrides: Optional[dict] = None, replicates: int = REPL
                          lags=None if lag is None else (lag,), replicates=replicates, seed=seed)
     except RecordFitError as exc:
         raise RecordFitError(f'{result.path}: {exc}') from None
-    return summary_of(fit, result), fit, result
+    return summary_of(fit, result), fit
 
 
 def _settings(recording: Recording, overrides: Optional[dict]):

@@ -323,3 +323,26 @@ def test_the_small_campaigns_replay_json_meets_the_stored_truth(campaign_replays
         1e3 * (values['t_inflation_end'] - truth['t_inflation_end']), abs=1e-6)
     assert not requirement_misses(values, truth, summary['v_terminal'],
                                   inflation_truth(small_campaign[0] / f'{drop}.mcap'))
+
+
+def test_the_campaign_scores_the_whole_record_fit_beside_the_online_estimate(small_campaign,
+                                                                             capsys):
+    directory, rows = small_campaign
+    path = directory / f'{JUDGED[0]}.mcap'
+    row = campaign.replay_row(path, fit_replicates=0)
+    run = ros_helpers.run('decel-drag', 'fit', path, '--replicates', '0', '--json')
+    assert run.returncode == 0, run.stderr
+    fit, truth = json.loads(run.stdout), Recording(path).truth()
+    for key in ('c_init', 'v_i', 'beta'):
+        assert row['fit'][key] == pytest.approx(100.0 * (fit[key] / truth[key] - 1.0), abs=1e-9)
+    assert row['fit']['t_f'] == pytest.approx(
+        1000.0 * (fit['t_inflation_end'] - truth['t_inflation_end']), abs=1e-9)
+    assert row['final'] == next(r for r in rows if r['drop'] == JUDGED[0])['final']
+    unfitted = {**row, 'fit': None, 'fit_error': 'nothing to fit'}
+    d = campaign.fit_distribution([row, unfitted])
+    assert d['n'] == 1 and d['fit']['c_init']['median'] == pytest.approx(abs(row['fit']['c_init']))
+    assert d['within_target']['c_init'] == (0.5 if abs(row['fit']['c_init']) <= 2.0 else 0.0)
+    assert d['online_within_target']['v_i'] == (
+        1.0 if abs(row['final']['v_i']) <= 1.5 else 0.0)
+    assert main(['campaign', str(directory), '--fit', '--replicates', '-1']) == 2
+    assert 'whole-record fit' in campaign.format_report(campaign.report([row]))
