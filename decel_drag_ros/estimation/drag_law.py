@@ -7,9 +7,12 @@ path angle in rad from ``t0`` s on, as
 :meth:`~decel_drag_ros.estimation.fusion.SpeedFusion.arrays`):
 
 - :func:`early_level`: the load just after line stretch the opening peak must rise above;
+  :func:`early_drag_area`: the measured drag area then, the one the inflation must outgrow
+  where the line-stretch snatch is the largest load;
 - :func:`drag_area_growing`: the measured drag area F_r / V^2 still grows at the t^6 rate
   (inflation goes on);
 - :func:`drag_area_stops_growing`: it stops growing at a candidate t_f (Eq. 18 ends there);
+- :class:`InflationPeak`: the load peak the identification waits for to have passed;
 - :class:`TfVotes`: identifications in a row that agree on t_f.
 
 :func:`acceleration_modulus_at_t_i` is delta(t_i) of the published drag law (Eq. 6 with
@@ -25,6 +28,11 @@ from ..drop import DropParameters
 
 #: window after line stretch whose mean load is the level the opening peak must rise above, s
 EARLY_WINDOW = (0.05, 0.15)
+#: the opening peak rises this many times above the early level
+PEAK_OVER_EARLY = 1.3
+#: the measured drag area this many times its early value marks an inflation well under way
+#: (fully inflated, C_init S is at least ~7 b0: b0 is 1-8 % of S)
+GROWN_AREA = 3.0
 #: share of the t^6 growth rate 6 / t_fill the drag area must show before t_f and lose at it
 GROWTH_SHARE = 0.3
 #: share of the fill time before t_f over which the drag area's growth rate is measured
@@ -34,20 +42,38 @@ GROWTH_WINDOW = 0.15
 T_F_REPEATS, T_F_AGREEMENT = 2, 2.0
 
 
+def _early_window(history, t_line_stretch: float):
+    """Return (speed m/s, load N) over :data:`EARLY_WINDOW`, None until those samples are in."""
+    t_ls = t_line_stretch
+    t, v, f, _ = history.arrays(t_ls)
+    if len(t) == 0 or t[-1] < t_ls + EARLY_WINDOW[1]:
+        return None
+    sel = (t >= t_ls + EARLY_WINDOW[0]) & (t <= t_ls + EARLY_WINDOW[1])
+    if sel.sum() < 3:
+        sel = np.arange(len(t)) < 3
+    return v[sel], f[sel]
+
+
 def early_level(history, *, t_line_stretch: float) -> Optional[float]:
     """
     Mean total load over :data:`EARLY_WINDOW` after line stretch at ``t_line_stretch`` s.
 
     (at least the first three samples), N; None until those samples are in.
     """
-    t_ls = t_line_stretch
-    t, _, f, _ = history.arrays(t_ls)
-    if len(t) == 0 or t[-1] < t_ls + EARLY_WINDOW[1]:
+    window = _early_window(history, t_line_stretch)
+    return None if window is None else float(np.mean(window[1]))
+
+
+def early_drag_area(history, *, t_line_stretch: float) -> Optional[float]:
+    """
+    Mean measured drag area F_r / V^2 over the window of :func:`early_level`, N s^2/m^2.
+
+    None until those samples are in, or where the fused speed is not positive there.
+    """
+    window = _early_window(history, t_line_stretch)
+    if window is None or not np.all(window[0] > 0.0):
         return None
-    sel = (t >= t_ls + EARLY_WINDOW[0]) & (t <= t_ls + EARLY_WINDOW[1])
-    if sel.sum() < 3:
-        sel = np.arange(len(t)) < 3
-    return float(np.mean(f[sel]))
+    return float(np.mean(window[1] / window[0] ** 2))
 
 
 def drag_area_growing(history, *, now: float, window: float, t_line_stretch: float) -> bool:
@@ -88,6 +114,57 @@ def drag_area_stops_growing(history, *, t_f: float, t_line_stretch: float, peak_
     slope_after = np.polyfit(t[after], log_area[after], 1)[0]
     growth = GROWTH_SHARE * 6.0 / fill
     return slope_before > growth and slope_before - slope_after > max(min_slope_change, growth)
+
+
+class InflationPeak:
+    """
+    The load peak an identification of t_f waits for to have passed.
+
+    The opening-force maximum comes before full inflation, so t_f is looked for once the load
+    has passed its peak. That is the largest total load since line stretch, when it rose
+    :data:`PEAK_OVER_EARLY` times above the early level; or, where the line-stretch snatch
+    stays the largest load of the drop (a heavy payload on a soft riser, whose speed falls by
+    several times during a long fill), the largest load since the measured drag area grew
+    :data:`GROWN_AREA` times its early value.
+
+    Attributes
+    ----------
+    load, t : float
+        The largest total load since line stretch (N) and its time (s).
+
+    """
+
+    def __init__(self):
+        self.load, self.t = 0.0, -math.inf
+        self._grown_load, self._t_grown = 0.0, -math.inf
+        self._grown = False
+
+    def note(self, t: float, load: float, *, drag_area: Optional[float],
+             early_area: Optional[float]) -> None:
+        """
+        Take one total load ``load`` N at ``t`` s.
+
+        ``drag_area``: the measured F_r / V^2 then, N s^2/m^2; ``early_area``:
+        :func:`early_drag_area` (either None while unknown).
+        """
+        if load > self.load:
+            self.load, self.t = load, t
+        if not self._grown and None not in (drag_area, early_area) and early_area > 0.0:
+            self._grown = drag_area > GROWN_AREA * early_area
+        if self._grown and load > self._grown_load:
+            self._grown_load, self._t_grown = load, t
+
+    def passed(self, *, now: float, load: float, early_load: float, wait: float) -> bool:
+        """
+        Return True once the load ``load`` N at ``now`` s is past the peak.
+
+        Below 98 % of it for ``wait`` s or more; the peak since line stretch only when above
+        :data:`PEAK_OVER_EARLY` times ``early_load`` N (:func:`early_level`).
+        """
+        opening = self.load > PEAK_OVER_EARLY * early_load and load < 0.98 * self.load \
+            and now - self.t >= wait
+        grown = self._grown and load < 0.98 * self._grown_load and now - self._t_grown >= wait
+        return opening or grown
 
 
 class TfVotes:

@@ -73,8 +73,8 @@ import numpy as np
 
 from ..physics import forecast as forecast_module
 from ..physics import model
-from .drag_law import (T_F_REPEATS, TfVotes, acceleration_modulus_at_t_i, drag_area_growing,
-                       drag_area_stops_growing, early_level)
+from .drag_law import (T_F_REPEATS, InflationPeak, TfVotes, acceleration_modulus_at_t_i,
+                       drag_area_growing, drag_area_stops_growing, early_drag_area, early_level)
 from ..drop import DropParameters
 from .estimate_status import ESTIMATE_STATUS, estimate_status  # noqa: F401 (re-exported)
 from .estimator_config import EstimatorConfig
@@ -246,9 +246,9 @@ class DropEstimator:
         self._last_found: Optional[InflationEnd] = None
         self._t_f_unconfirmed = False   # published at max_inflation_time without confirmation
         self._load_period = 0.002       # running mean riser-load sample period, s
-        self._peak_load = 0.0
-        self._t_peak = -math.inf
+        self._peak = InflationPeak()    # the load peak before the end of inflation
         self._early_load = None         # mean load just after line stretch, N
+        self._early_area = None         # mean measured drag area then, N s^2/m^2
         self._model: Optional[Tuple[float, float, float]] = None
         self._uncertainty = None        # standard errors of the drag law (uncertainty module)
         self._airspeed_topics = set()
@@ -520,8 +520,9 @@ class DropEstimator:
             if started:
                 self._start_inflation(t, joined=started == JOINED_AFTER_LINE_STRETCH)
         elif phase == INFLATION:
-            if f > self._peak_load:
-                self._peak_load, self._t_peak = f, t
+            ready = fusion.ready and fusion.speed > 0.0
+            self._peak.note(t, f, drag_area=f / fusion.speed ** 2 if ready else None,
+                            early_area=self._early_drag_area() if ready else None)
             if self._schedule.check_due(t, inflation_check_period=cfg.inflation_check_period):
                 self._check_inflation_end(t)
         elif phase == DECELERATION and fusion.ready:
@@ -589,10 +590,9 @@ class DropEstimator:
             return
         if fusion.speed < NEAR_TERMINAL * self.v_terminal and self._last_found is None:
             self._withheld = NO_INFLATION_END
-        early = self._early_level()
         post = max(cfg.min_post_inflation, MIN_POST_SAMPLES * self._load_period)
-        if not (self._peak_load > 1.3 * early and self._riser.total < 0.98 * self._peak_load
-                and now - self._t_peak >= post):
+        if not self._peak.passed(now=now, load=self._riser.total,
+                                 early_load=self._early_level(), wait=post):
             return
         if drag_area_growing(fusion, now=now, window=post, t_line_stretch=t_ls):
             self._votes.clear()
@@ -606,7 +606,7 @@ class DropEstimator:
             return
         repeats = self._votes.vote(found.t_inflation_end, load_period=self._load_period)
         if repeats < T_F_REPEATS or not drag_area_stops_growing(
-                fusion, t_f=found.t_inflation_end, t_line_stretch=t_ls, peak_load=self._peak_load,
+                fusion, t_f=found.t_inflation_end, t_line_stretch=t_ls, peak_load=self._peak.load,
                 min_slope_change=cfg.min_slope_change):
             return
         # the sensor lag and the load scale are observable now (the sensor has seen most of
@@ -625,6 +625,17 @@ class DropEstimator:
             self._early_load = early_level(self._fusion,
                                            t_line_stretch=self._estimate.t_line_stretch)
         return math.inf if self._early_load is None else self._early_load
+
+    def _early_drag_area(self) -> Optional[float]:
+        """
+        Mean measured drag area just after line stretch, N s^2/m^2; None until known.
+
+        (:func:`~decel_drag_ros.estimation.drag_law.early_drag_area`).
+        """
+        if self._early_area is None:
+            self._early_area = early_drag_area(self._fusion,
+                                               t_line_stretch=self._estimate.t_line_stretch)
+        return self._early_area
 
     def _inflation_timeout(self, now: float) -> None:
         """

@@ -11,8 +11,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from decel_drag_ros.estimation.drag_law import (TfVotes, acceleration_modulus_at_t_i,
-                                                drag_area_growing, drag_area_stops_growing,
+from decel_drag_ros.estimation.drag_law import (InflationPeak, TfVotes,
+                                                acceleration_modulus_at_t_i, drag_area_growing,
+                                                drag_area_stops_growing, early_drag_area,
                                                 early_level)
 from decel_drag_ros.drop import DropParameters
 from decel_drag_ros.estimation.estimate_status import ESTIMATE_STATUS, estimate_status
@@ -447,6 +448,48 @@ def test_the_early_level_is_the_mean_load_just_after_line_stretch():
     assert early_level(_History(end=0.1), t_line_stretch=0.0) is None   # not yet in
     sparse = _History(end=0.2, dt=0.08, load=lambda t: 10.0 + t * t)    # one sample inside
     assert early_level(sparse, t_line_stretch=0.0) == pytest.approx(10.0 + 0.032 / 3)
+
+
+def test_the_early_drag_area_is_the_mean_load_over_the_speed_squared_then():
+    history = _History(end=0.2, load=lambda t: np.where((t >= 0.05) & (t <= 0.15), 100.0, 5.0))
+    assert early_drag_area(history, t_line_stretch=0.0) == pytest.approx(100.0 / 20.0 ** 2)
+    assert early_drag_area(_History(end=0.1), t_line_stretch=0.0) is None
+
+
+def _peak_passed(t, load, speed, *, early_load, early_area, wait=0.012):
+    """Feed an :class:`InflationPeak` a load history; return the times it reads passed."""
+    peak = InflationPeak()
+    passed = []
+    for k in range(len(t)):
+        peak.note(t[k], load[k], drag_area=load[k] / speed[k] ** 2, early_area=early_area)
+        if peak.passed(now=t[k], load=load[k], early_load=early_load, wait=wait):
+            passed.append(t[k])
+    return np.array(passed), peak
+
+
+def test_the_inflation_peak_is_the_opening_peak_or_the_peak_after_the_area_grew():
+    t = np.arange(0.0, 3.0, 0.002)
+    # the opening peak at 1 s, 3x the early level: passed 12 ms after it
+    opening = 100.0 + 200.0 * np.exp(-((t - 1.0) / 0.2) ** 2)
+    passed, peak = _peak_passed(t, opening, np.full_like(t, 40.0), early_load=100.0,
+                                early_area=100.0 / 40.0 ** 2)
+    # 98 % of the 300 N peak: 6 N below it, 0.175 s of the bell's width after it
+    assert passed[0] == pytest.approx(1.0 + 0.2 * math.sqrt(-math.log(1.0 - 6.0 / 200.0)),
+                                      abs=0.003)
+    assert peak.t == pytest.approx(1.0) and peak.load == pytest.approx(300.0)
+    # the line-stretch snatch (0.1 s) stays the largest load; the speed falls from 48 to 8 m/s
+    # while the drag area grows 30 times; the second peak (1.6 s) is the one waited for
+    speed = 48.0 - 40.0 * np.clip(t / 1.8, 0.0, 1.0)
+    snatch = (26000.0 * np.exp(-((t - 0.1) / 0.1) ** 2)
+              + 23000.0 * np.exp(-((t - 1.6) / 0.25) ** 2))
+    early_area = 26000.0 / 47.0 ** 2
+    passed, _ = _peak_passed(t, snatch, speed, early_load=26000.0, early_area=early_area)
+    second = (t > 1.0) & (snatch < 0.98 * snatch[t > 1.0].max())
+    assert passed[0] == pytest.approx(t[second & (t > 1.6)][0], abs=0.003)
+    # the same loads at a constant speed: the area never grows 3 times, nothing is waited for
+    passed, _ = _peak_passed(t, snatch, np.full_like(t, 48.0), early_load=26000.0,
+                             early_area=early_area)
+    assert len(passed) == 0
 
 
 def test_identifications_agree_within_two_load_periods_and_at_least_6_ms():
