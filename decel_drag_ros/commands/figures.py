@@ -12,13 +12,18 @@ From one :class:`~decel_drag_ros.commands.replay.ReplayResult`:
 * ``drag_function``: C(t) = C_init (V/V_i)^(beta - 2) (Eq. 9) along the forecast speed after
   inflation (Figs. 8-11);
 * ``forecast_error``: predicted minus measured riser force vs time for the forecast and the
-  baselines, the scoring window of ``replay`` shaded.
+  baselines, the scoring window of ``replay`` shaded;
+* ``opening``: the opening load predicted during the inflation (``/decel_drag/opening``) at
+  each prediction's stamp, with its 5-95 % band, against the measured peak; below, the
+  predicted peak time and end of inflation against the measured peak time and the estimated
+  t_f; the judging point of ``opening_score`` (:data:`~.opening_score.FILL_SHARE` of the
+  fill) and ``riser_limit_load`` marked.
 
 Times are relative to line stretch (s), or to the first riser-load sample if none was detected.
 Figures are drawn on :class:`matplotlib.figure.Figure` with the Agg canvas, never through
 ``pyplot``, so no display and no global state is involved and worker processes can render in
-parallel. Missing pieces (no line stretch detected, no post-inflation estimate) leave their curves
-out and say so on the figure.
+parallel. Missing pieces (no line stretch detected, no post-inflation estimate, no opening
+prediction) leave their curves out and say so on the figure.
 """
 import math
 from dataclasses import dataclass, field
@@ -29,16 +34,18 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ..estimation.opening import OPENING_STATUS
 from ..events import FORECAST_COLUMNS
 from ..physics import model
 from ..recording.bag import AIRSPEED_TOPIC, Recording
 from ..recording.cdr import CdrError, decode_stamped6
 from ..physics.inflation import integrate_inflation
-from .replay import SCORE_WINDOW, ReplayResult
+from .opening_score import ALARM_Z, FILL_SHARE, PEAK_TOLERANCE
+from .replay import OPENING_COLUMNS, SCORE_WINDOW, ReplayResult
 
 FOOT = 0.3048
 #: figure name -> file suffix, in report order
-FIGURES = ('riser_force', 'speed', 'drag_function', 'forecast_error')
+FIGURES = ('riser_force', 'speed', 'drag_function', 'forecast_error', 'opening')
 #: the paper's names of the parachutes of the bundled drops (Table 3 header), by preset name
 PARACHUTE_NAMES = {
     'half_scale_cross': 'half-scale cross (cruciform)',
@@ -60,6 +67,8 @@ _STYLE = {'measured': dict(color='0.45', lw=0.7),
           'cinit': dict(color='tab:orange', lw=1.3, ls=':')}
 DPI = 110
 SIZE = (7.5, 4.6)
+#: size of the two-panel opening figure, in
+OPENING_SIZE = (7.5, 6.4)
 
 
 def parachute_title(name: str, canopy_diameter: float) -> str:
@@ -94,6 +103,8 @@ class Curves:
         Baseline name -> (t, speed, riser_load).
     drag_function : tuple of numpy.ndarray or None
         (t, C) along the forecast speed (Eq. 9).
+    opening : OpeningCurves or None
+        The opening predictions against the measured peak (:func:`opening_curves`).
     notes : list of str
         What could not be drawn, and why.
 
@@ -108,7 +119,107 @@ class Curves:
     forecast_band: Optional[Tuple[np.ndarray, ...]] = None
     baselines: Dict[str, Tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict)
     drag_function: Optional[Tuple[np.ndarray, np.ndarray]] = None
+    opening: Optional['OpeningCurves'] = None
     notes: List[str] = field(default_factory=list)
+
+
+@dataclass
+class OpeningCurves:
+    """
+    What the ``opening`` figure draws: the first drop's opening predictions and its measured peak.
+
+    Times relative to line stretch (s), loads in N.
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        Stamp of each prediction (its last load sample), s.
+    peak, low, high : numpy.ndarray
+        Predicted peak total riser load and its 5-95 % band, mean -/+ 1.645 sigma
+        (:data:`~.opening_score.ALARM_Z`: the high edge is the alarm's bound), N.
+    peak_time, t_fill : numpy.ndarray
+        Predicted time of the peak and end of inflation, s.
+    measured_peak, measured_peak_time : float or None
+        Largest measured total riser load from line stretch to the estimated t_f (N), and its
+        time (s); None without an estimated t_f.
+    t_judge : float or None
+        :data:`~.opening_score.FILL_SHARE` of the estimated fill time, s.
+    judged : int or None
+        Index of the prediction judged: the latest at or before ``t_judge``.
+    alarm : int or None
+        Index of the first prediction whose 95 % bound exceeds ``limit``.
+    limit : float or None
+        ``riser_limit_load``, N.
+    notes : list of str
+        What could not be drawn, and why.
+
+    """
+
+    t: np.ndarray
+    peak: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    peak_time: np.ndarray
+    t_fill: np.ndarray
+    measured_peak: Optional[float] = None
+    measured_peak_time: Optional[float] = None
+    t_judge: Optional[float] = None
+    judged: Optional[int] = None
+    alarm: Optional[int] = None
+    limit: Optional[float] = None
+    notes: List[str] = field(default_factory=list)
+
+
+def opening_curves(result: ReplayResult, t0: float) -> OpeningCurves:
+    """
+    Return the first drop's opening predictions and measured peak, times relative to ``t0`` (s).
+
+    The first drop's predictions are those stamped from its line stretch to the next drop's
+    (``result.openings``); its measured peak is the largest of ``result.measured_load`` from
+    line stretch to the estimated end of inflation t_f.
+    """
+    est = result.estimate
+    t_ls, t_end = est.t_line_stretch, est.t_inflation_end
+    rows = result.openings
+    if t_ls is None:
+        rows = rows[:0]
+    else:
+        later = [d['t_line_stretch'] for d in result.summary.get('drops', [])[1:]
+                 if d['t_line_stretch'] is not None and d['t_line_stretch'] > t_ls]
+        stamps = rows[:, 0]
+        rows = rows[(stamps >= t_ls) & (stamps < min(later, default=math.inf))]
+    column = {name: rows[:, i] for i, name in enumerate(OPENING_COLUMNS)}
+    peak, sigma = column['peak_riser_load'], column['peak_riser_load_std']
+    limit = result.riser_limit_load
+    out = OpeningCurves(t=column['stamp'] - t0, peak=peak, low=peak - ALARM_Z * sigma,
+                        high=peak + ALARM_Z * sigma, peak_time=column['peak_time'] - t0,
+                        t_fill=column['t_inflation_end'] - t0, limit=limit)
+    if not len(rows):
+        out.notes.append('no opening prediction' + (
+            ' (no line stretch detected)' if t_ls is None else
+            f' (the opening status: {_opening_status(result)})'))
+    if limit is not None:
+        raised = np.flatnonzero(out.high > limit)
+        out.alarm = int(raised[0]) if len(raised) else None
+    if t_ls is None or t_end is None:
+        if t_ls is not None:
+            out.notes.append('no end of inflation estimated: no measured peak')
+        return out
+    t, load = result.measured_t, result.measured_load
+    inside = np.flatnonzero((t >= t_ls) & (t <= t_end) & np.isfinite(load))
+    if len(inside):
+        top = inside[np.argmax(load[inside])]
+        out.measured_peak, out.measured_peak_time = float(load[top]), float(t[top]) - t0
+    out.t_judge = t_ls + FILL_SHARE * (t_end - t_ls) - t0
+    judged = np.flatnonzero(out.t <= out.t_judge)
+    out.judged = int(judged[-1]) if len(judged) else None
+    return out
+
+
+def _opening_status(result: ReplayResult) -> str:
+    """Return the message of the last ``decel_drag: opening`` status, or '-'."""
+    statuses = result.diagnostics.statuses if result.diagnostics is not None else []
+    return next((s.message for s in statuses if s.name == OPENING_STATUS), '-')
 
 
 def line_stretch_angle(path, t_line_stretch: float) -> Optional[float]:
@@ -150,7 +261,8 @@ def curves(result: ReplayResult) -> Curves:
         t0 = float(result.measured_t[0]) if len(result.measured_t) else 0.0
     else:
         t0 = float(t_ls)
-    out = Curves(t0=t0, weight=drop.weight, line_stretch=t_ls is not None)
+    out = Curves(t0=t0, weight=drop.weight, line_stretch=t_ls is not None,
+                 opening=opening_curves(result, t0))
     if t_ls is None:
         out.notes.append('no line stretch detected: time from the first riser-load sample')
     if est.t_inflation_end is not None and t_ls is not None:
@@ -228,8 +340,9 @@ def _mark_times(ax, c: Curves) -> None:
                     textcoords='offset points', fontsize=8, rotation=90, ha='right', va='bottom')
 
 
-def _notes(ax, c: Curves, extra: str = '') -> None:
-    text = '\n'.join(c.notes + ([extra] if extra else []))
+def _notes(ax, notes: List[str]) -> None:
+    """Write ``notes`` (what could not be drawn) in the axes' lower right corner."""
+    text = '\n'.join(notes)
     if text:
         ax.text(0.99, 0.02, text, transform=ax.transAxes, ha='right', va='bottom', fontsize=7,
                 color='tab:red', wrap=True)
@@ -280,7 +393,7 @@ def riser_force_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
     ax.set_ylim(min(0.0, bottom), top + 0.3 * (top - min(0.0, bottom)))  # room for the parameters
     _parameter_box(ax, result)
     ax.legend(loc='center right', fontsize=8)
-    _notes(ax, c)
+    _notes(ax, c.notes)
     return fig
 
 
@@ -314,7 +427,7 @@ def speed_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
     _x_limits(ax, result, c)
     ax.set_ylim(bottom=0.0)
     ax.legend(loc='upper right', fontsize=8)
-    _notes(ax, c)
+    _notes(ax, c.notes)
     return fig
 
 
@@ -338,7 +451,7 @@ def drag_function_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
         ax.set_xlim(c.drag_function[0][0], c.drag_function[0][-1])
     ax.set_ylim(bottom=0.0, top=max(ax.get_ylim()[1], 1.0))
     ax.legend(loc='upper right', fontsize=8)
-    _notes(ax, c)
+    _notes(ax, c.notes)
     return fig
 
 
@@ -366,12 +479,117 @@ def forecast_error_figure(result: ReplayResult, c: Curves, title: str) -> Figure
         ax.axhline(0.0, color='k', lw=0.6)
         ax.set_xlim(t_start, t_end)
         ax.legend(loc='upper right', fontsize=8)
-    _notes(ax, c)
+    _notes(ax, c.notes)
+    return fig
+
+
+def _opening_x_limits(result: ReplayResult, c: Curves, o: OpeningCurves) -> Tuple[float, float]:
+    """Line stretch (a little before) to past the end of inflation and the last prediction."""
+    ends = [t for t in (c.t_fill, o.measured_peak_time) if t is not None] + list(o.t[-1:])
+    right = max(ends, default=float(result.measured_t[-1]) - c.t0 if len(result.measured_t)
+                else 1.0)
+    right = max(right, 1e-3)
+    return -0.04 * right, 1.12 * right
+
+
+def opening_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
+    """
+    The opening prediction converging during the inflation, against the measured peak.
+
+    Top: each prediction's peak total riser load per unit payload weight with its 5-95 % band
+    at the prediction's stamp, the measured peak and load, ``riser_limit_load``; bottom: the
+    predicted peak time and end of inflation against the measured peak time and the estimated
+    t_f. Line stretch, t_f and the judging point (:data:`~.opening_score.FILL_SHARE` of the
+    fill) are marked on both.
+    """
+    o, w = c.opening, c.weight
+    fig = Figure(figsize=OPENING_SIZE, dpi=DPI)
+    FigureCanvasAgg(fig)
+    fig.subplots_adjust(left=0.11, right=0.89, bottom=0.08, top=0.91, hspace=0.08)
+    grid = fig.add_gridspec(2, 1, height_ratios=(2.1, 1.0))
+    ax = fig.add_subplot(grid[0])
+    low_ax = fig.add_subplot(grid[1], sharex=ax)
+    ax.set_title(f'{title}\nopening load predicted during the inflation', fontsize=10)
+    ax.set_ylabel('total riser force / W (-)')
+    low_ax.set_ylabel('time since\nline stretch (s)' if c.line_stretch else 'time (s)')
+    low_ax.set_xlabel(('prediction stamp, ' if c.line_stretch else '') + _time_label(c))
+    ax.tick_params(labelbottom=False)
+    for axes in (ax, low_ax):
+        axes.grid(True, lw=0.4, alpha=0.5)
+    x_lo, x_hi = _opening_x_limits(result, c, o)
+    shown = (result.measured_t - c.t0 >= x_lo) & (result.measured_t - c.t0 <= x_hi)
+    ax.plot(result.measured_t[shown] - c.t0, result.measured_load[shown] / w, color='0.6',
+            lw=0.6, alpha=0.7, label='measured (sum of cells)')
+    red = _STYLE['forecast']['color']
+    if len(o.t):
+        ax.fill_between(o.t, o.low / w, o.high / w, color=red, alpha=0.2, lw=0.0,
+                        step='post', label='5-95 % band (mean $\\pm$ 1.645 $\\sigma$)')
+        ax.plot(o.t, o.peak / w, color=red, lw=1.4, marker='.', ms=3, drawstyle='steps-post',
+                label=f'predicted peak ({len(o.t)} predictions)')
+        low_ax.plot(o.t, o.t_fill, color='tab:blue', lw=1.6, marker='.', ms=3,
+                    drawstyle='steps-post', label='predicted end of inflation')
+        low_ax.plot(o.t, o.peak_time, color=red, lw=1.0, marker='.', ms=3,
+                    drawstyle='steps-post', label='predicted peak time')
+    if o.measured_peak is not None:
+        ax.axhline(o.measured_peak / w, color='k', lw=1.0,
+                   label=f'measured peak {o.measured_peak / w:.3g} '
+                         f'({o.measured_peak / 1e3:.3g} kN)')
+        ax.plot(o.measured_peak_time, o.measured_peak / w, 'kx', ms=7)
+        low_ax.axhline(o.measured_peak_time, color='k', lw=1.0,
+                       label=f'measured peak time {o.measured_peak_time:.3g} s')
+    if len(o.t):
+        low_ax.plot([x_lo, x_hi], [x_lo, x_hi], color='0.5', lw=0.8, ls=':',
+                    label="the prediction's stamp")
+    if c.t_fill is not None:
+        low_ax.axhline(c.t_fill, color='tab:blue', lw=0.9, ls='--',
+                       label=f'estimated $t_f$ {c.t_fill:.3g} s')
+    if o.judged is not None:
+        i = o.judged
+        text = f'at {FILL_SHARE:.0%} of the fill: {o.peak[i] / w:.3g}'
+        if o.measured_peak:
+            error = o.peak[i] / o.measured_peak - 1.0
+            text += (f' ({error:+.1%} of the measured; '
+                     f'{"within" if abs(error) <= PEAK_TOLERANCE else "outside"} '
+                     f'{PEAK_TOLERANCE:.0%})')
+        ax.plot(o.t[i], o.peak[i] / w, 'o', mfc='none', mec='k', ms=9, mew=1.2, label=text)
+    if o.limit is not None:
+        ax.axhline(o.limit / w, color='tab:orange', lw=1.2, ls='-.',
+                   label=f'riser_limit_load {o.limit / w:.3g} ({o.limit / 1e3:.3g} kN)')
+        if o.alarm is not None:
+            ax.plot(o.t[o.alarm], o.limit / w, '^', color='tab:orange', ms=8,
+                    label=f'alarm (95 % bound above the limit) at {o.t[o.alarm]:.3g} s')
+    marks = [(0.0, 'line stretch', '-.')] if c.line_stretch else []
+    if c.t_fill is not None:
+        marks.append((c.t_fill, f'$t_f$ = {c.t_fill:#.3g} s', '--'))
+    if o.t_judge is not None:
+        marks.append((o.t_judge, f'{FILL_SHARE:.0%} of the fill', ':'))
+    for t, label, style in marks:
+        for axes in (ax, low_ax):
+            axes.axvline(t, color='k', lw=0.8, ls=style)
+        ax.annotate(label, (t, 0.03), xycoords=('data', 'axes fraction'), xytext=(-3, 0),
+                    textcoords='offset points', fontsize=8, rotation=90, ha='right', va='bottom')
+    ax.set_xlim(x_lo, x_hi)
+    tops = [float(np.max(o.high)) if len(o.t) else 0.0, o.measured_peak or 0.0]
+    if len(result.measured_load[shown]):
+        tops.append(float(np.nanmax(result.measured_load[shown])))
+    if o.limit is not None and o.limit <= 3.0 * max(tops):
+        tops.append(o.limit)
+    ax.set_ylim(0.0, 1.4 * max(max(tops) / w, 1.0))   # room for the legend
+    kn = ax.secondary_yaxis('right', functions=(lambda f: f * w / 1e3, lambda k: k * 1e3 / w))
+    kn.set_ylabel('total riser force (kN)')
+    ax.legend(loc='upper left', fontsize=7.5, ncol=2)
+    low_ax.legend(loc='upper left', fontsize=7, ncol=2)
+    times = np.concatenate([o.peak_time, o.t_fill] + [
+        [t] for t in (o.measured_peak_time, c.t_fill) if t is not None])
+    if len(times):
+        low_ax.set_ylim(0.0, 1.6 * max(float(np.max(times)), 1e-3))
+    _notes(low_ax, c.notes + o.notes)
     return fig
 
 
 _RENDERERS = {'riser_force': riser_force_figure, 'speed': speed_figure,
-              'drag_function': drag_function_figure, 'forecast_error': forecast_error_figure}
+              'drag_function': drag_function_figure, 'forecast_error': forecast_error_figure,
+              'opening': opening_figure}
 
 
 def render_figures(result: ReplayResult, out_dir, stem: str,
@@ -404,4 +622,4 @@ def render_figures(result: ReplayResult, out_dir, stem: str,
         fig = _RENDERERS[key](result, c, title)
         paths[key] = Path(out_dir) / f'{stem}_{key}.png'
         fig.savefig(paths[key])
-    return paths, list(c.notes)
+    return paths, c.notes + c.opening.notes

@@ -31,6 +31,7 @@ from ..recording.bag import Recording, RecordingError, RecordingWriter
 from ..recording.cdr import CdrError, decode_stamped6
 from ..drop import DropParameters
 from ..estimation.estimator import DropRecord
+from ..estimation.opening import OPENING_FIELDS
 from ..estimation.uncertainty import STD_FIELDS
 from ..events import DiagnosticsOutput, Estimate, ForecastOutput
 from ..physics.forecast import Forecast, forecast
@@ -50,6 +51,9 @@ DROP_KEYS = SUMMARY_KEYS[:-1]
 #: keys of ``first_published``: the estimate as first published, before any refinement
 FIRST_PUBLISHED_KEYS = ('c_init', 'beta', 'v_i', 'delta_i', 't_inflation_end', 'estimate_stamp',
                         'b0', 'b1', *STD_FIELDS)
+#: columns of :attr:`ReplayResult.openings`: the prediction's stamp, then the values of its
+#: ``/decel_drag/opening`` message
+OPENING_COLUMNS = ('stamp', *OPENING_FIELDS)
 
 
 @dataclass
@@ -85,6 +89,12 @@ class ReplayResult:
         Survivable problems of the recording (e.g. truncation).
     truth : dict or None
         The recording's ``truth`` metadata (simulated drops).
+    openings : numpy.ndarray
+        Every opening prediction published on ``/decel_drag/opening``, every drop's, in order:
+        rows of :data:`OPENING_COLUMNS` (stamp of the last load sample used, s; peak total
+        riser load, N; its time, s; its 1 sigma, N; end of inflation, s).
+    riser_limit_load : float or None
+        The ``riser_limit_load`` parameter the alarm used, N.
 
     """
 
@@ -103,18 +113,35 @@ class ReplayResult:
     warnings: List[str] = field(default_factory=list)
     truth: Optional[Dict[str, float]] = None
     first_estimate: Optional[Estimate] = None
+    openings: np.ndarray = field(default_factory=lambda: np.empty((0, len(OPENING_COLUMNS))))
+    riser_limit_load: Optional[float] = None
 
 
 class _Series:
-    """Observer collecting (stamp, total riser load, fused speed) in compact arrays."""
+    """
+    Observer collecting (stamp, total riser load, fused speed) in compact arrays.
+
+    And the opening predictions of ``pipeline.opening`` (set before the first sample): the
+    pipeline's opening watch observes each sample before this observer does, and each
+    prediction it makes (its ``last``) is one ``/decel_drag/opening`` output.
+    """
 
     def __init__(self):
         self.t, self.load, self.speed = array.array('d'), array.array('d'), array.array('d')
+        self.openings = array.array('d')   # rows of OPENING_COLUMNS, flat
+        self.pipeline: Optional[TelemetryPipeline] = None
+        self._opening = None
 
     def __call__(self, stamp, total_riser_load, fused_speed):
         self.t.append(stamp)
         self.load.append(total_riser_load)
         self.speed.append(math.nan if fused_speed is None else fused_speed)
+        last = self.pipeline.opening.last
+        if last is not self._opening:
+            self._opening = last
+            if last is not None:
+                self.openings.append(last.stamp)
+                self.openings.extend(last.values)
 
 
 def _number(value) -> Optional[float]:
@@ -227,6 +254,7 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
 
     series = _Series()
     pipeline = TelemetryPipeline(settings, observer=series, build_messages=output is not None)
+    series.pipeline = pipeline
     for topic in risers:
         pipeline.add_riser_topic(topic)
     writer = None
@@ -298,7 +326,9 @@ def replay_recording(path, overrides: Optional[dict] = None, output=None) -> Rep
         airspeed_t=np.frombuffer(airspeed_t), airspeed=np.frombuffer(airspeed),
         first_forecast=first, baselines=baselines, diagnostics=pipeline.last_diagnostics,
         warnings=list(recording.warnings) + notes, truth=recording.truth(),
-        first_estimate=first_drop.first_estimate)
+        first_estimate=first_drop.first_estimate,
+        openings=np.frombuffer(series.openings).reshape(-1, len(OPENING_COLUMNS)),
+        riser_limit_load=settings.riser_limit_load)
 
 
 def _drop_summary(record: DropRecord, settings, measured_t, measured_load, counts):

@@ -4,8 +4,9 @@
 The paper's figures and Table 3 from recordings.
 
 Every recording is replayed offline (:func:`replay.replay_recording`, the node's own pipeline)
-and gets the four figures of :mod:`decel_drag_ros.commands.figures` (after the paper's Figs. 3-6
-and 8-11). The campaign table has one row per recording: the paper's Table 3 columns
+and gets the figures of :mod:`decel_drag_ros.commands.figures` (after the paper's Figs. 3-6
+and 8-11, and the opening load predicted during the inflation). The campaign table has one
+row per recording: the paper's Table 3 columns
 (C_init/C_D^steady, V_i/V_f, beta, delta(t_i)) beside the recording's truth and, for the
 bundled drops, the paper's own row; then C_init, t_f, the peak load, the RMS error of the first
 post-inflation forecast and of the two constant-C baselines, and the estimate's error against
@@ -462,7 +463,8 @@ def _inflation_lines(rows: List[dict]) -> List[str]:
 #: figure name -> caption in report.md
 CAPTIONS = {'riser_force': 'riser force per unit payload weight', 'speed': 'speed',
             'drag_function': 'drag function C(t) after inflation',
-            'forecast_error': 'forecast error'}
+            'forecast_error': 'forecast error',
+            'opening': 'opening load predicted during the inflation'}
 
 
 def report_markdown(results: List[dict], table: str, out_dir: Path) -> str:
