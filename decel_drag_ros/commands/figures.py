@@ -329,15 +329,21 @@ def _new_figure(title: str, xlabel: str, ylabel: str):
     return fig, ax
 
 
-def _mark_times(ax, c: Curves) -> None:
-    """Vertical lines at line stretch and t_f, labelled along them near the bottom."""
+def _mark_times(ax, c: Curves, extra=(), labels: bool = True) -> None:
+    """
+    Vertical lines at line stretch, t_f and the ``extra`` (time, label, line style) marks.
+
+    Labelled along them near the bottom unless not ``labels``.
+    """
     marks = [(0.0, 'line stretch', '-.')] if c.line_stretch else []
     if c.t_fill is not None:
         marks.append((c.t_fill, f'$t_f$ = {c.t_fill:#.3g} s', '--'))
-    for t, label, style in marks:
+    for t, label, style in marks + list(extra):
         ax.axvline(t, color='k', lw=0.8, ls=style)
-        ax.annotate(label, (t, 0.03), xycoords=('data', 'axes fraction'), xytext=(-3, 0),
-                    textcoords='offset points', fontsize=8, rotation=90, ha='right', va='bottom')
+        if labels:
+            ax.annotate(label, (t, 0.03), xycoords=('data', 'axes fraction'), xytext=(-3, 0),
+                        textcoords='offset points', fontsize=8, rotation=90, ha='right',
+                        va='bottom')
 
 
 def _notes(ax, notes: List[str]) -> None:
@@ -486,15 +492,15 @@ def forecast_error_figure(result: ReplayResult, c: Curves, title: str) -> Figure
 def _opening_x_limits(result: ReplayResult, c: Curves, o: OpeningCurves) -> Tuple[float, float]:
     """Line stretch (a little before) to past the end of inflation and the last prediction."""
     ends = [t for t in (c.t_fill, o.measured_peak_time) if t is not None] + list(o.t[-1:])
-    right = max(ends, default=float(result.measured_t[-1]) - c.t0 if len(result.measured_t)
-                else 1.0)
-    right = max(right, 1e-3)
+    if not ends and len(result.measured_t):   # (no line stretch: the whole recording)
+        ends = [float(result.measured_t[-1]) - c.t0]
+    right = max(ends + [1e-3])
     return -0.04 * right, 1.12 * right
 
 
 def opening_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
     """
-    The opening prediction converging during the inflation, against the measured peak.
+    Draw the opening prediction during the inflation against the measured peak.
 
     Top: each prediction's peak total riser load per unit payload weight with its 5-95 % band
     at the prediction's stamp, the measured peak and load, ``riser_limit_load``; bottom: the
@@ -517,7 +523,8 @@ def opening_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
     for axes in (ax, low_ax):
         axes.grid(True, lw=0.4, alpha=0.5)
     x_lo, x_hi = _opening_x_limits(result, c, o)
-    shown = (result.measured_t - c.t0 >= x_lo) & (result.measured_t - c.t0 <= x_hi)
+    shown = (result.measured_t - c.t0 >= x_lo) & (result.measured_t - c.t0 <= x_hi) & \
+        np.isfinite(result.measured_load)
     ax.plot(result.measured_t[shown] - c.t0, result.measured_load[shown] / w, color='0.6',
             lw=0.6, alpha=0.7, label='measured (sum of cells)')
     red = _STYLE['forecast']['color']
@@ -558,27 +565,21 @@ def opening_figure(result: ReplayResult, c: Curves, title: str) -> Figure:
         if o.alarm is not None:
             ax.plot(o.t[o.alarm], o.limit / w, '^', color='tab:orange', ms=8,
                     label=f'alarm (95 % bound above the limit) at {o.t[o.alarm]:.3g} s')
-    marks = [(0.0, 'line stretch', '-.')] if c.line_stretch else []
-    if c.t_fill is not None:
-        marks.append((c.t_fill, f'$t_f$ = {c.t_fill:#.3g} s', '--'))
-    if o.t_judge is not None:
-        marks.append((o.t_judge, f'{FILL_SHARE:.0%} of the fill', ':'))
-    for t, label, style in marks:
-        for axes in (ax, low_ax):
-            axes.axvline(t, color='k', lw=0.8, ls=style)
-        ax.annotate(label, (t, 0.03), xycoords=('data', 'axes fraction'), xytext=(-3, 0),
-                    textcoords='offset points', fontsize=8, rotation=90, ha='right', va='bottom')
+    judge = [] if o.t_judge is None else [(o.t_judge, f'{FILL_SHARE:.0%} of the fill', ':')]
+    _mark_times(ax, c, judge)
+    _mark_times(low_ax, c, judge, labels=False)
     ax.set_xlim(x_lo, x_hi)
     tops = [float(np.max(o.high)) if len(o.t) else 0.0, o.measured_peak or 0.0]
-    if len(result.measured_load[shown]):
-        tops.append(float(np.nanmax(result.measured_load[shown])))
+    if shown.any():
+        tops.append(float(np.max(result.measured_load[shown])))
     if o.limit is not None and o.limit <= 3.0 * max(tops):
         tops.append(o.limit)
     ax.set_ylim(0.0, 1.4 * max(max(tops) / w, 1.0))   # room for the legend
     kn = ax.secondary_yaxis('right', functions=(lambda f: f * w / 1e3, lambda k: k * 1e3 / w))
     kn.set_ylabel('total riser force (kN)')
     ax.legend(loc='upper left', fontsize=7.5, ncol=2)
-    low_ax.legend(loc='upper left', fontsize=7, ncol=2)
+    if low_ax.get_legend_handles_labels()[0]:
+        low_ax.legend(loc='upper left', fontsize=7, ncol=2)
     times = np.concatenate([o.peak_time, o.t_fill] + [
         [t] for t in (o.measured_peak_time, c.t_fill) if t is not None])
     if len(times):

@@ -8,12 +8,13 @@ import re
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import test_truth_paths
 from conftest import BAGS, CONFIG, REPO
 from matplotlib import image
 
-from decel_drag_ros.commands import cli, report
+from decel_drag_ros.commands import cli, figures, report
 from decel_drag_ros.recording.bag import Recording
 from decel_drag_ros.events import Estimate
 from decel_drag_ros.commands.figures import FIGURES, render_figures
@@ -84,6 +85,9 @@ def test_files_and_exit_status(rendered):
             link = f'figures/{name}_{fig}.png'
             assert f']({link})' in index
             assert (out / link).is_file()
+        # the opening prediction's figure, after the paper's
+        assert f'![opening load predicted during the inflation](figures/{name}_opening.png)' \
+            in index
 
 
 def test_progress_and_failure_on_stderr(rendered):
@@ -176,7 +180,7 @@ def test_all_failed_exits_1_and_usage_errors_2(tmp_path, capsys):
 
 
 def test_figures_without_an_estimate(tmp_path):
-    """A replay that never left inflation still gets its four figures, with a note."""
+    """A replay that never left inflation still gets its figures, with a note."""
     result = replay_recording(BAGS / 'half_scale_c9.mcap')
     unknown = ('c_init', 'beta', 'v_i', 'delta_i', 't_line_stretch', 't_inflation_end',
                'estimate_stamp', 'forecast_rms_error', 'baseline_steady_rms_error',
@@ -191,9 +195,62 @@ def test_figures_without_an_estimate(tmp_path):
     assert all(p.stat().st_size > 10_000 for p in paths.values())
     assert any('no line stretch' in n for n in notes)
     assert any('no post-inflation forecast (estimator phase: inflation)' in n for n in notes)
+    assert 'no opening prediction (no line stretch detected)' in notes
     row = report.table_row('half_scale_c9', stuck)
     assert row['status'] == report.NO_ESTIMATE and row['c_init_ratio'] is None
     assert row['paper_beta'] == 5.98
+
+
+def test_opening_figure_draws_the_published_predictions_and_the_measured_peak(tmp_path):
+    """
+    The opening figure's data are the replay's ``/decel_drag/opening`` messages, read back.
+
+    With their 5-95 % band (1.645 sigma), the first alarm above ``riser_limit_load`` and the
+    measured peak over the inflation (within its noise of the simulator's peak).
+    """
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+    bag, limit = BAGS / 'half_scale_cross.mcap', 5000.0
+    result = replay_recording(bag, overrides={'riser_limit_load': limit},
+                              output=tmp_path / 'out.mcap')
+    log_times, published = [], []
+    for message in Recording(tmp_path / 'out.mcap').messages(topics=['/decel_drag/opening']):
+        msg = deserialize_message(bytes(message.data), Float64MultiArray)
+        assert msg.layout.dim[0].label == \
+            'peak_riser_load,peak_time,peak_riser_load_std,t_inflation_end'
+        log_times.append(message.log_time_ns * 1e-9)
+        published.append(list(msg.data))
+    peak, peak_time, std, t_end = np.array(published).T
+    s = result.summary
+    t_ls = s['t_line_stretch']
+    opening = figures.curves(result).opening
+    assert len(peak) > 20 and len(opening.t) == len(peak)
+    # the replay that writes no output (the report's) keeps the same predictions
+    assert np.array_equal(replay_recording(bag, overrides={'riser_limit_load': limit}).openings,
+                          result.openings)
+    assert list(opening.peak) == list(peak)   # exactly the published numbers
+    assert opening.high - opening.peak == pytest.approx(1.645 * std, rel=1e-12)
+    assert opening.peak - opening.low == pytest.approx(1.645 * std, rel=1e-12)
+    assert opening.peak_time + t_ls == pytest.approx(peak_time, abs=1e-6)
+    assert opening.t_fill + t_ls == pytest.approx(t_end, abs=1e-6)
+    # each at its stamp: the last load sample it used, just before the input that published it
+    lag = np.array(log_times) - (opening.t + t_ls)
+    assert lag.min() >= 0.0 and lag.max() < 0.01
+    raised = np.flatnonzero(peak + 1.645 * std > limit)
+    assert opening.limit == limit and opening.alarm == raised[0]
+    # the measured peak: the largest measured total riser load from line stretch to t_f
+    inside = (result.measured_t >= t_ls) & (result.measured_t <= s['t_inflation_end'])
+    assert opening.measured_peak == result.measured_load[inside].max()
+    assert opening.measured_peak == pytest.approx(
+        Recording(bag).truth()['peak_riser_load'], rel=0.015)
+    # the prediction judged: the latest at 70 % of the fill
+    t_judge = 0.7 * (s['t_inflation_end'] - t_ls)
+    assert opening.t_judge == pytest.approx(t_judge, abs=1e-6)
+    assert opening.t[opening.judged] <= t_judge < opening.t[opening.judged + 1]
+    # a drop without predictions says so
+    silent = dataclasses.replace(result, openings=result.openings[:0])
+    (note,) = figures.curves(silent).opening.notes
+    assert note.startswith('no opening prediction (the opening status: ')
 
 
 def test_formatting_and_helpers(tmp_path):
