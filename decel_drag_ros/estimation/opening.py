@@ -16,7 +16,8 @@ measured total riser load and the fused payload speed sample by sample and, at e
 3. fits b0, b1 to the load since :data:`FIT_FROM` of the time so far (the riser's transient
    after line stretch left out) for each (linear least squares: with the speed history,
    F_r = q (b0 + b1 min(tau, t_fill)^6), q = 1/2 rho V^2; a hypothesis whose inflation ended
-   before now is judged by the samples after its t_fill);
+   before now is judged by the samples after its t_fill, one that ended before the fitted
+   samples is dropped: it holds the drag area constant where the gate saw it grow);
 4. weights each by its fit residual (Gaussian, the noise level from the best fit, samples
    counted once per :data:`CORRELATION_TIME`) and by the prior of the drag area it implies,
    S C_f = b0 + b1 t_fill^6: C_init = S C_f / S uniform over :data:`C_INIT_RATIO_RANGE` times
@@ -254,7 +255,9 @@ class OpeningPredictor:
             b0 = (a11 * y0 - a01 * y1) / det
             c1 = (a00 * y1 - a01 * y0) / det
             rss = ff - b0 * y0 - c1 * y1
-            ok = (b0 > 0.0) & (c1 >= 0.0) & (det > 0.0)
+            # an inflation ended before the fitted samples holds the drag area constant over
+            # them: b0 and b1 are not separable (and the gate saw it grow there)
+            ok = (b0 > 0.0) & (c1 >= 0.0) & (det > 0.0) & (shift + t_fill > FIT_FROM * now)
             b1 = c1 / now ** 6
             # weights: residual likelihood (the noise level of the gate's fit) x C_init prior
             # x Jacobian t_fill^6

@@ -1,10 +1,12 @@
 """The opening-load prediction (``/decel_drag/opening``) and the riser limit-load alarm."""
 import pytest
+from conftest import BAGS
 from synthetic_drop import DROP, FILL_TIME, T_LINE_STRETCH, motion, write_recording
 
 from decel_drag_ros.estimation.opening import OPENING_STATUS, OpeningPredictor
-from decel_drag_ros.commands.opening_score import (ALARM_LIMITS, FILL_SHARE, score_drop,
-                                                   summarize)
+from decel_drag_ros.commands.opening_score import (ALARM_LIMITS, FILL_SHARE, opening_values,
+                                                   score_drop, summarize)
+from decel_drag_ros.commands.replay import replay_recording
 
 pytestmark = pytest.mark.integration
 
@@ -107,3 +109,14 @@ def test_the_campaign_alarm_comes_before_the_peak_and_never_20_percent_below(sma
     assert summary['inflation_peak'] >= 3
     assert summary['alarm_before_inflation_peak'] >= 0.95
     assert summary['false_alarm'] == 0.0
+
+
+@pytest.mark.parametrize('name', ['half_scale_cross', 'full_scale_navy'])
+def test_every_prediction_of_a_bundled_drop_is_near_its_peak(name, tmp_path):
+    """Each published prediction, from the first on, within 5 % of the drop's simulated peak."""
+    out = tmp_path / 'out.mcap'
+    result = replay_recording(BAGS / f'{name}.mcap', output=out)
+    predictions = opening_values(out)
+    assert len(predictions) >= 40
+    errors = predictions[:, 1] / result.truth['peak_riser_load'] - 1.0
+    assert abs(errors).max() <= 0.05, f'{errors.min():+.1%} .. {errors.max():+.1%}'
