@@ -64,6 +64,9 @@ INFLATION_KEYS = ('b0', 'b1')
 #: the time since line stretch)
 FIRST_KEYS = RELATIVE_ERRORS + ('t_f',) + INFLATION_KEYS
 _TABLE3_KEYS = tuple(key for _, key, _ in TABLE3_COLUMNS)
+#: quantities of the whole-record fit (``--fit``: ``decel-drag fit``), beside the online final
+#: estimate (t_f as the time since line stretch)
+FIT_KEYS = ('c_init', 'beta', 'v_i', 't_f')
 #: ``table3.csv`` columns, in order
 CSV_COLUMNS = (('recording', 'parachute', 'status', 'reason', 'path') + _TABLE3_KEYS
                + tuple(f'truth_{k}' for k in _TABLE3_KEYS)
@@ -73,7 +76,9 @@ CSV_COLUMNS = (('recording', 'parachute', 'status', 'reason', 'path') + _TABLE3_
                + INFLATION_KEYS + tuple(f'truth_{k}' for k in INFLATION_KEYS)
                + tuple(f'{k}_error' for k in INFLATION_KEYS)
                + tuple(f'first_{k}' for k in FIRST_KEYS)
-               + tuple(f'first_{k}_error' for k in FIRST_KEYS))
+               + tuple(f'first_{k}_error' for k in FIRST_KEYS)
+               + tuple(f'fit_{k}{suffix}' for k in FIT_KEYS for suffix in ('', '_std', '_error'))
+               + ('fit_failure',))
 FIGURE_DIR = 'figures'
 
 
@@ -140,6 +145,22 @@ def table_row(name: str, result: ReplayResult) -> Dict[str, object]:
     return row
 
 
+def fit_columns(fit: dict, truth: Optional[dict]) -> Dict[str, object]:
+    """
+    Return the ``fit_*`` columns of a row from a ``fit --json`` summary.
+
+    ``fit_<key>``, ``fit_<key>_std`` (1 sigma) and ``fit_<key>_error`` (against ``truth``) for
+    :data:`FIT_KEYS`; t_f since line stretch (its error in s).
+    """
+    values = dict(fit, t_f=_fill_time(fit), t_f_std=fit.get('t_inflation_end_std'))
+    errors = _estimate_errors(fit, truth or {}, FIT_KEYS)
+    out = {}
+    for key in FIT_KEYS:
+        out.update({f'fit_{key}': values.get(key), f'fit_{key}_std': values.get(f'{key}_std'),
+                    f'fit_{key}_error': errors[key]})
+    return out
+
+
 def _one_line(exc: BaseException) -> str:
     text = ' '.join(str(exc).split()) or type(exc).__name__
     if isinstance(exc, (RecordingError, ValueError, OSError)):
@@ -147,12 +168,15 @@ def _one_line(exc: BaseException) -> str:
     return f'{type(exc).__name__}: {text}'
 
 
-def report_recording(path, figure_dir, stem: str, params_file=None) -> dict:
+def report_recording(path, figure_dir, stem: str, params_file=None,
+                     fit_replicates: Optional[int] = None) -> dict:
     """
     Replay one recording and render its figures (runs in a worker process).
 
     ``params_file`` (optional): a ROS 2 params file whose parameters win over the recording's
-    ``drop`` metadata.
+    ``drop`` metadata. ``fit_replicates`` (optional): also make the whole-record fit with this
+    many bootstrap replicates (:func:`fit.fit_replayed`; its columns :func:`fit_columns`, or
+    ``fit_failure`` saying why there is none).
 
     Never raises: a recording that cannot be replayed comes back with status :data:`FAILED`
     and the reason in one line; figures that cannot be drawn are a note, the row stands.
@@ -178,6 +202,13 @@ def report_recording(path, figure_dir, stem: str, params_file=None) -> dict:
         out['row'].update(status=FAILED, reason=_one_line(exc))
         return out
     out['row']['recording'] = stem
+    if fit_replicates is not None:
+        from .fit import fit_replayed
+        try:
+            fit, _ = fit_replayed(result, overrides=overrides, replicates=fit_replicates)
+            out['row'].update(fit_columns(fit, result.truth))
+        except ValueError as exc:
+            out['row']['fit_failure'] = _one_line(exc)
     out['warnings'], out['checks'] = list(result.warnings), dict(result.summary['checks'])
     try:
         figures, out['notes'] = render_figures(result, figure_dir, stem, name)
@@ -274,16 +305,19 @@ class Report:
 
 
 def _process(paths: List[Path], stems: List[str], params: List[Optional[Path]],
-             figure_dir: Path, jobs: int, progress: Progress) -> List[dict]:
+             figure_dir: Path, jobs: int, progress: Progress,
+             fit_replicates: Optional[int]) -> List[dict]:
     if jobs <= 1 or len(paths) <= 1:
         results = []
         for path, stem, params_file in zip(paths, stems, params):
-            results.append(report_recording(path, figure_dir, stem, params_file))
+            results.append(report_recording(path, figure_dir, stem, params_file,
+                                            fit_replicates))
             progress.step(f'{stem}: {results[-1]["row"]["status"]}')
         return results
     results: List[Optional[dict]] = [None] * len(paths)
     with concurrent.futures.ProcessPoolExecutor(max_workers=min(jobs, len(paths))) as pool:
-        futures = {pool.submit(report_recording, path, figure_dir, stem, params_file): i
+        futures = {pool.submit(report_recording, path, figure_dir, stem, params_file,
+                               fit_replicates): i
                    for i, (path, stem, params_file) in enumerate(zip(paths, stems, params))}
         for future in concurrent.futures.as_completed(futures):
             i = futures[future]
@@ -299,7 +333,7 @@ def _process(paths: List[Path], stems: List[str], params: List[Optional[Path]],
 
 
 def build_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True,
-                 config_dir=None) -> Report:
+                 config_dir=None, fit_replicates: Optional[int] = None) -> Report:
     """
     Replay ``bags``, render their figures and write ``table3.csv``, ``table3.md``, ``report.md``.
 
@@ -316,6 +350,9 @@ def build_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True,
     config_dir : str or Path, optional
         Folder of params files: ``NAME.yaml`` is replayed with ``NAME.mcap`` (see
         :func:`params_files`).
+    fit_replicates : int, optional
+        Also fit each recording whole (``decel-drag fit``) with this many bootstrap replicates;
+        ``table3.md`` then shows the fit beside the online estimate.
 
     Raises
     ------
@@ -337,7 +374,8 @@ def build_report(bags: Sequence, out_dir, jobs: int = 1, progress: bool = True,
         raise ValueError(
             f'cannot create the report folder {out_dir}: {exc.strerror or exc}') from None
     results = _process(paths, _unique_stems(paths), params_files(paths, config_dir), figure_dir,
-                       jobs, Progress(len(paths), sys.stderr if progress else None))
+                       jobs, Progress(len(paths), sys.stderr if progress else None),
+                       fit_replicates)
     rows = [r['row'] for r in results]
     (out_dir / 'table3.csv').write_text(table_csv(rows), encoding='utf-8')
     table = table_markdown(rows)
@@ -425,7 +463,14 @@ def table_markdown(rows: List[dict]) -> str:
               f'{SCORE_WINDOW:g} s after the first post-inflation forecast, for it and for the '
               'constant-C (β = 2) baselines integrated from the same state. Errors: estimate '
               'against the truth (relative; t_f in ms).', '']
-    return '\n'.join(lines + _first_published_lines(rows) + _inflation_lines(rows))
+    fitted = any('fit_c_init' in row or 'fit_failure' in row for row in rows)
+    return '\n'.join(lines + _first_published_lines(rows) + _inflation_lines(rows)
+                     + (_fit_lines(rows) if fitted else []))
+
+
+def _error_label(label: str, key: str) -> str:
+    """Return an error column's header: 'error <label without its unit>', t_f's in ms."""
+    return f'error {label.split(" (")[0]}' + (' (ms)' if key == 't_f' else '')
 
 
 def _first_published_lines(rows: List[dict]) -> List[str]:
@@ -434,8 +479,7 @@ def _first_published_lines(rows: List[dict]) -> List[str]:
               't_f': 't_f (s)', 'b0': 'b0 (m²)', 'b1': 'b1 (m²/s⁶)'}
     lines = ['### The first published estimate', '',
              '| recording | ' + ' | '.join(labels[k] for k in FIRST_KEYS) + ' | '
-             + ' | '.join(f'error {labels[k].split(" (")[0]}' + (' (ms)' if k == 't_f' else '')
-                          for k in FIRST_KEYS) + ' |',
+             + ' | '.join(_error_label(labels[k], k) for k in FIRST_KEYS) + ' |',
              '|---|' + '---:|' * (2 * len(FIRST_KEYS))]
     for row in rows:
         cells = [number(row.get(f'first_{k}')) for k in FIRST_KEYS]
@@ -458,6 +502,32 @@ def _inflation_lines(rows: List[dict]) -> List[str]:
         lines.append(f'| {row["recording"]} | ' + ' | '.join(cells) + ' |')
     return lines + ['', 'τ: time since line stretch; truth: the simulator\'s inflation law, '
                     'from the recording.', '']
+
+
+def _fit_lines(rows: List[dict]) -> List[str]:
+    """Return the lines of the whole-record fit beside the online final estimate."""
+    labels = {'c_init': 'C_init', 'beta': 'β', 'v_i': 'V_i (m/s)', 't_f': 't_f (s)'}
+    lines = ['### The whole-record fit beside the online estimate', '',
+             '| recording | ' + ' | '.join(f'{labels[k]}: fit ± 1σ | online' for k in FIT_KEYS)
+             + ' | ' + ' | '.join(_error_label(labels[k], k) + ': fit / online'
+                                  for k in FIT_KEYS) + ' |',
+             '|---|' + '---:|' * (3 * len(FIT_KEYS))]
+    for row in rows:
+        if row.get('fit_failure'):
+            lines.append(f'| {row["recording"]} | ' + _cell(f'no fit: {row["fit_failure"]}')
+                         + ' |' * (3 * len(FIT_KEYS)))
+            continue
+        cells = []
+        for key in FIT_KEYS:
+            value, std = row.get(f'fit_{key}'), row.get(f'fit_{key}_std')
+            cells += [number(value) + ('' if std is None else f' ± {number(std, 2)}'),
+                      number(row.get(key) if key != 't_f' else row.get('t_f'))]
+        cells += [f'{_error_cell(key, row.get(f"fit_{key}_error"))} / '
+                  f'{_error_cell(key, row.get(f"{key}_error"))}' for key in FIT_KEYS]
+        lines.append(f'| {row["recording"]} | ' + ' | '.join(cells) + ' |')
+    return lines + ['', 'fit: `decel-drag fit`, the whole recording fitted at once (speed, sensor '
+                    'lag, load scale, inflation, drag law, riser), ± its bootstrap 1σ; online: '
+                    'the final (refined) estimate of the tables above.', '']
 
 
 #: figure name -> caption in report.md
@@ -495,7 +565,7 @@ def report_markdown(results: List[dict], table: str, out_dir: Path) -> str:
 
 
 def add_arguments(parser) -> None:
-    """``decel-drag report BAG... -o DIR [--jobs N] [--quiet] [--config-dir DIR]``."""
+    """``decel-drag report BAG... -o DIR [--jobs N] [--quiet] [--config-dir DIR] [--fit]``."""
     parser.add_argument('bags', nargs='+', metavar='BAG',
                         help='MCAP drop recordings (or folders of them)')
     parser.add_argument('-o', '--output', required=True,
@@ -503,6 +573,12 @@ def add_arguments(parser) -> None:
     parser.add_argument('-j', '--jobs', type=int, default=1,
                         help='recordings processed in parallel (default 1; 0: one per CPU)')
     parser.add_argument('-q', '--quiet', action='store_true', help='no progress bar on stderr')
+    parser.add_argument('--fit', action='store_true',
+                        help='also fit each recording whole (decel-drag fit) and show the fit '
+                             'beside the online estimate')
+    parser.add_argument('--replicates', type=int, default=None, metavar='N',
+                        help='bootstrap replicates of the fit\'s standard errors (with --fit; '
+                             'default: decel-drag fit\'s)')
     parser.add_argument('--config-dir', metavar='DIR',
                         help='replay NAME.mcap with the params file DIR/NAME.yaml where there is '
                              'one (e.g. config: the bundled drops)')
@@ -515,9 +591,14 @@ def run(args) -> int:
     0 if any recording was replayed, else 1.
     """
     from ..errors import CliError
+    from ..estimation.record_fit import REPLICATES
+    replicates = REPLICATES if args.replicates is None else args.replicates
+    if replicates < 0:
+        raise CliError(f'--replicates must be 0 or more, not {replicates}')
     try:
         report = build_report(args.bags, args.output, jobs=args.jobs, progress=not args.quiet,
-                              config_dir=args.config_dir)
+                              config_dir=args.config_dir,
+                              fit_replicates=replicates if args.fit else None)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     for r in report.results:

@@ -283,6 +283,32 @@ def test_formatting_and_helpers(tmp_path):
 FIELD_TARGETS = {'c_init_error': 0.10, 'v_i_error': 0.05, 'beta_error': 0.10, 't_f_error': 0.030}
 
 
+def test_the_whole_record_fit_is_shown_beside_the_online_estimate(tmp_path):
+    """``decel-drag report --fit``: the fit's columns are ``decel-drag fit --json``'s values."""
+    out, bag = tmp_path / 'out', BAGS / 'full_scale_navy.mcap'
+    proc = _cli('report', bag, '-o', out, '-q', '--fit', '--replicates', '0')
+    assert proc.returncode == 0 and 'Traceback' not in proc.stderr, proc.stderr
+    fit = json.loads(_cli('fit', bag, '--json', '--replicates', '0').stdout)
+    truth = Recording(bag).truth()
+    with open(out / 'table3.csv', newline='', encoding='utf-8') as f:
+        (row,) = csv.DictReader(f)
+    for key in ('c_init', 'beta', 'v_i'):
+        assert float(row[f'fit_{key}']) == fit[key]
+        assert float(row[f'fit_{key}_error']) == pytest.approx(fit[key] / truth[key] - 1.0)
+    fill = fit['t_inflation_end'] - fit['t_line_stretch']
+    assert float(row['fit_t_f']) == pytest.approx(fill)
+    assert float(row['fit_t_f_error']) == pytest.approx(
+        fill - (truth['t_inflation_end'] - truth['t_line_stretch']))
+    assert row['fit_c_init_std'] == '' and row['fit_failure'] == ''   # no replicates: no sigma
+    table = (out / 'table3.md').read_text(encoding='utf-8')
+    line = next(x for x in table.splitlines() if x.startswith('| full_scale_navy')
+                and ' / ' in x and '±' not in x and x.count('|') == 14)
+    assert f'{100 * float(row["fit_c_init_error"]):+.1f} % / ' \
+        f'{100 * float(row["c_init_error"]):+.1f} %' in line
+    assert '### The whole-record fit beside the online estimate' in table
+    assert _cli('report', bag, '-o', out, '--fit', '--replicates', '-1').returncode == 2
+
+
 def test_imu_gnss_bag_is_reported_with_its_config(tmp_path):
     """
     ``decel-drag report ... --config-dir config``.
