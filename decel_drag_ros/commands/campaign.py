@@ -895,12 +895,8 @@ def add_arguments(parser) -> None:
                         help='worker processes (0: one per core; default 1)')
     parser.add_argument('--json', action='store_true',
                         help='print one JSON object: per-drop rows and the distribution')
-    parser.add_argument('--fit', action='store_true',
-                        help='also make the whole-record fit (decel-drag fit) of each drop and '
-                             'show its errors beside the online final estimate')
-    parser.add_argument('--replicates', type=int, default=None, metavar='N',
-                        help='bootstrap replicates of the fit\'s standard errors (with --fit; '
-                             'default: decel-drag fit\'s)')
+    from .fit import add_fit_option
+    add_fit_option(parser, 'each drop')
     parser.add_argument('--plot', metavar='FILE.png',
                         help='plot the first published errors against riser frequency, cell rate '
                              'and airspeed lag')
@@ -909,13 +905,10 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     """Run ``decel-drag campaign``."""
     from ..errors import CliError
-    from ..estimation.record_fit import REPLICATES
-    replicates = REPLICATES if args.replicates is None else args.replicates
-    if replicates < 0:
-        raise CliError(f'--replicates must be 0 or more, not {replicates}')
+    from .fit import asked_replicates
+    replicates = asked_replicates(args)
     try:
-        rows = run_campaign(args.directory, jobs=args.jobs,
-                            fit_replicates=replicates if args.fit else None)
+        rows = run_campaign(args.directory, jobs=args.jobs, fit_replicates=replicates)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     data = report(rows)

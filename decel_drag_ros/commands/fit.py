@@ -194,6 +194,42 @@ def format_fit(summary: dict, truth: Optional[dict], name: str) -> str:
     return '\n'.join(lines)
 
 
+def add_fit_option(parser, what: str) -> None:
+    """
+    Add ``--fit`` and ``--replicates N`` to another command (``report``, ``campaign``).
+
+    ``what``: what ``--fit`` fits, for its help (e.g. 'each recording').
+    """
+    parser.add_argument('--fit', action='store_true',
+                        help=f'also fit {what} whole (decel-drag fit) and show the fit beside '
+                             'the online estimate')
+    parser.add_argument('--replicates', type=int, default=None, metavar='N',
+                        help=f'bootstrap replicates of the fit\'s standard errors (with --fit; '
+                             f'default {REPLICATES})')
+
+
+def asked_replicates(args) -> Optional[int]:
+    """
+    Return the bootstrap replicates :func:`add_fit_option`'s options ask for; None without --fit.
+
+    Raises
+    ------
+    errors.CliError
+        A negative ``--replicates``.
+
+    """
+    replicates = _checked(REPLICATES if args.replicates is None else args.replicates)
+    return replicates if args.fit else None
+
+
+def _checked(replicates: int) -> int:
+    """Return ``--replicates``' value; a negative one is a :class:`errors.CliError`."""
+    from ..errors import CliError
+    if replicates < 0:
+        raise CliError(f'--replicates must be 0 or more, not {replicates}')
+    return replicates
+
+
 def add_arguments(parser) -> None:
     """``decel-drag fit BAG [--params-file F] [--replicates N] [--seed S] [--json]``."""
     parser.add_argument('bag', help='MCAP drop recording')
@@ -212,8 +248,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     """Fit ``args.bag``; prints the summary (or JSON) and returns 0."""
     from ..errors import CliError
-    if args.replicates < 0:
-        raise CliError(f'--replicates must be 0 or more, not {args.replicates}')
+    _checked(args.replicates)
     try:
         overrides = load_params_file(args.params_file) if args.params_file else None
         summary, _, result = fit_recording(args.bag, overrides=overrides,

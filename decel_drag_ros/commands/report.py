@@ -33,6 +33,7 @@ from typing import Dict, List, Optional, Sequence
 
 from ..recording.bag import RecordingError, is_bag_directory
 from .figures import PARACHUTE_NAMES, render_figures
+from .fit import add_fit_option, asked_replicates, fit_replayed
 from ..ros.parameters import load_params_file
 from ..sim.presets import PRESETS
 from .replay import SCORE_WINDOW, ReplayResult, replay_recording
@@ -203,7 +204,6 @@ def report_recording(path, figure_dir, stem: str, params_file=None,
         return out
     out['row']['recording'] = stem
     if fit_replicates is not None:
-        from .fit import fit_replayed
         try:
             fit, _ = fit_replayed(result, overrides=overrides, replicates=fit_replicates)
             out['row'].update(fit_columns(fit, result.truth))
@@ -573,12 +573,7 @@ def add_arguments(parser) -> None:
     parser.add_argument('-j', '--jobs', type=int, default=1,
                         help='recordings processed in parallel (default 1; 0: one per CPU)')
     parser.add_argument('-q', '--quiet', action='store_true', help='no progress bar on stderr')
-    parser.add_argument('--fit', action='store_true',
-                        help='also fit each recording whole (decel-drag fit) and show the fit '
-                             'beside the online estimate')
-    parser.add_argument('--replicates', type=int, default=None, metavar='N',
-                        help='bootstrap replicates of the fit\'s standard errors (with --fit; '
-                             'default: decel-drag fit\'s)')
+    add_fit_option(parser, 'each recording')
     parser.add_argument('--config-dir', metavar='DIR',
                         help='replay NAME.mcap with the params file DIR/NAME.yaml where there is '
                              'one (e.g. config: the bundled drops)')
@@ -591,14 +586,10 @@ def run(args) -> int:
     0 if any recording was replayed, else 1.
     """
     from ..errors import CliError
-    from ..estimation.record_fit import REPLICATES
-    replicates = REPLICATES if args.replicates is None else args.replicates
-    if replicates < 0:
-        raise CliError(f'--replicates must be 0 or more, not {replicates}')
+    replicates = asked_replicates(args)
     try:
         report = build_report(args.bags, args.output, jobs=args.jobs, progress=not args.quiet,
-                              config_dir=args.config_dir,
-                              fit_replicates=replicates if args.fit else None)
+                              config_dir=args.config_dir, fit_replicates=replicates)
     except ValueError as exc:
         raise CliError(str(exc)) from None
     for r in report.results:
