@@ -672,7 +672,8 @@ class DropEstimator:
         m / m_payload, with the cells' gain): the canopy's drag exceeds the riser load by the
         canopy's own inertia, m_c (g cos(theta) - dV_c/dt), about (m_c / m_payload) T while the
         canopy decelerates with the payload, so the load alone reads C_init low by the canopy's
-        share of the mass (0.5-4 %).
+        share of the mass (0.5-4 %). An end of inflation whose V_i is not above V_T is searched
+        again before the payload speed first falls to V_T.
         """
         t_ls = self._estimate.t_line_stretch
         fusion = self._fusion
@@ -684,11 +685,15 @@ class DropEstimator:
             n = int(np.searchsorted(t, fixed_t_f + REFINE_POST))
             t, v, f = t[:n], v[:n], f[:n]
         drop = self.drop
-        return identify_inflation_end(
-            t=t, load=f * fusion.scale, payload_speed=v, t_line_stretch=t_ls,
-            air_density=drop.air_density,
-            canopy_area=drop.canopy_area, min_post=self.config.min_post_inflation,
-            fixed_t_f=fixed_t_f)
+        history = dict(t=t, load=f * fusion.scale, payload_speed=v, t_line_stretch=t_ls,
+                       air_density=drop.air_density, canopy_area=drop.canopy_area,
+                       min_post=self.config.min_post_inflation, fixed_t_f=fixed_t_f)
+        found = identify_inflation_end(**history)
+        if found is not None and fixed_t_f is None and found.v_i <= self.v_terminal:
+            # no deceleration from there: the end of inflation lies before the speed first
+            # falls to V_T (a soft riser's late kink, or its ringing, won the search)
+            found = identify_inflation_end(**history, v_terminal=self.v_terminal) or found
+        return found
 
     def _finish_inflation(self, now: float, found: InflationEnd) -> None:
         """Publish the first estimate (from the identified t_f) and make the first forecast."""

@@ -145,7 +145,7 @@ def causal_load_rate(t: np.ndarray, load: np.ndarray, width: float = SMOOTHING_W
 
 def identify_inflation_end(*, t: np.ndarray, load: np.ndarray, payload_speed: np.ndarray,
                            t_line_stretch: float, air_density: float, canopy_area: float,
-                           min_post: float,
+                           min_post: float, v_terminal: Optional[float] = None,
                            fixed_t_f: Optional[float] = None) -> Optional[InflationEnd]:
     """
     Fit the inflation history and locate t_f (see the module docstring).
@@ -164,6 +164,9 @@ def identify_inflation_end(*, t: np.ndarray, load: np.ndarray, payload_speed: np
     fixed_t_f : float, optional
         Score only this t_f (a refinement with a refitted speed); None searches from before the
         load peak to ``min_post`` before the last sample.
+    v_terminal : float, optional
+        V_T, m/s: the search ends where the payload speed first falls below it (a deceleration
+        by Eq. 9 starts above V_T); None searches to the end.
 
     Returns
     -------
@@ -183,6 +186,9 @@ def identify_inflation_end(*, t: np.ndarray, load: np.ndarray, payload_speed: np
     tau_peak = max(float(tau[i_peak]), 1e-3)
     if fixed_t_f is None:
         lo, hi = t_line_stretch + 0.7 * tau_peak, float(t[-1]) - min_post
+        below = np.flatnonzero(v_p < v_terminal) if v_terminal is not None else []
+        if len(below):
+            hi = min(hi, float(t[below[0]]))
         if hi <= lo:
             return None
         cand = np.linspace(lo, hi, min(MAX_CANDIDATES, max(int((hi - lo) / 2e-4), 2)))

@@ -324,3 +324,24 @@ def test_observer_sees_every_total_with_the_fused_speed():
     late = t > sim.truth['t_inflation_end'] + 1.0
     ref = np.interp(t[late], sim.series['t'], true_v)
     assert np.max(np.abs(v[late] - ref) / ref) < 0.08   # measured 7.4 % (airspeed gain bias)
+
+
+@pytest.mark.parametrize('k', [182, 188])
+def test_a_soft_riser_drop_whose_late_kink_is_below_v_terminal_gets_an_estimate(k):
+    """
+    Drops of a campaign (seed 1234: 9.4 and 4.1 Hz risers, V_i/V_T 1.58 and 1.54).
+
+    The identification's best kink lies where the payload is already slower than V_T, which
+    leaves no deceleration to fit; searched again before the speed first falls to V_T, the
+    drop gets an estimate with V_i above V_T (its accuracy on such soft risers is poor: C_init
+    +34-49 %, docs/estimation.md).
+    """
+    from decel_drag_ros.commands.campaign import campaign_drop
+    sim, _ = campaign_drop(1234, k)
+    est = DropEstimator(sim.drop)
+    for sample in sim.events():
+        est.push(sample)
+    first = est.first_estimate
+    assert first is not None and first.c_init is not None
+    assert first.v_i > 1.15 * est.v_terminal
+    assert first.checks['v_i_above_v_terminal'] == 'ok'

@@ -74,6 +74,22 @@ def test_no_end_of_inflation_in_the_line_stretch_snatch():
     assert found is None or found.t_inflation_end > truth['t_line_stretch'] + 0.5 * fill
 
 
+def test_the_search_ends_where_the_payload_speed_first_falls_to_v_terminal():
+    sim = _drop(25.0, 0.01)
+    truth, series = sim.truth, sim.series
+    speed = np.hypot(series['vx'], series['vz'])
+    # a V_T the payload reaches 60 ms before the true end of inflation
+    limit = float(np.interp(truth['t_inflation_end'] - 0.06, series['t'], speed))
+    keep = series['t'] <= truth['t_inflation_end'] + 0.03
+    t, load = series['t'][keep][::4], series['tension'][keep][::4]
+    found = identify_inflation_end(
+        t=t, load=load, payload_speed=speed[keep][::4], t_line_stretch=truth['t_line_stretch'],
+        air_density=sim.drop.air_density, canopy_area=sim.drop.canopy_area, min_post=0.01,
+        v_terminal=limit)
+    assert found is not None
+    assert found.t_inflation_end <= truth['t_inflation_end'] - 0.06 + 0.002
+
+
 def test_smoothing_and_causal_rate_of_a_quadratic_are_exact():
     t = np.arange(0.0, 0.2, 0.002)
     load = 100.0 + 50.0 * t + 400.0 * t * t
