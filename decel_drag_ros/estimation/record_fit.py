@@ -30,11 +30,10 @@ from dataclasses import dataclass, field
 from typing import Dict, Optional, Sequence
 
 import numpy as np
-from scipy.signal import lfilter
 
 from ..physics import model
 from ..drop import DropParameters
-from .fusion import MAD_TO_SIGMA, SpeedFusion, robust_inliers
+from .fusion import MAD_TO_SIGMA, SpeedFusion, robust_inliers, uniform_lag_filter
 from .identification import identify_inflation_end, smoothed_load
 
 #: airspeed samples from this long before line stretch enter the speed fit, s
@@ -294,7 +293,8 @@ def _sensor(fusion: SpeedFusion, *, t0: float, air_t: np.ndarray):
     is at ``air_t`` s, in m/s.
     """
     t, v, _, theta = fusion.arrays(t0)
-    return (t, v, theta), np.interp(air_t, t, lag_filter(values=v, tau=fusion.lag, t=t))
+    dt = float(t[-1] - t[0]) / max(len(t) - 1, 1)   # (the load samples' near-uniform grid)
+    return (t, v, theta), np.interp(air_t, t, uniform_lag_filter(v, float(fusion.lag), dt))
 
 
 def _fed_fusion(*, load_t, load, air_t, air_speed, air_theta, t_line_stretch, mass, lags,
@@ -345,19 +345,6 @@ def _anchor(fusion: SpeedFusion, **fit) -> Optional[float]:
         return fusion.anchor(t_from, **fit)
     except np.linalg.LinAlgError:
         return None
-
-
-def lag_filter(*, values: np.ndarray, tau: float, t: np.ndarray) -> np.ndarray:
-    """
-    First-order lag y' = (x - y)/tau of ``values`` on the near-uniform grid ``t`` (s).
-
-    At rest at the first value; tau in s (0: no lag).
-    """
-    if tau <= 0.0 or len(values) < 2:
-        return values.copy()
-    dt = float(t[-1] - t[0]) / (len(t) - 1)
-    r = math.exp(-dt / tau)
-    return lfilter([1.0 - r], [1.0, -r], values, zi=[r * values[0]])[0]
 
 
 def identify_record(*, t: np.ndarray, load: np.ndarray, payload_speed: np.ndarray,
