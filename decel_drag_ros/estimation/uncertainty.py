@@ -53,8 +53,15 @@ from .identification import PRE_FIT_START, SMOOTHING_WIDTH, causal_load_rate, sm
 #: on a 5 ms grid) nor the models' structural error (Eq. 18's t^6 law near the peak, the lagged
 #: speed model). It is the smallest factor (in steps of 0.5) for which C_init, beta and t_f,
 #: first published and final, of a 60-drop development campaign (seed 90210) lie within
-#: 2 sigma of the truth on at least 85 % of the drops (V_i: 85 % first published, 74 % final)
+#: 2 sigma of the truth on at least 85 % of the drops (V_i: :data:`V_I_ERROR_FACTOR`)
 MODEL_ERROR_FACTOR = 2.0
+#: further factor on V_i's standard error (its row and column of the (C_init, V_i) covariance):
+#: V_i = V_c(t_f) also carries what the speed fit's covariance does not see, the sensor lag and
+#: the load scale trading along a valley of the airspeed fit and the stretch-rate correction's
+#: model error. The smallest factor (in steps of 0.5) for which V_i, first published and final,
+#: lies within 2 sigma on at least 85 % of the drops of the development campaigns 90210,
+#: 271828 and 1234
+V_I_ERROR_FACTOR = 1.5
 #: share of the riser's response time (:func:`riser_response_time`) that t_f is uncertain by
 RISER_RESPONSE_SHARE = 0.5
 #: residual variance the load scale's prior in the speed fit is stated against, (m/s)^2
@@ -311,6 +318,8 @@ def estimate_uncertainty(*, fusion: SpeedFusion, drop: DropParameters, t_line_st
     j_s = np.vstack([dc, dv])
     cov = j_i @ cov_i @ j_i.T + j_s @ cov_s @ j_s.T
     cov *= MODEL_ERROR_FACTOR ** 2
+    cov[1, :] *= V_I_ERROR_FACTOR
+    cov[:, 1] *= V_I_ERROR_FACTOR
     var_tf = MODEL_ERROR_FACTOR ** 2 * float(cov_i[3, 3]) + (load_period ** 2
                                                              + SMOOTHING_WIDTH ** 2) / 12.0
     grad_beta = _beta_gradient(c_init=c_init, v_i=v_i, cd_steady=drop.cd_steady,
