@@ -34,13 +34,13 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ..estimation.opening import OPENING_STATUS
+from ..estimation.opening import ALARM_Z, OPENING_STATUS
 from ..events import FORECAST_COLUMNS
 from ..physics import model
 from ..recording.bag import AIRSPEED_TOPIC, Recording
 from ..recording.cdr import CdrError, decode_stamped6
 from ..physics.inflation import integrate_inflation
-from .opening_score import ALARM_Z, FILL_SHARE, PEAK_TOLERANCE
+from .opening_score import FILL_SHARE, PEAK_TOLERANCE
 from .replay import OPENING_COLUMNS, SCORE_WINDOW, ReplayResult
 
 FOOT = 0.3048
@@ -136,7 +136,8 @@ class OpeningCurves:
         Stamp of each prediction (its last load sample), s.
     peak, low, high : numpy.ndarray
         Predicted peak total riser load and its 5-95 % band, mean -/+ 1.645 sigma
-        (:data:`~.opening_score.ALARM_Z`: the high edge is the alarm's bound), N.
+        (:data:`~decel_drag_ros.estimation.opening.ALARM_Z`: the high edge is the alarm's
+        bound), N.
     peak_time, t_fill : numpy.ndarray
         Predicted time of the peak and end of inflation, s.
     measured_peak, measured_peak_time : float or None

@@ -24,7 +24,7 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from ..estimation.opening import OPENING_FIELDS
+from ..estimation.opening import ALARM_Z, OPENING_FIELDS
 
 #: share of the fill time at which the prediction is judged
 FILL_SHARE = 0.7
@@ -33,8 +33,6 @@ PEAK_TOLERANCE = 0.10
 #: limits as multiples of the true peak: below 1 the alarm must come before the peak, at or
 #: above 1.25 it must never come
 ALARM_LIMITS = (0.9, 1.25)
-#: z of the alarm's one-sided 95 % bound
-ALARM_Z = 1.645
 #: a peak within this share of the fill time after line stretch is the line-stretch snatch
 #: (b0 at the deployment speed), which no prediction from the inflation can precede
 SNATCH_SHARE = 0.1

@@ -73,8 +73,9 @@ import numpy as np
 
 from ..physics import forecast as forecast_module
 from ..physics import model
-from .drag_law import (T_F_REPEATS, InflationPeak, TfVotes, acceleration_modulus_at_t_i,
-                       drag_area_growing, drag_area_stops_growing, early_drag_area, early_level)
+from .drag_law import (EARLY_WINDOW, T_F_REPEATS, InflationPeak, TfVotes,
+                       acceleration_modulus_at_t_i, drag_area_growing, drag_area_stops_growing,
+                       early_drag_area, early_level)
 from ..drop import DropParameters
 from .estimate_status import ESTIMATE_STATUS, estimate_status  # noqa: F401 (re-exported)
 from .estimator_config import EstimatorConfig
@@ -522,7 +523,7 @@ class DropEstimator:
         elif phase == INFLATION:
             ready = fusion.ready and fusion.speed > 0.0
             self._peak.note(t, f, drag_area=f / fusion.speed ** 2 if ready else None,
-                            early_area=self._early_drag_area() if ready else None)
+                            early_area=self._early_drag_area(t) if ready else None)
             if self._schedule.check_due(t, inflation_check_period=cfg.inflation_check_period):
                 self._check_inflation_end(t)
         elif phase == DECELERATION and fusion.ready:
@@ -626,15 +627,16 @@ class DropEstimator:
                                            t_line_stretch=self._estimate.t_line_stretch)
         return math.inf if self._early_load is None else self._early_load
 
-    def _early_drag_area(self) -> Optional[float]:
+    def _early_drag_area(self, now: float) -> Optional[float]:
         """
         Mean measured drag area just after line stretch, N s^2/m^2; None until known.
 
-        (:func:`~decel_drag_ros.estimation.drag_law.early_drag_area`).
+        (:func:`~decel_drag_ros.estimation.drag_law.early_drag_area`, looked for once its
+        window has passed at ``now`` s).
         """
-        if self._early_area is None:
-            self._early_area = early_drag_area(self._fusion,
-                                               t_line_stretch=self._estimate.t_line_stretch)
+        t_ls = self._estimate.t_line_stretch
+        if self._early_area is None and now >= t_ls + EARLY_WINDOW[1]:
+            self._early_area = early_drag_area(self._fusion, t_line_stretch=t_ls)
         return self._early_area
 
     def _inflation_timeout(self, now: float) -> None:

@@ -70,6 +70,8 @@ GRID = 12
 CORRELATION_TIME = 0.004
 #: relative 1 sigma of the peak that Eqs. 17-18 leave out (flutter, riser stretch, canopy mass)
 MODEL_SIGMA = 0.03
+#: z of the limit-load alarm's one-sided 95 % bound of the predicted peak
+ALARM_Z = 1.645
 #: the fit and the speed history use at most this many samples, evenly strided
 MAX_FIT_SAMPLES = 100
 #: a prediction needs this many load samples after line stretch ...
@@ -122,7 +124,7 @@ class OpeningPrediction(NamedTuple):
         return (self.peak_riser_load, self.peak_time, self.peak_riser_load_std,
                 self.t_inflation_end)
 
-    def bound(self, z: float = 1.645) -> float:
+    def bound(self, z: float = ALARM_Z) -> float:
         """Return the peak's one-sided bound mean + z sigma, N (95 % for the default z)."""
         return self.peak_riser_load + z * self.peak_riser_load_std
 
